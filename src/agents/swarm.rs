@@ -1,0 +1,193 @@
+//! A joint swarm (GAIT.md "the multi-swarm search"): the joint's memory particle plus a swarm of
+//! search particles that explore the box the joint can reach in one frame. It answers the
+//! coordinator only: a [`SearchRequest`] with a [`SearchReply`], a [`Dynamics`] request with its
+//! particle dynamics.
+
+use crate::agents::{Agent, AgentError};
+use crate::config::SwarmParams;
+use crate::gait::{Coords, Model, Task, coords_of, evaluate};
+use crate::kinematics::{Joint, JointId, Pose};
+use crate::protocol::{Dynamics, Msg, SearchReply, SearchRequest};
+use crate::pso::{PsoParams, Rng, Swarm, stream};
+
+/// The swarm of one joint.
+#[derive(Debug, Clone)]
+pub struct JointSwarm {
+    id: JointId,
+    model: Model,
+    params: SwarmParams,
+    pso: Swarm<2>,
+    rng: Rng,
+    /// The memory particle, in this swarm's search coordinates.
+    memory: [f64; 2],
+    task: Option<(Task, u32)>,
+    active: bool,
+    velocity_scale: [f64; 2],
+    last_context: Option<Coords>,
+}
+
+impl JointSwarm {
+    /// The swarm of joint `id`, drawing from stream `1 + id.index()` of the run seed.
+    pub fn new(id: JointId, model: Model, params: SwarmParams, seed: u64) -> Self {
+        let r = params.search_step_rad;
+        Self {
+            id,
+            pso: Swarm::new(params.particles, PsoParams::from(&params)),
+            rng: stream(seed, 1 + id.index() as u64),
+            model,
+            params,
+            memory: [0.0; 2],
+            task: None,
+            active: false,
+            velocity_scale: [0.25 * r, 0.25 * r],
+            last_context: None,
+        }
+    }
+
+    /// The joint this swarm moves.
+    pub fn joint(&self) -> JointId {
+        self.id
+    }
+
+    /// The memory particle.
+    pub fn memory(&self) -> [f64; 2] {
+        self.memory
+    }
+
+    fn objective<'a>(
+        model: &'a Model,
+        task: &'a Task,
+        id: JointId,
+        context: Coords,
+    ) -> impl FnMut(&[f64; 2]) -> f64 + 'a {
+        move |x: &[f64; 2]| {
+            let mut c = context;
+            c[id.index()] = *x;
+            evaluate(model, task, &c).fitness
+        }
+    }
+
+    /// Starts the search of a frame: the box is the joint's reach in one frame around the memory
+    /// particle, cut to the joint limits; particle 0 is the memory particle itself.
+    fn begin(&mut self, task: Task, attempt: u32) {
+        self.memory = coords_of(&self.model.walker, &task.memory, self.id);
+        self.active = task.active_joints().contains(&self.id);
+        self.task = Some((task, attempt));
+        self.last_context = None;
+        if !self.active {
+            return;
+        }
+        // Leg-axis pitch has no limits of its own (the stability agent checks the joint angles it
+        // gives); rolls and the knee are boxed by their joint limits.
+        let mut lim = self.model.walker.limits.of(self.id.joint);
+        if self.id.joint != Joint::Knee {
+            lim[0] = [-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2];
+        }
+        let r = self.params.search_step_rad;
+        let mut lo = [0.0; 2];
+        let mut hi = [0.0; 2];
+        for d in 0..2 {
+            lo[d] = (self.memory[d] - r).max(lim[d][0]);
+            hi[d] = (self.memory[d] + r).min(lim[d][1]);
+            if lo[d] > hi[d] {
+                // The memory sits outside its limits (it never does once committed); search the
+                // nearest edge.
+                let edge = self.memory[d].clamp(lim[d][0], lim[d][1]);
+                lo[d] = edge;
+                hi[d] = edge;
+            }
+        }
+        let context = crate::gait::coords(&self.model.walker, &task.memory);
+        let mut f = Self::objective(&self.model, &task, self.id, context);
+        self.pso.reset(
+            &mut self.rng,
+            lo,
+            hi,
+            Some(self.memory),
+            self.velocity_scale,
+            &mut f,
+        );
+        self.last_context = Some(context);
+    }
+
+    fn search(&mut self, req: &SearchRequest) -> Result<SearchReply, AgentError> {
+        let unexpected = |what: String| AgentError::Unexpected {
+            agent: format!("swarm-{}", self.id.name()),
+            what,
+        };
+        let Some((task, attempt)) = self.task else {
+            return Err(unexpected("a search before any frame task".into()));
+        };
+        if req.frame != task.frame || req.attempt != attempt {
+            return Err(unexpected(format!(
+                "a search for frame {} attempt {} during frame {} attempt {attempt}",
+                req.frame, req.attempt, task.frame
+            )));
+        }
+        if !self.active {
+            return Err(unexpected(format!(
+                "a search in frame {}: its joint is derived by closure in this phase",
+                req.frame
+            )));
+        }
+        let before = self.pso.evaluations();
+        let mut f = Self::objective(&self.model, &task, self.id, req.context);
+        if self.last_context != Some(req.context) {
+            self.pso.reevaluate(&mut f);
+        }
+        let iterations = self.params.iterations_per_round();
+        for _ in 0..iterations {
+            self.pso.iterate(&mut self.rng, &mut f);
+        }
+        self.last_context = Some(req.context);
+        let (best, fitness) = self.pso.best();
+        Ok(SearchReply {
+            frame: req.frame,
+            attempt: req.attempt,
+            round: req.round,
+            joint: self.id.index() as u8,
+            reserved: [0; 3],
+            best,
+            fitness,
+            evaluations: self.pso.evaluations() - before,
+            iterations: iterations as u32,
+            reserved2: 0,
+        })
+    }
+}
+
+impl Agent for JointSwarm {
+    fn handle(&mut self, msg: &Msg) -> Result<Option<Msg>, AgentError> {
+        match msg {
+            Msg::Task(t) => {
+                let task = Task::try_from(t)?;
+                self.begin(task, t.attempt);
+                Ok(None)
+            }
+            Msg::Search(req) => {
+                crate::protocol::decode_joint(req.joint)?;
+                Ok(Some(Msg::Reply(self.search(req)?)))
+            }
+            Msg::Commit(c) => {
+                self.memory = coords_of(&self.model.walker, &Pose { q: c.pose }, self.id);
+                Ok(None)
+            }
+            Msg::Dynamics(d) if d.request == 1 => Ok(Some(Msg::Dynamics(Dynamics {
+                joint: self.id.index() as u8,
+                request: 0,
+                reserved: [0; 6],
+                velocity_rms: self.pso.velocity_rms(),
+            }))),
+            Msg::Dynamics(d) => {
+                if d.velocity_rms.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                    self.velocity_scale = d.velocity_rms;
+                }
+                Ok(None)
+            }
+            other => Err(AgentError::Unexpected {
+                agent: format!("swarm-{}", self.id.name()),
+                what: format!("{other:?}"),
+            }),
+        }
+    }
+}

@@ -1,0 +1,559 @@
+//! The gait model: what one frame's search is for, and how a candidate posture is completed,
+//! checked and scored. One pure function, [`evaluate`], serves the joint swarms (fitness), the
+//! stability agent (veto) and the recorder (the written frame), so all three always agree.
+//!
+//! A candidate carries the [`Coords`] the active swarms chose: each swarm searches its joint in
+//! leg-axis coordinates (see [`Coords`]), which decouple the joints of one leg. [`evaluate`] turns
+//! them into joint angles and closes the chain exactly (GAIT.md "exact closure", by construction
+//! and by projection):
+//! 1. root leg, bottom up from its planted flat foot: ankle and knee are searched, the hip
+//!    follows so that the pelvis is level; in double support a pelvis the other leg cannot reach
+//!    is lowered until it can (projection);
+//! 2. other leg, top down from the pelvis: in double support it reaches its planted foot by
+//!    inverse kinematics (the eq. 10 residual is the miss distance, zero when reachable); in
+//!    single support its hip and knee are searched and the ankle follows so the foot stays flat.
+//!    A swing foot that comes within the landing tolerance of its target is projected onto the
+//!    ground (touchdown).
+
+use crate::config::{GaitParams, RunConfig};
+use crate::kinematics::{
+    Body, Joint, JointId, LegAngles, LegPoints, Pose, Side, Vec3, body_from_pelvis, centre_of_mass,
+    flat_foot, hip_offset, hip_to_ankle, leg_inverse,
+};
+use crate::polygon::{P2, Polygon, sole_corners, support_polygon};
+use crate::protocol::{FrameTask, Goal, Malformed, Phase, VetoReason};
+use crate::walker::Walker;
+
+/// Weight of the pelvis-height term, per (deviation / 5 % of the height)².
+pub const W_HEIGHT: f64 = 1.0;
+/// Weight of the motion term, per radian moved in one frame.
+pub const W_MOTION: f64 = 0.002;
+/// Weight of the swing foot's lateral error relative to its forward error.
+pub const W_LATERAL: f64 = 2.0;
+/// Weight of the swing sole's clearance error (in clearances) relative to its forward and lateral
+/// error (in step lengths).
+pub const W_CLEARANCE: f64 = 0.3;
+/// Weight of eq. 14 during the swing, per (distance / half the foot breadth)².
+pub const W_COM: f64 = 1.0;
+/// Where on its sine arch the swing sole's reference clearance starts: lift-off asks for
+/// `sin(π · LIFT_PHASE)` of the clearance at once, so the foot rises before it moves forward.
+pub const LIFT_PHASE: f64 = 0.25;
+/// Fraction of the swing's forward travel at which the reference clearance is back to zero: the
+/// foot arrives low and touches down within the landing tolerance.
+pub const ARCH_END: f64 = 0.95;
+/// In double support the leg that reaches its planted foot by inverse kinematics keeps at least
+/// this knee flexion, degrees: the pelvis is lowered rather than the leg locked straight.
+pub const MIN_IK_KNEE: f64 = 8.0;
+/// Rounding of the task norms at zero (in units of their scale).
+pub const SMOOTHING: f64 = 0.01;
+/// Fitness added to any candidate that violates a constraint, plus its excess.
+pub const INFEASIBLE: f64 = 10.0;
+
+/// The walker and the gait with the tolerances derived from them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The body.
+    pub walker: Walker,
+    /// The gait parameters.
+    pub gait: GaitParams,
+    /// Pelvis height the walk keeps, m.
+    pub stance_height: f64,
+    /// Single-sole margin the COM must reach before the swing foot may lift, m.
+    pub liftoff_margin: f64,
+    /// Horizontal distance to the landing point within which the swing foot touches down, m.
+    pub landing_xy: f64,
+    /// Sole height below which a swing foot near its target touches down, m.
+    pub landing_z: f64,
+    /// Horizontal distance from the landing point over which the swing foot's reference clearance
+    /// falls to zero, m.
+    pub landing_span: f64,
+    /// Horizontal distance from lift-off over which the reference clearance rises, m.
+    pub lift_span: f64,
+    /// The final centring ends when the COM is this close to the polygon centre, m.
+    pub centre_tolerance: f64,
+}
+
+impl Model {
+    /// The model of a validated configuration.
+    pub fn new(cfg: &RunConfig) -> Self {
+        let w = cfg.walker.clone();
+        let g = cfg.gait;
+        Self {
+            stance_height: w.stance_height(g.stance_knee),
+            liftoff_margin: g.min_margin + 0.5 * (0.5 * w.foot_breadth - g.min_margin),
+            landing_xy: 0.025 * g.step_length,
+            landing_z: 0.002 * w.height,
+            landing_span: 0.5 * g.step_length,
+            lift_span: 0.25 * g.step_length,
+            centre_tolerance: 0.1 * w.foot_breadth,
+            walker: w,
+            gait: g,
+        }
+    }
+}
+
+/// A decoded [`FrameTask`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Task {
+    /// Frame.
+    pub frame: u32,
+    /// Step (1-based; 0 outside steps).
+    pub step: u32,
+    /// Support phase.
+    pub phase: Phase,
+    /// Task term.
+    pub goal: Goal,
+    /// Root leg.
+    pub root: Side,
+    /// Root foot's ankle.
+    pub root_ankle: Vec3,
+    /// Other planted ankle (double support).
+    pub other_ankle: Vec3,
+    /// COM target or landing point.
+    pub target: Vec3,
+    /// Memory particles.
+    pub memory: Pose,
+}
+
+impl TryFrom<&FrameTask> for Task {
+    type Error = Malformed;
+    fn try_from(t: &FrameTask) -> Result<Self, Malformed> {
+        let v = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
+        Ok(Self {
+            frame: t.frame,
+            step: t.step,
+            phase: t.phase()?,
+            goal: t.goal()?,
+            root: t.root()?,
+            root_ankle: v(t.root_ankle),
+            other_ankle: v(t.other_ankle),
+            target: v(t.target),
+            memory: t.memory_pose(),
+        })
+    }
+}
+
+impl Task {
+    /// Encodes the task as the message that carries it.
+    pub fn message(&self, attempt: u32) -> FrameTask {
+        let a = |v: Vec3| [v.x, v.y, v.z];
+        FrameTask {
+            frame: self.frame,
+            step: self.step,
+            attempt,
+            phase: self.phase as u8,
+            goal: self.goal as u8,
+            root: self.root as u8,
+            reserved: 0,
+            root_ankle: a(self.root_ankle),
+            other_ankle: a(self.other_ankle),
+            target: a(self.target),
+            memory: self.memory.q,
+        }
+    }
+
+    /// The swarms that search in this task, in the order of the hierarchy (GAIT.md): along the
+    /// root leg ankle then knee, along the swinging leg knee then hip. The others are derived by
+    /// closure.
+    pub fn active_joints(&self) -> Vec<JointId> {
+        let mut v = vec![
+            JointId::new(self.root, Joint::Ankle),
+            JointId::new(self.root, Joint::Knee),
+        ];
+        if self.phase == Phase::Single {
+            let s = self.root.other();
+            v.push(JointId::new(s, Joint::Knee));
+            v.push(JointId::new(s, Joint::Hip));
+        }
+        v
+    }
+}
+
+/// A constraint a candidate breaks: what the stability agent vetoes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Violation {
+    /// The reason.
+    pub reason: VetoReason,
+    /// The joint concerned, for limit and speed violations.
+    pub joint: Option<JointId>,
+    /// The offending value (angle, depth, residual, margin).
+    pub value: f64,
+}
+
+/// A completed, checked and scored candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// The complete pose (derived joints filled in).
+    pub pose: Pose,
+    /// Every point.
+    pub body: Body,
+    /// Whole-body COM.
+    pub com: Vec3,
+    /// Signed margin of the COM projection in the support polygon, m.
+    pub margin: f64,
+    /// Signed margin of the COM projection in the root sole alone, m.
+    pub root_margin: f64,
+    /// Eq. 14: distance of the COM projection from the support polygon's centroid, m.
+    pub eq14: f64,
+    /// The task term (dimensionless).
+    pub task: f64,
+    /// The fitness the swarms minimise.
+    pub fitness: f64,
+    /// The first constraint broken, if any.
+    pub violation: Option<Violation>,
+    /// The swing foot touched down in this candidate.
+    pub touchdown: bool,
+}
+
+fn planted(w: &Walker, leg: &mut LegPoints, ankle: Vec3) {
+    let (heel, toe) = flat_foot(w, ankle);
+    leg.ankle = ankle;
+    leg.heel = heel;
+    leg.toe = toe;
+}
+
+fn xy(v: &Vec3) -> P2 {
+    [v.x, v.y]
+}
+
+fn horizontal(a: &Vec3, b: &Vec3) -> f64 {
+    ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt()
+}
+
+/// The search coordinates of the six swarms, `[[f64; 2]; 6]` in [`JointId::ALL`] order:
+/// - hip: `[leg-axis pitch, hip roll]`, the pitch of the hip → ankle line in the leg's plane;
+/// - knee: `[knee flexion, 0]`;
+/// - ankle: `[leg-axis pitch, ankle roll]`, the same line seen from the ankle.
+///
+/// Flexing the knee at a fixed leg-axis pitch shortens the leg along its axis instead of
+/// swinging the foot backward, so forward motion, lateral motion and height belong to different
+/// swarms: the search that each swarm does in the context of the others then makes progress.
+pub type Coords = [[f64; 2]; 6];
+
+/// Angle between the thigh and the hip → ankle line for a knee flexion `knee`.
+pub fn knee_offset(w: &Walker, knee: f64) -> f64 {
+    (w.shank * knee.sin()).atan2(w.thigh + w.shank * knee.cos())
+}
+
+/// The search coordinates of joint `id` in a pose.
+pub fn coords_of(w: &Walker, pose: &Pose, id: JointId) -> [f64; 2] {
+    let l = pose.leg(id.side);
+    match id.joint {
+        Joint::Hip => [l.hip_pitch - knee_offset(w, l.knee), l.hip_roll],
+        Joint::Knee => [l.knee, 0.0],
+        Joint::Ankle => [
+            l.knee - l.ankle_pitch - knee_offset(w, l.knee),
+            l.ankle_roll,
+        ],
+    }
+}
+
+/// The search coordinates of every joint in a pose.
+pub fn coords(w: &Walker, pose: &Pose) -> Coords {
+    JointId::ALL.map(|id| coords_of(w, pose, id))
+}
+
+/// Completes, checks and scores one candidate (see the module doc).
+pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
+    let w = &m.walker;
+    let root = t.root;
+    let other = root.other();
+    let ra = candidate[JointId::new(root, Joint::Ankle).index()];
+    let rk = candidate[JointId::new(root, Joint::Knee).index()][0];
+    let mut root_leg = LegAngles::flat_from_hip(ra[0] + knee_offset(w, rk), -ra[1], rk);
+    let root_hip = t.root_ankle - hip_to_ankle(w, root, &root_leg);
+    let mut pelvis = root_hip - hip_offset(w, root);
+    let mut residual = 0.0;
+    if t.phase == Phase::Double {
+        // Projection: a pelvis the other leg cannot reach without straightening past
+        // `MIN_IK_KNEE` is lowered until it can, and the root leg solved again for it.
+        let r = t.other_ankle - (pelvis + hip_offset(w, other));
+        let reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
+        let rxy2 = r.x * r.x + r.y * r.y;
+        if r.norm() > reach && rxy2 < reach * reach && r.z < 0.0 {
+            pelvis.z -= -(reach * reach - rxy2).sqrt() - r.z;
+            let (a, res) = leg_inverse(w, root, pelvis + hip_offset(w, root), t.root_ankle);
+            root_leg = a;
+            residual += res;
+        }
+    }
+    let other_hip = pelvis + hip_offset(w, other);
+
+    let mut touchdown = false;
+    let mut other_planted = None;
+    let other_leg = match t.phase {
+        Phase::Double => {
+            let (a, r) = leg_inverse(w, other, other_hip, t.other_ankle);
+            residual += r;
+            other_planted = Some(t.other_ankle);
+            a
+        }
+        Phase::Single => {
+            let h = candidate[JointId::new(other, Joint::Hip).index()];
+            let k = candidate[JointId::new(other, Joint::Knee).index()][0];
+            let a = LegAngles::flat_from_hip(h[0] + knee_offset(w, k), h[1], k);
+            let ankle = other_hip + hip_to_ankle(w, other, &a);
+            let near = horizontal(&ankle, &t.target) <= m.landing_xy;
+            if t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
+                let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
+                let (a2, r) = leg_inverse(w, other, other_hip, down);
+                residual += r;
+                touchdown = true;
+                other_planted = Some(down);
+                a2
+            } else {
+                a
+            }
+        }
+    };
+    let mut pose = Pose::default();
+    pose.set_leg(root, root_leg);
+    pose.set_leg(other, other_leg);
+    let mut body = body_from_pelvis(w, pelvis, &pose);
+    planted(w, &mut body.legs[root.index()], t.root_ankle);
+    if let Some(a) = other_planted {
+        planted(w, &mut body.legs[other.index()], a);
+    }
+    let com = centre_of_mass(w, &body);
+
+    let fb = w.foot_breadth;
+    let root_sole = sole_corners(
+        &body.legs[root.index()].heel,
+        &body.legs[root.index()].toe,
+        fb,
+    );
+    let root_poly = support_polygon(&[root_sole]);
+    let poly: Polygon = match t.phase {
+        Phase::Double => {
+            let o = &body.legs[other.index()];
+            support_polygon(&[root_sole, sole_corners(&o.heel, &o.toe, fb)])
+        }
+        Phase::Single => root_poly,
+    };
+    let c = xy(&com);
+    let margin = poly.margin(c);
+    let root_margin = root_poly.margin(c);
+    let centre = poly.centroid();
+    let eq14 = ((c[0] - centre[0]).powi(2) + (c[1] - centre[1]).powi(2)).sqrt();
+
+    let (violation, excess) = constraints(m, t, &pose, &body, margin, residual);
+
+    let h = w.height;
+    let mut motion = 0.0;
+    for j in 0..6 {
+        motion += (pose.q[j][0] - t.memory.q[j][0]).abs() + (pose.q[j][1] - t.memory.q[j][1]).abs();
+    }
+    // Every term is smooth (a norm rounded at zero, or a square), so that the swarms, each moving
+    // one joint in the context of the others, never meet a kink that no single joint can get
+    // over; the task terms are norms, so their pull does not fade near the goal.
+    let half_breadth = 0.5 * w.foot_breadth;
+    let task = match t.goal {
+        Goal::Shift | Goal::Centre => {
+            ((horizontal(&com, &t.target) / half_breadth).powi(2) + SMOOTHING * SMOOTHING).sqrt()
+        }
+        Goal::Swing => {
+            let ankle = body.legs[other.index()].ankle;
+            let span = (t.target.x - t.other_ankle.x)
+                .abs()
+                .max(0.25 * m.gait.step_length);
+            let progress = (1.0 - (t.target.x - ankle.x) / span).clamp(0.0, 1.0);
+            let z_ref = m.gait.clearance
+                * (std::f64::consts::PI
+                    * (LIFT_PHASE + (1.0 - LIFT_PHASE) * (progress / ARCH_END).min(1.0)))
+                .sin();
+            let z = if touchdown {
+                z_ref
+            } else {
+                ankle.z - w.ankle_height
+            };
+            let l2 = m.gait.step_length.powi(2);
+            let e2 =
+                ((t.target.x - ankle.x).powi(2) + W_LATERAL * (t.target.y - ankle.y).powi(2)) / l2;
+            let c = m.gait.clearance;
+            (e2 + SMOOTHING * SMOOTHING).sqrt()
+                + W_CLEARANCE * (((z - z_ref) / c).powi(2) + SMOOTHING * SMOOTHING).sqrt()
+                + W_COM * (eq14 / half_breadth).powi(2)
+        }
+    };
+    let mut fitness =
+        task + W_HEIGHT * ((pelvis.z - m.stance_height) / (0.05 * h)).powi(2) + W_MOTION * motion;
+    if violation.is_some() {
+        fitness += INFEASIBLE + excess;
+    }
+    if !fitness.is_finite() {
+        fitness = f64::MAX;
+    }
+    Evaluation {
+        pose,
+        body,
+        com,
+        margin,
+        root_margin,
+        eq14,
+        task,
+        fitness,
+        violation,
+        touchdown,
+    }
+}
+
+/// Checks every constraint of GAIT.md's invariants that a single frame can break. Returns the
+/// first violation (in the order of [`VetoReason`]'s severity used here) and the summed excess
+/// of all of them, normalised, which gives the swarms a slope back to feasibility.
+fn constraints(
+    m: &Model,
+    t: &Task,
+    pose: &Pose,
+    body: &Body,
+    margin: f64,
+    residual: f64,
+) -> (Option<Violation>, f64) {
+    let w = &m.walker;
+    let mut first: Option<Violation> = None;
+    let mut excess = 0.0;
+    let mut flag = |v: Violation, amount: f64, first: &mut Option<Violation>| {
+        excess += amount;
+        if first.is_none() {
+            *first = Some(v);
+        }
+    };
+    let finite3 = |p: &Vec3| p.iter().all(|c| c.is_finite());
+    let finite = pose.q.iter().flatten().all(|v| v.is_finite())
+        && finite3(&body.pelvis)
+        && finite3(&body.neck)
+        && body
+            .legs
+            .iter()
+            .all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3));
+    if !finite {
+        return (
+            Some(Violation {
+                reason: VetoReason::NonFinite,
+                joint: None,
+                value: f64::NAN,
+            }),
+            1e6,
+        );
+    }
+    if residual > 1e-9 {
+        flag(
+            Violation {
+                reason: VetoReason::KinematicInconsistency,
+                joint: None,
+                value: residual,
+            },
+            residual / w.height,
+            &mut first,
+        );
+    }
+    for id in JointId::ALL {
+        let lim = w.limits.of(id.joint);
+        let q = pose.joint(id);
+        for d in 0..2 {
+            let [lo, hi] = lim[d];
+            let out = (lo - q[d]).max(q[d] - hi);
+            if out > 1e-12 {
+                flag(
+                    Violation {
+                        reason: VetoReason::JointLimit,
+                        joint: Some(id),
+                        value: q[d],
+                    },
+                    out,
+                    &mut first,
+                );
+            }
+        }
+    }
+    let step = m.gait.max_joint_step();
+    for id in JointId::ALL {
+        let (q, q0) = (pose.joint(id), t.memory.joint(id));
+        for d in 0..2 {
+            let out = (q[d] - q0[d]).abs() - step;
+            if out > 1e-12 {
+                flag(
+                    Violation {
+                        reason: VetoReason::JointSpeed,
+                        joint: Some(id),
+                        value: q[d] - q0[d],
+                    },
+                    out,
+                    &mut first,
+                );
+            }
+        }
+    }
+    for leg in &body.legs {
+        let low = leg.heel.z.min(leg.toe.z);
+        if low < -1e-9 {
+            flag(
+                Violation {
+                    reason: VetoReason::GroundPenetration,
+                    joint: None,
+                    value: low,
+                },
+                -low / w.height,
+                &mut first,
+            );
+        }
+    }
+    let [l, r] = &body.legs;
+    let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth)
+        - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
+    if gap <= 0.0 {
+        flag(
+            Violation {
+                reason: VetoReason::FeetCrossing,
+                joint: None,
+                value: gap,
+            },
+            -gap / w.height + 1e-3,
+            &mut first,
+        );
+    }
+    if margin < m.gait.min_margin {
+        flag(
+            Violation {
+                reason: VetoReason::OutsidePolygon,
+                joint: None,
+                value: margin,
+            },
+            (m.gait.min_margin - margin) / w.height,
+            &mut first,
+        );
+    }
+    (first, excess)
+}
+
+/// The initial standing posture: feet side by side under the hips, ankles at `y = ±inter_hip/2`
+/// on the line `x = 0`, pelvis above their midpoint at the stance height.
+pub fn initial_pose(m: &Model) -> (Pose, [Vec3; 2]) {
+    let w = &m.walker;
+    let pelvis = Vec3::new(0.0, 0.0, m.stance_height);
+    let mut pose = Pose::default();
+    let mut ankles = [Vec3::zeros(); 2];
+    for side in Side::BOTH {
+        let ankle = Vec3::new(0.0, side.sign() * 0.5 * w.inter_hip, w.ankle_height);
+        let (a, _) = leg_inverse(w, side, pelvis + hip_offset(w, side), ankle);
+        pose.set_leg(side, a);
+        ankles[side.index()] = ankle;
+    }
+    (pose, ankles)
+}
+
+/// Centre of a planted sole whose ankle is at `ankle`.
+pub fn sole_centre(w: &Walker, ankle: &Vec3) -> Vec3 {
+    Vec3::new(ankle.x + w.ankle_to_sole_centre(), ankle.y, 0.0)
+}
+
+/// Centroid of the hull of two planted soles.
+pub fn double_centre(w: &Walker, a: &Vec3, b: &Vec3) -> Vec3 {
+    let (ha, ta) = flat_foot(w, *a);
+    let (hb, tb) = flat_foot(w, *b);
+    let p = support_polygon(&[
+        sole_corners(&ha, &ta, w.foot_breadth),
+        sole_corners(&hb, &tb, w.foot_breadth),
+    ]);
+    let c = p.centroid();
+    Vec3::new(c[0], c[1], 0.0)
+}

@@ -1,0 +1,32 @@
+//! iziman: statically stable biped gaits from cooperating particle swarms, after the IZIMAN
+//! architecture (Rokbani, Ammar Cherif and Alimi, 2009).
+//!
+//! # Layout
+//! - [`config`]: the TOML schema and its validation into SI parameters.
+//! - [`walker`]: the body sized from height and mass (Winter's anthropometry, eqs. 1 to 5).
+//! - [`kinematics`]: forward and inverse kinematics, segment centres, COM (eqs. 8, 9, 11 to 13).
+//! - [`polygon`]: sole rectangles, support polygon, signed margin, centroid.
+//! - [`pso`]: the PSO core (eqs. 6 and 7), seeded streams.
+//! - [`gait`]: one frame's task and the evaluation of a candidate posture (eqs. 10 and 14).
+//! - [`protocol`]: the fixed-size messages agents exchange.
+//! - [`agents`]: the joint swarms, the stability agent and the hierarchy coordinator as state
+//!   machines over those messages.
+//! - [`runtime`]: driving the agents in one process.
+//! - [`output`]: `trajectory.csv` and `summary.json`, written atomically.
+//! - [`check`]: an independent check of a run directory against GAIT.md's invariants.
+//!
+//! Everything below [`runtime`] is pure: no I/O, no clocks, no global state.
+
+#![deny(missing_docs)]
+
+pub mod agents;
+pub mod check;
+pub mod config;
+pub mod gait;
+pub mod kinematics;
+pub mod output;
+pub mod polygon;
+pub mod protocol;
+pub mod pso;
+pub mod runtime;
+pub mod walker;
