@@ -398,6 +398,19 @@ mod tests {
         assert_ne!(a, c);
     }
 
+    #[test]
+    fn an_optimum_outside_the_box_is_found_on_its_edge() {
+        let mut rng = stream(5, 3);
+        let mut s = Swarm::<2>::new(10, PsoParams::default());
+        let mut f = |x: &[f64; 2]| (x[0] - 50.0).powi(2) + (x[1] + 50.0).powi(2);
+        s.reset(&mut rng, [-1.0; 2], [1.0; 2], None, [0.5; 2], &mut f);
+        for _ in 0..100 {
+            s.iterate(&mut rng, &mut f);
+        }
+        let (b, _) = s.best();
+        assert!((b[0] - 1.0).abs() < 1e-6 && (b[1] + 1.0).abs() < 1e-6, "{b:?}");
+    }
+
     proptest! {
         #[test]
         fn particles_never_leave_the_box(seed in any::<u64>(), lo in -3.0f64..0.0, w in 0.0f64..2.0, n in 1usize..12) {
@@ -414,7 +427,7 @@ mod tests {
             for _ in 0..30 { s.iterate(&mut rng, &mut f); }
             prop_assert!(!seen_outside);
             let (b, _) = s.best();
-            prop_assert!((b[0] - hi).abs() < 1e-9 && (b[1] - lo).abs() < 1e-9);
+            prop_assert!(b.iter().all(|v| *v >= lo && *v <= hi));
         }
 
         #[test]

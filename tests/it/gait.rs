@@ -1,0 +1,110 @@
+//! The walks themselves: both shipped configurations, determinism, completeness, symmetry.
+
+use std::path::Path;
+
+use iziman::check::check_dir;
+use iziman::config;
+use iziman::output::{RunInfo, write_run};
+
+use crate::{iziman, root, run_walk, summary};
+
+fn assert_clean(dir: &Path) {
+    let o = iziman(&["check", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "check failed:\n{}", String::from_utf8_lossy(&o.stdout));
+}
+
+fn step_records(s: &serde_json::Value) -> Vec<(String, f64, f64, bool)> {
+    s["step_records"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["swing"].as_str().unwrap().to_string(),
+                r["length_m"].as_f64().unwrap(),
+                r["swing_frames"].as_f64().unwrap(),
+                r["full"].as_bool().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// Every invariant, 10 steps, margin above min_margin, full steps within 10 %, and left and
+/// right steps alike within 5 % in length and swing duration.
+fn shipped_config_walks(name: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    run_walk(&format!("config/{name}.toml"), &out, &["--in-process"]);
+    assert_clean(&out);
+    let s = summary(&out);
+    assert_eq!(s["steps"], 10);
+    let min_margin = s["gait"]["min_margin_m"].as_f64().unwrap();
+    assert!(s["min_margin_m"].as_f64().unwrap() > min_margin);
+    let step_length = s["gait"]["step_length_m"].as_f64().unwrap();
+    let steps = step_records(&s);
+    assert_eq!(steps.len(), 10);
+    for (side, len, _, full) in &steps {
+        if *full {
+            assert!((len - step_length).abs() <= 0.1 * step_length, "{side} step of {len} m");
+        }
+    }
+    let mean = |side: &str, k: usize| {
+        let v: Vec<f64> = steps.iter().filter(|s| s.3 && s.0 == side).map(|s| if k == 1 { s.1 } else { s.2 }).collect();
+        assert!(!v.is_empty());
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    for k in [1, 2] {
+        let (l, r) = (mean("left", k), mean("right", k));
+        assert!((l - r).abs() / l.max(r) < 0.05, "left {l} vs right {r} ({})", if k == 1 { "length" } else { "swing frames" });
+    }
+}
+
+#[test]
+fn the_default_walk_meets_every_invariant() {
+    shipped_config_walks("walk");
+}
+
+#[test]
+fn the_human_walk_meets_every_invariant() {
+    shipped_config_walks("human");
+}
+
+#[test]
+fn one_seed_gives_one_gait_and_another_seed_another() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
+    run_walk("config/walk.toml", &a, &["--seed", "7"]);
+    run_walk("config/walk.toml", &b, &["--seed", "7"]);
+    run_walk("config/walk.toml", &c, &["--seed", "8"]);
+    let read = |p: &Path| std::fs::read(p.join("trajectory.csv")).unwrap();
+    assert_eq!(read(&a), read(&b), "same seed, different bytes");
+    assert_ne!(read(&a), read(&c), "another seed, the same gait");
+    assert_eq!(summary(&a)["seed"], 7);
+}
+
+/// The paper's PSO does not always complete a walking cycle; ours must: 20 consecutive seeds
+/// each complete the requested steps with every invariant holding.
+#[test]
+fn twenty_consecutive_seeds_each_complete_the_walk() {
+    let base = config::load(&root().join("config/walk.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for seed in 100..120 {
+        let mut cfg = base.clone();
+        cfg.seed = seed;
+        let walk = iziman::runtime::run_in_process(&cfg).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let out = dir.path().join(format!("s{seed}"));
+        write_run(&out, &cfg, &walk, &RunInfo { wall_s: 0.0, mode: "in-process" }).unwrap();
+        let findings = check_dir(&out).unwrap();
+        assert!(findings.is_empty(), "seed {seed}: {findings:?}");
+        assert_eq!(walk.steps.len(), 10);
+    }
+}
+
+#[test]
+fn every_committed_frame_was_accepted_and_none_is_a_hold() {
+    let cfg = config::load(&root().join("config/walk.toml")).unwrap();
+    let walk = iziman::runtime::run_in_process(&cfg).unwrap();
+    assert!(walk.frames.iter().all(|f| f.eval.violation.is_none()));
+    assert_eq!(walk.stats.holds, 0);
+    assert!(walk.stats.iterations > 0);
+}

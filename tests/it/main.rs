@@ -1,0 +1,31 @@
+//! Integration tests: one binary, a module per surface.
+
+mod bad_input;
+mod check;
+mod gait;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The repository root (configs live under it).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs the `iziman` binary.
+pub fn iziman(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_iziman")).args(args).current_dir(root()).output().expect("iziman runs")
+}
+
+/// `iziman run CONFIG --out DIR` plus extra arguments; panics with stderr on failure.
+pub fn run_walk(config: &str, out: &Path, extra: &[&str]) {
+    let mut args = vec!["run", config, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = iziman(&args);
+    assert!(o.status.success(), "iziman {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Reads a run's summary.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
