@@ -206,36 +206,26 @@ impl<const D: usize> Swarm<D> {
     /// the personal and neighbourhood bests updated.
     pub fn iterate<F: FnMut(&[f64; D]) -> f64>(&mut self, rng: &mut Rng, f: &mut F) {
         self.refresh_neighbourhoods();
-        let PsoParams {
-            variant,
-            inertia,
-            chi,
-            c1,
-            c2,
-            ..
-        } = self.params;
+        let PsoParams { variant, inertia, chi, c1, c2, .. } = self.params;
+        // Both forms of eq. 6 are `v ← a·v + b·(c1·r1·(p − x) + c2·r2·(g − x))`.
+        let (a, b) = match variant {
+            PsoVariant::Inertia => (inertia, 1.0),
+            PsoVariant::Constriction => (chi, chi),
+        };
+        let (bc1, bc2) = (b * c1, b * c2);
+        let (lo, hi) = (self.lo, self.hi);
         for i in 0..self.x.len() {
-            let g = self.p[self.nb[i]];
-            let (x, v, p) = (&mut self.x[i], &mut self.v[i], &self.p[i]);
+            let (x, v, p, g) = (&mut self.x[i], &mut self.v[i], &self.p[i], &self.p[self.nb[i]]);
             for d in 0..D {
                 let r1: f64 = rng.random();
                 let r2: f64 = rng.random();
-                let pull = c1 * r1 * (p[d] - x[d]) + c2 * r2 * (g[d] - x[d]);
-                let mut vd = match variant {
-                    PsoVariant::Inertia => inertia * v[d] + pull,
-                    PsoVariant::Constriction => chi * (v[d] + pull),
-                };
-                vd = vd.clamp(-self.vmax[d], self.vmax[d]);
-                let mut xd = x[d] + vd;
-                if xd < self.lo[d] {
-                    xd = self.lo[d];
-                    vd = 0.0;
-                } else if xd > self.hi[d] {
-                    xd = self.hi[d];
-                    vd = 0.0;
-                }
-                x[d] = xd;
-                v[d] = vd;
+                let vd = a * v[d] + bc1 * r1 * (p[d] - x[d]) + bc2 * r2 * (g[d] - x[d]);
+                let xd = x[d] + vd;
+                let xc = xd.clamp(lo[d], hi[d]);
+                // Absorbing walls: a particle that hits the box stops there, which also bounds
+                // every velocity by the box size (`vmax`) without a second clamp.
+                v[d] = if xc == xd { vd } else { 0.0 };
+                x[d] = xc;
             }
             let fx = f(x);
             if fx < self.pf[i] {
