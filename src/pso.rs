@@ -145,11 +145,9 @@ impl<const D: usize> Swarm<D> {
                 let s = velocity_scale[d].abs().min(self.vmax[d]);
                 vi[d] = (2.0 * rng.random::<f64>() - 1.0) * s;
             }
-            if i == 0 {
-                if let Some(a) = anchor {
-                    for d in 0..D {
-                        xi[d] = a[d].clamp(lo[d], hi[d]);
-                    }
+            if let (0, Some(a)) = (i, anchor) {
+                for d in 0..D {
+                    xi[d] = a[d].clamp(lo[d], hi[d]);
                 }
             }
             self.x[i] = xi;
@@ -206,7 +204,14 @@ impl<const D: usize> Swarm<D> {
     /// the personal and neighbourhood bests updated.
     pub fn iterate<F: FnMut(&[f64; D]) -> f64>(&mut self, rng: &mut Rng, f: &mut F) {
         self.refresh_neighbourhoods();
-        let PsoParams { variant, inertia, chi, c1, c2, .. } = self.params;
+        let PsoParams {
+            variant,
+            inertia,
+            chi,
+            c1,
+            c2,
+            ..
+        } = self.params;
         // Both forms of eq. 6 are `v ← a·v + b·(c1·r1·(p − x) + c2·r2·(g − x))`.
         let (a, b) = match variant {
             PsoVariant::Inertia => (inertia, 1.0),
@@ -215,7 +220,12 @@ impl<const D: usize> Swarm<D> {
         let (bc1, bc2) = (b * c1, b * c2);
         let (lo, hi) = (self.lo, self.hi);
         for i in 0..self.x.len() {
-            let (x, v, p, g) = (&mut self.x[i], &mut self.v[i], &self.p[i], &self.p[self.nb[i]]);
+            let (x, v, p, g) = (
+                &mut self.x[i],
+                &mut self.v[i],
+                &self.p[i],
+                &self.p[self.nb[i]],
+            );
             for d in 0..D {
                 let r1: f64 = rng.random();
                 let r2: f64 = rng.random();
@@ -398,7 +408,10 @@ mod tests {
             s.iterate(&mut rng, &mut f);
         }
         let (b, _) = s.best();
-        assert!((b[0] - 1.0).abs() < 1e-6 && (b[1] + 1.0).abs() < 1e-6, "{b:?}");
+        assert!(
+            (b[0] - 1.0).abs() < 1e-6 && (b[1] + 1.0).abs() < 1e-6,
+            "{b:?}"
+        );
     }
 
     proptest! {

@@ -171,7 +171,6 @@ impl Walker {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::config;
 
     #[test]

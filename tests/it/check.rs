@@ -19,7 +19,12 @@ fn tamper(dir: &Path, row: usize, column: &str, f: impl Fn(f64) -> f64) {
 fn findings(dir: &Path) -> (i32, Vec<u64>) {
     let o = iziman(&["check", dir.to_str().unwrap(), "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let inv = v.as_array().unwrap().iter().map(|f| f["invariant"].as_u64().unwrap()).collect();
+    let inv = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["invariant"].as_u64().unwrap())
+        .collect();
     (o.status.code().unwrap(), inv)
 }
 
@@ -29,7 +34,8 @@ fn tampering_is_caught_invariant_by_invariant() {
     let clean = base.path().join("clean");
     run_walk("config/walk.toml", &clean, &[]);
     assert_eq!(findings(&clean), (0, vec![]));
-    let cases: [(&str, usize, fn(f64) -> f64, u64); 7] = [
+    type Edit = fn(f64) -> f64;
+    let cases: [(&str, usize, Edit, u64); 7] = [
         ("l_knee_x", 50, |v| v + 0.001, 2),  // a segment length
         ("com_x", 60, |v| v + 0.001, 1),     // the written COM
         ("r_knee_pitch", 70, |_| 150.0, 3),  // a joint limit
@@ -47,7 +53,10 @@ fn tampering_is_caught_invariant_by_invariant() {
         tamper(&dir, *row, column, f);
         let (code, inv) = findings(&dir);
         assert_eq!(code, 1, "{column}: check passed a tampered run");
-        assert!(inv.contains(invariant), "{column}: expected invariant {invariant}, got {inv:?}");
+        assert!(
+            inv.contains(invariant),
+            "{column}: expected invariant {invariant}, got {inv:?}"
+        );
     }
 }
 
