@@ -113,6 +113,8 @@ pub struct Task {
     pub target: Vec3,
     /// Memory particles.
     pub memory: Pose,
+    /// Initial velocity scale per swarm (the transferred particle dynamics).
+    pub velocity_scale: [[f64; 2]; 6],
 }
 
 impl TryFrom<&FrameTask> for Task {
@@ -129,6 +131,7 @@ impl TryFrom<&FrameTask> for Task {
             other_ankle: v(t.other_ankle),
             target: v(t.target),
             memory: t.memory_pose(),
+            velocity_scale: t.velocity_scale,
         })
     }
 }
@@ -149,6 +152,7 @@ impl Task {
             other_ankle: a(self.other_ankle),
             target: a(self.target),
             memory: self.memory.q,
+            velocity_scale: self.velocity_scale,
         }
     }
 

@@ -2,9 +2,10 @@
 //! can place them in shared memory as they are. This is the one place that defines them.
 //!
 //! Direction is in each type's name or doc: the coordinator talks to the swarms
-//! ([`FrameTask`], [`SearchRequest`], [`Commit`], [`Dynamics`]) and to the stability agent
-//! ([`FrameTask`], [`Proposal`]); the swarms and the stability agent answer only the coordinator
-//! ([`SearchReply`], [`Verdict`], [`Dynamics`]). Field order is part of the protocol. Enumerations
+//! ([`FrameTask`], [`SearchRequest`], [`Commit`]) and to the stability agent ([`FrameTask`],
+//! [`Proposal`]); the swarms and the stability agent answer only the coordinator
+//! ([`SearchReply`], [`Verdict`]). [`Control`] and [`Record`] run between the launcher, the
+//! coordinator and the agents: lifecycle, supervision and the journal of committed frames. Field order is part of the protocol. Enumerations
 //! travel as `u8` and are decoded with a check, so a garbled byte is an error, never undefined
 //! behaviour.
 
@@ -102,6 +103,9 @@ pub struct FrameTask {
     pub target: [f64; 3],
     /// The committed pose: every joint's memory particle.
     pub memory: [[f64; 2]; 6],
+    /// Per swarm, the scale of its particles' initial velocities (rad per iteration): the
+    /// particle dynamics handed over from the mirrored swarm at a change of support.
+    pub velocity_scale: [[f64; 2]; 6],
 }
 
 impl FrameTask {
@@ -186,6 +190,8 @@ pub struct SearchReply {
     pub iterations: u32,
     /// Padding, zero.
     pub reserved2: u32,
+    /// RMS particle velocity per dimension after the round: the dynamics a swarm hands over.
+    pub velocity_rms: [f64; 2],
 }
 
 /// Coordinator → stability agent: the candidate posture of a frame.
@@ -307,21 +313,6 @@ pub struct Commit {
     pub pose: [[f64; 2]; 6],
 }
 
-/// Swarm ↔ coordinator at a change of support: the swing swarms' particle dynamics (RMS velocity
-/// per dimension), relayed by the coordinator to the mirrored swarms of the other leg.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(C)]
-pub struct Dynamics {
-    /// The swarm the dynamics come from (in a reply) or go to (when relayed).
-    pub joint: u8,
-    /// 1 when asking a swarm for its dynamics, 0 when handing them over.
-    pub request: u8,
-    /// Padding, zero.
-    pub reserved: [u8; 6],
-    /// RMS velocity per dimension, rad per iteration.
-    pub velocity_rms: [f64; 2],
-}
-
 /// Every message, for the routers that carry more than one type.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Msg {
@@ -337,8 +328,106 @@ pub enum Msg {
     Verdict(Verdict),
     /// See [`Commit`].
     Commit(Commit),
-    /// See [`Dynamics`].
-    Dynamics(Dynamics),
+    /// See [`Control`].
+    Control(Control),
+    /// See [`Record`].
+    Record(Record),
+}
+
+/// What a [`Control`] message says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum ControlKind {
+    /// Launcher → agent: finish now and exit.
+    Stop = 1,
+    /// Launcher → coordinator: start the walk (`value` = journal records to replay first).
+    Start = 2,
+    /// Agent → launcher: ports are up (`agent`, `pid`).
+    Hello = 3,
+    /// Coordinator → launcher: the walk is complete (`value` = frames).
+    Done = 4,
+    /// Coordinator → launcher: the walk failed (`code`, see `WalkError::code`).
+    Failed = 5,
+    /// Coordinator → launcher: agent `agent` missed its deadline; restart it.
+    Restart = 6,
+    /// Launcher → coordinator: agent `agent` was restarted and is ready.
+    Restarted = 7,
+    /// Coordinator → launcher: send journal record number `value`.
+    Journal = 8,
+}
+
+/// Lifecycle and supervision between the launcher, the coordinator and the agents.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct Control {
+    /// [`ControlKind`] as a byte.
+    pub kind: u8,
+    /// Agent slot concerned (0 to 5 swarms, 6 stability, 7 coordinator), or 255.
+    pub agent: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 2],
+    /// Process id, for `Hello`.
+    pub pid: u32,
+    /// A count or an index, by kind.
+    pub value: u64,
+    /// An error code, for `Failed`.
+    pub code: u64,
+}
+
+impl Control {
+    /// A control message.
+    pub fn new(kind: ControlKind, agent: u8, value: u64) -> Self {
+        Self {
+            kind: kind as u8,
+            agent,
+            reserved: [0; 2],
+            pid: std::process::id(),
+            value,
+            code: 0,
+        }
+    }
+
+    /// Decoded kind.
+    pub fn kind(&self) -> Result<ControlKind, Malformed> {
+        use ControlKind::*;
+        [
+            Stop, Start, Hello, Done, Failed, Restart, Restarted, Journal,
+        ]
+        .into_iter()
+        .find(|k| *k as u8 == self.kind)
+        .ok_or(Malformed {
+            what: "control kind",
+            value: self.kind,
+            expected: "1 to 8",
+        })
+    }
+}
+
+/// Coordinator → launcher, and back for a replay: one committed frame, everything needed to
+/// write it and to resume a restarted coordinator after it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct Record {
+    /// The frame's task (its memory is the previous committed pose).
+    pub task: FrameTask,
+    /// The committed candidate, in search coordinates.
+    pub coords: [[f64; 2]; 6],
+    /// Each swarm's RMS velocity after its last round in this frame.
+    pub rms: [[f64; 2]; 6],
+    /// 0 both feet, 1 left, 2 right.
+    pub support: u8,
+    /// 1 when this frame holds the previous posture.
+    pub held: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 6],
+    /// Vetoes in this frame per reason, in `VetoReason::ALL` order (last slot unused).
+    pub vetoes: [u32; 8],
+    /// PSO iterations in this frame.
+    pub iterations: u64,
+    /// Objective evaluations in this frame.
+    pub evaluations: u64,
+    /// Search rounds in this frame.
+    pub rounds: u64,
 }
 
 #[cfg(test)]
@@ -350,7 +439,7 @@ mod tests {
         fn assert_copy<T: Copy + 'static>() {}
         assert_copy::<FrameTask>();
         assert_copy::<Verdict>();
-        assert_eq!(std::mem::size_of::<FrameTask>(), 16 + 9 * 8 + 12 * 8);
+        assert_eq!(std::mem::size_of::<FrameTask>(), 16 + 9 * 8 + 24 * 8);
         assert_eq!(std::mem::size_of::<SearchRequest>(), 16 + 12 * 8);
     }
 

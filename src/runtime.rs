@@ -62,13 +62,17 @@ impl Bus for LocalBus {
         }
     }
 
-    fn recv(&mut self, from: Addr) -> Result<Msg, BusError> {
-        self.inbox[slot(from)]
-            .pop_front()
-            .ok_or_else(|| BusError::Agent {
-                agent: from.name(),
-                message: "no answer".into(),
-            })
+    fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
+        while let Some(m) = self.inbox[slot(from)].pop_front() {
+            if accept(&m) {
+                return Ok(m);
+            }
+            tracing::warn!(agent = from.name(), "message outside the protocol dropped");
+        }
+        Err(BusError::Agent {
+            agent: from.name(),
+            message: "no answer".into(),
+        })
     }
 }
 

@@ -20,7 +20,7 @@ use crate::gait::{
 };
 use crate::kinematics::{Joint, JointId, Pose, Side, Vec3};
 use crate::protocol::{
-    Commit, Dynamics, Goal, Msg, Phase, Proposal, SearchRequest, Verdict, VetoReason,
+    Commit, Goal, Msg, Phase, Proposal, Record, SearchRequest, Verdict, VetoReason,
 };
 
 /// A transport failure or a broken agent, as seen by the coordinator.
@@ -34,17 +34,35 @@ pub enum BusError {
         /// What happened.
         message: String,
     },
+    /// The agent missed its deadline or died and the supervisor replaced it: whatever it was
+    /// doing must be asked again.
+    #[error("agent {} was restarted", .0.name())]
+    Restarted(Addr),
+    /// The supervisor gave up (restarts exhausted, or a stop was asked).
+    #[error("{0}")]
+    Aborted(String),
     /// The transport failed.
     #[error("transport: {0}")]
     Transport(String),
 }
 
-/// The coordinator's view of the transport: send to one agent, receive from one agent.
+/// The coordinator's view of the transport. The coordinator routes every message: agents never
+/// see each other, only this bus.
 pub trait Bus {
     /// Delivers `msg` to `to`.
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError>;
-    /// Waits for the next message from `from`.
-    fn recv(&mut self, from: Addr) -> Result<Msg, BusError>;
+    /// Waits for the next message from `from` that `accept` takes. Anything else `from` sends
+    /// meanwhile is outside the protocol: the bus drops it and traces it, and never returns it.
+    fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError>;
+    /// Hands a committed frame to whoever keeps the journal (the launcher).
+    fn record(&mut self, _record: &Record) -> Result<(), BusError> {
+        Ok(())
+    }
+    /// The journal's record of frame `frame`, when this coordinator resumes a walk that a previous
+    /// coordinator process started.
+    fn journal(&mut self, _frame: u32) -> Result<Option<Record>, BusError> {
+        Ok(None)
+    }
 }
 
 /// Why a walk did not complete.
@@ -70,6 +88,12 @@ pub enum WalkError {
         phase: &'static str,
         /// Frames spent.
         frames: usize,
+    },
+    /// The journal of a resumed walk does not match what this coordinator computes.
+    #[error("frame {frame}: the journal does not match the walk being resumed")]
+    JournalMismatch {
+        /// Frame.
+        frame: u32,
     },
     /// Even holding the committed posture was vetoed.
     #[error("frame {frame}: the stability agent vetoed even the committed posture ({reason})")]
@@ -175,28 +199,54 @@ pub struct Coordinator {
     model: Model,
     params: SwarmParams,
     memory: Pose,
+    /// Initial velocity scale per swarm (the transferred dynamics).
+    scales: [[f64; 2]; 6],
+    /// Each swarm's RMS velocity after its last round of the last committed frame.
+    rms: [[f64; 2]; 6],
     frames: Vec<FrameRecord>,
     stats: WalkStats,
 }
 
-fn reply_agent(msg: &Msg) -> String {
-    format!("{msg:?}")
-        .split('(')
-        .next()
-        .unwrap_or("?")
-        .to_string()
+/// Counters of one frame, journaled with it.
+#[derive(Debug, Clone, Copy, Default)]
+struct FrameStats {
+    vetoes: [u32; 8],
+    iterations: u64,
+    evaluations: u64,
+    rounds: u64,
+}
+
+fn kind_of(msg: &Msg) -> &'static str {
+    match msg {
+        Msg::Task(_) => "a frame task",
+        Msg::Search(_) => "a search request",
+        Msg::Reply(_) => "a search reply",
+        Msg::Proposal(_) => "a proposal",
+        Msg::Verdict(_) => "a verdict",
+        Msg::Commit(_) => "a commit",
+        Msg::Control(_) => "a control message",
+        Msg::Record(_) => "a record",
+    }
 }
 
 impl Coordinator {
     /// A coordinator for this model and swarm configuration.
     pub fn new(model: Model, params: SwarmParams) -> Self {
+        let r = 0.25 * params.search_step_rad;
         Self {
             model,
             params,
             memory: Pose::default(),
+            scales: [[r, r]; 6],
+            rms: [[r, r]; 6],
             frames: Vec::new(),
             stats: WalkStats::default(),
         }
+    }
+
+    /// The frames committed so far (all of them when a walk failed).
+    pub fn frames(&self) -> &[FrameRecord] {
+        &self.frames
     }
 
     fn broadcast(&mut self, bus: &mut dyn Bus, msg: &Msg) -> Result<(), WalkError> {
@@ -204,6 +254,13 @@ impl Coordinator {
             bus.send(a, msg)?;
         }
         Ok(())
+    }
+
+    fn send_task(&mut self, bus: &mut dyn Bus, task: &Task, attempt: u32) -> Result<(), WalkError> {
+        let mut t = *task;
+        t.memory = self.memory;
+        t.velocity_scale = self.scales;
+        self.broadcast(bus, &Msg::Task(t.message(attempt)))
     }
 
     fn ask_verdict(
@@ -221,14 +278,13 @@ impl Coordinator {
                 coords: *c,
             }),
         )?;
-        match bus.recv(Addr::Stability)? {
-            Msg::Verdict(v) if v.frame == frame && v.attempt == attempt => Ok(v),
+        let accept =
+            move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt);
+        match bus.recv(Addr::Stability, &accept)? {
+            Msg::Verdict(v) => Ok(v),
             other => Err(WalkError::Protocol {
                 agent: "stability".into(),
-                message: format!(
-                    "expected the verdict on frame {frame} attempt {attempt}, got {}",
-                    reply_agent(&other)
-                ),
+                message: format!("answered with {}", kind_of(&other)),
             }),
         }
     }
@@ -239,53 +295,50 @@ impl Coordinator {
         bus: &mut dyn Bus,
         task: &Task,
         attempt: u32,
+        fs: &mut FrameStats,
+        rms: &mut [[f64; 2]; 6],
     ) -> Result<(Coords, Verdict), WalkError> {
         let _span = info_span!("search", frame = task.frame, attempt).entered();
-        bus_broadcast_task(self, bus, task, attempt)?;
+        self.send_task(bus, task, attempt)?;
         let mut context = coords(&self.model.walker, &self.memory);
         let active = task.active_joints();
         for round in 0..self.params.rounds as u32 {
             let _r = tracing::debug_span!("round", round).entered();
-            self.stats.rounds += 1;
+            fs.rounds += 1;
             for &j in &active {
+                let (frame, joint) = (task.frame, j.index() as u8);
                 let req = SearchRequest {
-                    frame: task.frame,
+                    frame,
                     attempt,
                     round,
-                    joint: j.index() as u8,
+                    joint,
                     reserved: [0; 3],
                     context,
                 };
                 bus.send(Addr::Swarm(j), &Msg::Search(req))?;
-                let reply = match bus.recv(Addr::Swarm(j))? {
-                    Msg::Reply(r)
-                        if r.frame == task.frame
-                            && r.attempt == attempt
-                            && r.round == round
-                            && r.joint == j.index() as u8 =>
-                    {
-                        r
-                    }
+                let accept = move |m: &Msg| matches!(m, Msg::Reply(r) if r.frame == frame && r.attempt == attempt && r.round == round && r.joint == joint);
+                let reply = match bus.recv(Addr::Swarm(j), &accept)? {
+                    Msg::Reply(r) => r,
                     other => {
                         return Err(WalkError::Protocol {
                             agent: Addr::Swarm(j).name(),
-                            message: format!(
-                                "expected its reply to round {round} of frame {}, got {}",
-                                task.frame,
-                                reply_agent(&other)
-                            ),
+                            message: format!("answered with {}", kind_of(&other)),
                         });
                     }
                 };
                 if !(reply.best.iter().all(|v| v.is_finite()) && reply.fitness.is_finite()) {
-                    return Err(WalkError::Protocol {
-                        agent: Addr::Swarm(j).name(),
-                        message: "a non-finite best".into(),
-                    });
+                    // A broken best is not acted on: the joint keeps its context value, and the
+                    // stability agent judges the posture as usual.
+                    warn!(
+                        joint = j.name(),
+                        frame, round, "a non-finite best was dropped"
+                    );
+                    continue;
                 }
-                self.stats.iterations += reply.iterations as u64;
-                self.stats.evaluations += reply.evaluations;
+                fs.iterations += reply.iterations as u64;
+                fs.evaluations += reply.evaluations;
                 context[j.index()] = reply.best;
+                rms[j.index()] = reply.velocity_rms;
                 debug!(
                     joint = j.name(),
                     round,
@@ -302,19 +355,68 @@ impl Coordinator {
         &mut self,
         bus: &mut dyn Bus,
         task: &Task,
-        eval: Evaluation,
+        attempt: u32,
+        (c, eval): (Coords, Evaluation),
         support: Support,
         held: bool,
+        fs: FrameStats,
+        rms: [[f64; 2]; 6],
     ) -> Result<(), WalkError> {
-        self.memory = eval.pose;
-        self.broadcast(
+        let mut t = *task;
+        t.memory = self.memory;
+        t.velocity_scale = self.scales;
+        let record = Record {
+            task: t.message(attempt),
+            coords: c,
+            rms,
+            support: match support {
+                Support::Both => 0,
+                Support::One(Side::Left) => 1,
+                Support::One(Side::Right) => 2,
+            },
+            held: held as u8,
+            reserved: [0; 6],
+            vetoes: fs.vetoes,
+            iterations: fs.iterations,
+            evaluations: fs.evaluations,
+            rounds: fs.rounds,
+        };
+        self.apply(task, eval, support, held, &fs, rms);
+        // Commits flow back top down; a swarm that misses one loses nothing (the next task
+        // carries the memory), so a restart here is not an error.
+        match self.broadcast(
             bus,
             &Msg::Commit(Commit {
                 frame: task.frame,
                 reserved: 0,
                 pose: eval.pose.q,
             }),
-        )?;
+        ) {
+            Ok(()) | Err(WalkError::Bus(BusError::Restarted(_))) => {}
+            Err(e) => return Err(e),
+        }
+        bus.record(&record)?;
+        Ok(())
+    }
+
+    fn apply(
+        &mut self,
+        task: &Task,
+        eval: Evaluation,
+        support: Support,
+        held: bool,
+        fs: &FrameStats,
+        rms: [[f64; 2]; 6],
+    ) {
+        self.memory = eval.pose;
+        self.rms = rms;
+        for (i, v) in fs.vetoes.iter().take(7).enumerate() {
+            self.stats.vetoes[i] += *v as u64;
+        }
+        self.stats.iterations += fs.iterations;
+        self.stats.evaluations += fs.evaluations;
+        self.stats.rounds += fs.rounds;
+        self.stats.holds += held as u64;
         debug!(
             frame = task.frame,
             margin = eval.margin,
@@ -331,7 +433,35 @@ impl Coordinator {
             eval,
             held,
         });
-        Ok(())
+    }
+
+    /// Replays frame `task.frame` from the journal of a previous coordinator process.
+    fn replay(
+        &mut self,
+        task: &Task,
+        r: &Record,
+        support: Support,
+    ) -> Result<Evaluation, WalkError> {
+        let mismatch = || WalkError::JournalMismatch { frame: task.frame };
+        let same = r.task.frame == task.frame
+            && r.task
+                .memory
+                .iter()
+                .flatten()
+                .zip(self.memory.q.iter().flatten())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            return Err(mismatch());
+        }
+        let eval = evaluate(&self.model, task, &r.coords);
+        let fs = FrameStats {
+            vetoes: r.vetoes,
+            iterations: r.iterations,
+            evaluations: r.evaluations,
+            rounds: r.rounds,
+        };
+        self.apply(task, eval, support, r.held == 1, &fs, r.rms);
+        Ok(eval)
     }
 
     /// Runs one frame to a committed posture.
@@ -348,13 +478,30 @@ impl Coordinator {
             phase = task.phase.name()
         )
         .entered();
+        if let Some(r) = bus.journal(task.frame)? {
+            return self.replay(task, &r, support);
+        }
         let retries = self.model.gait.max_retries as u32;
-        for attempt in 0..=retries {
-            let (pose, verdict) = self.search_frame(bus, task, attempt)?;
-            let eval = evaluate(&self.model, task, &pose);
+        let mut fs = FrameStats::default();
+        let mut attempt = 0;
+        while attempt <= retries {
+            let mut rms = self.rms;
+            let (c, verdict) = match self.search_frame(bus, task, attempt, &mut fs, &mut rms) {
+                Err(WalkError::Bus(BusError::Restarted(a))) => {
+                    info!(
+                        agent = a.name(),
+                        frame = task.frame,
+                        attempt,
+                        "agent restarted; searching the frame again"
+                    );
+                    continue;
+                }
+                other => other?,
+            };
+            let eval = evaluate(&self.model, task, &c);
             if verdict.accepted() {
                 check_agreement(&eval, &verdict)?;
-                self.commit(bus, task, eval, support, false)?;
+                self.commit(bus, task, attempt, (c, eval), support, false, fs, rms)?;
                 return Ok(eval);
             }
             let reason = VetoReason::decode(verdict.reason)
@@ -363,7 +510,7 @@ impl Coordinator {
                     message: e.to_string(),
                 })?
                 .unwrap_or(VetoReason::OutsidePolygon);
-            self.stats.vetoes[VetoReason::ALL
+            fs.vetoes[VetoReason::ALL
                 .iter()
                 .position(|r| *r == reason)
                 .unwrap_or(0)] += 1;
@@ -376,12 +523,20 @@ impl Coordinator {
                 margin = verdict.margin,
                 "veto"
             );
+            attempt += 1;
         }
         // Hold: the committed posture, judged again under this frame's task.
         let attempt = retries + 1;
-        bus_broadcast_task(self, bus, task, attempt)?;
         let held = coords(&self.model.walker, &self.memory);
-        let verdict = self.ask_verdict(bus, task.frame, attempt, &held)?;
+        let verdict = loop {
+            let r = self
+                .send_task(bus, task, attempt)
+                .and_then(|_| self.ask_verdict(bus, task.frame, attempt, &held));
+            match r {
+                Err(WalkError::Bus(BusError::Restarted(_))) => continue,
+                other => break other?,
+            }
+        };
         let eval = evaluate(&self.model, task, &held);
         if !verdict.accepted() {
             let reason = VetoReason::decode(verdict.reason)
@@ -395,21 +550,16 @@ impl Coordinator {
             });
         }
         check_agreement(&eval, &verdict)?;
-        self.stats.holds += 1;
         warn!(
             frame = task.frame,
             "holding the committed posture after repeated vetoes"
         );
-        self.commit(bus, task, eval, support, true)?;
+        let rms = self.rms;
+        self.commit(bus, task, attempt, (held, eval), support, true, fs, rms)?;
         Ok(eval)
     }
 
     /// Runs frames of one phase until `done` holds for a committed frame. Returns the frames spent.
-    /// The frames committed so far (all of them when a walk failed).
-    pub fn frames(&self) -> &[FrameRecord] {
-        &self.frames
-    }
-
     fn phase(
         &mut self,
         bus: &mut dyn Bus,
@@ -447,40 +597,19 @@ impl Coordinator {
         })
     }
 
-    fn transfer_dynamics(&mut self, bus: &mut dyn Bus, from: Side) -> Result<(), WalkError> {
+    /// At a change of support the swing swarms of the leg that just landed hand their particle
+    /// dynamics (RMS velocities of their last search) to the same joints of the other leg.
+    fn transfer_dynamics(&mut self, from: Side) {
         for joint in [Joint::Hip, Joint::Knee] {
-            let src = JointId::new(from, joint);
-            let dst = JointId::new(from.other(), joint);
-            let ask = Dynamics {
-                joint: src.index() as u8,
-                request: 1,
-                reserved: [0; 6],
-                velocity_rms: [0.0; 2],
-            };
-            bus.send(Addr::Swarm(src), &Msg::Dynamics(ask))?;
-            let got = match bus.recv(Addr::Swarm(src))? {
-                Msg::Dynamics(d) if d.request == 0 && d.joint == src.index() as u8 => d,
-                other => {
-                    return Err(WalkError::Protocol {
-                        agent: Addr::Swarm(src).name(),
-                        message: format!("expected its dynamics, got {}", reply_agent(&other)),
-                    });
-                }
-            };
-            let hand = Dynamics {
-                joint: dst.index() as u8,
-                request: 0,
-                ..got
-            };
-            bus.send(Addr::Swarm(dst), &Msg::Dynamics(hand))?;
+            let (src, dst) = (JointId::new(from, joint), JointId::new(from.other(), joint));
+            self.scales[dst.index()] = self.rms[src.index()];
             debug!(
                 from = src.name(),
                 to = dst.name(),
-                rms_pitch = got.velocity_rms[0],
+                rms_pitch = self.rms[src.index()][0],
                 "particle dynamics transferred"
             );
         }
-        Ok(())
     }
 
     /// Runs the whole walk.
@@ -497,33 +626,83 @@ impl Coordinator {
         self.memory = pose0;
         self.frames.clear();
         self.stats = WalkStats::default();
+        let r = 0.25 * self.params.search_step_rad;
+        self.scales = [[r, r]; 6];
+        self.rms = self.scales;
+        let task = |step, phase, goal, root: Side, feet: &[Vec3; 2], target| Task {
+            frame: 0,
+            step,
+            phase,
+            goal,
+            root,
+            root_ankle: feet[root.index()],
+            other_ankle: feet[root.other().index()],
+            target,
+            memory: Pose::default(),
+            velocity_scale: [[0.0; 2]; 6],
+        };
 
         // Frame 0: the initial stance, judged like any other posture.
-        let stance = Task {
-            frame: 0,
-            step: 0,
-            phase: Phase::Double,
-            goal: Goal::Centre,
-            root: first.other(),
-            root_ankle: feet[first.other().index()],
-            other_ankle: feet[first.index()],
-            target: double_centre(&m.walker, &feet[0], &feet[1]),
-            memory: pose0,
-        };
-        bus_broadcast_task(self, bus, &stance, 0)?;
-        let c0 = coords(&m.walker, &pose0);
-        let v = self.ask_verdict(bus, 0, 0, &c0)?;
-        if !v.accepted() {
-            let reason = VetoReason::decode(v.reason)
-                .ok()
-                .flatten()
-                .map(|r| r.name())
-                .unwrap_or("unknown");
-            return Err(WalkError::NoStablePosture { frame: 0, reason });
+        let stance = task(
+            0,
+            Phase::Double,
+            Goal::Centre,
+            first.other(),
+            &feet,
+            double_centre(&m.walker, &feet[0], &feet[1]),
+        );
+        if let Some(r) = bus.journal(0)? {
+            self.replay(
+                &Task {
+                    memory: pose0,
+                    ..stance
+                },
+                &r,
+                Support::Both,
+            )?;
+        } else {
+            let c0 = coords(&m.walker, &pose0);
+            let v = loop {
+                let r = self
+                    .send_task(bus, &stance, 0)
+                    .and_then(|_| self.ask_verdict(bus, 0, 0, &c0));
+                match r {
+                    Err(WalkError::Bus(BusError::Restarted(_))) => continue,
+                    other => break other?,
+                }
+            };
+            if !v.accepted() {
+                let reason = VetoReason::decode(v.reason)
+                    .ok()
+                    .flatten()
+                    .map(|r| r.name())
+                    .unwrap_or("unknown");
+                return Err(WalkError::NoStablePosture { frame: 0, reason });
+            }
+            let e0 = evaluate(
+                &m,
+                &Task {
+                    memory: pose0,
+                    ..stance
+                },
+                &c0,
+            );
+            check_agreement(&e0, &v)?;
+            let rms = self.rms;
+            self.commit(
+                bus,
+                &Task {
+                    memory: pose0,
+                    ..stance
+                },
+                0,
+                (c0, e0),
+                Support::Both,
+                false,
+                FrameStats::default(),
+                rms,
+            )?;
         }
-        let e0 = evaluate(&m, &stance, &c0);
-        check_agreement(&e0, &v)?;
-        self.commit(bus, &stance, e0, Support::Both, false)?;
 
         let mut steps = Vec::new();
         let mut swing = first;
@@ -532,22 +711,19 @@ impl Coordinator {
             let support = swing.other();
             let _s = info_span!("step", step, swing = swing.name()).entered();
             info!(step, support = support.name(), "change of support");
-            let shift = Task {
-                frame: 0,
+            let shift = task(
                 step,
-                phase: Phase::Double,
-                goal: Goal::Shift,
-                root: support,
-                root_ankle: feet[support.index()],
-                other_ankle: feet[swing.index()],
-                target: sole_centre(&m.walker, &feet[support.index()]),
-                memory: self.memory,
-            };
+                Phase::Double,
+                Goal::Shift,
+                support,
+                &feet,
+                sole_centre(&m.walker, &feet[support.index()]),
+            );
             let lift = m.liftoff_margin;
             let (shift_frames, _) =
                 self.phase(bus, shift, Support::Both, move |_, e| e.root_margin >= lift)?;
             if step > 1 {
-                self.transfer_dynamics(bus, support)?;
+                self.transfer_dynamics(support);
             }
             let closing = step == g.steps as u32 && g.steps >= 2;
             let ahead = if closing { 0.0 } else { g.step_length };
@@ -556,17 +732,7 @@ impl Coordinator {
                 lanes[swing.index()],
                 m.walker.ankle_height,
             );
-            let swing_task = Task {
-                frame: 0,
-                step,
-                phase: Phase::Single,
-                goal: Goal::Swing,
-                root: support,
-                root_ankle: feet[support.index()],
-                other_ankle: feet[swing.index()],
-                target: landing,
-                memory: self.memory,
-            };
+            let swing_task = task(step, Phase::Single, Goal::Swing, support, &feet, landing);
             let (swing_frames, e) =
                 self.phase(bus, swing_task, Support::One(support), |_, e| e.touchdown)?;
             let landed = e.body.legs[swing.index()].ankle;
@@ -586,17 +752,14 @@ impl Coordinator {
             last_support = support;
             swing = support;
         }
-        let centre = Task {
-            frame: 0,
-            step: 0,
-            phase: Phase::Double,
-            goal: Goal::Centre,
-            root: last_support,
-            root_ankle: feet[last_support.index()],
-            other_ankle: feet[last_support.other().index()],
-            target: double_centre(&m.walker, &feet[0], &feet[1]),
-            memory: self.memory,
-        };
+        let centre = task(
+            0,
+            Phase::Double,
+            Goal::Centre,
+            last_support,
+            &feet,
+            double_centre(&m.walker, &feet[0], &feet[1]),
+        );
         self.phase(bus, centre, Support::Both, |m, e| {
             e.eq14 <= m.centre_tolerance
         })?;
@@ -606,15 +769,6 @@ impl Coordinator {
             stats: self.stats.clone(),
         })
     }
-}
-
-fn bus_broadcast_task(
-    c: &mut Coordinator,
-    bus: &mut dyn Bus,
-    task: &Task,
-    attempt: u32,
-) -> Result<(), WalkError> {
-    c.broadcast(bus, &Msg::Task(task.message(attempt)))
 }
 
 /// The stability agent and the coordinator computed the same COM from the same posture; if not,
@@ -634,5 +788,18 @@ fn check_agreement(e: &Evaluation, v: &Verdict) -> Result<(), WalkError> {
                 [e.com.x, e.com.y, e.com.z]
             ),
         })
+    }
+}
+
+impl WalkError {
+    /// A stable number for each kind of failure, carried in `Control::code` across processes.
+    pub fn code(&self) -> u64 {
+        match self {
+            WalkError::Bus(_) => 1,
+            WalkError::Protocol { .. } => 2,
+            WalkError::Stalled { .. } => 3,
+            WalkError::JournalMismatch { .. } => 4,
+            WalkError::NoStablePosture { .. } => 5,
+        }
     }
 }

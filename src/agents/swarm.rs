@@ -1,13 +1,17 @@
 //! A joint swarm (GAIT.md "the multi-swarm search"): the joint's memory particle plus a swarm of
 //! search particles that explore the box the joint can reach in one frame. It answers the
-//! coordinator only: a [`SearchRequest`] with a [`SearchReply`], a [`Dynamics`] request with its
-//! particle dynamics.
+//! coordinator only: a [`SearchRequest`] with a [`SearchReply`].
+//!
+//! Between frames a swarm keeps nothing the coordinator does not also have: each frame attempt
+//! draws from its own stream (seed, joint, frame, attempt) and starts from the memory particle and
+//! the velocity scale in the [`crate::protocol::FrameTask`]. A swarm restarted in the middle of a
+//! walk therefore searches exactly as the one it replaces would have.
 
 use crate::agents::{Agent, AgentError};
 use crate::config::SwarmParams;
-use crate::gait::{Coords, Model, Task, coords_of, evaluate};
+use crate::gait::{Coords, Model, Task, coords, coords_of, evaluate};
 use crate::kinematics::{Joint, JointId, Pose};
-use crate::protocol::{Dynamics, Msg, SearchReply, SearchRequest};
+use crate::protocol::{Msg, SearchReply, SearchRequest};
 use crate::pso::{PsoParams, Rng, Swarm, stream};
 
 /// The swarm of one joint.
@@ -18,30 +22,34 @@ pub struct JointSwarm {
     params: SwarmParams,
     pso: Swarm<2>,
     rng: Rng,
+    seed: u64,
     /// The memory particle, in this swarm's search coordinates.
     memory: [f64; 2],
     task: Option<(Task, u32)>,
     active: bool,
-    velocity_scale: [f64; 2],
     last_context: Option<Coords>,
 }
 
 impl JointSwarm {
-    /// The swarm of joint `id`, drawing from stream `1 + id.index()` of the run seed.
+    /// The swarm of joint `id` for a run seeded with `seed`.
     pub fn new(id: JointId, model: Model, params: SwarmParams, seed: u64) -> Self {
-        let r = params.search_step_rad;
         Self {
             id,
             pso: Swarm::new(params.particles, PsoParams::from(&params)),
-            rng: stream(seed, 1 + id.index() as u64),
+            rng: stream(seed, 0),
+            seed,
             model,
             params,
             memory: [0.0; 2],
             task: None,
             active: false,
-            velocity_scale: [0.25 * r, 0.25 * r],
             last_context: None,
         }
+    }
+
+    /// The stream of one frame attempt of joint `id`: distinct for every (joint, frame, attempt).
+    pub fn stream_id(id: JointId, frame: u32, attempt: u32) -> u64 {
+        ((1 + id.index() as u64) << 56) | ((frame as u64) << 20) | (attempt as u64 & 0xF_FFFF)
     }
 
     /// The joint this swarm moves.
@@ -49,7 +57,7 @@ impl JointSwarm {
         self.id
     }
 
-    /// The memory particle.
+    /// The memory particle, in search coordinates.
     pub fn memory(&self) -> [f64; 2] {
         self.memory
     }
@@ -74,6 +82,7 @@ impl JointSwarm {
         self.active = task.active_joints().contains(&self.id);
         self.task = Some((task, attempt));
         self.last_context = None;
+        self.rng = stream(self.seed, Self::stream_id(self.id, task.frame, attempt));
         if !self.active {
             return;
         }
@@ -97,16 +106,11 @@ impl JointSwarm {
                 hi[d] = edge;
             }
         }
-        let context = crate::gait::coords(&self.model.walker, &task.memory);
+        let context = coords(&self.model.walker, &task.memory);
+        let scale = task.velocity_scale[self.id.index()];
         let mut f = Self::objective(&self.model, &task, self.id, context);
-        self.pso.reset(
-            &mut self.rng,
-            lo,
-            hi,
-            Some(self.memory),
-            self.velocity_scale,
-            &mut f,
-        );
+        self.pso
+            .reset(&mut self.rng, lo, hi, Some(self.memory), scale, &mut f);
         self.last_context = Some(context);
     }
 
@@ -124,11 +128,17 @@ impl JointSwarm {
                 req.frame, req.attempt, task.frame
             )));
         }
+        if req.joint as usize != self.id.index() {
+            return Err(unexpected(format!("a search for joint {}", req.joint)));
+        }
         if !self.active {
             return Err(unexpected(format!(
                 "a search in frame {}: its joint is derived by closure in this phase",
                 req.frame
             )));
+        }
+        if !req.context.iter().flatten().all(|v| v.is_finite()) {
+            return Err(unexpected("a context with a non-finite value".into()));
         }
         let before = self.pso.evaluations();
         let mut f = Self::objective(&self.model, &task, self.id, req.context);
@@ -152,6 +162,7 @@ impl JointSwarm {
             evaluations: self.pso.evaluations() - before,
             iterations: iterations as u32,
             reserved2: 0,
+            velocity_rms: self.pso.velocity_rms(),
         })
     }
 }
@@ -164,24 +175,9 @@ impl Agent for JointSwarm {
                 self.begin(task, t.attempt);
                 Ok(None)
             }
-            Msg::Search(req) => {
-                crate::protocol::decode_joint(req.joint)?;
-                Ok(Some(Msg::Reply(self.search(req)?)))
-            }
+            Msg::Search(req) => Ok(Some(Msg::Reply(self.search(req)?))),
             Msg::Commit(c) => {
                 self.memory = coords_of(&self.model.walker, &Pose { q: c.pose }, self.id);
-                Ok(None)
-            }
-            Msg::Dynamics(d) if d.request == 1 => Ok(Some(Msg::Dynamics(Dynamics {
-                joint: self.id.index() as u8,
-                request: 0,
-                reserved: [0; 6],
-                velocity_rms: self.pso.velocity_rms(),
-            }))),
-            Msg::Dynamics(d) => {
-                if d.velocity_rms.iter().all(|v| v.is_finite() && *v >= 0.0) {
-                    self.velocity_scale = d.velocity_rms;
-                }
                 Ok(None)
             }
             other => Err(AgentError::Unexpected {
