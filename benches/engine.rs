@@ -15,8 +15,7 @@ use iziman::pso::{PsoParams, Swarm, functions, minimise, stream};
 use rand::RngExt;
 
 fn default_config() -> config::RunConfig {
-    config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/walk.toml"))
-        .expect("config/walk.toml")
+    config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/walk.toml")).expect("config/walk.toml")
 }
 
 /// A mid-swing frame of the default walk, as the swarms see it.
@@ -24,12 +23,7 @@ fn mid_swing() -> (Model, Task, iziman::gait::Coords) {
     let cfg = default_config();
     let walk = iziman::runtime::run_in_process(&cfg).expect("walk");
     let model = Model::new(&cfg);
-    let i = walk
-        .frames
-        .iter()
-        .position(|f| f.step == 3 && f.phase == iziman::protocol::Phase::Single)
-        .unwrap()
-        + 5;
+    let i = walk.frames.iter().position(|f| f.step == 3 && f.phase == iziman::protocol::Phase::Single).unwrap() + 5;
     let prev = &walk.frames[i - 1];
     let f = &walk.frames[i];
     let support = match f.support {
@@ -49,6 +43,7 @@ fn mid_swing() -> (Model, Task, iziman::gait::Coords) {
         target: body.legs[support.index()].ankle
             + nalgebra::Vector3::new(0.04, 2.0 * body.legs[swing.index()].ankle.y, 0.0),
         memory: prev.eval.pose,
+        velocity_scale: [[0.01; 2]; 6],
     };
     let c = coords(&model.walker, &prev.eval.pose);
     (model, task, c)
@@ -69,32 +64,16 @@ fn posture(c: &mut Criterion) {
     };
     let m = context[joint.index()];
     let r = 2.4f64.to_radians();
-    swarm.reset(
-        &mut rng,
-        [m[0] - r, m[1] - r],
-        [m[0] + r, m[1] + r],
-        Some(m),
-        [0.25 * r; 2],
-        &mut f,
-    );
+    swarm.reset(&mut rng, [m[0] - r, m[1] - r], [m[0] + r, m[1] + r], Some(m), [0.25 * r; 2], &mut f);
     let mut g = c.benchmark_group("joint_swarm_iteration");
     g.throughput(Throughput::Elements(20));
-    g.bench_function("20_particles", |b| {
-        b.iter(|| swarm.iterate(&mut rng, &mut f))
-    });
+    g.bench_function("20_particles", |b| b.iter(|| swarm.iterate(&mut rng, &mut f)));
     g.finish();
 }
 
 /// The reference: a plain global-best constriction PSO over `Vec<f64>`s, no bounds bookkeeping
 /// beyond a clamp, the same generator.
-fn plain_loop(
-    f: fn(&[f64; 30]) -> f64,
-    lo: f64,
-    hi: f64,
-    n: usize,
-    iterations: usize,
-    seed: u64,
-) -> f64 {
+fn plain_loop(f: fn(&[f64; 30]) -> f64, lo: f64, hi: f64, n: usize, iterations: usize, seed: u64) -> f64 {
     let mut rng = stream(seed, 0);
     let (chi, c1, c2) = (0.7298, 1.49618, 1.49618);
     let mut x = vec![[0.0; 30]; n];
@@ -113,8 +92,7 @@ fn plain_loop(
             for d in 0..30 {
                 let r1: f64 = rng.random();
                 let r2: f64 = rng.random();
-                v[i][d] =
-                    chi * (v[i][d] + c1 * r1 * (p[i][d] - x[i][d]) + c2 * r2 * (gb[d] - x[i][d]));
+                v[i][d] = chi * (v[i][d] + c1 * r1 * (p[i][d] - x[i][d]) + c2 * r2 * (gb[d] - x[i][d]));
                 x[i][d] = (x[i][d] + v[i][d]).clamp(lo, hi);
             }
             let fx = f(&x[i]);
@@ -141,18 +119,10 @@ fn pso_core(c: &mut Criterion) {
     g.sample_size(20);
     // 30 particles × 1000 iterations = 30,000 particle updates and evaluations per run.
     g.throughput(Throughput::Elements(30_000));
-    let params = PsoParams {
-        variant: PsoVariant::Constriction,
-        topology: Topology::Global,
-        ..PsoParams::default()
-    };
+    let params = PsoParams { variant: PsoVariant::Constriction, topology: Topology::Global, ..PsoParams::default() };
     for (name, f, lo, hi) in cases {
-        g.bench_function(format!("{name}/iziman"), |b| {
-            b.iter(|| minimise::<30, _>(params, 30, 999, lo, hi, 1, f).1)
-        });
-        g.bench_function(format!("{name}/plain_loop"), |b| {
-            b.iter(|| plain_loop(f, lo, hi, 30, 999, 1))
-        });
+        g.bench_function(format!("{name}/iziman"), |b| b.iter(|| minimise::<30, _>(params, 30, 999, lo, hi, 1, f).1));
+        g.bench_function(format!("{name}/plain_loop"), |b| b.iter(|| plain_loop(f, lo, hi, 30, 999, 1)));
     }
     g.finish();
 }
@@ -163,9 +133,7 @@ fn walk(c: &mut Criterion) {
     let mut g = c.benchmark_group("default_walk");
     g.sample_size(10);
     g.throughput(Throughput::Elements(frames));
-    g.bench_function("in_process", |b| {
-        b.iter(|| iziman::runtime::run_in_process(black_box(&cfg)).unwrap())
-    });
+    g.bench_function("in_process", |b| b.iter(|| iziman::runtime::run_in_process(black_box(&cfg)).unwrap()));
     g.finish();
 }
 

@@ -74,31 +74,21 @@ struct Spec {
 fn num(v: &Value, path: &[&str], file: &str) -> Result<f64, CheckError> {
     let mut cur = v;
     for p in path {
-        cur = cur.get(p).ok_or_else(|| CheckError::Format {
-            path: file.into(),
-            message: format!("missing {}", path.join(".")),
-        })?;
+        cur = cur
+            .get(p)
+            .ok_or_else(|| CheckError::Format { path: file.into(), message: format!("missing {}", path.join(".")) })?;
     }
-    cur.as_f64().ok_or_else(|| CheckError::Format {
-        path: file.into(),
-        message: format!("{} is not a number", path.join(".")),
-    })
+    cur.as_f64()
+        .ok_or_else(|| CheckError::Format { path: file.into(), message: format!("{} is not a number", path.join(".")) })
 }
 
 fn spec(v: &Value, file: &str) -> Result<Spec, CheckError> {
     let n = |p: &[&str]| num(v, p, file);
     let lim = |name: &str| -> Result<[f64; 2], CheckError> {
-        let a = v["walker"]["joint_limits_deg"][name]
-            .as_array()
-            .filter(|a| a.len() == 2)
-            .ok_or_else(|| CheckError::Format {
-                path: file.into(),
-                message: format!("missing walker.joint_limits_deg.{name}"),
-            })?;
-        Ok([
-            a[0].as_f64().unwrap_or(f64::NAN),
-            a[1].as_f64().unwrap_or(f64::NAN),
-        ])
+        let a = v["walker"]["joint_limits_deg"][name].as_array().filter(|a| a.len() == 2).ok_or_else(|| {
+            CheckError::Format { path: file.into(), message: format!("missing walker.joint_limits_deg.{name}") }
+        })?;
+        Ok([a[0].as_f64().unwrap_or(f64::NAN), a[1].as_f64().unwrap_or(f64::NAN)])
     };
     let max_speed = n(&["gait", "max_joint_speed_deg_s"])?;
     let dt = n(&["dt_s"])?;
@@ -122,13 +112,7 @@ fn spec(v: &Value, file: &str) -> Result<Spec, CheckError> {
             n(&["walker", "com_fractions", "thigh"])?,
             n(&["walker", "com_fractions", "shank"])?,
         ],
-        limits: [
-            lim("hip_pitch")?,
-            lim("hip_roll")?,
-            lim("knee_pitch")?,
-            lim("ankle_pitch")?,
-            lim("ankle_roll")?,
-        ],
+        limits: [lim("hip_pitch")?, lim("hip_roll")?, lim("knee_pitch")?, lim("ankle_pitch")?, lim("ankle_roll")?],
         dt,
         min_margin: n(&["gait", "min_margin_m"])?,
         max_step_deg: max_speed * dt,
@@ -160,10 +144,7 @@ const TOE: usize = 4;
 
 fn parse_rows(text: &str, file: &str) -> Result<Vec<Row>, CheckError> {
     let mut lines = text.lines();
-    let header = lines.next().ok_or_else(|| CheckError::Format {
-        path: file.into(),
-        message: "empty file".into(),
-    })?;
+    let header = lines.next().ok_or_else(|| CheckError::Format { path: file.into(), message: "empty file".into() })?;
     if !header.starts_with(HEADER) {
         return Err(CheckError::Format {
             path: file.into(),
@@ -173,16 +154,12 @@ fn parse_rows(text: &str, file: &str) -> Result<Vec<Row>, CheckError> {
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         let c: Vec<&str> = line.split(',').collect();
-        let bad = |m: String| CheckError::Format {
-            path: file.into(),
-            message: format!("line {}: {m}", i + 2),
-        };
+        let bad = |m: String| CheckError::Format { path: file.into(), message: format!("line {}: {m}", i + 2) };
         if c.len() < 55 {
             return Err(bad(format!("{} columns, expected at least 55", c.len())));
         }
         let f = |k: usize| -> Result<f64, CheckError> {
-            c[k].parse::<f64>()
-                .map_err(|_| bad(format!("column {} is {:?}, not a number", k + 1, c[k])))
+            c[k].parse::<f64>().map_err(|_| bad(format!("column {} is {:?}, not a number", k + 1, c[k])))
         };
         let mut p = [Vec3::zeros(); 12];
         for (k, pt) in p.iter_mut().enumerate() {
@@ -193,9 +170,7 @@ fn parse_rows(text: &str, file: &str) -> Result<Vec<Row>, CheckError> {
             *a = f(40 + k)?;
         }
         rows.push(Row {
-            frame: c[0]
-                .parse()
-                .map_err(|_| bad(format!("frame {:?} is not an integer", c[0])))?,
+            frame: c[0].parse().map_err(|_| bad(format!("frame {:?} is not an integer", c[0])))?,
             t: f(1)?,
             phase: c[2].to_string(),
             support: c[3].to_string(),
@@ -224,16 +199,10 @@ fn com_of(s: &Spec, r: &Row) -> Vec3 {
 pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, CheckError> {
     let read = |name: &str| {
         let path = dir.join(name);
-        std::fs::read_to_string(&path).map_err(|source| CheckError::Io {
-            path: path.display().to_string(),
-            source,
-        })
+        std::fs::read_to_string(&path).map_err(|source| CheckError::Io { path: path.display().to_string(), source })
     };
-    let summary: Value =
-        serde_json::from_str(&read("summary.json")?).map_err(|e| CheckError::Format {
-            path: "summary.json".into(),
-            message: e.to_string(),
-        })?;
+    let summary: Value = serde_json::from_str(&read("summary.json")?)
+        .map_err(|e| CheckError::Format { path: "summary.json".into(), message: e.to_string() })?;
     let s = spec(&summary, "summary.json")?;
     let rows = parse_rows(&read("trajectory.csv")?, "trajectory.csv")?;
     Ok(check_rows(&s, &rows))
@@ -241,27 +210,15 @@ pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, CheckError> {
 
 fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
     let mut out = Vec::new();
-    let mut add = |frame: i64, invariant: u8, what: String, value: f64| {
-        out.push(Finding {
-            frame,
-            invariant,
-            what,
-            value,
-        })
-    };
+    let mut add =
+        |frame: i64, invariant: u8, what: String, value: f64| out.push(Finding { frame, invariant, what, value });
     if rows.is_empty() {
         add(-1, 6, "no frames".into(), 0.0);
         return out;
     }
     let heel_ankle = (s.heel_to_ankle.powi(2) + s.ankle_height.powi(2)).sqrt();
     let toe_ankle = ((s.foot_length - s.heel_to_ankle).powi(2) + s.ankle_height.powi(2)).sqrt();
-    let names = [
-        "hip_pitch",
-        "hip_roll",
-        "knee_pitch",
-        "ankle_pitch",
-        "ankle_roll",
-    ];
+    let names = ["hip_pitch", "hip_roll", "knee_pitch", "ankle_pitch", "ankle_roll"];
     for (i, r) in rows.iter().enumerate() {
         let fr = r.frame;
         // 3: finite values and limits.
@@ -275,12 +232,7 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
             continue;
         }
         if r.frame != i as i64 {
-            add(
-                fr,
-                6,
-                format!("frame number out of sequence at row {i}"),
-                r.frame as f64,
-            );
+            add(fr, 6, format!("frame number out of sequence at row {i}"), r.frame as f64);
         }
         if (r.t - r.frame as f64 * s.dt).abs() > 1e-9 {
             add(fr, 6, "t is not frame · dt".into(), r.t);
@@ -291,11 +243,7 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
                 add(
                     fr,
                     3,
-                    format!(
-                        "{}_{} = {a}° outside [{lo}, {hi}]",
-                        if k < 5 { "l" } else { "r" },
-                        names[k % 5]
-                    ),
+                    format!("{}_{} = {a}° outside [{lo}, {hi}]", if k < 5 { "l" } else { "r" }, names[k % 5]),
                     *a,
                 );
             }
@@ -312,47 +260,17 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
         seg("pelvis-l_hip", r.p[0], r.p[L + HIP], 0.5 * s.inter_hip);
         seg("pelvis-r_hip", r.p[0], r.p[R + HIP], 0.5 * s.inter_hip);
         for (b, side) in [(L, "l"), (R, "r")] {
-            seg(
-                &format!("{side} thigh"),
-                r.p[b + HIP],
-                r.p[b + KNEE],
-                s.thigh,
-            );
-            seg(
-                &format!("{side} shank"),
-                r.p[b + KNEE],
-                r.p[b + ANKLE],
-                s.shank,
-            );
-            seg(
-                &format!("{side} heel-toe"),
-                r.p[b + HEEL],
-                r.p[b + TOE],
-                s.foot_length,
-            );
-            seg(
-                &format!("{side} ankle-heel"),
-                r.p[b + ANKLE],
-                r.p[b + HEEL],
-                heel_ankle,
-            );
-            seg(
-                &format!("{side} ankle-toe"),
-                r.p[b + ANKLE],
-                r.p[b + TOE],
-                toe_ankle,
-            );
+            seg(&format!("{side} thigh"), r.p[b + HIP], r.p[b + KNEE], s.thigh);
+            seg(&format!("{side} shank"), r.p[b + KNEE], r.p[b + ANKLE], s.shank);
+            seg(&format!("{side} heel-toe"), r.p[b + HEEL], r.p[b + TOE], s.foot_length);
+            seg(&format!("{side} ankle-heel"), r.p[b + ANKLE], r.p[b + HEEL], heel_ankle);
+            seg(&format!("{side} ankle-toe"), r.p[b + ANKLE], r.p[b + TOE], toe_ankle);
         }
         // 1: COM and stability.
         let com = com_of(s, r);
         let dc = (com - r.com).norm();
         if dc > TOL {
-            add(
-                fr,
-                1,
-                format!("written COM is {dc} m from the COM recomputed from the points"),
-                dc,
-            );
+            add(fr, 1, format!("written COM is {dc} m from the COM recomputed from the points"), dc);
         }
         let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], s.foot_breadth);
         let soles: Vec<[P2; 4]> = match r.support.as_str() {
@@ -360,44 +278,20 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
             "right" => vec![sole(R)],
             "both" => vec![sole(L), sole(R)],
             other => {
-                add(
-                    fr,
-                    1,
-                    format!("support {other:?} is not left, right or both"),
-                    0.0,
-                );
+                add(fr, 1, format!("support {other:?} is not left, right or both"), 0.0);
                 continue;
             }
         };
-        let expected_phase = if r.support == "both" {
-            "double"
-        } else {
-            "single"
-        };
+        let expected_phase = if r.support == "both" { "double" } else { "single" };
         if r.phase != expected_phase {
-            add(
-                fr,
-                1,
-                format!("phase {:?} with support {:?}", r.phase, r.support),
-                0.0,
-            );
+            add(fr, 1, format!("phase {:?} with support {:?}", r.phase, r.support), 0.0);
         }
         let margin = support_polygon(&soles).margin([com.x, com.y]);
         if margin < s.min_margin - 1e-9 {
-            add(
-                fr,
-                1,
-                format!("margin {margin} m below min_margin {} m", s.min_margin),
-                margin,
-            );
+            add(fr, 1, format!("margin {margin} m below min_margin {} m", s.min_margin), margin);
         }
         if (margin - r.margin).abs() > TOL {
-            add(
-                fr,
-                1,
-                format!("written margin {} m, recomputed {margin} m", r.margin),
-                r.margin,
-            );
+            add(fr, 1, format!("written margin {} m, recomputed {margin} m", r.margin), r.margin);
         }
         // 4: ground.
         let supporting = |b: usize| match r.support.as_str() {
@@ -412,12 +306,7 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
                     add(fr, 4, format!("{side}_{name} below the ground"), z);
                 }
                 if supporting(b) && z.abs() > TOL {
-                    add(
-                        fr,
-                        4,
-                        format!("supporting {side}_{name} not on the ground"),
-                        z,
-                    );
+                    add(fr, 4, format!("supporting {side}_{name} not on the ground"), z);
                 }
             }
         }
@@ -471,34 +360,17 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
         if rows[i - 1].support != "both" && rows[i].support == "both" {
             let swing = if rows[i - 1].support == "left" { R } else { L };
             let stance = if swing == L { R } else { L };
-            lengths.push((
-                rows[i].frame,
-                rows[i].p[swing + ANKLE].x - rows[i].p[stance + ANKLE].x,
-            ));
+            lengths.push((rows[i].frame, rows[i].p[swing + ANKLE].x - rows[i].p[stance + ANKLE].x));
         }
     }
     if lengths.len() != s.steps {
-        add(
-            -1,
-            6,
-            format!("{} steps completed, {} requested", lengths.len(), s.steps),
-            lengths.len() as f64,
-        );
+        add(-1, 6, format!("{} steps completed, {} requested", lengths.len(), s.steps), lengths.len() as f64);
     }
     let n = lengths.len();
     for (k, (frame, len)) in lengths.iter().enumerate() {
         let half = k == 0 || k + 1 == n;
         if !half && (len - s.step_length).abs() > 0.1 * s.step_length {
-            add(
-                *frame,
-                6,
-                format!(
-                    "step {} is {len} m long, configured {} m ± 10 %",
-                    k + 1,
-                    s.step_length
-                ),
-                *len,
-            );
+            add(*frame, 6, format!("step {} is {len} m long, configured {} m ± 10 %", k + 1, s.step_length), *len);
         }
     }
     out

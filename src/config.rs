@@ -43,11 +43,7 @@ pub enum ConfigError {
 }
 
 fn invalid(field: &str, value: impl std::fmt::Display, expected: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid {
-        field: field.to_string(),
-        value: value.to_string(),
-        expected: expected.into(),
-    }
+    ConfigError::Invalid { field: field.to_string(), value: value.to_string(), expected: expected.into() }
 }
 
 /// The TOML file as written by the user.
@@ -66,6 +62,50 @@ pub struct ConfigFile {
     /// The walking cycle.
     #[serde(default)]
     pub gait: GaitConfig,
+    /// Which programs run the agents, and how they are supervised.
+    #[serde(default)]
+    pub launch: LaunchConfig,
+}
+
+/// The `[launch]` section: the program (and arguments) of each role, deadlines and the restart
+/// policy. A program without a `/` is looked up beside the `iziman` executable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LaunchConfig {
+    /// A reply later than this, in milliseconds, counts as a dead agent.
+    pub deadline_ms: u64,
+    /// At most this many restarts within `restart_window_s`; one more stops the run.
+    pub max_restarts: usize,
+    /// The window of the restart policy, seconds.
+    pub restart_window_s: f64,
+    /// After `Stop`, how long agents get to exit before SIGTERM, then again before SIGKILL, ms.
+    pub grace_ms: u64,
+    /// How long every agent gets to say hello at start (or after a restart), ms.
+    pub ready_timeout_ms: u64,
+    /// Program and arguments of the joint swarms.
+    pub swarm: Vec<String>,
+    /// Program and arguments of the stability agent.
+    pub stability: Vec<String>,
+    /// Program and arguments of the coordinator.
+    pub coordinator: Vec<String>,
+    /// Per-joint overrides of `swarm`, by joint name (`l_hip`, `l_knee`, … `r_ankle`).
+    pub joints: std::collections::BTreeMap<String, Vec<String>>,
+}
+
+impl Default for LaunchConfig {
+    fn default() -> Self {
+        Self {
+            deadline_ms: 2000,
+            max_restarts: 3,
+            restart_window_s: 60.0,
+            grace_ms: 500,
+            ready_timeout_ms: 10_000,
+            swarm: vec!["iziman-swarm".into()],
+            stability: vec!["iziman-stability".into()],
+            coordinator: vec!["iziman-coordinator".into()],
+            joints: Default::default(),
+        }
+    }
 }
 
 fn default_seed() -> u64 {
@@ -161,12 +201,7 @@ pub struct MassFractions {
 
 impl Default for MassFractions {
     fn default() -> Self {
-        Self {
-            hat: 0.678,
-            thigh: 0.100,
-            shank: 0.0465,
-            foot: 0.0145,
-        }
+        Self { hat: 0.678, thigh: 0.100, shank: 0.0465, foot: 0.0145 }
     }
 }
 
@@ -185,11 +220,7 @@ pub struct ComFractions {
 
 impl Default for ComFractions {
     fn default() -> Self {
-        Self {
-            hat: 0.626,
-            thigh: 0.433,
-            shank: 0.433,
-        }
+        Self { hat: 0.626, thigh: 0.433, shank: 0.433 }
     }
 }
 
@@ -416,6 +447,8 @@ pub struct RunConfig {
     pub swarm: SwarmParams,
     /// Gait parameters.
     pub gait: GaitParams,
+    /// Launch and supervision.
+    pub launch: LaunchConfig,
     /// The file as written (for the summary).
     pub file: ConfigFile,
 }
@@ -423,36 +456,23 @@ pub struct RunConfig {
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> Result<RunConfig, ConfigError> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        path: shown.clone(),
-        source,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: shown.clone(), source })?;
     parse(&text, &shown)
 }
 
 /// Parses and validates configuration text; `origin` names it in errors.
 pub fn parse(text: &str, origin: &str) -> Result<RunConfig, ConfigError> {
-    let file: ConfigFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
-        path: origin.to_string(),
-        message: e.to_string().trim_end().to_string(),
-    })?;
+    let file: ConfigFile = toml::from_str(text)
+        .map_err(|e| ConfigError::Parse { path: origin.to_string(), message: e.to_string().trim_end().to_string() })?;
     resolve(file)
 }
 
 fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(invalid(field, v, "must be a finite number > 0"))
-    }
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, v, "must be a finite number > 0")) }
 }
 
 fn fraction(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 && v < 1.0 {
-        Ok(v)
-    } else {
-        Err(invalid(field, v, "must be a fraction in (0, 1)"))
-    }
+    if v.is_finite() && v > 0.0 && v < 1.0 { Ok(v) } else { Err(invalid(field, v, "must be a fraction in (0, 1)")) }
 }
 
 fn limit_pair(field: &str, v: [f64; 2]) -> Result<[f64; 2], ConfigError> {
@@ -472,11 +492,7 @@ fn count(field: &str, v: usize, min: usize, max: usize) -> Result<usize, ConfigE
     if (min..=max).contains(&v) {
         Ok(v)
     } else {
-        Err(invalid(
-            field,
-            v,
-            format!("must be an integer from {min} to {max}"),
-        ))
+        Err(invalid(field, v, format!("must be an integer from {min} to {max}")))
     }
 }
 
@@ -505,19 +521,11 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         return Err(invalid(
             "walker.lengths.inter_hip",
             l.inter_hip,
-            format!(
-                "must exceed walker.lengths.foot_breadth ({}) so the feet stand apart",
-                l.foot_breadth
-            ),
+            format!("must exceed walker.lengths.foot_breadth ({}) so the feet stand apart", l.foot_breadth),
         ));
     }
     let m = &w.masses;
-    for (name, v) in [
-        ("hat", m.hat),
-        ("thigh", m.thigh),
-        ("shank", m.shank),
-        ("foot", m.foot),
-    ] {
+    for (name, v) in [("hat", m.hat), ("thigh", m.thigh), ("shank", m.shank), ("foot", m.foot)] {
         fraction(&format!("walker.masses.{name}"), v)?;
     }
     let total = m.hat + 2.0 * (m.thigh + m.shank + m.foot);
@@ -551,16 +559,11 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     let max_joint_speed_deg = positive("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s)?;
     let stance_knee_deg = g.stance_knee_deg;
     let [klo, khi] = lim.knee_pitch;
-    if !(stance_knee_deg.is_finite()
-        && stance_knee_deg > klo.max(0.0)
-        && stance_knee_deg < khi.min(90.0))
-    {
+    if !(stance_knee_deg.is_finite() && stance_knee_deg > klo.max(0.0) && stance_knee_deg < khi.min(90.0)) {
         return Err(invalid(
             "gait.stance_knee_deg",
             stance_knee_deg,
-            format!(
-                "must lie strictly inside the knee limits and below 90 (knee limits [{klo}, {khi}])"
-            ),
+            format!("must lie strictly inside the knee limits and below 90 (knee limits [{klo}, {khi}])"),
         ));
     }
     let step_length = match g.step_length_m {
@@ -586,20 +589,13 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         return Err(invalid(
             "gait.clearance_m",
             clearance,
-            format!(
-                "must be at most half the shank ({:.4} m)",
-                0.5 * walker.shank
-            ),
+            format!("must be at most half the shank ({:.4} m)", 0.5 * walker.shank),
         ));
     }
     let min_margin = match g.min_margin_m {
         Some(v) if v.is_finite() && v >= 0.0 => v,
         Some(v) => {
-            return Err(invalid(
-                "gait.min_margin_m",
-                v,
-                "must be a finite number >= 0",
-            ));
+            return Err(invalid("gait.min_margin_m", v, "must be a finite number >= 0"));
         }
         None => 0.1 * walker.foot_breadth,
     };
@@ -621,11 +617,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     let iterations = count("swarm.iterations", s.iterations, 1, 100_000)?;
     let rounds = count("swarm.rounds", s.rounds, 1, iterations)?;
     if iterations % rounds != 0 {
-        return Err(invalid(
-            "swarm.rounds",
-            rounds,
-            format!("must divide swarm.iterations ({iterations}) evenly"),
-        ));
+        return Err(invalid("swarm.rounds", rounds, format!("must divide swarm.iterations ({iterations}) evenly")));
     }
     let coef = |name: &str, v: f64| -> Result<f64, ConfigError> {
         if v.is_finite() && (0.0..=4.0).contains(&v) {
@@ -639,18 +631,10 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     let inertia = coef("swarm.inertia", s.inertia)?;
     let chi = coef("swarm.chi", s.chi)?;
     if inertia >= 1.0 && s.variant == PsoVariant::Inertia {
-        return Err(invalid(
-            "swarm.inertia",
-            inertia,
-            "must be below 1, or the swarm diverges",
-        ));
+        return Err(invalid("swarm.inertia", inertia, "must be below 1, or the swarm diverges"));
     }
     if chi >= 1.0 && s.variant == PsoVariant::Constriction {
-        return Err(invalid(
-            "swarm.chi",
-            chi,
-            "must be below 1, or the swarm diverges",
-        ));
+        return Err(invalid("swarm.chi", chi, "must be below 1, or the swarm diverges"));
     }
     let search_speed = match s.search_speed_deg_s {
         Some(v) => positive("swarm.search_speed_deg_s", v)?,
@@ -667,7 +651,45 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         ));
     }
 
+    let l = &file.launch;
+    if !(10..=600_000).contains(&l.deadline_ms) {
+        return Err(invalid("launch.deadline_ms", l.deadline_ms, "must be from 10 to 600000 ms"));
+    }
+    if !(l.restart_window_s.is_finite() && l.restart_window_s > 0.0) {
+        return Err(invalid("launch.restart_window_s", l.restart_window_s, "must be a finite number > 0"));
+    }
+    if l.grace_ms > 60_000 {
+        return Err(invalid("launch.grace_ms", l.grace_ms, "must be at most 60000 ms"));
+    }
+    if !(100..=600_000).contains(&l.ready_timeout_ms) {
+        return Err(invalid("launch.ready_timeout_ms", l.ready_timeout_ms, "must be from 100 to 600000 ms"));
+    }
+    for (name, cmd) in
+        [("launch.swarm", &l.swarm), ("launch.stability", &l.stability), ("launch.coordinator", &l.coordinator)]
+    {
+        if cmd.is_empty() || cmd[0].is_empty() {
+            return Err(invalid(name, format!("{cmd:?}"), "must name a program, then its arguments"));
+        }
+    }
+    for (joint, cmd) in &l.joints {
+        if !crate::kinematics::JointId::ALL.iter().any(|j| j.name() == joint) {
+            return Err(invalid(
+                "launch.joints",
+                joint,
+                "must be a joint name: l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle",
+            ));
+        }
+        if cmd.is_empty() || cmd[0].is_empty() {
+            return Err(invalid(
+                &format!("launch.joints.{joint}"),
+                format!("{cmd:?}"),
+                "must name a program, then its arguments",
+            ));
+        }
+    }
+
     Ok(RunConfig {
+        launch: file.launch.clone(),
         seed: file.seed,
         walker,
         swarm: SwarmParams {
@@ -712,27 +734,16 @@ mod tests {
 
     #[test]
     fn errors_name_field_and_value() {
-        let e = parse("[walker]\nheight_m = -1.0\nmass_kg = 1.7\n", "t")
-            .unwrap_err()
-            .to_string();
+        let e = parse("[walker]\nheight_m = -1.0\nmass_kg = 1.7\n", "t").unwrap_err().to_string();
         assert!(e.contains("walker.height_m") && e.contains("-1"), "{e}");
-        let e = parse(
-            "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[swarm]\nparticles = 0\n",
-            "t",
-        )
-        .unwrap_err()
-        .to_string();
+        let e =
+            parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[swarm]\nparticles = 0\n", "t").unwrap_err().to_string();
         assert!(e.contains("swarm.particles") && e.contains('0'), "{e}");
-        let e = parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\nwings = 2\n", "t")
+        let e = parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\nwings = 2\n", "t").unwrap_err().to_string();
+        assert!(e.contains("wings"), "{e}");
+        let e = parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[gait]\nstep_length_m = 0.5\n", "t")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("wings"), "{e}");
-        let e = parse(
-            "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[gait]\nstep_length_m = 0.5\n",
-            "t",
-        )
-        .unwrap_err()
-        .to_string();
         assert!(e.contains("gait.step_length_m") && e.contains("0.5"), "{e}");
     }
 }

@@ -17,8 +17,8 @@
 
 use crate::config::{GaitParams, RunConfig};
 use crate::kinematics::{
-    Body, Joint, JointId, LegAngles, LegPoints, Pose, Side, Vec3, body_from_pelvis, centre_of_mass,
-    flat_foot, hip_offset, hip_to_ankle, leg_inverse,
+    Body, Joint, JointId, LegAngles, LegPoints, Pose, Side, Vec3, body_from_pelvis, centre_of_mass, flat_foot,
+    hip_offset, hip_to_ankle, leg_inverse,
 };
 use crate::polygon::{P2, Polygon, sole_corners, support_polygon};
 use crate::protocol::{FrameTask, Goal, Malformed, Phase, VetoReason};
@@ -160,10 +160,7 @@ impl Task {
     /// root leg ankle then knee, along the swinging leg knee then hip. The others are derived by
     /// closure.
     pub fn active_joints(&self) -> Vec<JointId> {
-        let mut v = vec![
-            JointId::new(self.root, Joint::Ankle),
-            JointId::new(self.root, Joint::Knee),
-        ];
+        let mut v = vec![JointId::new(self.root, Joint::Ankle), JointId::new(self.root, Joint::Knee)];
         if self.phase == Phase::Single {
             let s = self.root.other();
             v.push(JointId::new(s, Joint::Knee));
@@ -245,10 +242,7 @@ pub fn coords_of(w: &Walker, pose: &Pose, id: JointId) -> [f64; 2] {
     match id.joint {
         Joint::Hip => [l.hip_pitch - knee_offset(w, l.knee), l.hip_roll],
         Joint::Knee => [l.knee, 0.0],
-        Joint::Ankle => [
-            l.knee - l.ankle_pitch - knee_offset(w, l.knee),
-            l.ankle_roll,
-        ],
+        Joint::Ankle => [l.knee - l.ankle_pitch - knee_offset(w, l.knee), l.ankle_roll],
     }
 }
 
@@ -321,11 +315,7 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
     let com = centre_of_mass(w, &body);
 
     let fb = w.foot_breadth;
-    let root_sole = sole_corners(
-        &body.legs[root.index()].heel,
-        &body.legs[root.index()].toe,
-        fb,
-    );
+    let root_sole = sole_corners(&body.legs[root.index()].heel, &body.legs[root.index()].toe, fb);
     let root_poly = support_polygon(&[root_sole]);
     let poly: Polygon = match t.phase {
         Phase::Double => {
@@ -357,61 +347,33 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
         }
         Goal::Swing => {
             let ankle = body.legs[other.index()].ankle;
-            let span = (t.target.x - t.other_ankle.x)
-                .abs()
-                .max(0.25 * m.gait.step_length);
+            let span = (t.target.x - t.other_ankle.x).abs().max(0.25 * m.gait.step_length);
             let progress = (1.0 - (t.target.x - ankle.x) / span).clamp(0.0, 1.0);
             let z_ref = m.gait.clearance
-                * (std::f64::consts::PI
-                    * (LIFT_PHASE + (1.0 - LIFT_PHASE) * (progress / ARCH_END).min(1.0)))
-                .sin();
-            let z = if touchdown {
-                z_ref
-            } else {
-                ankle.z - w.ankle_height
-            };
+                * (std::f64::consts::PI * (LIFT_PHASE + (1.0 - LIFT_PHASE) * (progress / ARCH_END).min(1.0))).sin();
+            let z = if touchdown { z_ref } else { ankle.z - w.ankle_height };
             let l2 = m.gait.step_length.powi(2);
-            let e2 =
-                ((t.target.x - ankle.x).powi(2) + W_LATERAL * (t.target.y - ankle.y).powi(2)) / l2;
+            let e2 = ((t.target.x - ankle.x).powi(2) + W_LATERAL * (t.target.y - ankle.y).powi(2)) / l2;
             let c = m.gait.clearance;
             (e2 + SMOOTHING * SMOOTHING).sqrt()
                 + W_CLEARANCE * (((z - z_ref) / c).powi(2) + SMOOTHING * SMOOTHING).sqrt()
                 + W_COM * (eq14 / half_breadth).powi(2)
         }
     };
-    let mut fitness =
-        task + W_HEIGHT * ((pelvis.z - m.stance_height) / (0.05 * h)).powi(2) + W_MOTION * motion;
+    let mut fitness = task + W_HEIGHT * ((pelvis.z - m.stance_height) / (0.05 * h)).powi(2) + W_MOTION * motion;
     if violation.is_some() {
         fitness += INFEASIBLE + excess;
     }
     if !fitness.is_finite() {
         fitness = f64::MAX;
     }
-    Evaluation {
-        pose,
-        body,
-        com,
-        margin,
-        root_margin,
-        eq14,
-        task,
-        fitness,
-        violation,
-        touchdown,
-    }
+    Evaluation { pose, body, com, margin, root_margin, eq14, task, fitness, violation, touchdown }
 }
 
 /// Checks every constraint of GAIT.md's invariants that a single frame can break. Returns the
 /// first violation (in the order of [`VetoReason`]'s severity used here) and the summed excess
 /// of all of them, normalised, which gives the swarms a slope back to feasibility.
-fn constraints(
-    m: &Model,
-    t: &Task,
-    pose: &Pose,
-    body: &Body,
-    margin: f64,
-    residual: f64,
-) -> (Option<Violation>, f64) {
+fn constraints(m: &Model, t: &Task, pose: &Pose, body: &Body, margin: f64, residual: f64) -> (Option<Violation>, f64) {
     let w = &m.walker;
     let mut first: Option<Violation> = None;
     let mut excess = 0.0;
@@ -425,27 +387,13 @@ fn constraints(
     let finite = pose.q.iter().flatten().all(|v| v.is_finite())
         && finite3(&body.pelvis)
         && finite3(&body.neck)
-        && body
-            .legs
-            .iter()
-            .all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3));
+        && body.legs.iter().all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3));
     if !finite {
-        return (
-            Some(Violation {
-                reason: VetoReason::NonFinite,
-                joint: None,
-                value: f64::NAN,
-            }),
-            1e6,
-        );
+        return (Some(Violation { reason: VetoReason::NonFinite, joint: None, value: f64::NAN }), 1e6);
     }
     if residual > 1e-9 {
         flag(
-            Violation {
-                reason: VetoReason::KinematicInconsistency,
-                joint: None,
-                value: residual,
-            },
+            Violation { reason: VetoReason::KinematicInconsistency, joint: None, value: residual },
             residual / w.height,
             &mut first,
         );
@@ -457,15 +405,7 @@ fn constraints(
             let [lo, hi] = lim[d];
             let out = (lo - q[d]).max(q[d] - hi);
             if out > 1e-12 {
-                flag(
-                    Violation {
-                        reason: VetoReason::JointLimit,
-                        joint: Some(id),
-                        value: q[d],
-                    },
-                    out,
-                    &mut first,
-                );
+                flag(Violation { reason: VetoReason::JointLimit, joint: Some(id), value: q[d] }, out, &mut first);
             }
         }
     }
@@ -476,11 +416,7 @@ fn constraints(
             let out = (q[d] - q0[d]).abs() - step;
             if out > 1e-12 {
                 flag(
-                    Violation {
-                        reason: VetoReason::JointSpeed,
-                        joint: Some(id),
-                        value: q[d] - q0[d],
-                    },
+                    Violation { reason: VetoReason::JointSpeed, joint: Some(id), value: q[d] - q0[d] },
                     out,
                     &mut first,
                 );
@@ -491,37 +427,24 @@ fn constraints(
         let low = leg.heel.z.min(leg.toe.z);
         if low < -1e-9 {
             flag(
-                Violation {
-                    reason: VetoReason::GroundPenetration,
-                    joint: None,
-                    value: low,
-                },
+                Violation { reason: VetoReason::GroundPenetration, joint: None, value: low },
                 -low / w.height,
                 &mut first,
             );
         }
     }
     let [l, r] = &body.legs;
-    let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth)
-        - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
+    let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth) - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
     if gap <= 0.0 {
         flag(
-            Violation {
-                reason: VetoReason::FeetCrossing,
-                joint: None,
-                value: gap,
-            },
+            Violation { reason: VetoReason::FeetCrossing, joint: None, value: gap },
             -gap / w.height + 1e-3,
             &mut first,
         );
     }
     if margin < m.gait.min_margin {
         flag(
-            Violation {
-                reason: VetoReason::OutsidePolygon,
-                joint: None,
-                value: margin,
-            },
+            Violation { reason: VetoReason::OutsidePolygon, joint: None, value: margin },
             (m.gait.min_margin - margin) / w.height,
             &mut first,
         );
@@ -554,10 +477,7 @@ pub fn sole_centre(w: &Walker, ankle: &Vec3) -> Vec3 {
 pub fn double_centre(w: &Walker, a: &Vec3, b: &Vec3) -> Vec3 {
     let (ha, ta) = flat_foot(w, *a);
     let (hb, tb) = flat_foot(w, *b);
-    let p = support_polygon(&[
-        sole_corners(&ha, &ta, w.foot_breadth),
-        sole_corners(&hb, &tb, w.foot_breadth),
-    ]);
+    let p = support_polygon(&[sole_corners(&ha, &ta, w.foot_breadth), sole_corners(&hb, &tb, w.foot_breadth)]);
     let c = p.centroid();
     Vec3::new(c[0], c[1], 0.0)
 }

@@ -86,30 +86,12 @@ pub struct JointId {
 impl JointId {
     /// All six joints in swarm-index order: left hip, knee, ankle, right hip, knee, ankle.
     pub const ALL: [JointId; 6] = [
-        JointId {
-            side: Side::Left,
-            joint: Joint::Hip,
-        },
-        JointId {
-            side: Side::Left,
-            joint: Joint::Knee,
-        },
-        JointId {
-            side: Side::Left,
-            joint: Joint::Ankle,
-        },
-        JointId {
-            side: Side::Right,
-            joint: Joint::Hip,
-        },
-        JointId {
-            side: Side::Right,
-            joint: Joint::Knee,
-        },
-        JointId {
-            side: Side::Right,
-            joint: Joint::Ankle,
-        },
+        JointId { side: Side::Left, joint: Joint::Hip },
+        JointId { side: Side::Left, joint: Joint::Knee },
+        JointId { side: Side::Left, joint: Joint::Ankle },
+        JointId { side: Side::Right, joint: Joint::Hip },
+        JointId { side: Side::Right, joint: Joint::Knee },
+        JointId { side: Side::Right, joint: Joint::Ankle },
     ];
 
     /// A joint id.
@@ -160,24 +142,12 @@ pub struct LegAngles {
 impl LegAngles {
     /// Hip and knee given; the ankle set so that the foot is flat under a level pelvis.
     pub fn flat_from_hip(hip_pitch: f64, hip_roll: f64, knee: f64) -> Self {
-        Self {
-            hip_pitch,
-            hip_roll,
-            knee,
-            ankle_pitch: knee - hip_pitch,
-            ankle_roll: -hip_roll,
-        }
+        Self { hip_pitch, hip_roll, knee, ankle_pitch: knee - hip_pitch, ankle_roll: -hip_roll }
     }
 
     /// Ankle and knee given; the hip set so that the pelvis is level over a flat foot.
     pub fn flat_from_ankle(ankle_pitch: f64, ankle_roll: f64, knee: f64) -> Self {
-        Self {
-            hip_pitch: knee - ankle_pitch,
-            hip_roll: -ankle_roll,
-            knee,
-            ankle_pitch,
-            ankle_roll,
-        }
+        Self { hip_pitch: knee - ankle_pitch, hip_roll: -ankle_roll, knee, ankle_pitch, ankle_roll }
     }
 }
 
@@ -218,13 +188,7 @@ impl Pose {
         for side in Side::BOTH {
             let l = self.leg(side);
             let b = side.index() * 5;
-            out[b..b + 5].copy_from_slice(&[
-                l.hip_pitch,
-                l.hip_roll,
-                l.knee,
-                l.ankle_pitch,
-                l.ankle_roll,
-            ]);
+            out[b..b + 5].copy_from_slice(&[l.hip_pitch, l.hip_roll, l.knee, l.ankle_pitch, l.ankle_roll]);
         }
         out
     }
@@ -282,14 +246,7 @@ pub fn leg_forward(w: &Walker, side: Side, hip: Vec3, a: &LegAngles) -> LegPoint
     let foot_rotation = shank_rot * m_sg(a.ankle_pitch) * m_ft(sg * a.ankle_roll);
     let heel = ankle + foot_rotation * Vec3::new(w.ankle_to_heel(), 0.0, -w.ankle_height);
     let toe = ankle + foot_rotation * Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
-    LegPoints {
-        hip,
-        knee,
-        ankle,
-        heel,
-        toe,
-        foot_rotation,
-    }
+    LegPoints { hip, knee, ankle, heel, toe, foot_rotation }
 }
 
 /// Heel and toe of a flat foot whose ankle is at `ankle`.
@@ -326,10 +283,7 @@ pub fn leg_inverse(w: &Walker, side: Side, hip: Vec3, ankle: Vec3) -> (LegAngles
     let knee = cos_k.acos();
     let hip_pitch = r.x.atan2(rho) + (s * knee.sin()).atan2(t + s * knee.cos());
     let hip_roll = side.sign() * chain_roll;
-    (
-        LegAngles::flat_from_hip(hip_pitch, hip_roll, knee),
-        residual,
-    )
+    (LegAngles::flat_from_hip(hip_pitch, hip_roll, knee), residual)
 }
 
 /// Whole-body centre of mass (eqs. 8 and 9 in the segment-centre form of GAIT.md): the
@@ -349,13 +303,8 @@ pub fn centre_of_mass(w: &Walker, b: &Body) -> Vec3 {
 
 /// Builds the whole body from the pelvis position and both legs' angles, top down.
 pub fn body_from_pelvis(w: &Walker, pelvis: Vec3, pose: &Pose) -> Body {
-    let legs =
-        Side::BOTH.map(|side| leg_forward(w, side, pelvis + hip_offset(w, side), &pose.leg(side)));
-    Body {
-        pelvis,
-        neck: pelvis + Vec3::new(0.0, 0.0, w.hat),
-        legs,
-    }
+    let legs = Side::BOTH.map(|side| leg_forward(w, side, pelvis + hip_offset(w, side), &pose.leg(side)));
+    Body { pelvis, neck: pelvis + Vec3::new(0.0, 0.0, w.hat), legs }
 }
 
 #[cfg(test)]
@@ -365,39 +314,25 @@ mod tests {
     use proptest::prelude::*;
 
     fn walker() -> Walker {
-        config::parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n", "t")
-            .unwrap()
-            .walker
+        config::parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n", "t").unwrap().walker
     }
 
     #[test]
     fn rotations_follow_the_anatomical_signs() {
         let w = walker();
         // Hip flexion moves the knee forward; left abduction moves it to +y, right to −y.
-        let a = LegAngles {
-            hip_pitch: 0.3,
-            ..Default::default()
-        };
+        let a = LegAngles { hip_pitch: 0.3, ..Default::default() };
         assert!(leg_forward(&w, Side::Left, Vec3::zeros(), &a).knee.x > 0.0);
-        let a = LegAngles {
-            hip_roll: 0.3,
-            ..Default::default()
-        };
+        let a = LegAngles { hip_roll: 0.3, ..Default::default() };
         assert!(leg_forward(&w, Side::Left, Vec3::zeros(), &a).knee.y > 0.0);
         assert!(leg_forward(&w, Side::Right, Vec3::zeros(), &a).knee.y < 0.0);
         // Dorsiflexion lifts the toe.
-        let a = LegAngles {
-            ankle_pitch: 0.3,
-            ..Default::default()
-        };
+        let a = LegAngles { ankle_pitch: 0.3, ..Default::default() };
         let l = leg_forward(&w, Side::Left, Vec3::zeros(), &a);
         assert!(l.toe.z > l.heel.z);
         // Eversion turns the left sole outward: its outer edge (+y) goes up, i.e. the sole's
         // normal tilts toward +y.
-        let a = LegAngles {
-            ankle_roll: 0.3,
-            ..Default::default()
-        };
+        let a = LegAngles { ankle_roll: 0.3, ..Default::default() };
         let l = leg_forward(&w, Side::Left, Vec3::zeros(), &a);
         assert!((l.foot_rotation * Vec3::new(0.0, 0.0, -1.0)).y > 0.0);
     }
@@ -469,8 +404,8 @@ mod tests {
         b.legs[0].heel += d;
         b.legs[0].toe += d;
         let c1 = centre_of_mass(&w, &b);
-        let expected = 0.1 * (w.segment_mass.foot + w.com_fractions.shank * w.segment_mass.shank)
-            / w.segment_mass.total();
+        let expected =
+            0.1 * (w.segment_mass.foot + w.com_fractions.shank * w.segment_mass.shank) / w.segment_mass.total();
         assert!(((c1 - c0).x - expected).abs() < 1e-12);
     }
 }

@@ -6,8 +6,11 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 
+use iziman::agents::coordinator::Walk;
 use iziman::config::{self, ConfigError};
-use iziman::output::{RunInfo, write_run};
+use iziman::gait::Model;
+use iziman::launcher::{self, LaunchError, LaunchOptions};
+use iziman::output::{RunInfo, trajectory_csv, write_incomplete, write_run};
 
 /// Statically stable biped gaits from cooperating particle swarms (IZIMAN).
 #[derive(Debug, Parser)]
@@ -35,7 +38,7 @@ enum Command {
         /// Override the configuration's seed.
         #[arg(long)]
         seed: Option<u64>,
-        /// Run every agent in this process.
+        /// Run every agent in this process instead of one process per agent.
         #[arg(long)]
         in_process: bool,
     },
@@ -55,42 +58,60 @@ enum Command {
 enum Failure {
     Input(anyhow::Error),
     Run(anyhow::Error),
+    Interrupted,
 }
 
-fn run(config_path: &Path, out: &Path, seed: Option<u64>) -> Result<(), Failure> {
+fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log: Option<&str>) -> Result<(), Failure> {
     let mut cfg = config::load(config_path).map_err(|e: ConfigError| Failure::Input(e.into()))?;
     if let Some(s) = seed {
         cfg.seed = s;
     }
     let start = Instant::now();
-    let walk = iziman::runtime::run_in_process(&cfg)
-        .map_err(|e| Failure::Run(anyhow::Error::new(e).context("the walk failed")))?;
-    let wall_s = start.elapsed().as_secs_f64();
-    write_run(
-        out,
-        &cfg,
-        &walk,
-        &RunInfo {
-            wall_s,
-            mode: "in-process",
-        },
-    )
-    .map_err(|e| {
-        Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", out.display())))
-    })?;
-    let min_margin = walk
-        .frames
-        .iter()
-        .map(|f| f.eval.margin)
-        .fold(f64::INFINITY, f64::min);
+    let (walk, info) = if in_process {
+        let walk = iziman::runtime::run_in_process(&cfg)
+            .map_err(|e| Failure::Run(anyhow::Error::new(e).context("the walk failed")))?;
+        (walk, RunInfo::in_process(start.elapsed().as_secs_f64()))
+    } else {
+        let opts = LaunchOptions {
+            config_path: config_path.to_path_buf(),
+            seed,
+            log: log.map(String::from),
+            exe_dir: launcher::exe_dir(),
+        };
+        match launcher::run(&cfg, &opts) {
+            Ok(o) => {
+                let info = RunInfo {
+                    wall_s: start.elapsed().as_secs_f64(),
+                    mode: "multi-process",
+                    processes: o.processes,
+                    restarts: o.restarts,
+                };
+                (o.walk, info)
+            }
+            Err(f) => {
+                let partial =
+                    Walk::from_journal(&Model::new(&cfg), &f.journal).ok().map(|w| trajectory_csv(&w, cfg.gait.dt));
+                let _ = write_incomplete(out, &f.error.to_string(), f.journal.len(), partial.as_deref());
+                return Err(match f.error {
+                    LaunchError::Interrupted => Failure::Interrupted,
+                    e => Failure::Run(anyhow::Error::new(e).context("the walk failed")),
+                });
+            }
+        }
+    };
+    write_run(out, &cfg, &walk, &info)
+        .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", out.display()))))?;
+    let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
     eprintln!(
-        "walked {} steps in {} frames ({:.3} s simulated), min margin {:.5} m, {} vetoes, {:.3} s wall; wrote {}",
+        "walked {} steps in {} frames ({:.3} s simulated), min margin {:.5} m, {} vetoes, {} restarts, {:.3} s wall ({}); wrote {}",
         walk.steps.len(),
         walk.frames.len(),
         (walk.frames.len() - 1) as f64 * cfg.gait.dt,
         min_margin,
         walk.stats.total_vetoes(),
-        wall_s,
+        info.restarts,
+        info.wall_s,
+        info.mode,
         out.display()
     );
     Ok(())
@@ -99,18 +120,12 @@ fn run(config_path: &Path, out: &Path, seed: Option<u64>) -> Result<(), Failure>
 fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
     let findings = iziman::check::check_dir(dir).map_err(|e| Failure::Input(e.into()))?;
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&findings).map_err(|e| Failure::Run(e.into()))?
-        );
+        println!("{}", serde_json::to_string_pretty(&findings).map_err(|e| Failure::Run(e.into()))?);
     } else if findings.is_empty() {
         println!("{}: every invariant holds", dir.display());
     } else {
         for f in &findings {
-            println!(
-                "frame {:>5}  invariant {}  {}  (value {})",
-                f.frame, f.invariant, f.what, f.value
-            );
+            println!("frame {:>5}  invariant {}  {}  (value {})", f.frame, f.invariant, f.what, f.value);
         }
         println!("{} violations", findings.len());
     }
@@ -123,20 +138,12 @@ fn main() -> ExitCode {
         .log
         .clone()
         .map(tracing_subscriber::EnvFilter::new)
-        .unwrap_or_else(|| {
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into())
-        });
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
+        .unwrap_or_else(|| tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     let result = match &cli.command {
-        Command::Run {
-            config,
-            out,
-            seed,
-            in_process: _,
-        } => run(config, out, *seed).map(|_| true),
+        Command::Run { config, out, seed, in_process } => {
+            run(config, out, *seed, *in_process, cli.log.as_deref()).map(|_| true)
+        }
         Command::Check { dir, json } => check(dir, *json),
     };
     match result {
@@ -149,6 +156,10 @@ fn main() -> ExitCode {
         Err(Failure::Run(e)) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
+        }
+        Err(Failure::Interrupted) => {
+            eprintln!("interrupted: every agent stopped; the run directory is marked incomplete");
+            ExitCode::from(130)
         }
     }
 }

@@ -32,14 +32,7 @@ fn push3(s: &mut String, v: &Vec3) {
 /// One CSV row (no newline).
 pub fn row(f: &FrameRecord, dt: f64) -> String {
     let mut s = String::with_capacity(1024);
-    let _ = write!(
-        s,
-        "{},{},{},{}",
-        f.frame,
-        f.frame as f64 * dt,
-        f.phase.name(),
-        f.support.name()
-    );
+    let _ = write!(s, "{},{},{},{}", f.frame, f.frame as f64 * dt, f.phase.name(), f.support.name());
     let b = &f.eval.body;
     push3(&mut s, &b.pelvis);
     push3(&mut s, &b.neck);
@@ -75,6 +68,17 @@ pub struct RunInfo {
     pub wall_s: f64,
     /// "in-process" or "multi-process".
     pub mode: &'static str,
+    /// Role and pid of every agent process (empty in one process).
+    pub processes: Vec<(String, u32)>,
+    /// Agent restarts.
+    pub restarts: u64,
+}
+
+impl RunInfo {
+    /// A one-process run.
+    pub fn in_process(wall_s: f64) -> Self {
+        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0 }
+    }
 }
 
 /// The `summary.json` document.
@@ -84,20 +88,11 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
     let first = &walk.frames[0].eval.body;
     let last = &walk.frames[walk.frames.len() - 1].eval.body;
     let mid = |b: &crate::kinematics::Body| 0.5 * (b.legs[0].ankle.x + b.legs[1].ankle.x);
-    let full: Vec<f64> = walk
-        .steps
-        .iter()
-        .filter(|s| s.full)
-        .map(|s| s.length)
-        .collect();
+    let full: Vec<f64> = walk.steps.iter().filter(|s| s.full).map(|s| s.length).collect();
     let all: Vec<f64> = walk.steps.iter().map(|s| s.length).collect();
     let lengths = if full.is_empty() { &all } else { &full };
     let mean = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
-    let min_margin = walk
-        .frames
-        .iter()
-        .map(|f| f.eval.margin)
-        .fold(f64::INFINITY, f64::min);
+    let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
     let deg = |v: [f64; 2]| [v[0].to_degrees(), v[1].to_degrees()];
     let mut by_reason = serde_json::Map::new();
     for (i, r) in VetoReason::ALL.iter().enumerate() {
@@ -120,6 +115,8 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "rounds": walk.stats.rounds,
         "wall_s": info.wall_s,
         "mode": info.mode,
+        "processes": info.processes.iter().map(|(role, pid)| json!({"role": role, "pid": pid})).collect::<Vec<_>>(),
+        "restarts": info.restarts,
         "walker": {
             "height_m": w.height,
             "mass_kg": w.mass,
@@ -193,15 +190,26 @@ pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()>
     result
 }
 
+/// Marks a run directory as incomplete: `incomplete.json` says why and how far the walk got, and
+/// no `trajectory.csv` or `summary.json` that could pass for a whole run is left in it.
+pub fn write_incomplete(dir: &Path, reason: &str, frames: usize, partial: Option<&str>) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for stale in ["trajectory.csv", "summary.json"] {
+        let _ = std::fs::remove_file(dir.join(stale));
+    }
+    if let Some(csv) = partial {
+        write_atomic(dir, "trajectory.partial.csv", csv.as_bytes())?;
+    }
+    let doc = json!({ "complete": false, "reason": reason, "frames_committed": frames });
+    write_atomic(dir, "incomplete.json", format!("{doc:#}\n").as_bytes())
+}
+
 /// Writes the run directory (created if missing).
 pub fn write_run(dir: &Path, cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
-    let summary =
-        serde_json::to_string_pretty(&summary(cfg, walk, info)).map_err(std::io::Error::other)?;
-    write_atomic(
-        dir,
-        "trajectory.csv",
-        trajectory_csv(walk, cfg.gait.dt).as_bytes(),
-    )?;
+    let summary = serde_json::to_string_pretty(&summary(cfg, walk, info)).map_err(std::io::Error::other)?;
+    let _ = std::fs::remove_file(dir.join("incomplete.json"));
+    let _ = std::fs::remove_file(dir.join("trajectory.partial.csv"));
+    write_atomic(dir, "trajectory.csv", trajectory_csv(walk, cfg.gait.dt).as_bytes())?;
     write_atomic(dir, "summary.json", format!("{summary}\n").as_bytes())
 }

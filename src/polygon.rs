@@ -27,10 +27,7 @@ impl Polygon {
     /// Convex hull of up to eight points (Andrew's monotone chain), counter-clockwise, without
     /// collinear vertices.
     pub fn hull(points: &[P2]) -> Polygon {
-        assert!(
-            points.len() <= 8 && !points.is_empty(),
-            "hull takes 1 to 8 points"
-        );
+        assert!(points.len() <= 8 && !points.is_empty(), "hull takes 1 to 8 points");
         let mut p = [[0.0; 2]; 8];
         p[..points.len()].copy_from_slice(points);
         let pts = &mut p[..points.len()];
@@ -71,10 +68,7 @@ impl Polygon {
         }
         if a.abs() < 1e-300 {
             let n = v.len() as f64;
-            return [
-                v.iter().map(|p| p[0]).sum::<f64>() / n,
-                v.iter().map(|p| p[1]).sum::<f64>() / n,
-            ];
+            return [v.iter().map(|p| p[0]).sum::<f64>() / n, v.iter().map(|p| p[1]).sum::<f64>() / n];
         }
         [cx / (3.0 * a), cy / (3.0 * a)]
     }
@@ -104,11 +98,7 @@ impl Polygon {
 pub fn segment_distance(p: P2, a: P2, b: P2) -> f64 {
     let e = [b[0] - a[0], b[1] - a[1]];
     let l2 = e[0] * e[0] + e[1] * e[1];
-    let t = if l2 > 0.0 {
-        (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let t = if l2 > 0.0 { (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / l2).clamp(0.0, 1.0) } else { 0.0 };
     let d = [p[0] - a[0] - t * e[0], p[1] - a[1] - t * e[1]];
     (d[0] * d[0] + d[1] * d[1]).sqrt()
 }
@@ -118,11 +108,7 @@ pub fn segment_distance(p: P2, a: P2, b: P2) -> f64 {
 pub fn sole_corners(heel: &Vec3, toe: &Vec3, breadth: f64) -> [P2; 4] {
     let d = [toe.x - heel.x, toe.y - heel.y];
     let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
-    let n = if len > 0.0 {
-        [-d[1] / len * 0.5 * breadth, d[0] / len * 0.5 * breadth]
-    } else {
-        [0.0, 0.5 * breadth]
-    };
+    let n = if len > 0.0 { [-d[1] / len * 0.5 * breadth, d[0] / len * 0.5 * breadth] } else { [0.0, 0.5 * breadth] };
     [
         [heel.x - n[0], heel.y - n[1]],
         [toe.x - n[0], toe.y - n[1]],
@@ -156,9 +142,7 @@ mod tests {
         let mut best = f64::INFINITY;
         for i in 0..v.len() {
             let (a, b) = (v[i], v[(i + 1) % v.len()]);
-            if (a[1] > p[1]) != (b[1] > p[1])
-                && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0]
-            {
+            if (a[1] > p[1]) != (b[1] > p[1]) && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0] {
                 inside = !inside;
             }
             for k in 0..=4000 {

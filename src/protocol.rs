@@ -59,21 +59,13 @@ fn decode_side(v: u8) -> Result<Side, Malformed> {
     match v {
         0 => Ok(Side::Left),
         1 => Ok(Side::Right),
-        _ => Err(Malformed {
-            what: "side",
-            value: v,
-            expected: "0 (left), 1 (right)",
-        }),
+        _ => Err(Malformed { what: "side", value: v, expected: "0 (left), 1 (right)" }),
     }
 }
 
 /// Decodes a joint index.
 pub fn decode_joint(v: u8) -> Result<JointId, Malformed> {
-    JointId::from_index(v as usize).ok_or(Malformed {
-        what: "joint",
-        value: v,
-        expected: "0 to 5",
-    })
+    JointId::from_index(v as usize).ok_or(Malformed { what: "joint", value: v, expected: "0 to 5" })
 }
 
 /// Coordinator → every swarm and the stability agent: a new frame (or a new attempt at one).
@@ -114,11 +106,7 @@ impl FrameTask {
         match self.phase {
             0 => Ok(Phase::Double),
             1 => Ok(Phase::Single),
-            v => Err(Malformed {
-                what: "phase",
-                value: v,
-                expected: "0 (double), 1 (single)",
-            }),
+            v => Err(Malformed { what: "phase", value: v, expected: "0 (double), 1 (single)" }),
         }
     }
 
@@ -128,11 +116,7 @@ impl FrameTask {
             0 => Ok(Goal::Shift),
             1 => Ok(Goal::Swing),
             2 => Ok(Goal::Centre),
-            v => Err(Malformed {
-                what: "goal",
-                value: v,
-                expected: "0 (shift), 1 (swing), 2 (centre)",
-            }),
+            v => Err(Malformed { what: "goal", value: v, expected: "0 (shift), 1 (swing), 2 (centre)" }),
         }
     }
 
@@ -257,16 +241,11 @@ impl VetoReason {
         if v == 0 {
             return Ok(None);
         }
-        VetoReason::ALL
-            .iter()
-            .copied()
-            .find(|r| *r as u8 == v)
-            .map(Some)
-            .ok_or(Malformed {
-                what: "veto reason",
-                value: v,
-                expected: "0 to 7",
-            })
+        VetoReason::ALL.iter().copied().find(|r| *r as u8 == v).map(Some).ok_or(Malformed {
+            what: "veto reason",
+            value: v,
+            expected: "0 to 7",
+        })
     }
 }
 
@@ -313,8 +292,10 @@ pub struct Commit {
     pub pose: [[f64; 2]; 6],
 }
 
-/// Every message, for the routers that carry more than one type.
+/// Every message, for the routers that carry more than one type. Variants are unboxed on
+/// purpose: a message is copied into shared memory as it is, never through the heap.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)]
 pub enum Msg {
     /// See [`FrameTask`].
     Task(FrameTask),
@@ -377,29 +358,16 @@ pub struct Control {
 impl Control {
     /// A control message.
     pub fn new(kind: ControlKind, agent: u8, value: u64) -> Self {
-        Self {
-            kind: kind as u8,
-            agent,
-            reserved: [0; 2],
-            pid: std::process::id(),
-            value,
-            code: 0,
-        }
+        Self { kind: kind as u8, agent, reserved: [0; 2], pid: std::process::id(), value, code: 0 }
     }
 
     /// Decoded kind.
     pub fn kind(&self) -> Result<ControlKind, Malformed> {
         use ControlKind::*;
-        [
-            Stop, Start, Hello, Done, Failed, Restart, Restarted, Journal,
-        ]
-        .into_iter()
-        .find(|k| *k as u8 == self.kind)
-        .ok_or(Malformed {
-            what: "control kind",
-            value: self.kind,
-            expected: "1 to 8",
-        })
+        [Stop, Start, Hello, Done, Failed, Restart, Restarted, Journal]
+            .into_iter()
+            .find(|k| *k as u8 == self.kind)
+            .ok_or(Malformed { what: "control kind", value: self.kind, expected: "1 to 8" })
     }
 }
 

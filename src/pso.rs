@@ -57,14 +57,7 @@ impl Default for PsoParams {
 
 impl From<&crate::config::SwarmParams> for PsoParams {
     fn from(s: &crate::config::SwarmParams) -> Self {
-        Self {
-            variant: s.variant,
-            inertia: s.inertia,
-            chi: s.chi,
-            c1: s.c1,
-            c2: s.c2,
-            topology: s.topology,
-        }
+        Self { variant: s.variant, inertia: s.inertia, chi: s.chi, c1: s.c1, c2: s.c2, topology: s.topology }
     }
 }
 
@@ -204,14 +197,7 @@ impl<const D: usize> Swarm<D> {
     /// the personal and neighbourhood bests updated.
     pub fn iterate<F: FnMut(&[f64; D]) -> f64>(&mut self, rng: &mut Rng, f: &mut F) {
         self.refresh_neighbourhoods();
-        let PsoParams {
-            variant,
-            inertia,
-            chi,
-            c1,
-            c2,
-            ..
-        } = self.params;
+        let PsoParams { variant, inertia, chi, c1, c2, .. } = self.params;
         // Both forms of eq. 6 are `v ← a·v + b·(c1·r1·(p − x) + c2·r2·(g − x))`.
         let (a, b) = match variant {
             PsoVariant::Inertia => (inertia, 1.0),
@@ -220,12 +206,7 @@ impl<const D: usize> Swarm<D> {
         let (bc1, bc2) = (b * c1, b * c2);
         let (lo, hi) = (self.lo, self.hi);
         for i in 0..self.x.len() {
-            let (x, v, p, g) = (
-                &mut self.x[i],
-                &mut self.v[i],
-                &self.p[i],
-                &self.p[self.nb[i]],
-            );
+            let (x, v, p, g) = (&mut self.x[i], &mut self.v[i], &self.p[i], &self.p[self.nb[i]]);
             for d in 0..D {
                 let r1: f64 = rng.random();
                 let r2: f64 = rng.random();
@@ -280,17 +261,12 @@ pub mod functions {
 
     /// Rosenbrock: `Σ 100 (x_{i+1} − x_i²)² + (1 − x_i)²`.
     pub fn rosenbrock<const D: usize>(x: &[f64; D]) -> f64 {
-        x.windows(2)
-            .map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2))
-            .sum()
+        x.windows(2).map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2)).sum()
     }
 
     /// Rastrigin: `10 D + Σ x² − 10 cos(2π x)`.
     pub fn rastrigin<const D: usize>(x: &[f64; D]) -> f64 {
-        10.0 * D as f64
-            + x.iter()
-                .map(|v| v * v - 10.0 * (std::f64::consts::TAU * v).cos())
-                .sum::<f64>()
+        10.0 * D as f64 + x.iter().map(|v| v * v - 10.0 * (std::f64::consts::TAU * v).cos()).sum::<f64>()
     }
 }
 
@@ -307,14 +283,7 @@ pub fn minimise<const D: usize, F: FnMut(&[f64; D]) -> f64>(
 ) -> ([f64; D], f64) {
     let mut rng = stream(seed, 0);
     let mut s = Swarm::<D>::new(n, params);
-    s.reset(
-        &mut rng,
-        [lo; D],
-        [hi; D],
-        None,
-        [0.1 * (hi - lo); D],
-        &mut f,
-    );
+    s.reset(&mut rng, [lo; D], [hi; D], None, [0.1 * (hi - lo); D], &mut f);
     for _ in 0..iterations {
         s.iterate(&mut rng, &mut f);
     }
@@ -328,72 +297,23 @@ mod tests {
 
     #[test]
     fn converges_on_sphere_and_rosenbrock() {
-        let (_, f) = minimise::<10, _>(
-            PsoParams::default(),
-            30,
-            500,
-            -5.12,
-            5.12,
-            7,
-            functions::sphere,
-        );
+        let (_, f) = minimise::<10, _>(PsoParams::default(), 30, 500, -5.12, 5.12, 7, functions::sphere);
         assert!(f < 1e-10, "sphere {f}");
-        let (x, f) = minimise::<2, _>(
-            PsoParams::default(),
-            30,
-            1000,
-            -2.0,
-            2.0,
-            7,
-            functions::rosenbrock,
-        );
-        assert!(
-            f < 1e-8 && (x[0] - 1.0).abs() < 1e-3,
-            "rosenbrock {f} at {x:?}"
-        );
-        let ring = PsoParams {
-            topology: Topology::Ring,
-            ..PsoParams::default()
-        };
+        let (x, f) = minimise::<2, _>(PsoParams::default(), 30, 1000, -2.0, 2.0, 7, functions::rosenbrock);
+        assert!(f < 1e-8 && (x[0] - 1.0).abs() < 1e-3, "rosenbrock {f} at {x:?}");
+        let ring = PsoParams { topology: Topology::Ring, ..PsoParams::default() };
         let (_, f) = minimise::<10, _>(ring, 30, 800, -5.12, 5.12, 7, functions::sphere);
         assert!(f < 1e-6, "ring sphere {f}");
-        let inertia = PsoParams {
-            variant: PsoVariant::Inertia,
-            ..PsoParams::default()
-        };
+        let inertia = PsoParams { variant: PsoVariant::Inertia, ..PsoParams::default() };
         let (_, f) = minimise::<10, _>(inertia, 30, 800, -5.12, 5.12, 7, functions::sphere);
         assert!(f < 1e-6, "inertia sphere {f}");
     }
 
     #[test]
     fn same_seed_same_result_other_seed_other_result() {
-        let a = minimise::<5, _>(
-            PsoParams::default(),
-            10,
-            20,
-            -5.0,
-            5.0,
-            1,
-            functions::rastrigin,
-        );
-        let b = minimise::<5, _>(
-            PsoParams::default(),
-            10,
-            20,
-            -5.0,
-            5.0,
-            1,
-            functions::rastrigin,
-        );
-        let c = minimise::<5, _>(
-            PsoParams::default(),
-            10,
-            20,
-            -5.0,
-            5.0,
-            2,
-            functions::rastrigin,
-        );
+        let a = minimise::<5, _>(PsoParams::default(), 10, 20, -5.0, 5.0, 1, functions::rastrigin);
+        let b = minimise::<5, _>(PsoParams::default(), 10, 20, -5.0, 5.0, 1, functions::rastrigin);
+        let c = minimise::<5, _>(PsoParams::default(), 10, 20, -5.0, 5.0, 2, functions::rastrigin);
         assert_eq!(a, b);
         assert_ne!(a, c);
     }
@@ -408,10 +328,7 @@ mod tests {
             s.iterate(&mut rng, &mut f);
         }
         let (b, _) = s.best();
-        assert!(
-            (b[0] - 1.0).abs() < 1e-6 && (b[1] + 1.0).abs() < 1e-6,
-            "{b:?}"
-        );
+        assert!((b[0] - 1.0).abs() < 1e-6 && (b[1] + 1.0).abs() < 1e-6, "{b:?}");
     }
 
     proptest! {

@@ -33,10 +33,7 @@ impl LocalBus {
     pub fn new(cfg: &RunConfig) -> Self {
         let model = Model::new(cfg);
         Self {
-            swarms: JointId::ALL
-                .iter()
-                .map(|&j| JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed))
-                .collect(),
+            swarms: JointId::ALL.iter().map(|&j| JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed)).collect(),
             stability: StabilityAgent::new(model),
             inbox: Default::default(),
         }
@@ -55,10 +52,7 @@ impl Bus for LocalBus {
                 Ok(())
             }
             Ok(None) => Ok(()),
-            Err(e) => Err(BusError::Agent {
-                agent: to.name(),
-                message: e.to_string(),
-            }),
+            Err(e) => Err(BusError::Agent { agent: to.name(), message: e.to_string() }),
         }
     }
 
@@ -69,10 +63,7 @@ impl Bus for LocalBus {
             }
             tracing::warn!(agent = from.name(), "message outside the protocol dropped");
         }
-        Err(BusError::Agent {
-            agent: from.name(),
-            message: "no answer".into(),
-        })
+        Err(BusError::Agent { agent: from.name(), message: "no answer".into() })
     }
 }
 

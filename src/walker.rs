@@ -161,11 +161,7 @@ impl Walker {
         let vertical = self.hip_ankle_distance(stance_knee);
         let lateral = 0.5 * self.inter_hip;
         let forward2 = reach * reach - vertical * vertical - lateral * lateral;
-        if forward2 <= 0.0 {
-            0.0
-        } else {
-            forward2.sqrt() + self.ankle_to_sole_centre()
-        }
+        if forward2 <= 0.0 { 0.0 } else { forward2.sqrt() + self.ankle_to_sole_centre() }
     }
 }
 

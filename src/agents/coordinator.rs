@@ -15,13 +15,9 @@ use tracing::{debug, info, info_span, warn};
 
 use crate::agents::Addr;
 use crate::config::{FirstSwing, SwarmParams};
-use crate::gait::{
-    Coords, Evaluation, Model, Task, coords, double_centre, evaluate, initial_pose, sole_centre,
-};
+use crate::gait::{Coords, Evaluation, Model, Task, coords, double_centre, evaluate, initial_pose, sole_centre};
 use crate::kinematics::{Joint, JointId, Pose, Side, Vec3};
-use crate::protocol::{
-    Commit, Goal, Msg, Phase, Proposal, Record, SearchRequest, Verdict, VetoReason,
-};
+use crate::protocol::{Commit, Goal, Msg, Phase, Proposal, Record, SearchRequest, Verdict, VetoReason};
 
 /// A transport failure or a broken agent, as seen by the coordinator.
 #[derive(Debug, thiserror::Error)]
@@ -263,23 +259,9 @@ impl Coordinator {
         self.broadcast(bus, &Msg::Task(t.message(attempt)))
     }
 
-    fn ask_verdict(
-        &mut self,
-        bus: &mut dyn Bus,
-        frame: u32,
-        attempt: u32,
-        c: &Coords,
-    ) -> Result<Verdict, WalkError> {
-        bus.send(
-            Addr::Stability,
-            &Msg::Proposal(Proposal {
-                frame,
-                attempt,
-                coords: *c,
-            }),
-        )?;
-        let accept =
-            move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt);
+    fn ask_verdict(&mut self, bus: &mut dyn Bus, frame: u32, attempt: u32, c: &Coords) -> Result<Verdict, WalkError> {
+        bus.send(Addr::Stability, &Msg::Proposal(Proposal { frame, attempt, coords: *c }))?;
+        let accept = move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt);
         match bus.recv(Addr::Stability, &accept)? {
             Msg::Verdict(v) => Ok(v),
             other => Err(WalkError::Protocol {
@@ -307,14 +289,7 @@ impl Coordinator {
             fs.rounds += 1;
             for &j in &active {
                 let (frame, joint) = (task.frame, j.index() as u8);
-                let req = SearchRequest {
-                    frame,
-                    attempt,
-                    round,
-                    joint,
-                    reserved: [0; 3],
-                    context,
-                };
+                let req = SearchRequest { frame, attempt, round, joint, reserved: [0; 3], context };
                 bus.send(Addr::Swarm(j), &Msg::Search(req))?;
                 let accept = move |m: &Msg| matches!(m, Msg::Reply(r) if r.frame == frame && r.attempt == attempt && r.round == round && r.joint == joint);
                 let reply = match bus.recv(Addr::Swarm(j), &accept)? {
@@ -329,28 +304,21 @@ impl Coordinator {
                 if !(reply.best.iter().all(|v| v.is_finite()) && reply.fitness.is_finite()) {
                     // A broken best is not acted on: the joint keeps its context value, and the
                     // stability agent judges the posture as usual.
-                    warn!(
-                        joint = j.name(),
-                        frame, round, "a non-finite best was dropped"
-                    );
+                    warn!(joint = j.name(), frame, round, "a non-finite best was dropped");
                     continue;
                 }
                 fs.iterations += reply.iterations as u64;
                 fs.evaluations += reply.evaluations;
                 context[j.index()] = reply.best;
                 rms[j.index()] = reply.velocity_rms;
-                debug!(
-                    joint = j.name(),
-                    round,
-                    fitness = reply.fitness,
-                    "best moves up the hierarchy"
-                );
+                debug!(joint = j.name(), round, fitness = reply.fitness, "best moves up the hierarchy");
             }
         }
         let verdict = self.ask_verdict(bus, task.frame, attempt, &context)?;
         Ok((context, verdict))
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn commit(
         &mut self,
         bus: &mut dyn Bus,
@@ -384,14 +352,7 @@ impl Coordinator {
         self.apply(task, eval, support, held, &fs, rms);
         // Commits flow back top down; a swarm that misses one loses nothing (the next task
         // carries the memory), so a restart here is not an error.
-        match self.broadcast(
-            bus,
-            &Msg::Commit(Commit {
-                frame: task.frame,
-                reserved: 0,
-                pose: eval.pose.q,
-            }),
-        ) {
+        match self.broadcast(bus, &Msg::Commit(Commit { frame: task.frame, reserved: 0, pose: eval.pose.q })) {
             Ok(()) | Err(WalkError::Bus(BusError::Restarted(_))) => {}
             Err(e) => return Err(e),
         }
@@ -417,31 +378,12 @@ impl Coordinator {
         self.stats.evaluations += fs.evaluations;
         self.stats.rounds += fs.rounds;
         self.stats.holds += held as u64;
-        debug!(
-            frame = task.frame,
-            margin = eval.margin,
-            com_x = eval.com.x,
-            com_y = eval.com.y,
-            held,
-            "commit"
-        );
-        self.frames.push(FrameRecord {
-            frame: task.frame,
-            step: task.step,
-            phase: task.phase,
-            support,
-            eval,
-            held,
-        });
+        debug!(frame = task.frame, margin = eval.margin, com_x = eval.com.x, com_y = eval.com.y, held, "commit");
+        self.frames.push(FrameRecord { frame: task.frame, step: task.step, phase: task.phase, support, eval, held });
     }
 
     /// Replays frame `task.frame` from the journal of a previous coordinator process.
-    fn replay(
-        &mut self,
-        task: &Task,
-        r: &Record,
-        support: Support,
-    ) -> Result<Evaluation, WalkError> {
+    fn replay(&mut self, task: &Task, r: &Record, support: Support) -> Result<Evaluation, WalkError> {
         let mismatch = || WalkError::JournalMismatch { frame: task.frame };
         let same = r.task.frame == task.frame
             && r.task
@@ -454,30 +396,15 @@ impl Coordinator {
             return Err(mismatch());
         }
         let eval = evaluate(&self.model, task, &r.coords);
-        let fs = FrameStats {
-            vetoes: r.vetoes,
-            iterations: r.iterations,
-            evaluations: r.evaluations,
-            rounds: r.rounds,
-        };
+        let fs =
+            FrameStats { vetoes: r.vetoes, iterations: r.iterations, evaluations: r.evaluations, rounds: r.rounds };
         self.apply(task, eval, support, r.held == 1, &fs, r.rms);
         Ok(eval)
     }
 
     /// Runs one frame to a committed posture.
-    fn frame(
-        &mut self,
-        bus: &mut dyn Bus,
-        task: &Task,
-        support: Support,
-    ) -> Result<Evaluation, WalkError> {
-        let _span = info_span!(
-            "frame",
-            frame = task.frame,
-            step = task.step,
-            phase = task.phase.name()
-        )
-        .entered();
+    fn frame(&mut self, bus: &mut dyn Bus, task: &Task, support: Support) -> Result<Evaluation, WalkError> {
+        let _span = info_span!("frame", frame = task.frame, step = task.step, phase = task.phase.name()).entered();
         if let Some(r) = bus.journal(task.frame)? {
             return self.replay(task, &r, support);
         }
@@ -488,12 +415,7 @@ impl Coordinator {
             let mut rms = self.rms;
             let (c, verdict) = match self.search_frame(bus, task, attempt, &mut fs, &mut rms) {
                 Err(WalkError::Bus(BusError::Restarted(a))) => {
-                    info!(
-                        agent = a.name(),
-                        frame = task.frame,
-                        attempt,
-                        "agent restarted; searching the frame again"
-                    );
+                    info!(agent = a.name(), frame = task.frame, attempt, "agent restarted; searching the frame again");
                     continue;
                 }
                 other => other?,
@@ -505,15 +427,9 @@ impl Coordinator {
                 return Ok(eval);
             }
             let reason = VetoReason::decode(verdict.reason)
-                .map_err(|e| WalkError::Protocol {
-                    agent: "stability".into(),
-                    message: e.to_string(),
-                })?
+                .map_err(|e| WalkError::Protocol { agent: "stability".into(), message: e.to_string() })?
                 .unwrap_or(VetoReason::OutsidePolygon);
-            fs.vetoes[VetoReason::ALL
-                .iter()
-                .position(|r| *r == reason)
-                .unwrap_or(0)] += 1;
+            fs.vetoes[VetoReason::ALL.iter().position(|r| *r == reason).unwrap_or(0)] += 1;
             info!(
                 frame = task.frame,
                 attempt,
@@ -529,9 +445,7 @@ impl Coordinator {
         let attempt = retries + 1;
         let held = coords(&self.model.walker, &self.memory);
         let verdict = loop {
-            let r = self
-                .send_task(bus, task, attempt)
-                .and_then(|_| self.ask_verdict(bus, task.frame, attempt, &held));
+            let r = self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task.frame, attempt, &held));
             match r {
                 Err(WalkError::Bus(BusError::Restarted(_))) => continue,
                 other => break other?,
@@ -539,21 +453,11 @@ impl Coordinator {
         };
         let eval = evaluate(&self.model, task, &held);
         if !verdict.accepted() {
-            let reason = VetoReason::decode(verdict.reason)
-                .ok()
-                .flatten()
-                .map(|r| r.name())
-                .unwrap_or("unknown");
-            return Err(WalkError::NoStablePosture {
-                frame: task.frame,
-                reason,
-            });
+            let reason = VetoReason::decode(verdict.reason).ok().flatten().map(|r| r.name()).unwrap_or("unknown");
+            return Err(WalkError::NoStablePosture { frame: task.frame, reason });
         }
         check_agreement(&eval, &verdict)?;
-        warn!(
-            frame = task.frame,
-            "holding the committed posture after repeated vetoes"
-        );
+        warn!(frame = task.frame, "holding the committed posture after repeated vetoes");
         let rms = self.rms;
         self.commit(bus, task, attempt, (held, eval), support, true, fs, rms)?;
         Ok(eval)
@@ -574,11 +478,7 @@ impl Coordinator {
         };
         let _span = info_span!("phase", step = task.step, goal).entered();
         task.memory = self.memory;
-        let now = evaluate(
-            &self.model,
-            &task,
-            &coords(&self.model.walker, &self.memory),
-        );
+        let now = evaluate(&self.model, &task, &coords(&self.model.walker, &self.memory));
         if now.violation.is_none() && done(&self.model, &now) {
             return Ok((0, now));
         }
@@ -590,11 +490,7 @@ impl Coordinator {
                 return Ok((n, e));
             }
         }
-        Err(WalkError::Stalled {
-            step: task.step,
-            phase: goal,
-            frames: self.model.gait.max_phase_frames,
-        })
+        Err(WalkError::Stalled { step: task.step, phase: goal, frames: self.model.gait.max_phase_frames })
     }
 
     /// At a change of support the swing swarms of the leg that just landed hand their particle
@@ -643,58 +539,29 @@ impl Coordinator {
         };
 
         // Frame 0: the initial stance, judged like any other posture.
-        let stance = task(
-            0,
-            Phase::Double,
-            Goal::Centre,
-            first.other(),
-            &feet,
-            double_centre(&m.walker, &feet[0], &feet[1]),
-        );
+        let stance =
+            task(0, Phase::Double, Goal::Centre, first.other(), &feet, double_centre(&m.walker, &feet[0], &feet[1]));
         if let Some(r) = bus.journal(0)? {
-            self.replay(
-                &Task {
-                    memory: pose0,
-                    ..stance
-                },
-                &r,
-                Support::Both,
-            )?;
+            self.replay(&Task { memory: pose0, ..stance }, &r, Support::Both)?;
         } else {
             let c0 = coords(&m.walker, &pose0);
             let v = loop {
-                let r = self
-                    .send_task(bus, &stance, 0)
-                    .and_then(|_| self.ask_verdict(bus, 0, 0, &c0));
+                let r = self.send_task(bus, &stance, 0).and_then(|_| self.ask_verdict(bus, 0, 0, &c0));
                 match r {
                     Err(WalkError::Bus(BusError::Restarted(_))) => continue,
                     other => break other?,
                 }
             };
             if !v.accepted() {
-                let reason = VetoReason::decode(v.reason)
-                    .ok()
-                    .flatten()
-                    .map(|r| r.name())
-                    .unwrap_or("unknown");
+                let reason = VetoReason::decode(v.reason).ok().flatten().map(|r| r.name()).unwrap_or("unknown");
                 return Err(WalkError::NoStablePosture { frame: 0, reason });
             }
-            let e0 = evaluate(
-                &m,
-                &Task {
-                    memory: pose0,
-                    ..stance
-                },
-                &c0,
-            );
+            let e0 = evaluate(&m, &Task { memory: pose0, ..stance }, &c0);
             check_agreement(&e0, &v)?;
             let rms = self.rms;
             self.commit(
                 bus,
-                &Task {
-                    memory: pose0,
-                    ..stance
-                },
+                &Task { memory: pose0, ..stance },
                 0,
                 (c0, e0),
                 Support::Both,
@@ -704,70 +571,109 @@ impl Coordinator {
             )?;
         }
 
-        let mut steps = Vec::new();
         let mut swing = first;
         let mut last_support = first.other();
         for step in 1..=g.steps as u32 {
             let support = swing.other();
             let _s = info_span!("step", step, swing = swing.name()).entered();
             info!(step, support = support.name(), "change of support");
-            let shift = task(
-                step,
-                Phase::Double,
-                Goal::Shift,
-                support,
-                &feet,
-                sole_centre(&m.walker, &feet[support.index()]),
-            );
+            let shift =
+                task(step, Phase::Double, Goal::Shift, support, &feet, sole_centre(&m.walker, &feet[support.index()]));
             let lift = m.liftoff_margin;
-            let (shift_frames, _) =
-                self.phase(bus, shift, Support::Both, move |_, e| e.root_margin >= lift)?;
+            let (shift_frames, _) = self.phase(bus, shift, Support::Both, move |_, e| e.root_margin >= lift)?;
             if step > 1 {
                 self.transfer_dynamics(support);
             }
             let closing = step == g.steps as u32 && g.steps >= 2;
             let ahead = if closing { 0.0 } else { g.step_length };
-            let landing = Vec3::new(
-                feet[support.index()].x + ahead,
-                lanes[swing.index()],
-                m.walker.ankle_height,
-            );
+            let landing = Vec3::new(feet[support.index()].x + ahead, lanes[swing.index()], m.walker.ankle_height);
             let swing_task = task(step, Phase::Single, Goal::Swing, support, &feet, landing);
-            let (swing_frames, e) =
-                self.phase(bus, swing_task, Support::One(support), |_, e| e.touchdown)?;
+            let (swing_frames, e) = self.phase(bus, swing_task, Support::One(support), |_, e| e.touchdown)?;
             let landed = e.body.legs[swing.index()].ankle;
-            let travel = landed.x - feet[swing.index()].x;
+            info!(step, length = landed.x - feet[support.index()].x, swing_frames, shift_frames, "footfall");
             feet[swing.index()] = landed;
-            let length = landed.x - feet[support.index()].x;
-            info!(step, length, travel, swing_frames, "footfall");
-            steps.push(StepRecord {
-                step,
-                swing,
-                length,
-                travel,
-                swing_frames,
-                shift_frames,
-                full: step > 1 && !closing,
-            });
             last_support = support;
             swing = support;
         }
-        let centre = task(
-            0,
-            Phase::Double,
-            Goal::Centre,
-            last_support,
-            &feet,
-            double_centre(&m.walker, &feet[0], &feet[1]),
-        );
-        self.phase(bus, centre, Support::Both, |m, e| {
-            e.eq14 <= m.centre_tolerance
-        })?;
-        Ok(Walk {
-            frames: std::mem::take(&mut self.frames),
-            steps,
-            stats: self.stats.clone(),
-        })
+        let centre =
+            task(0, Phase::Double, Goal::Centre, last_support, &feet, double_centre(&m.walker, &feet[0], &feet[1]));
+        self.phase(bus, centre, Support::Both, |m, e| e.eq14 <= m.centre_tolerance)?;
+        let frames = std::mem::take(&mut self.frames);
+        Ok(Walk { steps: steps_of(&frames, g.steps), frames, stats: self.stats.clone() })
+    }
+}
+
+/// The steps of a walk, read off its committed frames: a step is a run of single-support frames
+/// ending in a touchdown; its length is the forward distance between the ankles then.
+pub fn steps_of(frames: &[FrameRecord], requested: usize) -> Vec<StepRecord> {
+    let mut steps = Vec::new();
+    let Some(first) = frames.first() else { return steps };
+    let mut feet = [first.eval.body.legs[0].ankle, first.eval.body.legs[1].ankle];
+    let (mut i, mut doubles) = (1, 0);
+    while i < frames.len() {
+        let Support::One(support) = frames[i].support else {
+            doubles += 1;
+            i += 1;
+            continue;
+        };
+        let start = i;
+        while i < frames.len() && frames[i].support == Support::One(support) {
+            i += 1;
+        }
+        let last = &frames[i - 1];
+        if !last.eval.touchdown {
+            break;
+        }
+        let swing = support.other();
+        let landed = last.eval.body.legs[swing.index()].ankle;
+        let step = steps.len() as u32 + 1;
+        let closing = step as usize == requested && requested >= 2;
+        steps.push(StepRecord {
+            step,
+            swing,
+            length: landed.x - feet[support.index()].x,
+            travel: landed.x - feet[swing.index()].x,
+            swing_frames: i - start,
+            shift_frames: doubles,
+            full: step > 1 && !closing,
+        });
+        feet[swing.index()] = landed;
+        doubles = 0;
+    }
+    steps
+}
+
+impl Walk {
+    /// Rebuilds a walk from its journal (what a multi-process run's launcher receives): every
+    /// frame is evaluated again from its task and committed coordinates.
+    pub fn from_journal(model: &Model, records: &[Record]) -> Result<Walk, crate::protocol::Malformed> {
+        let mut frames = Vec::with_capacity(records.len());
+        let mut stats = WalkStats::default();
+        for r in records {
+            let task = Task::try_from(&r.task)?;
+            let eval = evaluate(model, &task, &r.coords);
+            let support = match r.support {
+                1 => Support::One(Side::Left),
+                2 => Support::One(Side::Right),
+                _ => Support::Both,
+            };
+            frames.push(FrameRecord {
+                frame: task.frame,
+                step: task.step,
+                phase: task.phase,
+                support,
+                eval,
+                held: r.held == 1,
+            });
+            for (k, v) in r.vetoes.iter().take(7).enumerate() {
+                stats.vetoes[k] += *v as u64;
+            }
+            stats.iterations += r.iterations;
+            stats.evaluations += r.evaluations;
+            stats.rounds += r.rounds;
+            stats.holds += (r.held == 1) as u64;
+        }
+        Ok(Walk { steps: steps_of(&frames, model.gait.steps), frames, stats })
     }
 }
 

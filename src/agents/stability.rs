@@ -40,11 +40,7 @@ impl StabilityAgent {
         let e = evaluate(&self.model, &task, &p.coords);
         let (reason, joint, value) = match e.violation {
             None => (0, u8::MAX, e.margin),
-            Some(v) => (
-                v.reason as u8,
-                v.joint.map(|j| j.index() as u8).unwrap_or(u8::MAX),
-                v.value,
-            ),
+            Some(v) => (v.reason as u8, v.joint.map(|j| j.index() as u8).unwrap_or(u8::MAX), v.value),
         };
         Ok(Verdict {
             frame: p.frame,
@@ -69,10 +65,7 @@ impl Agent for StabilityAgent {
             }
             Msg::Proposal(p) => Ok(Some(Msg::Verdict(self.judge(p)?))),
             Msg::Commit(_) => Ok(None),
-            other => Err(AgentError::Unexpected {
-                agent: "stability".into(),
-                what: format!("{other:?}"),
-            }),
+            other => Err(AgentError::Unexpected { agent: "stability".into(), what: format!("{other:?}") }),
         }
     }
 }

@@ -109,16 +109,12 @@ impl JointSwarm {
         let context = coords(&self.model.walker, &task.memory);
         let scale = task.velocity_scale[self.id.index()];
         let mut f = Self::objective(&self.model, &task, self.id, context);
-        self.pso
-            .reset(&mut self.rng, lo, hi, Some(self.memory), scale, &mut f);
+        self.pso.reset(&mut self.rng, lo, hi, Some(self.memory), scale, &mut f);
         self.last_context = Some(context);
     }
 
     fn search(&mut self, req: &SearchRequest) -> Result<SearchReply, AgentError> {
-        let unexpected = |what: String| AgentError::Unexpected {
-            agent: format!("swarm-{}", self.id.name()),
-            what,
-        };
+        let unexpected = |what: String| AgentError::Unexpected { agent: format!("swarm-{}", self.id.name()), what };
         let Some((task, attempt)) = self.task else {
             return Err(unexpected("a search before any frame task".into()));
         };
@@ -180,10 +176,9 @@ impl Agent for JointSwarm {
                 self.memory = coords_of(&self.model.walker, &Pose { q: c.pose }, self.id);
                 Ok(None)
             }
-            other => Err(AgentError::Unexpected {
-                agent: format!("swarm-{}", self.id.name()),
-                what: format!("{other:?}"),
-            }),
+            other => {
+                Err(AgentError::Unexpected { agent: format!("swarm-{}", self.id.name()), what: format!("{other:?}") })
+            }
         }
     }
 }

@@ -13,44 +13,29 @@ fn refused(toml: &str, must_contain: &[&str]) {
     for m in must_contain {
         assert!(err.contains(m), "error {err:?} does not mention {m:?}");
     }
-    assert!(
-        !out.exists(),
-        "an output directory was created for a bad configuration"
-    );
+    assert!(!out.exists(), "an output directory was created for a bad configuration");
 }
 
 const WALKER: &str = "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n";
 
 #[test]
 fn negative_height() {
-    refused(
-        "[walker]\nheight_m = -0.4\nmass_kg = 1.7\n",
-        &["walker.height_m", "-0.4", "> 0"],
-    );
+    refused("[walker]\nheight_m = -0.4\nmass_kg = 1.7\n", &["walker.height_m", "-0.4", "> 0"]);
 }
 
 #[test]
 fn zero_particles() {
-    refused(
-        &format!("{WALKER}[swarm]\nparticles = 0\n"),
-        &["swarm.particles", "0"],
-    );
+    refused(&format!("{WALKER}[swarm]\nparticles = 0\n"), &["swarm.particles", "0"]);
 }
 
 #[test]
 fn unknown_field() {
-    refused(
-        &format!("{WALKER}[gait]\nstep_lenght_m = 0.04\n"),
-        &["step_lenght_m"],
-    );
+    refused(&format!("{WALKER}[gait]\nstep_lenght_m = 0.04\n"), &["step_lenght_m"]);
 }
 
 #[test]
 fn a_step_longer_than_the_leg_can_reach() {
-    refused(
-        &format!("{WALKER}[gait]\nstep_length_m = 0.3\n"),
-        &["gait.step_length_m", "0.3", "at most"],
-    );
+    refused(&format!("{WALKER}[gait]\nstep_length_m = 0.3\n"), &["gait.step_length_m", "0.3", "at most"]);
 }
 
 #[test]
@@ -62,12 +47,7 @@ fn wrong_type() {
 fn a_missing_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let o = iziman(&[
-        "run",
-        "/nonexistent/walk.toml",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = iziman(&["run", "/nonexistent/walk.toml", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/walk.toml"));
     assert!(!out.exists());

@@ -19,12 +19,7 @@ fn tamper(dir: &Path, row: usize, column: &str, f: impl Fn(f64) -> f64) {
 fn findings(dir: &Path) -> (i32, Vec<u64>) {
     let o = iziman(&["check", dir.to_str().unwrap(), "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let inv = v
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| f["invariant"].as_u64().unwrap())
-        .collect();
+    let inv = v.as_array().unwrap().iter().map(|f| f["invariant"].as_u64().unwrap()).collect();
     (o.status.code().unwrap(), inv)
 }
 
@@ -53,10 +48,7 @@ fn tampering_is_caught_invariant_by_invariant() {
         tamper(&dir, *row, column, f);
         let (code, inv) = findings(&dir);
         assert_eq!(code, 1, "{column}: check passed a tampered run");
-        assert!(
-            inv.contains(invariant),
-            "{column}: expected invariant {invariant}, got {inv:?}"
-        );
+        assert!(inv.contains(invariant), "{column}: expected invariant {invariant}, got {inv:?}");
     }
 }
 

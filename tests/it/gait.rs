@@ -10,11 +10,7 @@ use crate::{iziman, root, run_walk, summary};
 
 fn assert_clean(dir: &Path) {
     let o = iziman(&["check", dir.to_str().unwrap()]);
-    assert!(
-        o.status.success(),
-        "check failed:\n{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert!(o.status.success(), "check failed:\n{}", String::from_utf8_lossy(&o.stdout));
 }
 
 fn step_records(s: &serde_json::Value) -> Vec<(String, f64, f64, bool)> {
@@ -49,18 +45,11 @@ fn shipped_config_walks(name: &str) {
     assert_eq!(steps.len(), 10);
     for (side, len, _, full) in &steps {
         if *full {
-            assert!(
-                (len - step_length).abs() <= 0.1 * step_length,
-                "{side} step of {len} m"
-            );
+            assert!((len - step_length).abs() <= 0.1 * step_length, "{side} step of {len} m");
         }
     }
     let mean = |side: &str, k: usize| {
-        let v: Vec<f64> = steps
-            .iter()
-            .filter(|s| s.3 && s.0 == side)
-            .map(|s| if k == 1 { s.1 } else { s.2 })
-            .collect();
+        let v: Vec<f64> = steps.iter().filter(|s| s.3 && s.0 == side).map(|s| if k == 1 { s.1 } else { s.2 }).collect();
         assert!(!v.is_empty());
         v.iter().sum::<f64>() / v.len() as f64
     };
@@ -87,11 +76,7 @@ fn the_human_walk_meets_every_invariant() {
 #[test]
 fn one_seed_gives_one_gait_and_another_seed_another() {
     let dir = tempfile::tempdir().unwrap();
-    let (a, b, c) = (
-        dir.path().join("a"),
-        dir.path().join("b"),
-        dir.path().join("c"),
-    );
+    let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
     run_walk("config/walk.toml", &a, &["--seed", "7"]);
     run_walk("config/walk.toml", &b, &["--seed", "7"]);
     run_walk("config/walk.toml", &c, &["--seed", "8"]);
@@ -110,19 +95,9 @@ fn twenty_consecutive_seeds_each_complete_the_walk() {
     for seed in 100..120 {
         let mut cfg = base.clone();
         cfg.seed = seed;
-        let walk =
-            iziman::runtime::run_in_process(&cfg).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let walk = iziman::runtime::run_in_process(&cfg).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
         let out = dir.path().join(format!("s{seed}"));
-        write_run(
-            &out,
-            &cfg,
-            &walk,
-            &RunInfo {
-                wall_s: 0.0,
-                mode: "in-process",
-            },
-        )
-        .unwrap();
+        write_run(&out, &cfg, &walk, &RunInfo::in_process(0.0)).unwrap();
         let findings = check_dir(&out).unwrap();
         assert!(findings.is_empty(), "seed {seed}: {findings:?}");
         assert_eq!(walk.steps.len(), 10);

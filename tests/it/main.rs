@@ -14,11 +14,7 @@ pub fn root() -> PathBuf {
 
 /// Runs the `iziman` binary.
 pub fn iziman(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_iziman"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("iziman runs")
+    Command::new(env!("CARGO_BIN_EXE_iziman")).args(args).current_dir(root()).output().expect("iziman runs")
 }
 
 /// `iziman run CONFIG --out DIR` plus extra arguments; panics with stderr on failure.
@@ -26,11 +22,7 @@ pub fn run_walk(config: &str, out: &Path, extra: &[&str]) {
     let mut args = vec!["run", config, "--out", out.to_str().unwrap()];
     args.extend_from_slice(extra);
     let o = iziman(&args);
-    assert!(
-        o.status.success(),
-        "iziman {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "iziman {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// Reads a run's summary.

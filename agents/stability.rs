@@ -1,0 +1,5 @@
+//! The stability agent process: `iziman run` starts it; see `iziman::host`.
+
+fn main() -> std::process::ExitCode {
+    iziman::host::agent_main()
+}

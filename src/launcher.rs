@@ -1,0 +1,454 @@
+//! The launcher and supervisor of a multi-process run (tokio).
+//!
+//! It makes a fresh iceoryx2 prefix, opens its own ports, spawns the eight agent processes named
+//! by the `[launch]` section (each in its own process group, with the parent-death signal set to
+//! SIGKILL so that none outlives the launcher, even when the launcher is SIGKILLed), waits until
+//! each says hello, starts the coordinator, keeps the journal of committed frames it streams, and
+//! supervises:
+//! - an agent that exits, or that the coordinator reports silent past `launch.deadline_ms`, is
+//!   killed if need be and started again, at most `launch.max_restarts` times within
+//!   `launch.restart_window_s`; the coordinator then searches the interrupted frame again, and a
+//!   restarted coordinator replays the journal first, so the walk is the one an undisturbed run
+//!   makes;
+//! - Ctrl-C or SIGTERM stops the run.
+//!
+//! The stop ladder, here and at the end of every run: `Stop` to every agent, `launch.grace_ms`
+//! to exit, SIGTERM, the same grace again, SIGKILL, and a wait for every child (no zombies).
+//! Then the run's files are removed from `/dev/shm` and iceoryx2's root.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use tokio::sync::mpsc;
+use tracing::{info, warn};
+
+use crate::agents::coordinator::Walk;
+use crate::config::RunConfig;
+use crate::gait::Model;
+use crate::host::slot_name;
+use crate::kinematics::JointId;
+use crate::protocol::{Control, ControlKind, Msg, Record};
+use crate::transport::{self, AGENTS, COORDINATOR, Inlet, LAUNCHER, Outlet, Transport, TransportError};
+
+/// What a user controls from the command line.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// The configuration file (passed on to every agent).
+    pub config_path: PathBuf,
+    /// Seed override.
+    pub seed: Option<u64>,
+    /// Log filter for the agents.
+    pub log: Option<String>,
+    /// Where programs named without a `/` are found (the `iziman` executable's directory).
+    pub exe_dir: PathBuf,
+}
+
+/// A completed multi-process walk.
+#[derive(Debug)]
+pub struct LaunchOutcome {
+    /// The walk, rebuilt from the journal.
+    pub walk: Walk,
+    /// Role and pid of every agent process, restarted ones included, in start order.
+    pub processes: Vec<(String, u32)>,
+    /// Restarts made.
+    pub restarts: u64,
+}
+
+/// Why a multi-process run did not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A program could not be started.
+    #[error("cannot start {program}: {error}")]
+    Spawn {
+        /// The program.
+        program: String,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// An agent did not say hello in time.
+    #[error("agent {0} did not become ready within launch.ready_timeout_ms")]
+    NotReady(String),
+    /// The restart policy ran out.
+    #[error("agent {agent} failed again after {restarts} restarts within launch.restart_window_s; giving up")]
+    RestartsExhausted {
+        /// The agent.
+        agent: String,
+        /// Restarts in the window.
+        restarts: usize,
+    },
+    /// The coordinator reported a failed walk.
+    #[error("the walk failed in the coordinator (error code {code}) after {frames} frames; see its log above")]
+    WalkFailed {
+        /// `WalkError::code`.
+        code: u64,
+        /// Frames committed.
+        frames: u64,
+    },
+    /// The journal is inconsistent.
+    #[error("journal: {0}")]
+    Journal(String),
+    /// Ctrl-C or SIGTERM.
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// A failed run: the error, and the frames committed before it.
+#[derive(Debug)]
+pub struct LaunchFailure {
+    /// Why.
+    pub error: LaunchError,
+    /// The journal so far.
+    pub journal: Vec<Record>,
+}
+
+struct Exit {
+    slot: usize,
+    generation: u32,
+}
+
+struct Children {
+    pids: [Option<u32>; AGENTS],
+    generation: [u32; AGENTS],
+    exits: mpsc::UnboundedSender<Exit>,
+    alive: usize,
+    started: Vec<(String, u32)>,
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) has no memory-safety preconditions; a stale pid is at worst ESRCH.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> (PathBuf, Vec<String>) {
+    let spec = match slot {
+        s if s < 6 => cfg.launch.joints.get(JointId::ALL[s].name()).unwrap_or(&cfg.launch.swarm),
+        6 => &cfg.launch.stability,
+        _ => &cfg.launch.coordinator,
+    };
+    let program = if spec[0].contains('/') { PathBuf::from(&spec[0]) } else { opts.exe_dir.join(&spec[0]) };
+    let mut args: Vec<String> = spec[1..].to_vec();
+    let config = std::fs::canonicalize(&opts.config_path).unwrap_or_else(|_| opts.config_path.clone());
+    args.extend([
+        "--prefix".into(),
+        prefix.into(),
+        "--config".into(),
+        config.display().to_string(),
+        "--slot".into(),
+        slot.to_string(),
+    ]);
+    if let Some(s) = opts.seed {
+        args.extend(["--seed".into(), s.to_string()]);
+    }
+    if let Some(l) = &opts.log {
+        args.extend(["--log".into(), l.clone()]);
+    }
+    (program, args)
+}
+
+impl Children {
+    fn spawn(&mut self, cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> Result<(), LaunchError> {
+        let (program, args) = command(cfg, opts, prefix, slot);
+        let mut cmd = tokio::process::Command::new(&program);
+        cmd.args(&args).stdin(std::process::Stdio::null()).kill_on_drop(true);
+        // SAFETY: only async-signal-safe calls between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                // Its own process group: a Ctrl-C at the terminal reaches the launcher only, which
+                // then stops the agents in order. The parent-death signal kills the agent if the
+                // launcher dies, however it dies.
+                libc::setpgid(0, 0);
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                Ok(())
+            });
+        }
+        let mut child =
+            cmd.spawn().map_err(|error| LaunchError::Spawn { program: program.display().to_string(), error })?;
+        let pid = child.id().unwrap_or(0);
+        self.generation[slot] += 1;
+        self.pids[slot] = Some(pid);
+        self.alive += 1;
+        self.started.push((slot_name(slot), pid));
+        let (tx, generation) = (self.exits.clone(), self.generation[slot]);
+        tokio::spawn(async move {
+            let _ = child.wait().await;
+            let _ = tx.send(Exit { slot, generation });
+        });
+        info!(agent = slot_name(slot), pid, "agent started");
+        Ok(())
+    }
+}
+
+struct Ports {
+    to: Vec<Outlet>,
+    from: Vec<Inlet>,
+    seq: u64,
+}
+
+impl Ports {
+    fn send(&mut self, slot: usize, msg: &Msg) -> Result<(), TransportError> {
+        self.seq += 1;
+        self.to[slot].send(LAUNCHER, self.seq, msg)
+    }
+}
+
+/// Runs a walk with every agent in its own process.
+pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            return Err(LaunchFailure {
+                error: LaunchError::Spawn { program: "tokio runtime".into(), error: e },
+                journal: Vec::new(),
+            });
+        }
+    };
+    let prefix = transport::new_prefix();
+    let result = rt.block_on(supervise(cfg, opts, &prefix));
+    drop(rt);
+    let removed = transport::cleanup_prefix(&prefix);
+    info!(prefix, removed, "run files removed");
+    result
+}
+
+async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Result<LaunchOutcome, LaunchFailure> {
+    let mut journal: Vec<Record> = Vec::new();
+    let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
+    let mut children =
+        Children { pids: [None; AGENTS], generation: [0; AGENTS], exits: exit_tx, alive: 0, started: Vec::new() };
+    let stop_bridge = Arc::new(AtomicBool::new(false));
+    let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| open_ports(&t).map(|p| (t, p)));
+    let (t, mut ports) = match opened {
+        Ok(tp) => tp,
+        Err(e) => return Err(LaunchFailure { error: e.into(), journal }),
+    };
+    // The wake-up bridge: iceoryx2 listeners block, so one lives on its own thread and turns
+    // wake-ups into channel messages for this task.
+    let (wake_tx, mut wake_rx) = mpsc::unbounded_channel::<()>();
+    let bridge = {
+        let (prefix, stop) = (prefix.to_string(), stop_bridge.clone());
+        std::thread::spawn(move || {
+            let Ok(t) = Transport::new(&prefix, LAUNCHER, "launcher-wake") else { return };
+            let Ok(w) = t.wakeup() else { return };
+            let _ = wake_tx.send(());
+            while !stop.load(Ordering::Relaxed) {
+                match w.wait(Duration::from_millis(100)) {
+                    Ok(true) => {
+                        if wake_tx.send(()).is_err() {
+                            return;
+                        }
+                    }
+                    Ok(false) => {}
+                    Err(_) => return,
+                }
+            }
+        })
+    };
+    let outcome =
+        drive(cfg, opts, prefix, &t, &mut ports, &mut journal, &mut children, &mut exit_rx, &mut wake_rx).await;
+    // The stop ladder, whatever happened.
+    let grace = Duration::from_millis(cfg.launch.grace_ms);
+    for slot in 0..AGENTS {
+        let _ = ports.send(slot, &Msg::Control(Control::new(ControlKind::Stop, slot as u8, 0)));
+    }
+    for sig in [None, Some(libc::SIGTERM), Some(libc::SIGKILL)] {
+        if let Some(sig) = sig {
+            for pid in children.pids.iter().flatten() {
+                signal(*pid, sig);
+            }
+        }
+        let until = tokio::time::Instant::now() + grace;
+        while children.alive > 0 {
+            match tokio::time::timeout_at(until, exit_rx.recv()).await {
+                Ok(Some(e)) => {
+                    children.alive -= 1;
+                    if children.generation[e.slot] == e.generation {
+                        children.pids[e.slot] = None;
+                    }
+                }
+                _ => break,
+            }
+        }
+        if children.alive == 0 {
+            break;
+        }
+    }
+    stop_bridge.store(true, Ordering::Relaxed);
+    let _ = bridge.join();
+    drop(ports);
+    drop(t);
+    match outcome {
+        Ok(restarts) => {
+            let walk = Walk::from_journal(&Model::new(cfg), &journal)
+                .map_err(|e| LaunchFailure { error: LaunchError::Journal(e.to_string()), journal: journal.clone() })?;
+            Ok(LaunchOutcome { walk, processes: children.started.clone(), restarts })
+        }
+        Err(error) => Err(LaunchFailure { error, journal }),
+    }
+}
+
+fn open_ports(t: &Transport) -> Result<Ports, TransportError> {
+    Ok(Ports {
+        to: (0..AGENTS).map(|s| t.outlet(s)).collect::<Result<_, _>>()?,
+        from: (0..AGENTS).map(|s| t.inlet(s)).collect::<Result<_, _>>()?,
+        seq: 0,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn drive(
+    cfg: &RunConfig,
+    opts: &LaunchOptions,
+    prefix: &str,
+    t: &Transport,
+    ports: &mut Ports,
+    journal: &mut Vec<Record>,
+    children: &mut Children,
+    exit_rx: &mut mpsc::UnboundedReceiver<Exit>,
+    wake_rx: &mut mpsc::UnboundedReceiver<()>,
+) -> Result<u64, LaunchError> {
+    for slot in 0..AGENTS {
+        children.spawn(cfg, opts, prefix, slot)?;
+    }
+    let ready_timeout = Duration::from_millis(cfg.launch.ready_timeout_ms);
+    let mut awaiting: [Option<Instant>; AGENTS] = [Some(Instant::now() + ready_timeout); AGENTS];
+    let mut started = false;
+    let mut restarts: Vec<Instant> = Vec::new();
+    let mut total_restarts = 0u64;
+    let window = Duration::from_secs_f64(cfg.launch.restart_window_s);
+    let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .map_err(|error| LaunchError::Spawn { program: "SIGTERM handler".into(), error })?;
+    let mut tick = tokio::time::interval(Duration::from_millis(250));
+
+    macro_rules! restart {
+        ($slot:expr, $why:expr) => {{
+            let slot: usize = $slot;
+            let now = Instant::now();
+            restarts.retain(|t| now.duration_since(*t) < window);
+            if restarts.len() >= cfg.launch.max_restarts {
+                return Err(LaunchError::RestartsExhausted { agent: slot_name(slot), restarts: restarts.len() });
+            }
+            restarts.push(now);
+            total_restarts += 1;
+            warn!(agent = slot_name(slot), why = $why, "restarting agent");
+            if let Some(pid) = children.pids[slot].take() {
+                signal(pid, libc::SIGKILL);
+            }
+            t.cleanup_dead();
+            children.spawn(cfg, opts, prefix, slot)?;
+            awaiting[slot] = Some(Instant::now() + ready_timeout);
+        }};
+    }
+
+    loop {
+        tokio::select! {
+            _ = wake_rx.recv() => {}
+            Some(e) = exit_rx.recv() => {
+                children.alive -= 1;
+                if children.generation[e.slot] == e.generation {
+                    children.pids[e.slot] = None;
+                    restart!(e.slot, "the process exited");
+                }
+            }
+            _ = tokio::signal::ctrl_c() => return Err(LaunchError::Interrupted),
+            _ = sigterm.recv() => return Err(LaunchError::Interrupted),
+            _ = tick.tick() => {}
+        }
+        for slot in 0..AGENTS {
+            if let Some(until) = awaiting[slot]
+                && Instant::now() > until
+            {
+                {
+                    if !started {
+                        return Err(LaunchError::NotReady(slot_name(slot)));
+                    }
+                    restart!(slot, "it did not say hello in time");
+                }
+            }
+        }
+        for slot in 0..AGENTS {
+            while let Some(w) = ports.from[slot].receive()? {
+                let Some(msg) = w.decode() else {
+                    warn!(agent = slot_name(slot), kind = w.kind, "an unknown message kind was dropped");
+                    continue;
+                };
+                match msg {
+                    Msg::Control(c) => match c.kind() {
+                        Ok(ControlKind::Hello) => {
+                            awaiting[slot] = None;
+                            if !started && awaiting.iter().all(Option::is_none) {
+                                started = true;
+                                info!("every agent is ready; starting the walk");
+                                ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
+                            } else if started && slot == COORDINATOR {
+                                let n = journal.len() as u64;
+                                ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, n)))?;
+                            } else if started {
+                                ports.send(
+                                    COORDINATOR,
+                                    &Msg::Control(Control::new(ControlKind::Restarted, slot as u8, 0)),
+                                )?;
+                            }
+                        }
+                        Ok(ControlKind::Restart) if slot == COORDINATOR => {
+                            let agent = c.agent as usize;
+                            if agent < COORDINATOR {
+                                restart!(agent, "it missed the coordinator's deadline");
+                            }
+                        }
+                        Ok(ControlKind::Journal) if slot == COORDINATOR => {
+                            let i = c.value as usize;
+                            let r = journal
+                                .get(i)
+                                .copied()
+                                .ok_or_else(|| LaunchError::Journal(format!("no record {i}")))?;
+                            ports.send(COORDINATOR, &Msg::Record(r))?;
+                        }
+                        Ok(ControlKind::Done) if slot == COORDINATOR => {
+                            if c.value as usize != journal.len() {
+                                return Err(LaunchError::Journal(format!(
+                                    "the coordinator committed {} frames, the journal holds {}",
+                                    c.value,
+                                    journal.len()
+                                )));
+                            }
+                            info!(frames = journal.len(), restarts = total_restarts, "walk complete");
+                            return Ok(total_restarts);
+                        }
+                        Ok(ControlKind::Failed) if slot == COORDINATOR => {
+                            return Err(LaunchError::WalkFailed { code: c.code, frames: c.value });
+                        }
+                        _ => {}
+                    },
+                    Msg::Record(r) if slot == COORDINATOR => {
+                        let n = journal.len() as u32;
+                        if r.task.frame < n {
+                            // A restarted coordinator committing again what the journal holds.
+                            continue;
+                        }
+                        if r.task.frame != n {
+                            return Err(LaunchError::Journal(format!(
+                                "record of frame {} after frame {}",
+                                r.task.frame, n
+                            )));
+                        }
+                        journal.push(r);
+                    }
+                    // Replies meant for the coordinator: not the launcher's business.
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+/// The directory of the running executable (where the agent binaries are).
+pub fn exe_dir() -> PathBuf {
+    std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."))
+}

@@ -1,0 +1,437 @@
+//! The one module that names iceoryx2: nodes, services, ports, the wire format, the wake-ups.
+//!
+//! # Topology
+//! Every process has a *slot*: 0 to 5 the joint swarms ([`crate::kinematics::JointId::index`]),
+//! 6 the stability agent, 7 the coordinator, 8 the launcher. Slot `s < 8` has two
+//! publish-subscribe services, `in/s` (to it, written by the coordinator and the launcher) and
+//! `out/s` (from it, read by the coordinator and the launcher), and every slot has an event
+//! service `ev/s` that wakes it. After publishing, a sender notifies the receiver's `ev`; a
+//! receiver blocks on its own `ev` listener (no spinning) and then drains its subscribers.
+//!
+//! An agent therefore can only write `out/<its slot>` and read `in/<its slot>`: the coordinator
+//! is the only process that reads every agent and writes every agent, so it routes every message.
+//!
+//! # Isolation
+//! Every run has its own prefix (`config.global.prefix`): two runs, or two tests, never see each
+//! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` and under
+//! iceoryx2's root once every process of the run is gone.
+//!
+//! # Wire format
+//! [`Wire`] is `#[repr(C)]`: a kind, the sender's slot, a sequence number and a union of the
+//! protocol's message structs, written into the loaned sample as they are (never serialised).
+//! Every field of every message is a plain number, so any bytes at all decode to *some* message of
+//! the kind's type: a garbled sample is caught by [`Wire::decode`] and the receivers' checks,
+//! never undefined behaviour.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2_bb_system_types::file_name::FileName;
+
+use crate::protocol::{Commit, Control, FrameTask, Msg, Proposal, Record, SearchReply, SearchRequest, Verdict};
+
+/// The iceoryx2 service flavour: inter-process, ports stay on the thread that made them.
+pub type Ipc = ipc::Service;
+
+/// Slots of the swarms are 0 to 5; then these.
+pub const STABILITY: usize = 6;
+/// The coordinator's slot.
+pub const COORDINATOR: usize = 7;
+/// The launcher's slot.
+pub const LAUNCHER: usize = 8;
+/// Slots that have `in`/`out` services.
+pub const AGENTS: usize = 8;
+
+/// Limits, the same in every process (a process that asks for more than the creator allowed
+/// cannot open the service). Restarts leave dead ports behind until the next clean-up, hence the
+/// headroom.
+const MAX_PUBLISHERS: usize = 4;
+const MAX_SUBSCRIBERS: usize = 4;
+const MAX_NODES: usize = 16;
+const MAX_NOTIFIERS: usize = 24;
+const MAX_LISTENERS: usize = 4;
+const BUFFER: usize = 1024;
+
+/// A transport failure.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2 {what}: {detail}")]
+pub struct TransportError {
+    /// What was being done.
+    pub what: String,
+    /// iceoryx2's error.
+    pub detail: String,
+}
+
+fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> TransportError {
+    let what = what.into();
+    move |e| TransportError { what, detail: format!("{e:?}") }
+}
+
+macro_rules! tr {
+    ($e:expr, $what:expr) => {
+        $e.map_err(|e| err($what)(&e))
+    };
+}
+
+// SAFETY: every protocol message is `#[repr(C)]`, `Copy`, self-contained (no pointers, no heap)
+// and made only of integers and floats, for which any bit pattern is a valid value.
+unsafe impl ZeroCopySend for FrameTask {}
+unsafe impl ZeroCopySend for SearchRequest {}
+unsafe impl ZeroCopySend for SearchReply {}
+unsafe impl ZeroCopySend for Proposal {}
+unsafe impl ZeroCopySend for Verdict {}
+unsafe impl ZeroCopySend for Commit {}
+unsafe impl ZeroCopySend for Control {}
+unsafe impl ZeroCopySend for Record {}
+
+/// The body of a [`Wire`]: one of the protocol's messages.
+#[derive(Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub union Body {
+    raw: [u64; 72],
+    task: FrameTask,
+    search: SearchRequest,
+    reply: SearchReply,
+    proposal: Proposal,
+    verdict: Verdict,
+    commit: Commit,
+    control: Control,
+    record: Record,
+}
+
+/// One sample on any service.
+#[derive(Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("iziman::Wire")]
+pub struct Wire {
+    /// Which body field is meant (1 to 8).
+    pub kind: u32,
+    /// The sender's slot.
+    pub from: u32,
+    /// The sender's sequence number.
+    pub seq: u64,
+    /// The message.
+    pub body: Body,
+}
+
+impl std::fmt::Debug for Wire {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Wire {{ kind: {}, from: {}, seq: {} }}", self.kind, self.from, self.seq)
+    }
+}
+
+const _: () = assert!(std::mem::size_of::<Record>() <= std::mem::size_of::<[u64; 72]>());
+
+impl Wire {
+    /// Wraps a message.
+    pub fn new(from: usize, seq: u64, msg: &Msg) -> Self {
+        // Start from zeros so no byte of the sample is uninitialised, whatever the variant.
+        let mut body = Body { raw: [0; 72] };
+        let kind = match *msg {
+            Msg::Task(m) => {
+                body.task = m;
+                1
+            }
+            Msg::Search(m) => {
+                body.search = m;
+                2
+            }
+            Msg::Reply(m) => {
+                body.reply = m;
+                3
+            }
+            Msg::Proposal(m) => {
+                body.proposal = m;
+                4
+            }
+            Msg::Verdict(m) => {
+                body.verdict = m;
+                5
+            }
+            Msg::Commit(m) => {
+                body.commit = m;
+                6
+            }
+            Msg::Control(m) => {
+                body.control = m;
+                7
+            }
+            Msg::Record(m) => {
+                body.record = m;
+                8
+            }
+        };
+        Self { kind, from: from as u32, seq, body }
+    }
+
+    /// The message, or `None` for an unknown kind.
+    pub fn decode(&self) -> Option<Msg> {
+        // SAFETY: the body was fully initialised (zeros, then one variant) by `new`, or by a
+        // foreign process; every variant is plain numbers, valid for any bit pattern.
+        unsafe {
+            Some(match self.kind {
+                1 => Msg::Task(self.body.task),
+                2 => Msg::Search(self.body.search),
+                3 => Msg::Reply(self.body.reply),
+                4 => Msg::Proposal(self.body.proposal),
+                5 => Msg::Verdict(self.body.verdict),
+                6 => Msg::Commit(self.body.commit),
+                7 => Msg::Control(self.body.control),
+                8 => Msg::Record(self.body.record),
+                _ => return None,
+            })
+        }
+    }
+}
+
+/// A fresh prefix for one run: process id and time, so concurrent runs never collide.
+pub fn new_prefix() -> String {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    format!("iziman_{:x}_{:x}_", std::process::id(), nanos & 0xFFFF_FFFF_FFFF)
+}
+
+fn config(prefix: &str) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    config.global.prefix = tr!(FileName::new(prefix.as_bytes()), format!("prefix {prefix:?}"))?;
+    Ok(config)
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    tr!(ServiceName::new(name), format!("service name {name}"))
+}
+
+/// A node of one run.
+pub struct Transport {
+    node: Node<Ipc>,
+    slot: usize,
+    seq: u64,
+}
+
+impl std::fmt::Debug for Transport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Transport {{ slot: {} }}", self.slot)
+    }
+}
+
+type Pub = Publisher<Ipc, Wire, ()>;
+type Sub = Subscriber<Ipc, Wire, ()>;
+
+/// Sends to one slot: its `in` publisher (or, for the launcher's slot, nothing) and its wake-up.
+pub struct Outlet {
+    publisher: Option<Pub>,
+    notifier: Notifier<Ipc>,
+}
+
+/// Receives from one slot's `out` service.
+pub struct Inlet {
+    subscriber: Sub,
+}
+
+/// Wakes this process.
+pub struct Wakeup {
+    listener: Listener<Ipc>,
+}
+
+impl Transport {
+    /// Opens a node for `slot` in the run with this prefix. Signals are left to the process.
+    pub fn new(prefix: &str, slot: usize, name: &str) -> Result<Self, TransportError> {
+        let config = config(prefix)?;
+        let node_name = tr!(NodeName::new(name), format!("node name {name}"))?;
+        let node = tr!(
+            NodeBuilder::new()
+                .config(&config)
+                .name(&node_name)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<Ipc>(),
+            "node creation"
+        )?;
+        Ok(Self { node, slot, seq: 0 })
+    }
+
+    /// This process's slot.
+    pub fn slot(&self) -> usize {
+        self.slot
+    }
+
+    fn pubsub(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Wire, ()>, TransportError> {
+        tr!(
+            self.node
+                .service_builder(&service_name(name)?)
+                .publish_subscribe::<Wire>()
+                .max_publishers(MAX_PUBLISHERS)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_nodes(MAX_NODES)
+                .subscriber_max_buffer_size(BUFFER)
+                .history_size(0)
+                .open_or_create(),
+            format!("service {name}")
+        )
+    }
+
+    fn event(&self, slot: usize) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+        let name = format!("iziman/ev/{slot}");
+        tr!(
+            self.node
+                .service_builder(&service_name(&name)?)
+                .event()
+                .max_notifiers(MAX_NOTIFIERS)
+                .max_listeners(MAX_LISTENERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create(),
+            format!("service {name}")
+        )
+    }
+
+    /// A sender to `slot`: its `in` service (for agent slots) and its wake-up.
+    pub fn outlet(&self, slot: usize) -> Result<Outlet, TransportError> {
+        let publisher = if slot < AGENTS {
+            Some(tr!(self.pubsub(&format!("iziman/in/{slot}"))?.publisher_builder().create(), "publisher")?)
+        } else {
+            None
+        };
+        let notifier = tr!(self.event(slot)?.notifier_builder().create(), "notifier")?;
+        Ok(Outlet { publisher, notifier })
+    }
+
+    /// This process's own `out` publisher; `wake` are the slots to notify after each send.
+    pub fn own_outlet(&self) -> Result<Pub, TransportError> {
+        tr!(self.pubsub(&format!("iziman/out/{}", self.slot))?.publisher_builder().create(), "publisher")
+    }
+
+    /// A notifier of `slot`'s wake-up.
+    pub fn notifier(&self, slot: usize) -> Result<Notifier<Ipc>, TransportError> {
+        tr!(self.event(slot)?.notifier_builder().create(), "notifier")
+    }
+
+    /// A receiver of `slot`'s `out` service.
+    pub fn inlet(&self, slot: usize) -> Result<Inlet, TransportError> {
+        let s = tr!(
+            self.pubsub(&format!("iziman/out/{slot}"))?.subscriber_builder().buffer_size(BUFFER).create(),
+            "subscriber"
+        )?;
+        Ok(Inlet { subscriber: s })
+    }
+
+    /// A receiver of this process's own `in` service.
+    pub fn own_inlet(&self) -> Result<Inlet, TransportError> {
+        let s = tr!(
+            self.pubsub(&format!("iziman/in/{}", self.slot))?.subscriber_builder().buffer_size(BUFFER).create(),
+            "subscriber"
+        )?;
+        Ok(Inlet { subscriber: s })
+    }
+
+    /// This process's wake-up listener.
+    pub fn wakeup(&self) -> Result<Wakeup, TransportError> {
+        Ok(Wakeup { listener: tr!(self.event(self.slot)?.listener_builder().create(), "listener")? })
+    }
+
+    /// The next sequence number of this process.
+    pub fn next_seq(&mut self) -> u64 {
+        self.seq += 1;
+        self.seq
+    }
+
+    /// Removes what dead processes of this run left behind (their ports and node files).
+    pub fn cleanup_dead(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+    }
+}
+
+/// Publishes `msg` with `publisher` as `from`, then wakes every notifier.
+pub fn publish(
+    publisher: &Pub,
+    wake: &[&Notifier<Ipc>],
+    from: usize,
+    seq: u64,
+    msg: &Msg,
+) -> Result<(), TransportError> {
+    let sample = tr!(publisher.loan_uninit(), "loan")?;
+    tr!(sample.write_payload(Wire::new(from, seq, msg)).send(), "send")?;
+    for n in wake {
+        tr!(n.notify(), "notify")?;
+    }
+    Ok(())
+}
+
+impl Outlet {
+    /// Sends `msg` to this outlet's slot and wakes it.
+    pub fn send(&self, from: usize, seq: u64, msg: &Msg) -> Result<(), TransportError> {
+        match &self.publisher {
+            Some(p) => publish(p, &[&self.notifier], from, seq, msg),
+            None => self.wake(),
+        }
+    }
+
+    /// Only wakes this outlet's slot.
+    pub fn wake(&self) -> Result<(), TransportError> {
+        tr!(self.notifier.notify(), "notify").map(|_| ())
+    }
+}
+
+impl Inlet {
+    /// The next sample, if any.
+    pub fn receive(&self) -> Result<Option<Wire>, TransportError> {
+        Ok(tr!(self.subscriber.receive(), "receive")?.map(|s| *s))
+    }
+}
+
+impl Wakeup {
+    /// Blocks until woken or `timeout`, then drains every pending wake-up (so the next wait does
+    /// not return at once). Returns whether anything woke it.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, TransportError> {
+        let n = tr!(self.listener.timed_wait(|_| {}, timeout), "wait")?;
+        let more = tr!(self.listener.try_wait(|_| {}), "drain")?;
+        Ok(n + more > 0)
+    }
+}
+
+/// Removes every file of the run with this prefix from `/dev/shm` and iceoryx2's root
+/// (`/tmp/iceoryx2`). Call it only when no process of the run is alive.
+pub fn cleanup_prefix(prefix: &str) -> usize {
+    fn walk(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let path = e.path();
+            let name = e.file_name().to_string_lossy().to_string();
+            let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
+            if name.starts_with(prefix) {
+                let ok =
+                    if is_dir { std::fs::remove_dir_all(&path).is_ok() } else { std::fs::remove_file(&path).is_ok() };
+                *removed += ok as usize;
+            } else if is_dir {
+                walk(&path, prefix, removed);
+            }
+        }
+    }
+    let mut removed = 0;
+    walk(std::path::Path::new("/dev/shm"), prefix, &mut removed);
+    walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut removed);
+    removed
+}
+
+/// Files of this run still present (for tests and the launcher's final check).
+pub fn leftovers(prefix: &str) -> Vec<std::path::PathBuf> {
+    fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(path);
+            } else if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                walk(&path, prefix, out);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(std::path::Path::new("/dev/shm"), prefix, &mut out);
+    walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut out);
+    out
+}
