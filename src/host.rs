@@ -176,6 +176,7 @@ pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostEr
 /// `main` of the built-in agent binaries: swarm, stability or coordinator by slot.
 pub fn agent_main() -> std::process::ExitCode {
     let args = AgentArgs::parse();
+
     init_tracing(args.log.as_deref());
     match run_agent(&args) {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -164,7 +164,8 @@ impl Children {
                 // then stops the agents in order. The parent-death signal kills the agent if the
                 // launcher dies, however it dies.
                 libc::setpgid(0, 0);
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                // Variadic: the signal must travel as an unsigned long.
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
                 Ok(())
             });
         }
@@ -209,6 +210,10 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
             });
         }
     };
+    let stale = transport::cleanup_stale_runs();
+    if stale > 0 {
+        info!(files = stale, "removed the files of earlier runs whose launcher died");
+    }
     let prefix = transport::new_prefix();
     let result = rt.block_on(supervise(cfg, opts, &prefix));
     drop(rt);
@@ -364,12 +369,10 @@ async fn drive(
             if let Some(until) = awaiting[slot]
                 && Instant::now() > until
             {
-                {
-                    if !started {
-                        return Err(LaunchError::NotReady(slot_name(slot)));
-                    }
-                    restart!(slot, "it did not say hello in time");
+                if !started {
+                    return Err(LaunchError::NotReady(slot_name(slot)));
                 }
+                restart!(slot, "it did not say hello in time");
             }
         }
         for slot in 0..AGENTS {

@@ -435,3 +435,39 @@ pub fn leftovers(prefix: &str) -> Vec<std::path::PathBuf> {
     walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut out);
     out
 }
+
+/// Removes the files of earlier runs whose launcher is dead (a launcher killed with SIGKILL
+/// cannot clean up after itself; its agents die with it, and the next run sweeps up). A prefix
+/// is `iziman_<launcher pid in hex>_<time>_`; a run whose pid is alive is left alone.
+pub fn cleanup_stale_runs() -> usize {
+    let mut prefixes = std::collections::BTreeSet::new();
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        collect_prefixes(std::path::Path::new(root), &mut prefixes);
+    }
+    let mut removed = 0;
+    for (prefix, pid) in prefixes {
+        // SAFETY: kill with signal 0 only checks that the process exists.
+        let alive = unsafe { libc::kill(pid as i32, 0) == 0 || *libc::__errno_location() != libc::ESRCH };
+        if !alive {
+            removed += cleanup_prefix(&prefix);
+        }
+    }
+    removed
+}
+
+fn collect_prefixes(dir: &std::path::Path, out: &mut std::collections::BTreeSet<(String, u32)>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if let Some(rest) = name.strip_prefix("iziman_") {
+            let mut parts = rest.splitn(3, '_');
+            if let (Some(pid), Some(time), Some(_)) = (parts.next(), parts.next(), parts.next())
+                && let Ok(n) = u32::from_str_radix(pid, 16)
+            {
+                out.insert((format!("iziman_{pid}_{time}_"), n));
+            }
+        } else if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            collect_prefixes(&e.path(), out);
+        }
+    }
+}
