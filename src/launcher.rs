@@ -54,6 +54,8 @@ pub struct LaunchOutcome {
     pub processes: Vec<(String, u32)>,
     /// Restarts made.
     pub restarts: u64,
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
 }
 
 /// Why a multi-process run did not complete.
@@ -104,6 +106,8 @@ pub struct LaunchFailure {
     pub error: LaunchError,
     /// The journal so far.
     pub journal: Vec<Record>,
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
 }
 
 struct Exit {
@@ -207,6 +211,7 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
             return Err(LaunchFailure {
                 error: LaunchError::Spawn { program: "tokio runtime".into(), error: e },
                 journal: Vec::new(),
+                prefix: String::new(),
             });
         }
     };
@@ -215,7 +220,10 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
         info!(files = stale, "removed the files of earlier runs whose launcher died");
     }
     let prefix = transport::new_prefix();
-    let result = rt.block_on(supervise(cfg, opts, &prefix));
+    let result = rt.block_on(supervise(cfg, opts, &prefix)).map_err(|mut f| {
+        f.prefix = prefix.clone();
+        f
+    });
     drop(rt);
     let removed = transport::cleanup_prefix(&prefix);
     info!(prefix, removed, "run files removed");
@@ -231,7 +239,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| open_ports(&t).map(|p| (t, p)));
     let (t, mut ports) = match opened {
         Ok(tp) => tp,
-        Err(e) => return Err(LaunchFailure { error: e.into(), journal }),
+        Err(e) => return Err(LaunchFailure { error: e.into(), journal, prefix: prefix.into() }),
     };
     // The wake-up bridge: iceoryx2 listeners block, so one lives on its own thread and turns
     // wake-ups into channel messages for this task.
@@ -290,11 +298,14 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     drop(t);
     match outcome {
         Ok(restarts) => {
-            let walk = Walk::from_journal(&Model::new(cfg), &journal)
-                .map_err(|e| LaunchFailure { error: LaunchError::Journal(e.to_string()), journal: journal.clone() })?;
-            Ok(LaunchOutcome { walk, processes: children.started.clone(), restarts })
+            let walk = Walk::from_journal(&Model::new(cfg), &journal).map_err(|e| LaunchFailure {
+                error: LaunchError::Journal(e.to_string()),
+                journal: journal.clone(),
+                prefix: prefix.into(),
+            })?;
+            Ok(LaunchOutcome { walk, processes: children.started.clone(), restarts, prefix: prefix.into() })
         }
-        Err(error) => Err(LaunchFailure { error, journal }),
+        Err(error) => Err(LaunchFailure { error, journal, prefix: prefix.into() }),
     }
 }
 

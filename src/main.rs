@@ -85,13 +85,14 @@ fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log:
                     mode: "multi-process",
                     processes: o.processes,
                     restarts: o.restarts,
+                    prefix: o.prefix,
                 };
                 (o.walk, info)
             }
             Err(f) => {
                 let partial =
                     Walk::from_journal(&Model::new(&cfg), &f.journal).ok().map(|w| trajectory_csv(&w, cfg.gait.dt));
-                let _ = write_incomplete(out, &f.error.to_string(), f.journal.len(), partial.as_deref());
+                let _ = write_incomplete(out, &f.error.to_string(), f.journal.len(), &f.prefix, partial.as_deref());
                 return Err(match f.error {
                     LaunchError::Interrupted => Failure::Interrupted,
                     e => Failure::Run(anyhow::Error::new(e).context("the walk failed")),

@@ -72,12 +72,14 @@ pub struct RunInfo {
     pub processes: Vec<(String, u32)>,
     /// Agent restarts.
     pub restarts: u64,
+    /// The run's iceoryx2 prefix (empty in one process).
+    pub prefix: String,
 }
 
 impl RunInfo {
     /// A one-process run.
     pub fn in_process(wall_s: f64) -> Self {
-        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0 }
+        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0, prefix: String::new() }
     }
 }
 
@@ -117,6 +119,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "mode": info.mode,
         "processes": info.processes.iter().map(|(role, pid)| json!({"role": role, "pid": pid})).collect::<Vec<_>>(),
         "restarts": info.restarts,
+        "prefix": info.prefix,
         "walker": {
             "height_m": w.height,
             "mass_kg": w.mass,
@@ -192,7 +195,13 @@ pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()>
 
 /// Marks a run directory as incomplete: `incomplete.json` says why and how far the walk got, and
 /// no `trajectory.csv` or `summary.json` that could pass for a whole run is left in it.
-pub fn write_incomplete(dir: &Path, reason: &str, frames: usize, partial: Option<&str>) -> std::io::Result<()> {
+pub fn write_incomplete(
+    dir: &Path,
+    reason: &str,
+    frames: usize,
+    prefix: &str,
+    partial: Option<&str>,
+) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     for stale in ["trajectory.csv", "summary.json"] {
         let _ = std::fs::remove_file(dir.join(stale));
@@ -200,7 +209,7 @@ pub fn write_incomplete(dir: &Path, reason: &str, frames: usize, partial: Option
     if let Some(csv) = partial {
         write_atomic(dir, "trajectory.partial.csv", csv.as_bytes())?;
     }
-    let doc = json!({ "complete": false, "reason": reason, "frames_committed": frames });
+    let doc = json!({ "complete": false, "reason": reason, "frames_committed": frames, "prefix": prefix });
     write_atomic(dir, "incomplete.json", format!("{doc:#}\n").as_bytes())
 }
 

@@ -3,6 +3,7 @@
 mod bad_input;
 mod check;
 mod gait;
+mod runtime;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -1,0 +1,320 @@
+//! The multi-process runtime: the same bytes as one process, supervision, faults, clean-up.
+//! These tests start real agent processes; they run one at a time (`SERIAL`) so that their
+//! deadlines are not fighting each other for the two cores.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use crate::{iziman, root, summary};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn bin(name: &str) -> String {
+    let iziman = PathBuf::from(env!("CARGO_BIN_EXE_iziman"));
+    iziman.with_file_name(name).display().to_string()
+}
+
+/// A configuration file: the default walk with `extra` TOML appended (tables must come last).
+fn config(dir: &Path, name: &str, particles: usize, extra: &str) -> PathBuf {
+    let base = std::fs::read_to_string(root().join("config/walk.toml")).unwrap();
+    let text = base.replace("particles = 20", &format!("particles = {particles}")) + "\n" + extra;
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
+    let mut args = vec!["run".to_string(), cfg.display().to_string(), "--out".into(), out.display().to_string()];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    Command::new(env!("CARGO_BIN_EXE_iziman"))
+        .args(&args)
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Live (not zombie) children of `pid`, with their command lines.
+fn children(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else { continue };
+        let after = &stat[stat.rfind(')').unwrap() + 2..];
+        let f: Vec<&str> = after.split(' ').collect();
+        if f[1].parse::<u32>().ok() == Some(pid) && f[0] != "Z" {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+            out.push((p, String::from_utf8_lossy(&cmd).replace('\0', " ")));
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| !s[s.rfind(')').unwrap() + 2..].starts_with('Z'))
+        .unwrap_or(false)
+}
+
+fn wait_for_agents(launcher: u32) -> Vec<(u32, String)> {
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        // Between fork and exec a child still shows the launcher's command line.
+        let c = children(launcher);
+        if c.len() == 8 && c.iter().all(|(_, cmd)| cmd.contains("--slot")) {
+            return c;
+        }
+        assert!(Instant::now() < until, "the launcher did not start eight agents: {c:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn slot_pid(agents: &[(u32, String)], slot: usize) -> u32 {
+    agents
+        .iter()
+        .find(|(_, c)| c.contains(&format!("--slot {slot} ")) || c.ends_with(&format!("--slot {slot}")))
+        .unwrap()
+        .0
+}
+
+fn finish(child: Child) -> (i32, String) {
+    let out = child.wait_with_output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).to_string())
+}
+
+/// No process of the run alive, no file of its prefix left.
+fn assert_clean(agents: &[(u32, String)], prefix: &str) {
+    let until = Instant::now() + Duration::from_secs(2);
+    while agents.iter().any(|(p, _)| alive(*p)) && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let live: Vec<_> = agents.iter().filter(|(p, _)| alive(*p)).collect();
+    assert!(live.is_empty(), "agents left running: {live:?}");
+    assert!(!prefix.is_empty());
+    let left = iziman::transport::leftovers(prefix);
+    assert!(left.is_empty(), "files left behind: {left:?}");
+}
+
+fn in_process_reference(cfg: &Path, dir: &Path) -> Vec<u8> {
+    let out = dir.join("reference");
+    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read(out.join("trajectory.csv")).unwrap()
+}
+
+fn trajectory(dir: &Path) -> Vec<u8> {
+    std::fs::read(dir.join("trajectory.csv")).unwrap()
+}
+
+#[test]
+fn eight_processes_write_the_bytes_of_one() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    for (name, seeds) in [("walk", &["1", "2"][..]), ("human", &["3"][..])] {
+        for seed in seeds {
+            let cfg = root().join(format!("config/{name}.toml"));
+            let (one, many) =
+                (dir.path().join(format!("{name}{seed}-one")), dir.path().join(format!("{name}{seed}-many")));
+            for (out, flag) in [(&one, "--in-process"), (&many, "--seed")] {
+                let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--seed", seed];
+                if flag == "--in-process" {
+                    args.push(flag);
+                }
+                let o = iziman(&args);
+                assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            }
+            assert!(trajectory(&one) == trajectory(&many), "{name} seed {seed}: multi-process bytes differ");
+            let s = summary(&many);
+            assert_eq!(s["mode"], "multi-process");
+            assert_eq!(s["restarts"], 0);
+            let pids: std::collections::BTreeSet<u64> =
+                s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap()).collect();
+            assert_eq!(pids.len(), 8, "eight agent processes");
+            let prefix = s["prefix"].as_str().unwrap();
+            assert!(iziman::transport::leftovers(prefix).is_empty());
+        }
+    }
+}
+
+#[test]
+fn killing_any_agent_mid_walk_changes_nothing_but_the_restart_count() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 200, "");
+    let reference = in_process_reference(&cfg, dir.path());
+    for slot in [1usize, 6, 7] {
+        let out = dir.path().join(format!("killed{slot}"));
+        let child = launch(&cfg, &out, &[]);
+        let agents = wait_for_agents(child.id());
+        std::thread::sleep(Duration::from_millis(700));
+        let victim = slot_pid(&agents, slot);
+        // SAFETY: kill(2) on a pid we just read.
+        unsafe { libc::kill(victim as i32, libc::SIGKILL) };
+        let (code, err) = finish(child);
+        assert_eq!(code, 0, "slot {slot}: {err}");
+        assert!(trajectory(&out) == reference, "slot {slot}: the walk after the restart differs");
+        let s = summary(&out);
+        assert_eq!(s["restarts"], 1, "slot {slot}");
+        assert_eq!(s["processes"].as_array().unwrap().len(), 9);
+        assert_clean(&agents, s["prefix"].as_str().unwrap());
+    }
+}
+
+#[test]
+fn ctrl_c_stops_everything_within_two_seconds() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let out = dir.path().join("interrupted");
+    let child = launch(&cfg, &out, &[]);
+    let agents = wait_for_agents(child.id());
+    std::thread::sleep(Duration::from_millis(500));
+    let t0 = Instant::now();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (code, err) = finish(child);
+    assert!(t0.elapsed() < Duration::from_secs(2), "took {:?}", t0.elapsed());
+    assert_eq!(code, 130, "{err}");
+    assert!(!out.join("trajectory.csv").exists(), "a trajectory after Ctrl-C");
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert_eq!(inc["complete"], false);
+    assert_clean(&agents, inc["prefix"].as_str().unwrap());
+}
+
+#[test]
+fn agents_die_with_a_sigkilled_launcher_and_the_next_run_sweeps_its_files() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let child = launch(&cfg, &dir.path().join("k"), &[]);
+    let launcher = child.id();
+    let agents = wait_for_agents(launcher);
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(launcher as i32, libc::SIGKILL) };
+    let _ = finish(child);
+    let until = Instant::now() + Duration::from_secs(2);
+    while agents.iter().any(|(p, _)| alive(*p)) && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(agents.iter().all(|(p, _)| !alive(*p)), "agents outlived their launcher");
+    let prefix = format!("iziman_{launcher:x}_");
+    let stale = |p: &str| iziman::transport::leftovers(p).len();
+    assert!(stale(&prefix) > 0, "a SIGKILLed launcher cannot clean up; the test expects its files");
+    let o = iziman(&["run", "--out", dir.path().join("next").to_str().unwrap()]);
+    assert!(o.status.success());
+    assert_eq!(stale(&prefix), 0, "the next run did not sweep the dead run's files");
+}
+
+fn faulty_run(
+    joint: &str,
+    program: &[&str],
+    particles: usize,
+    launch_extra: &str,
+) -> (tempfile::TempDir, i32, String, Vec<u8>) {
+    let dir = tempfile::tempdir().unwrap();
+    let plain = config(dir.path(), "plain.toml", particles, "");
+    let reference = in_process_reference(&plain, dir.path());
+    let cmd: Vec<String> = program.iter().map(|s| format!("{s:?}")).collect();
+    let extra = format!("[launch]\n{launch_extra}\n[launch.joints]\n{joint} = [{}]\n", cmd.join(", "));
+    let cfg = config(dir.path(), "faulty.toml", particles, &extra);
+    let out = dir.path().join("out");
+    let child = launch(&cfg, &out, &[]);
+    let (code, err) = finish(child);
+    (dir, code, err, reference)
+}
+
+#[test]
+fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
+    let _g = serial();
+    let marker = tempfile::tempdir().unwrap();
+    let m = marker.path().join("crashed").display().to_string();
+    let (dir, code, err, reference) =
+        faulty_run("r_ankle", &[&bin("iziman-fault-crash"), "--after", "60", "--marker", &m], 20, "");
+    assert_eq!(code, 0, "{err}");
+    let out = dir.path().join("out");
+    assert!(trajectory(&out) == reference);
+    assert_eq!(summary(&out)["restarts"], 1);
+    assert!(Path::new(&m).exists(), "the fault agent never crashed");
+}
+
+#[test]
+fn a_silent_agent_is_treated_as_dead() {
+    let _g = serial();
+    let marker = tempfile::tempdir().unwrap();
+    let m = marker.path().join("silent").display().to_string();
+    let (dir, code, err, reference) =
+        faulty_run("l_hip", &[&bin("iziman-fault-hang"), "--after", "40", "--marker", &m], 20, "deadline_ms = 400");
+    assert_eq!(code, 0, "{err}");
+    let out = dir.path().join("out");
+    assert!(trajectory(&out) == reference);
+    assert_eq!(summary(&out)["restarts"], 1);
+    assert!(err.contains("deadline missed"), "no trace of the missed deadline:\n{err}");
+}
+
+#[test]
+fn an_agent_that_ignores_sigterm_is_killed() {
+    let _g = serial();
+    let (dir, code, err, reference) = faulty_run("l_ankle", &[&bin("iziman-fault-ignore-term")], 20, "grace_ms = 200");
+    assert_eq!(code, 0, "{err}");
+    let out = dir.path().join("out");
+    assert!(trajectory(&out) == reference);
+    let s = summary(&out);
+    let pids: Vec<u32> = s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap() as u32).collect();
+    assert!(pids.iter().all(|p| !alive(*p)), "an agent survived the stop ladder");
+    assert!(iziman::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn messages_outside_the_hierarchy_are_dropped() {
+    let _g = serial();
+    let (dir, code, err, reference) = faulty_run("r_knee", &[&bin("iziman-fault-garbage")], 20, "");
+    assert_eq!(code, 0, "{err}");
+    let out = dir.path().join("out");
+    assert!(trajectory(&out) == reference, "a message outside the hierarchy was acted on");
+    assert!(err.contains("message outside the protocol dropped"), "no trace of the dropped messages");
+    assert_eq!(summary(&out)["restarts"], 0);
+}
+
+#[test]
+fn when_restarts_run_out_the_run_fails_and_says_so() {
+    let _g = serial();
+    let (dir, code, err, _) =
+        faulty_run("l_knee", &[&bin("iziman-fault-hang"), "--after", "0"], 20, "deadline_ms = 200\nmax_restarts = 2");
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("restarts"), "{err}");
+    let out = dir.path().join("out");
+    assert!(!out.join("trajectory.csv").exists());
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert_eq!(inc["complete"], false);
+    assert!(iziman::transport::leftovers(inc["prefix"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn two_walks_at_once_do_not_see_each_other() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = root().join("config/walk.toml");
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let ca = launch(&cfg, &a, &["--seed", "11"]);
+    let cb = launch(&cfg, &b, &["--seed", "12"]);
+    let (ea, eb) = (finish(ca), finish(cb));
+    assert_eq!(ea.0, 0, "{}", ea.1);
+    assert_eq!(eb.0, 0, "{}", eb.1);
+    for (out, seed) in [(&a, "11"), (&b, "12")] {
+        let solo = dir.path().join(format!("solo{seed}"));
+        let o =
+            iziman(&["run", cfg.to_str().unwrap(), "--out", solo.to_str().unwrap(), "--seed", seed, "--in-process"]);
+        assert!(o.status.success());
+        assert!(trajectory(out) == trajectory(&solo), "seed {seed}: a concurrent run changed the walk");
+    }
+}
