@@ -82,6 +82,11 @@ pub struct LaunchConfig {
     pub grace_ms: u64,
     /// How long every agent gets to say hello at start (or after a restart), ms.
     pub ready_timeout_ms: u64,
+    /// Where the agents run: `"one-core"` pins every agent to the core the launcher starts on
+    /// (the protocol asks one agent at a time, so nothing runs in parallel to lose, and a
+    /// same-core wake-up costs a few microseconds instead of about 70); `"none"` lets the kernel
+    /// place them.
+    pub pin: Pinning,
     /// Program and arguments of the joint swarms.
     pub swarm: Vec<String>,
     /// Program and arguments of the stability agent.
@@ -100,12 +105,23 @@ impl Default for LaunchConfig {
             restart_window_s: 60.0,
             grace_ms: 500,
             ready_timeout_ms: 10_000,
+            pin: Pinning::OneCore,
             swarm: vec!["iziman-swarm".into()],
             stability: vec!["iziman-stability".into()],
             coordinator: vec!["iziman-coordinator".into()],
             joints: Default::default(),
         }
     }
+}
+
+/// CPU placement of the agent processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pinning {
+    /// Every agent on the core the launcher started on.
+    OneCore,
+    /// Wherever the kernel puts them.
+    None,
 }
 
 fn default_seed() -> u64 {

@@ -295,6 +295,11 @@ impl Bus for ProcessBus {
         self.to[slot_of(to)].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
 
+    fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
+        let seq = self.t.next_seq();
+        self.to[slot_of(to)].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+    }
+
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
         let slot = slot_of(from);
         let until = Instant::now() + self.deadline;
@@ -350,7 +355,9 @@ impl Bus for ProcessBus {
     }
 
     fn record(&mut self, record: &Record) -> Result<(), BusError> {
-        self.tell_launcher(&Msg::Record(*record)).map_err(|e| BusError::Transport(e.to_string()))
+        // Quiet: the launcher drains records on its own tick and on every other wake-up.
+        let seq = self.t.next_seq();
+        publish(&self.out, &[], COORDINATOR, seq, &Msg::Record(*record)).map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn journal(&mut self, frame: u32) -> Result<Option<Record>, BusError> {

@@ -25,7 +25,7 @@ use tokio::sync::mpsc;
 use tracing::{info, warn};
 
 use crate::agents::coordinator::Walk;
-use crate::config::RunConfig;
+use crate::config::{Pinning, RunConfig};
 use crate::gait::Model;
 use crate::host::slot_name;
 use crate::kinematics::JointId;
@@ -56,6 +56,8 @@ pub struct LaunchOutcome {
     pub restarts: u64,
     /// The run's iceoryx2 prefix.
     pub prefix: String,
+    /// Seconds from the coordinator's start to its last frame (no process start-up or stop).
+    pub walk_s: f64,
 }
 
 /// Why a multi-process run did not complete.
@@ -116,6 +118,8 @@ struct Exit {
 }
 
 struct Children {
+    /// The core every agent is pinned to, if any.
+    cpu: Option<usize>,
     pids: [Option<u32>; AGENTS],
     generation: [u32; AGENTS],
     exits: mpsc::UnboundedSender<Exit>,
@@ -161,9 +165,15 @@ impl Children {
         let (program, args) = command(cfg, opts, prefix, slot);
         let mut cmd = tokio::process::Command::new(&program);
         cmd.args(&args).stdin(std::process::Stdio::null()).kill_on_drop(true);
+        let cpu = self.cpu;
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
+                if let Some(cpu) = cpu {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(cpu, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
                 // Its own process group: a Ctrl-C at the terminal reaches the launcher only, which
                 // then stops the agents in order. The parent-death signal kills the agent if the
                 // launcher dies, however it dies.
@@ -233,8 +243,13 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
 async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Result<LaunchOutcome, LaunchFailure> {
     let mut journal: Vec<Record> = Vec::new();
     let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
+    let cpu = match cfg.launch.pin {
+        // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
+        Pinning::OneCore => usize::try_from(unsafe { libc::sched_getcpu() }).ok(),
+        Pinning::None => None,
+    };
     let mut children =
-        Children { pids: [None; AGENTS], generation: [0; AGENTS], exits: exit_tx, alive: 0, started: Vec::new() };
+        Children { cpu, pids: [None; AGENTS], generation: [0; AGENTS], exits: exit_tx, alive: 0, started: Vec::new() };
     let stop_bridge = Arc::new(AtomicBool::new(false));
     let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| open_ports(&t).map(|p| (t, p)));
     let (t, mut ports) = match opened {
@@ -263,8 +278,10 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
             }
         })
     };
+    let mut walk_s = 0.0;
     let outcome =
-        drive(cfg, opts, prefix, &t, &mut ports, &mut journal, &mut children, &mut exit_rx, &mut wake_rx).await;
+        drive(cfg, opts, prefix, &t, &mut ports, &mut journal, &mut children, &mut exit_rx, &mut wake_rx, &mut walk_s)
+            .await;
     // The stop ladder, whatever happened.
     let grace = Duration::from_millis(cfg.launch.grace_ms);
     for slot in 0..AGENTS {
@@ -303,7 +320,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
                 journal: journal.clone(),
                 prefix: prefix.into(),
             })?;
-            Ok(LaunchOutcome { walk, processes: children.started.clone(), restarts, prefix: prefix.into() })
+            Ok(LaunchOutcome { walk, processes: children.started.clone(), restarts, prefix: prefix.into(), walk_s })
         }
         Err(error) => Err(LaunchFailure { error, journal, prefix: prefix.into() }),
     }
@@ -328,7 +345,9 @@ async fn drive(
     children: &mut Children,
     exit_rx: &mut mpsc::UnboundedReceiver<Exit>,
     wake_rx: &mut mpsc::UnboundedReceiver<()>,
+    walk_s: &mut f64,
 ) -> Result<u64, LaunchError> {
+    let mut walk_start = Instant::now();
     for slot in 0..AGENTS {
         children.spawn(cfg, opts, prefix, slot)?;
     }
@@ -399,6 +418,7 @@ async fn drive(
                             if !started && awaiting.iter().all(Option::is_none) {
                                 started = true;
                                 info!("every agent is ready; starting the walk");
+                                walk_start = Instant::now();
                                 ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
                             } else if started && slot == COORDINATOR {
                                 let n = journal.len() as u64;
@@ -432,7 +452,8 @@ async fn drive(
                                     journal.len()
                                 )));
                             }
-                            info!(frames = journal.len(), restarts = total_restarts, "walk complete");
+                            *walk_s = walk_start.elapsed().as_secs_f64();
+                            info!(frames = journal.len(), restarts = total_restarts, walk_s = *walk_s, "walk complete");
                             return Ok(total_restarts);
                         }
                         Ok(ControlKind::Failed) if slot == COORDINATOR => {

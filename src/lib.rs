@@ -18,6 +18,7 @@
 //! Everything below [`runtime`] is pure: no I/O, no clocks, no global state.
 
 #![deny(missing_docs)]
+#![recursion_limit = "256"]
 
 pub mod agents;
 pub mod check;

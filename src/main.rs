@@ -86,6 +86,7 @@ fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log:
                     processes: o.processes,
                     restarts: o.restarts,
                     prefix: o.prefix,
+                    walk_s: o.walk_s,
                 };
                 (o.walk, info)
             }

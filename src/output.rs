@@ -74,12 +74,14 @@ pub struct RunInfo {
     pub restarts: u64,
     /// The run's iceoryx2 prefix (empty in one process).
     pub prefix: String,
+    /// Seconds of the walk itself: `wall_s` less process start-up and stop.
+    pub walk_s: f64,
 }
 
 impl RunInfo {
     /// A one-process run.
     pub fn in_process(wall_s: f64) -> Self {
-        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0, prefix: String::new() }
+        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0, prefix: String::new(), walk_s: wall_s }
     }
 }
 
@@ -116,6 +118,8 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "evaluations": walk.stats.evaluations,
         "rounds": walk.stats.rounds,
         "wall_s": info.wall_s,
+        "walk_s": info.walk_s,
+        "frames_per_s": walk.frames.len() as f64 / info.walk_s.max(1e-9),
         "mode": info.mode,
         "processes": info.processes.iter().map(|(role, pid)| json!({"role": role, "pid": pid})).collect::<Vec<_>>(),
         "restarts": info.restarts,

@@ -370,6 +370,15 @@ impl Outlet {
         }
     }
 
+    /// Sends `msg` without waking the slot: it reads it with the next message that does (the
+    /// order of one sender's messages is kept).
+    pub fn post(&self, from: usize, seq: u64, msg: &Msg) -> Result<(), TransportError> {
+        match &self.publisher {
+            Some(p) => publish(p, &[], from, seq, msg),
+            None => Ok(()),
+        }
+    }
+
     /// Only wakes this outlet's slot.
     pub fn wake(&self) -> Result<(), TransportError> {
         tr!(self.notifier.notify(), "notify").map(|_| ())

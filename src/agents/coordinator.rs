@@ -47,6 +47,11 @@ pub enum BusError {
 pub trait Bus {
     /// Delivers `msg` to `to`.
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError>;
+    /// Delivers `msg` to `to` without waking it: it reads the message before the next one that
+    /// does wake it. For messages nobody waits on (tasks, commits), so they cost no wake-up.
+    fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
+        self.send(to, msg)
+    }
     /// Waits for the next message from `from` that `accept` takes. Anything else `from` sends
     /// meanwhile is outside the protocol: the bus drops it and traces it, and never returns it.
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError>;
@@ -245,9 +250,11 @@ impl Coordinator {
         &self.frames
     }
 
+    /// Posts `msg` to every agent: tasks and commits wake nobody; each agent reads them first
+    /// when the request that concerns it arrives.
     fn broadcast(&mut self, bus: &mut dyn Bus, msg: &Msg) -> Result<(), WalkError> {
         for a in Addr::all() {
-            bus.send(a, msg)?;
+            bus.post(a, msg)?;
         }
         Ok(())
     }
