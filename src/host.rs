@@ -20,7 +20,9 @@ use crate::config::{self, RunConfig};
 use crate::gait::Model;
 use crate::kinematics::JointId;
 use crate::protocol::{Control, ControlKind, Msg, Record};
-use crate::transport::{COORDINATOR, Inlet, LAUNCHER, Outlet, STABILITY, Transport, TransportError, Wakeup, publish};
+use crate::transport::{
+    COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, publish,
+};
 
 /// How long an agent waits on its listener before it checks that its parent is alive.
 const IDLE_CHECK: Duration = Duration::from_millis(500);
@@ -104,9 +106,9 @@ pub fn init_tracing(filter: Option<&str>) {
 pub struct AgentPorts {
     t: Transport,
     inbox: Inlet,
-    out: iceoryx2::port::publisher::Publisher<crate::transport::Ipc, crate::transport::Wire, ()>,
-    coordinator: iceoryx2::port::notifier::Notifier<crate::transport::Ipc>,
-    launcher: iceoryx2::port::notifier::Notifier<crate::transport::Ipc>,
+    out: Pub,
+    coordinator: Waker,
+    launcher: Waker,
     wake: Wakeup,
 }
 
@@ -216,8 +218,8 @@ pub struct ProcessBus {
     to: Vec<Outlet>,
     from: Vec<Inlet>,
     control: Inlet,
-    out: iceoryx2::port::publisher::Publisher<crate::transport::Ipc, crate::transport::Wire, ()>,
-    launcher: iceoryx2::port::notifier::Notifier<crate::transport::Ipc>,
+    out: Pub,
+    launcher: Waker,
     wake: Wakeup,
     deadline: Duration,
     journal_len: u64,

@@ -50,8 +50,9 @@ pub struct LaunchOptions {
 pub struct LaunchOutcome {
     /// The walk, rebuilt from the journal.
     pub walk: Walk,
-    /// Role and pid of every agent process, restarted ones included, in start order.
-    pub processes: Vec<(String, u32)>,
+    /// Role, pid and peak resident memory (kB, when it was alive at the end) of every agent
+    /// process, restarted ones included, in start order.
+    pub processes: Vec<(String, u32, Option<u64>)>,
     /// Restarts made.
     pub restarts: u64,
     /// The run's iceoryx2 prefix.
@@ -282,6 +283,13 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     let outcome =
         drive(cfg, opts, prefix, &t, &mut ports, &mut journal, &mut children, &mut exit_rx, &mut wake_rx, &mut walk_s)
             .await;
+    // Peak memory of every agent still alive, read before it goes.
+    let mut peak_rss_kb = std::collections::BTreeMap::new();
+    for pid in children.pids.iter().flatten() {
+        if let Some(kb) = peak_rss(*pid) {
+            peak_rss_kb.insert(*pid, kb);
+        }
+    }
     // The stop ladder, whatever happened.
     let grace = Duration::from_millis(cfg.launch.grace_ms);
     for slot in 0..AGENTS {
@@ -320,7 +328,12 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
                 journal: journal.clone(),
                 prefix: prefix.into(),
             })?;
-            Ok(LaunchOutcome { walk, processes: children.started.clone(), restarts, prefix: prefix.into(), walk_s })
+            let processes = children
+                .started
+                .iter()
+                .map(|(role, pid)| (role.clone(), *pid, peak_rss_kb.get(pid).copied()))
+                .collect();
+            Ok(LaunchOutcome { walk, processes, restarts, prefix: prefix.into(), walk_s })
         }
         Err(error) => Err(LaunchFailure { error, journal, prefix: prefix.into() }),
     }
@@ -481,6 +494,13 @@ async fn drive(
             }
         }
     }
+}
+
+/// Peak resident set size of a live process, kB (`VmHWM`).
+fn peak_rss(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// The directory of the running executable (where the agent binaries are).

@@ -68,8 +68,8 @@ pub struct RunInfo {
     pub wall_s: f64,
     /// "in-process" or "multi-process".
     pub mode: &'static str,
-    /// Role and pid of every agent process (empty in one process).
-    pub processes: Vec<(String, u32)>,
+    /// Role, pid and peak RSS in kB of every agent process (empty in one process).
+    pub processes: Vec<(String, u32, Option<u64>)>,
     /// Agent restarts.
     pub restarts: u64,
     /// The run's iceoryx2 prefix (empty in one process).
@@ -121,7 +121,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "walk_s": info.walk_s,
         "frames_per_s": walk.frames.len() as f64 / info.walk_s.max(1e-9),
         "mode": info.mode,
-        "processes": info.processes.iter().map(|(role, pid)| json!({"role": role, "pid": pid})).collect::<Vec<_>>(),
+        "processes": info.processes.iter().map(|(role, pid, rss)| json!({"role": role, "pid": pid, "peak_rss_kb": rss})).collect::<Vec<_>>(),
         "restarts": info.restarts,
         "prefix": info.prefix,
         "walker": {

@@ -217,8 +217,11 @@ impl std::fmt::Debug for Transport {
     }
 }
 
-type Pub = Publisher<Ipc, Wire, ()>;
+/// A publisher of [`Wire`] samples (a process's own `out` service).
+pub type Pub = Publisher<Ipc, Wire, ()>;
 type Sub = Subscriber<Ipc, Wire, ()>;
+/// A notifier of one slot's wake-up.
+pub type Waker = Notifier<Ipc>;
 
 /// Sends to one slot: its `in` publisher (or, for the launcher's slot, nothing) and its wake-up.
 pub struct Outlet {

@@ -147,7 +147,7 @@ fn eight_processes_write_the_bytes_of_one() {
 fn killing_any_agent_mid_walk_changes_nothing_but_the_restart_count() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "slow.toml", 200, "");
+    let cfg = config(dir.path(), "slow.toml", 300, "");
     let reference = in_process_reference(&cfg, dir.path());
     for slot in [1usize, 6, 7] {
         let out = dir.path().join(format!("killed{slot}"));
@@ -169,6 +169,15 @@ fn killing_any_agent_mid_walk_changes_nothing_but_the_restart_count() {
 
 #[test]
 fn ctrl_c_stops_everything_within_two_seconds() {
+    interrupt_stops_everything_within_two_seconds(libc::SIGINT);
+}
+
+#[test]
+fn sigterm_stops_everything_within_two_seconds() {
+    interrupt_stops_everything_within_two_seconds(libc::SIGTERM);
+}
+
+fn interrupt_stops_everything_within_two_seconds(sig: i32) {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), "slow.toml", 400, "");
@@ -178,7 +187,7 @@ fn ctrl_c_stops_everything_within_two_seconds() {
     std::thread::sleep(Duration::from_millis(500));
     let t0 = Instant::now();
     // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    unsafe { libc::kill(child.id() as i32, sig) };
     let (code, err) = finish(child);
     assert!(t0.elapsed() < Duration::from_secs(2), "took {:?}", t0.elapsed());
     assert_eq!(code, 130, "{err}");
@@ -242,8 +251,12 @@ fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
     assert_eq!(code, 0, "{err}");
     let out = dir.path().join("out");
     assert!(trajectory(&out) == reference);
-    assert_eq!(summary(&out)["restarts"], 1);
+    let s = summary(&out);
+    assert_eq!(s["restarts"], 1);
     assert!(Path::new(&m).exists(), "the fault agent never crashed");
+    let pids: Vec<u32> = s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap() as u32).collect();
+    assert!(pids.iter().all(|p| !alive(*p)), "an agent outlived the run");
+    assert!(iziman::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty(), "the crash left files behind");
 }
 
 #[test]
