@@ -44,7 +44,7 @@ pub struct AgentArgs {
     #[arg(long)]
     pub slot: usize,
     /// Log filter (`RUST_LOG` syntax).
-    #[arg(long)]
+    #[arg(long = "agent-log")]
     pub log: Option<String>,
 }
 
@@ -177,8 +177,11 @@ pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostEr
 
 /// `main` of the built-in agent binaries: swarm, stability or coordinator by slot.
 pub fn agent_main() -> std::process::ExitCode {
-    let args = AgentArgs::parse();
+    run_agent_args(AgentArgs::parse())
+}
 
+/// Runs the agent these arguments name (also `iziman agent …`).
+pub fn run_agent_args(args: AgentArgs) -> std::process::ExitCode {
     init_tracing(args.log.as_deref());
     match run_agent(&args) {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -141,8 +141,17 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
         6 => &cfg.launch.stability,
         _ => &cfg.launch.coordinator,
     };
-    let program = if spec[0].contains('/') { PathBuf::from(&spec[0]) } else { opts.exe_dir.join(&spec[0]) };
+    let mut program = if spec[0].contains('/') { PathBuf::from(&spec[0]) } else { opts.exe_dir.join(&spec[0]) };
     let mut args: Vec<String> = spec[1..].to_vec();
+    // `cargo run` builds only the `iziman` binary: when a built-in agent binary is not beside it,
+    // the same agent runs as `iziman agent`.
+    let builtin = ["iziman-swarm", "iziman-stability", "iziman-coordinator"].contains(&spec[0].as_str());
+    if builtin && !program.exists() {
+        if let Ok(me) = std::env::current_exe() {
+            program = me;
+            args.insert(0, "agent".into());
+        }
+    }
     let config = std::fs::canonicalize(&opts.config_path).unwrap_or_else(|_| opts.config_path.clone());
     args.extend([
         "--prefix".into(),
@@ -156,7 +165,7 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
         args.extend(["--seed".into(), s.to_string()]);
     }
     if let Some(l) = &opts.log {
-        args.extend(["--log".into(), l.clone()]);
+        args.extend(["--agent-log".into(), l.clone()]);
     }
     (program, args)
 }

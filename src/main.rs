@@ -52,6 +52,10 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run one built-in agent (what `iziman run` starts when the agent binaries are not beside
+    /// this executable).
+    #[command(hide = true)]
+    Agent(iziman::host::AgentArgs),
 }
 
 /// Errors that are the user's input (exit code 2) versus failures of the run (exit code 1).
@@ -136,6 +140,9 @@ fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Command::Agent(args) = cli.command {
+        return iziman::host::run_agent_args(args);
+    }
     let filter = cli
         .log
         .clone()
@@ -147,6 +154,7 @@ fn main() -> ExitCode {
             run(config, out, *seed, *in_process, cli.log.as_deref()).map(|_| true)
         }
         Command::Check { dir, json } => check(dir, *json),
+        Command::Agent(_) => unreachable!("handled above"),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -331,3 +331,21 @@ fn two_walks_at_once_do_not_see_each_other() {
         assert!(trajectory(out) == trajectory(&solo), "seed {seed}: a concurrent run changed the walk");
     }
 }
+
+#[test]
+fn a_lone_iziman_binary_runs_its_agents_as_iziman_agent() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let lone = dir.path().join("iziman");
+    std::fs::copy(env!("CARGO_BIN_EXE_iziman"), &lone).unwrap();
+    let out = dir.path().join("out");
+    let cfg = root().join("config/walk.toml");
+    let o = Command::new(&lone).args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["processes"].as_array().unwrap().len(), 8);
+    let solo = dir.path().join("solo");
+    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", solo.to_str().unwrap(), "--in-process"]);
+    assert!(o.status.success());
+    assert!(trajectory(&out) == trajectory(&solo));
+}
