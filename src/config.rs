@@ -389,7 +389,7 @@ impl Default for GaitConfig {
 }
 
 /// Resolved swarm parameters (angles in radians).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SwarmParams {
     /// Search particles per joint swarm.
     pub particles: usize,
@@ -397,18 +397,8 @@ pub struct SwarmParams {
     pub iterations: usize,
     /// Exchange rounds per frame.
     pub rounds: usize,
-    /// Variant.
-    pub variant: PsoVariant,
-    /// Inertia weight.
-    pub inertia: f64,
-    /// Constriction factor.
-    pub chi: f64,
-    /// Personal coefficient.
-    pub c1: f64,
-    /// Social coefficient.
-    pub c2: f64,
-    /// Topology.
-    pub topology: Topology,
+    /// The coefficients of eq. 6.
+    pub pso: crate::pso::PsoParams,
     /// Search box half-width per frame, radians.
     pub search_step_rad: f64,
 }
@@ -712,12 +702,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
             particles,
             iterations,
             rounds,
-            variant: s.variant,
-            inertia,
-            chi,
-            c1,
-            c2,
-            topology: s.topology,
+            pso: crate::pso::PsoParams { variant: s.variant, inertia, chi, c1, c2, topology: s.topology },
             search_step_rad: (search_speed * dt).to_radians(),
         },
         gait: GaitParams {

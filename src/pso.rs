@@ -55,12 +55,6 @@ impl Default for PsoParams {
     }
 }
 
-impl From<&crate::config::SwarmParams> for PsoParams {
-    fn from(s: &crate::config::SwarmParams) -> Self {
-        Self { variant: s.variant, inertia: s.inertia, chi: s.chi, c1: s.c1, c2: s.c2, topology: s.topology }
-    }
-}
-
 /// A swarm of particles in a box of `D` dimensions.
 #[derive(Debug, Clone)]
 pub struct Swarm<const D: usize> {

@@ -12,7 +12,7 @@ use crate::config::SwarmParams;
 use crate::gait::{Coords, Model, Task, coords, coords_of, evaluate};
 use crate::kinematics::{Joint, JointId, Pose};
 use crate::protocol::{Msg, SearchReply, SearchRequest};
-use crate::pso::{PsoParams, Rng, Swarm, stream};
+use crate::pso::{Rng, Swarm, stream};
 
 /// The swarm of one joint.
 #[derive(Debug, Clone)]
@@ -35,7 +35,7 @@ impl JointSwarm {
     pub fn new(id: JointId, model: Model, params: SwarmParams, seed: u64) -> Self {
         Self {
             id,
-            pso: Swarm::new(params.particles, PsoParams::from(&params)),
+            pso: Swarm::new(params.particles, params.pso),
             rng: stream(seed, 0),
             seed,
             model,
