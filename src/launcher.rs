@@ -146,11 +146,12 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
     // `cargo run` builds only the `iziman` binary: when a built-in agent binary is not beside it,
     // the same agent runs as `iziman agent`.
     let builtin = ["iziman-swarm", "iziman-stability", "iziman-coordinator"].contains(&spec[0].as_str());
-    if builtin && !program.exists() {
-        if let Ok(me) = std::env::current_exe() {
-            program = me;
-            args.insert(0, "agent".into());
-        }
+    if builtin
+        && !program.exists()
+        && let Ok(me) = std::env::current_exe()
+    {
+        program = me;
+        args.insert(0, "agent".into());
     }
     let config = std::fs::canonicalize(&opts.config_path).unwrap_or_else(|_| opts.config_path.clone());
     args.extend([
