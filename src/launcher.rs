@@ -506,6 +506,32 @@ async fn drive(
     }
 }
 
+/// Checks, before anything is started or written, that every program of the `[launch]` section
+/// can be run; the error names the field and the program.
+pub fn check_programs(cfg: &RunConfig, opts: &LaunchOptions) -> Result<(), String> {
+    for slot in 0..AGENTS {
+        let (program, _) = command(cfg, opts, "check", slot);
+        let runnable = std::fs::metadata(&program)
+            .map(|m| {
+                use std::os::unix::fs::PermissionsExt;
+                m.is_file() && m.permissions().mode() & 0o111 != 0
+            })
+            .unwrap_or(false);
+        if !runnable {
+            let field = match slot {
+                s if s < 6 && cfg.launch.joints.contains_key(JointId::ALL[s].name()) => {
+                    format!("launch.joints.{}", JointId::ALL[s].name())
+                }
+                s if s < 6 => "launch.swarm".to_string(),
+                6 => "launch.stability".to_string(),
+                _ => "launch.coordinator".to_string(),
+            };
+            return Err(format!("invalid {field} {:?}: no executable program there", program.display().to_string()));
+        }
+    }
+    Ok(())
+}
+
 /// Peak resident set size of a live process, kB (`VmHWM`).
 fn peak_rss(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;

@@ -82,6 +82,7 @@ fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log:
             log: log.map(String::from),
             exe_dir: launcher::exe_dir(),
         };
+        launcher::check_programs(&cfg, &opts).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
         match launcher::run(&cfg, &opts) {
             Ok(o) => {
                 let info = RunInfo {

@@ -58,3 +58,16 @@ fn an_unknown_option() {
     let o = iziman(&["run", "--bogus"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_launch_program_that_does_not_exist() {
+    refused(
+        &format!("{WALKER}[launch.joints]\nl_knee = [\"/nonexistent/agent\"]\n"),
+        &["launch.joints.l_knee", "/nonexistent/agent"],
+    );
+}
+
+#[test]
+fn an_unknown_joint_in_launch() {
+    refused(&format!("{WALKER}[launch.joints]\nl_elbow = [\"x\"]\n"), &["launch.joints", "l_elbow"]);
+}
