@@ -19,7 +19,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    iziman::host::init_tracing(args.agent.log.as_deref());
+    let _trace = iziman::host::init_agent_tracing(&args.agent);
     let armed = !args.marker.exists();
     let mut agent = build_agent(&args.agent).expect("agent");
     let mut ports = AgentPorts::open(&args.agent.prefix, args.agent.slot).expect("ports");

@@ -7,7 +7,7 @@ use iziman::protocol::{Msg, Verdict};
 
 fn main() -> std::process::ExitCode {
     let args = <AgentArgs as clap::Parser>::parse();
-    iziman::host::init_tracing(args.log.as_deref());
+    let _trace = iziman::host::init_agent_tracing(&args);
     let mut agent = build_agent(&args).expect("agent");
     let mut ports = AgentPorts::open(&args.prefix, args.slot).expect("ports");
     while let Ok(Some(batch)) = ports.next_batch() {

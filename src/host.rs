@@ -46,6 +46,12 @@ pub struct AgentArgs {
     /// Log filter (`RUST_LOG` syntax).
     #[arg(long = "agent-log")]
     pub log: Option<String>,
+    /// Where to write this agent's JSON trace (`DIR/trace`).
+    #[arg(long)]
+    pub trace_dir: Option<PathBuf>,
+    /// Filter of the JSON trace (default `info`).
+    #[arg(long)]
+    pub trace_log: Option<String>,
 }
 
 impl AgentArgs {
@@ -94,12 +100,16 @@ fn orphaned() -> bool {
     unsafe { libc::getppid() == 1 }
 }
 
-/// Sets up tracing for an agent process (stderr; the launcher collects it).
-pub fn init_tracing(filter: Option<&str>) {
-    let filter = filter
-        .map(tracing_subscriber::EnvFilter::new)
-        .unwrap_or_else(|| tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+/// Sets up tracing for an agent process: stderr (shared with the launcher) and, when the
+/// launcher asks for it, the agent's JSON trace file.
+pub fn init_agent_tracing(args: &AgentArgs) -> crate::trace::TraceGuard {
+    crate::trace::init(
+        &slot_name(args.slot),
+        &args.prefix,
+        args.log.as_deref(),
+        args.trace_dir.as_deref(),
+        args.trace_log.as_deref(),
+    )
 }
 
 /// The ports of an agent: its inbox, its outbox, the coordinator's and the launcher's wake-ups.
@@ -159,20 +169,90 @@ impl AgentPorts {
     }
 }
 
-/// Serves one agent until `Stop`.
-pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostError> {
-    while let Some(batch) = ports.next_batch()? {
-        for msg in batch {
-            match agent.handle(&msg) {
-                Ok(Some(reply)) => ports.reply(&reply)?,
-                Ok(None) => {}
-                // A message this agent cannot take is refused and traced; the coordinator's
-                // deadline decides what happens next.
-                Err(e) => warn!(error = %e, "message refused"),
-            }
+/// Where an agent's time goes: handling messages (working) or blocked on its listener
+/// (waiting). Reported once per phase of the walk (`phase work`) and at exit (`agent time`), so
+/// the trace stays small at the default level.
+#[derive(Debug)]
+pub struct WorkClock {
+    born: Instant,
+    busy: Duration,
+    messages: u64,
+    phase: Option<(u32, u8)>,
+    phase_start: Instant,
+    phase_busy: Duration,
+}
+
+impl Default for WorkClock {
+    fn default() -> Self {
+        let now = Instant::now();
+        Self { born: now, busy: Duration::ZERO, messages: 0, phase: None, phase_start: now, phase_busy: Duration::ZERO }
+    }
+}
+
+impl WorkClock {
+    fn close_phase(&mut self) {
+        if let Some((step, phase)) = self.phase.take() {
+            info!(
+                step,
+                phase = if phase == 0 { "double" } else { "single" },
+                busy_us = self.phase_busy.as_micros() as u64,
+                wall_us = self.phase_start.elapsed().as_micros() as u64,
+                "phase work"
+            );
         }
     }
-    Ok(())
+
+    /// Times one message.
+    pub fn handle(&mut self, agent: &mut dyn Agent, msg: &Msg) -> Result<Option<Msg>, crate::agents::AgentError> {
+        if let Msg::Task(t) = msg
+            && self.phase != Some((t.step, t.phase))
+        {
+            self.close_phase();
+            self.phase = Some((t.step, t.phase));
+            self.phase_start = Instant::now();
+            self.phase_busy = Duration::ZERO;
+        }
+        let start = Instant::now();
+        let r = agent.handle(msg);
+        let d = start.elapsed();
+        self.busy += d;
+        self.phase_busy += d;
+        self.messages += 1;
+        r
+    }
+
+    /// Reports the totals.
+    pub fn finish(&mut self) {
+        self.close_phase();
+        let wall = self.born.elapsed();
+        info!(
+            busy_s = self.busy.as_secs_f64(),
+            waiting_s = wall.saturating_sub(self.busy).as_secs_f64(),
+            messages = self.messages,
+            "agent time"
+        );
+    }
+}
+
+/// Serves one agent until `Stop`.
+pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostError> {
+    let mut clock = WorkClock::default();
+    let result = (|| {
+        while let Some(batch) = ports.next_batch()? {
+            for msg in batch {
+                match clock.handle(agent, &msg) {
+                    Ok(Some(reply)) => ports.reply(&reply)?,
+                    Ok(None) => {}
+                    // A message this agent cannot take is refused and traced; the coordinator's
+                    // deadline decides what happens next.
+                    Err(e) => warn!(error = %e, "message refused"),
+                }
+            }
+        }
+        Ok(())
+    })();
+    clock.finish();
+    result
 }
 
 /// `main` of the built-in agent binaries: swarm, stability or coordinator by slot.
@@ -182,7 +262,7 @@ pub fn agent_main() -> std::process::ExitCode {
 
 /// Runs the agent these arguments name (also `iziman agent …`).
 pub fn run_agent_args(args: AgentArgs) -> std::process::ExitCode {
-    init_tracing(args.log.as_deref());
+    let _trace = init_agent_tracing(&args);
     match run_agent(&args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

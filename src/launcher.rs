@@ -43,6 +43,12 @@ pub struct LaunchOptions {
     pub log: Option<String>,
     /// Where programs named without a `/` are found (the `iziman` executable's directory).
     pub exe_dir: PathBuf,
+    /// Where every agent writes its JSON trace (`DIR/trace`), if anywhere.
+    pub trace_dir: Option<PathBuf>,
+    /// The filter of those traces.
+    pub trace_filter: String,
+    /// The run's iceoryx2 prefix, which is also its run id in the traces.
+    pub prefix: String,
 }
 
 /// A completed multi-process walk.
@@ -168,6 +174,9 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
     if let Some(l) = &opts.log {
         args.extend(["--agent-log".into(), l.clone()]);
     }
+    if let Some(d) = &opts.trace_dir {
+        args.extend(["--trace-dir".into(), d.display().to_string(), "--trace-log".into(), opts.trace_filter.clone()]);
+    }
     (program, args)
 }
 
@@ -240,7 +249,7 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
     if stale > 0 {
         info!(files = stale, "removed the files of earlier runs whose launcher died");
     }
-    let prefix = transport::new_prefix();
+    let prefix = opts.prefix.clone();
     let result = rt.block_on(supervise(cfg, opts, &prefix)).map_err(|mut f| {
         f.prefix = prefix.clone();
         f

@@ -41,6 +41,9 @@ enum Command {
         /// Run every agent in this process instead of one process per agent.
         #[arg(long)]
         in_process: bool,
+        /// Filter of the JSON traces in `DIR/trace` (`RUST_LOG` syntax; `off` writes none).
+        #[arg(long, default_value = iziman::trace::DEFAULT_TRACE_FILTER)]
+        trace: String,
     },
     /// Check a run directory against every invariant of GAIT.md; exit 0 only when all hold.
     ///
@@ -51,6 +54,24 @@ enum Command {
         /// Print the findings as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Report what happened in a run: per-step timeline, vetoes by reason, time per agent,
+    /// restarts, rejected messages (from the traces in `DIR/trace`).
+    ///
+    /// Examples: iziman inspect runs/walk; iziman inspect runs/walk --frame 40;
+    /// iziman inspect runs/walk --json; iziman inspect runs/walk --chrome walk.trace.json
+    Inspect {
+        /// The run directory.
+        dir: PathBuf,
+        /// Show everything that happened for this frame, across all agents, in order.
+        #[arg(long)]
+        frame: Option<u64>,
+        /// Print the report as one JSON document.
+        #[arg(long)]
+        json: bool,
+        /// Write the timeline in the Chrome trace event format (Perfetto, chrome://tracing).
+        #[arg(long, value_name = "FILE")]
+        chrome: Option<PathBuf>,
     },
     /// Run one built-in agent (what `iziman run` starts when the agent binaries are not beside
     /// this executable).
@@ -65,13 +86,21 @@ enum Failure {
     Interrupted,
 }
 
-fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log: Option<&str>) -> Result<(), Failure> {
+fn run(
+    config_path: &Path,
+    out: &Path,
+    seed: Option<u64>,
+    in_process: bool,
+    log: Option<&str>,
+    trace: &str,
+) -> Result<(), Failure> {
     let mut cfg = config::load(config_path).map_err(|e: ConfigError| Failure::Input(e.into()))?;
     if let Some(s) = seed {
         cfg.seed = s;
     }
     let start = Instant::now();
     let (walk, info) = if in_process {
+        let _trace = start_trace(out, "iziman", "in-process", log, trace);
         let walk = iziman::runtime::run_in_process(&cfg)
             .map_err(|e| Failure::Run(anyhow::Error::new(e).context("the walk failed")))?;
         (walk, RunInfo::in_process(start.elapsed().as_secs_f64()))
@@ -81,8 +110,12 @@ fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log:
             seed,
             log: log.map(String::from),
             exe_dir: launcher::exe_dir(),
+            trace_dir: (trace != "off").then(|| out.join("trace")),
+            trace_filter: trace.to_string(),
+            prefix: iziman::transport::new_prefix(),
         };
         launcher::check_programs(&cfg, &opts).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
+        let _trace = start_trace(out, "launcher", &opts.prefix, log, trace);
         match launcher::run(&cfg, &opts) {
             Ok(o) => {
                 let info = RunInfo {
@@ -124,6 +157,54 @@ fn run(config_path: &Path, out: &Path, seed: Option<u64>, in_process: bool, log:
     Ok(())
 }
 
+fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option<&Path>) -> Result<bool, Failure> {
+    let input = |e: iziman::inspect::InspectError| Failure::Input(e.into());
+    if let Some(path) = chrome {
+        let doc = iziman::inspect::chrome(dir).map_err(input)?;
+        let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "trace.json".into());
+        iziman::output::write_atomic(parent, &name, doc.to_string().as_bytes())
+            .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
+        eprintln!("wrote {}", path.display());
+        return Ok(true);
+    }
+    if let Some(n) = frame {
+        let lines = iziman::inspect::frame_lines(dir, n).map_err(input)?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&lines).map_err(|e| Failure::Run(e.into()))?);
+        } else {
+            for l in &lines {
+                let what = if l.message == "close" {
+                    format!(
+                        "end of {} {}",
+                        l.span.get("name").and_then(|v| v.as_str()).unwrap_or("span"),
+                        serde_json::Value::Object(l.fields.clone())
+                    )
+                } else {
+                    format!("{} {}", l.message, serde_json::Value::Object(l.fields.clone()))
+                };
+                println!("{:.6}  {:<16} {}", l.t, l.role, what);
+            }
+            println!("{} lines for frame {n}", lines.len());
+        }
+        return Ok(true);
+    }
+    let r = iziman::inspect::report(dir).map_err(input)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
+    } else {
+        print!("{}", iziman::inspect::render(&r));
+    }
+    Ok(true)
+}
+
+/// Starts this process's tracing for a run into `out` (a fresh `out/trace/`).
+fn start_trace(out: &Path, role: &str, run: &str, log: Option<&str>, trace: &str) -> iziman::trace::TraceGuard {
+    let dir = out.join("trace");
+    let _ = std::fs::remove_dir_all(&dir);
+    iziman::trace::init(role, run, log, (trace != "off").then_some(dir.as_path()), Some(trace))
+}
+
 fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
     let findings = iziman::check::check_dir(dir).map_err(|e| Failure::Input(e.into()))?;
     if json {
@@ -144,17 +225,21 @@ fn main() -> ExitCode {
     if let Command::Agent(args) = cli.command {
         return iziman::host::run_agent_args(args);
     }
-    let filter = cli
-        .log
-        .clone()
-        .map(tracing_subscriber::EnvFilter::new)
-        .unwrap_or_else(|| tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    if !matches!(cli.command, Command::Run { .. }) {
+        // `run` sets up its own tracing once it knows the run directory.
+        let _ = tracing_subscriber::fmt()
+            .with_env_filter(cli.log.clone().map(tracing_subscriber::EnvFilter::new).unwrap_or_else(|| {
+                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into())
+            }))
+            .with_writer(std::io::stderr)
+            .try_init();
+    }
     let result = match &cli.command {
-        Command::Run { config, out, seed, in_process } => {
-            run(config, out, *seed, *in_process, cli.log.as_deref()).map(|_| true)
+        Command::Run { config, out, seed, in_process, trace } => {
+            run(config, out, *seed, *in_process, cli.log.as_deref(), trace).map(|_| true)
         }
         Command::Check { dir, json } => check(dir, *json),
+        Command::Inspect { dir, frame, json, chrome } => inspect(dir, *frame, *json, chrome.as_deref()),
         Command::Agent(_) => unreachable!("handled above"),
     };
     match result {

@@ -3,6 +3,7 @@
 mod bad_input;
 mod check;
 mod gait;
+mod inspect;
 mod runtime;
 
 use std::path::{Path, PathBuf};

@@ -11,17 +11,17 @@ use crate::{iziman, root, summary};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
-fn serial() -> std::sync::MutexGuard<'static, ()> {
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn bin(name: &str) -> String {
+pub fn bin(name: &str) -> String {
     let iziman = PathBuf::from(env!("CARGO_BIN_EXE_iziman"));
     iziman.with_file_name(name).display().to_string()
 }
 
 /// A configuration file: the default walk with `extra` TOML appended (tables must come last).
-fn config(dir: &Path, name: &str, particles: usize, extra: &str) -> PathBuf {
+pub fn config(dir: &Path, name: &str, particles: usize, extra: &str) -> PathBuf {
     let base = std::fs::read_to_string(root().join("config/walk.toml")).unwrap();
     let text = base.replace("particles = 20", &format!("particles = {particles}")) + "\n" + extra;
     let path = dir.join(name);
@@ -29,7 +29,7 @@ fn config(dir: &Path, name: &str, particles: usize, extra: &str) -> PathBuf {
     path
 }
 
-fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
+pub fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
     let mut args = vec!["run".to_string(), cfg.display().to_string(), "--out".into(), out.display().to_string()];
     args.extend(extra.iter().map(|s| s.to_string()));
     Command::new(env!("CARGO_BIN_EXE_iziman"))
@@ -63,7 +63,7 @@ fn alive(pid: u32) -> bool {
         .unwrap_or(false)
 }
 
-fn wait_for_agents(launcher: u32) -> Vec<(u32, String)> {
+pub fn wait_for_agents(launcher: u32) -> Vec<(u32, String)> {
     let until = Instant::now() + Duration::from_secs(20);
     loop {
         // Between fork and exec a child still shows the launcher's command line.
@@ -76,7 +76,7 @@ fn wait_for_agents(launcher: u32) -> Vec<(u32, String)> {
     }
 }
 
-fn slot_pid(agents: &[(u32, String)], slot: usize) -> u32 {
+pub fn slot_pid(agents: &[(u32, String)], slot: usize) -> u32 {
     agents
         .iter()
         .find(|(_, c)| c.contains(&format!("--slot {slot} ")) || c.ends_with(&format!("--slot {slot}")))
@@ -84,7 +84,7 @@ fn slot_pid(agents: &[(u32, String)], slot: usize) -> u32 {
         .0
 }
 
-fn finish(child: Child) -> (i32, String) {
+pub fn finish(child: Child) -> (i32, String) {
     let out = child.wait_with_output().unwrap();
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).to_string())
 }

@@ -1,0 +1,331 @@
+//! `iziman inspect DIR`: merges the JSON traces of every process of a run (`DIR/trace/*.jsonl`)
+//! and answers a user's questions about it: what happened at each step, why postures were vetoed,
+//! where the time went, what restarted, which messages were dropped. `--frame N` lists everything
+//! about one frame, `--json` prints the report as one document, `--chrome FILE` writes the Chrome
+//! trace event format (one track per agent process) for Perfetto or chrome://tracing.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+use serde_json::{Map, Value, json};
+
+/// One line of a trace.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Line {
+    /// Seconds since the Unix epoch.
+    pub t: f64,
+    /// The process's role (`coordinator`, `swarm-l_knee`, …, `launcher`).
+    pub role: String,
+    /// Its pid.
+    pub pid: u64,
+    /// The event's message (`close` for a span that ended).
+    pub message: String,
+    /// The event's fields.
+    pub fields: Map<String, Value>,
+    /// The spans it happened in, outermost first (without the root `agent` span).
+    pub spans: Vec<Map<String, Value>>,
+    /// For `close`: the span that ended.
+    pub span: Map<String, Value>,
+}
+
+/// Why a run directory could not be inspected.
+#[derive(Debug, thiserror::Error)]
+pub enum InspectError {
+    /// Missing or unreadable files.
+    #[error("cannot read {path}: {message}")]
+    Read {
+        /// The path.
+        path: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// Parses `2026-12-12T10:59:32.398524Z` into seconds since the epoch.
+pub fn parse_time(s: &str) -> Option<f64> {
+    let (date, time) = s.trim_end_matches('Z').split_once('T')?;
+    let mut d = date.split('-').map(|p| p.parse::<i64>());
+    let (y, m, day) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
+    let mut t = time.split(':');
+    let (hh, mm, ss) = (t.next()?.parse::<f64>().ok()?, t.next()?.parse::<f64>().ok()?, t.next()?.parse::<f64>().ok()?);
+    // Days from civil (Howard Hinnant's algorithm).
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some(days as f64 * 86_400.0 + hh * 3600.0 + mm * 60.0 + ss)
+}
+
+/// Parses tracing's span durations (`611ms`, `2.24µs`, `1.5s`, `300ns`) into seconds.
+pub fn parse_duration(s: &str) -> Option<f64> {
+    for (suffix, scale) in [("ns", 1e-9), ("µs", 1e-6), ("us", 1e-6), ("ms", 1e-3), ("s", 1.0)] {
+        if let Some(v) = s.strip_suffix(suffix) {
+            return v.trim().parse::<f64>().ok().map(|v| v * scale);
+        }
+    }
+    None
+}
+
+/// Reads every trace file of a run, merged in time order.
+pub fn read_traces(dir: &Path) -> Result<Vec<Line>, InspectError> {
+    let tdir = dir.join("trace");
+    let entries = std::fs::read_dir(&tdir)
+        .map_err(|e| InspectError::Read { path: tdir.display().to_string(), message: e.to_string() })?;
+    let mut lines = Vec::new();
+    for e in entries.flatten() {
+        let path = e.path();
+        if path.extension().and_then(|x| x.to_str()) != Some("jsonl") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| InspectError::Read { path: path.display().to_string(), message: e.to_string() })?;
+        for l in text.lines() {
+            let Ok(v) = serde_json::from_str::<Value>(l) else { continue };
+            let Some(t) = v["timestamp"].as_str().and_then(parse_time) else { continue };
+            let mut spans: Vec<Map<String, Value>> = v["spans"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|s| s.as_object().cloned()).collect())
+                .unwrap_or_default();
+            let root = spans.first().filter(|s| s.get("name").and_then(Value::as_str) == Some("agent")).cloned();
+            let span = v["span"].as_object().cloned().unwrap_or_default();
+            let root =
+                root.or_else(|| (span.get("name").and_then(Value::as_str) == Some("agent")).then(|| span.clone()));
+            if spans.first().and_then(|s| s.get("name")).and_then(Value::as_str) == Some("agent") {
+                spans.remove(0);
+            }
+            let role = root.as_ref().and_then(|r| r.get("role")).and_then(Value::as_str).unwrap_or("?").to_string();
+            let pid = root.as_ref().and_then(|r| r.get("pid")).and_then(Value::as_u64).unwrap_or(0);
+            let mut fields = v["fields"].as_object().cloned().unwrap_or_default();
+            let message = fields.remove("message").and_then(|m| m.as_str().map(String::from)).unwrap_or_default();
+            lines.push(Line { t, role, pid, message, fields, spans, span });
+        }
+    }
+    lines.sort_by(|a, b| a.t.total_cmp(&b.t));
+    Ok(lines)
+}
+
+fn span_value(l: &Line, name: &str, key: &str) -> Option<Value> {
+    l.spans.iter().rev().find(|s| s.get("name").and_then(Value::as_str) == Some(name)).and_then(|s| s.get(key)).cloned()
+}
+
+fn field_u64(l: &Line, key: &str) -> Option<u64> {
+    l.fields.get(key).and_then(Value::as_u64)
+}
+
+/// The report `inspect` prints, as JSON.
+pub fn report(dir: &Path) -> Result<Value, InspectError> {
+    let lines = read_traces(dir)?;
+    let summary: Value = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    let rounds_per_search = summary["swarm"]["rounds"].as_u64().unwrap_or(1);
+    let mut steps: BTreeMap<u64, Map<String, Value>> = BTreeMap::new();
+    let mut veto_reasons: BTreeMap<String, u64> = BTreeMap::new();
+    let mut agents: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
+    let (mut restarts, mut rejected, mut deadlines, mut vetoes) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for l in &lines {
+        // The frame span carries the step (0 for the standing and centring frames).
+        let step = span_value(l, "frame", "step")
+            .or_else(|| (l.message == "close").then(|| l.span.get("step").cloned()).flatten())
+            .or_else(|| span_value(l, "step", "step"))
+            .and_then(|v| v.as_u64());
+        match l.message.as_str() {
+            "veto" => {
+                let reason = l.fields.get("reason").and_then(Value::as_str).unwrap_or("?").to_string();
+                *veto_reasons.entry(reason.clone()).or_default() += 1;
+                if let Some(s) = step {
+                    let e = steps.entry(s).or_default();
+                    let by = e.entry("vetoes").or_insert_with(|| json!({}));
+                    let n = by[&reason].as_u64().unwrap_or(0);
+                    by[&reason] = json!(n + 1);
+                }
+                vetoes.push(json!({"frame": field_u64(l, "frame"), "step": step, "reason": reason,
+                    "joint": l.fields.get("joint"), "value": l.fields.get("value"), "margin": l.fields.get("margin")}));
+            }
+            "footfall" => {
+                if let Some(s) = field_u64(l, "step") {
+                    let e = steps.entry(s).or_default();
+                    for k in ["length", "swing_frames", "shift_frames"] {
+                        if let Some(v) = l.fields.get(k) {
+                            e.insert(k.into(), v.clone());
+                        }
+                    }
+                }
+            }
+            "close" if l.span.get("name").and_then(Value::as_str) == Some("search") => {
+                if let Some(s) = step {
+                    let e = steps.entry(s).or_default();
+                    let n = e.get("search_rounds").and_then(Value::as_u64).unwrap_or(0);
+                    e.insert("search_rounds".into(), json!(n + rounds_per_search));
+                }
+            }
+            "close" if l.span.get("name").and_then(Value::as_str) == Some("frame") => {
+                if let Some(s) = step {
+                    let e = steps.entry(s).or_default();
+                    let phase = l.span.get("phase").and_then(Value::as_str).unwrap_or("?");
+                    let key = format!("{phase}_frames");
+                    let n = e.get(&key).and_then(Value::as_u64).unwrap_or(0);
+                    e.insert(key, json!(n + 1));
+                }
+            }
+            "agent time" => {
+                let a = agents.entry(l.role.clone()).or_default();
+                for k in ["busy_s", "waiting_s", "messages"] {
+                    let prev = a.get(k).and_then(Value::as_f64).unwrap_or(0.0);
+                    a.insert(k.into(), json!(prev + l.fields.get(k).and_then(Value::as_f64).unwrap_or(0.0)));
+                }
+            }
+            "close" if l.span.get("name").and_then(Value::as_str) == Some("walk") => {
+                let a = agents.entry(l.role.clone()).or_default();
+                let busy = l.fields.get("time.busy").and_then(Value::as_str).and_then(parse_duration).unwrap_or(0.0);
+                a.insert("walk_s".into(), json!(busy));
+            }
+            "restarting agent" => {
+                restarts.push(json!({"t": l.t, "agent": l.fields.get("agent"), "why": l.fields.get("why")}))
+            }
+            "message outside the protocol dropped"
+            | "message refused"
+            | "a non-finite best was dropped"
+            | "an unknown message kind was dropped" => rejected.push(json!({"t": l.t, "by": l.role, "what": l.message,
+                "agent": l.fields.get("agent"), "kind": l.fields.get("kind"), "error": l.fields.get("error")})),
+            "deadline missed; asking for a restart" => {
+                deadlines.push(json!({"t": l.t, "agent": l.fields.get("agent")}))
+            }
+            _ => {}
+        }
+        if l.message == "agent time"
+            || l.message == "close" && l.span.get("name").and_then(Value::as_str) == Some("agent")
+        {
+            let a = agents.entry(l.role.clone()).or_default();
+            let pids = a.entry("pids").or_insert_with(|| json!([]));
+            if let Some(arr) = pids.as_array_mut()
+                && !arr.contains(&json!(l.pid))
+            {
+                arr.push(json!(l.pid));
+            }
+        }
+    }
+    let total_vetoes: u64 = veto_reasons.values().sum();
+    let mut common: Vec<(String, u64)> = veto_reasons.into_iter().collect();
+    common.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    Ok(json!({
+        "run": summary["prefix"].as_str().unwrap_or(""),
+        "lines": lines.len(),
+        "stance": steps.get(&0).cloned().unwrap_or_default(),
+        "steps": steps.into_iter().filter(|(k, _)| *k > 0).map(|(k, mut v)| { v.insert("step".into(), json!(k)); Value::Object(v) }).collect::<Vec<_>>(),
+        "vetoes": total_vetoes,
+        "veto_reasons": common.iter().map(|(r, n)| json!({"reason": r, "count": n})).collect::<Vec<_>>(),
+        "veto_events": vetoes,
+        "arbitration": {},
+        "agents": agents,
+        "restarts": restarts,
+        "deadline_misses": deadlines,
+        "rejected_messages": rejected,
+    }))
+}
+
+/// Every line about one frame, in time order.
+pub fn frame_lines(dir: &Path, frame: u64) -> Result<Vec<Line>, InspectError> {
+    Ok(read_traces(dir)?
+        .into_iter()
+        .filter(|l| {
+            field_u64(l, "frame") == Some(frame)
+                || span_value(l, "frame", "frame").and_then(|v| v.as_u64()) == Some(frame)
+                || (l.message == "close" && l.span.get("frame").and_then(Value::as_u64) == Some(frame))
+        })
+        .collect())
+}
+
+/// The Chrome trace event document: a complete event per closed span and per agent phase, an
+/// instant event per other line, one track (process) per agent process, the launcher left out.
+pub fn chrome(dir: &Path) -> Result<Value, InspectError> {
+    let lines = read_traces(dir)?;
+    let t0 = lines.first().map(|l| l.t).unwrap_or(0.0);
+    let us = |t: f64| ((t - t0) * 1e6).max(0.0);
+    let mut events = Vec::new();
+    let mut named = std::collections::BTreeSet::new();
+    for l in lines.iter().filter(|l| l.role != "launcher" && l.role != "?") {
+        if named.insert(l.pid) {
+            events.push(json!({"name": "process_name", "ph": "M", "pid": l.pid, "tid": l.pid, "args": {"name": format!("{} ({})", l.role, l.pid)}}));
+        }
+        if l.message == "close" {
+            let busy = l.fields.get("time.busy").and_then(Value::as_str).and_then(parse_duration).unwrap_or(0.0);
+            let idle = l.fields.get("time.idle").and_then(Value::as_str).and_then(parse_duration).unwrap_or(0.0);
+            let name = l.span.get("name").and_then(Value::as_str).unwrap_or("span");
+            let dur = busy + idle;
+            events.push(json!({"name": name, "ph": "X", "ts": us(l.t - dur), "dur": dur * 1e6, "pid": l.pid, "tid": l.pid, "args": l.span}));
+        } else if l.message == "phase work" {
+            let wall = l.fields.get("wall_us").and_then(Value::as_f64).unwrap_or(0.0) * 1e-6;
+            let name = format!(
+                "step {} {}",
+                field_u64(l, "step").unwrap_or(0),
+                l.fields.get("phase").and_then(Value::as_str).unwrap_or("")
+            );
+            events.push(json!({"name": name, "ph": "X", "ts": us(l.t - wall), "dur": wall * 1e6, "pid": l.pid, "tid": l.pid, "args": l.fields}));
+        } else {
+            events.push(json!({"name": l.message, "ph": "i", "s": "t", "ts": us(l.t), "pid": l.pid, "tid": l.pid, "args": l.fields}));
+        }
+    }
+    Ok(json!({"traceEvents": events, "displayTimeUnit": "ms"}))
+}
+
+/// The report as text.
+pub fn render(r: &Value) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "run {}  ({} trace lines)", r["run"].as_str().unwrap_or("?"), r["lines"]);
+    let _ = writeln!(s, "\nsteps");
+    let _ = writeln!(s, "  step  shift frames  swing frames  search rounds  length (m)  vetoes");
+    for st in r["steps"].as_array().into_iter().flatten() {
+        let vetoes =
+            st["vetoes"].as_object().map(|m| m.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join(", "));
+        let _ = writeln!(
+            s,
+            "  {:>4}  {:>12}  {:>12}  {:>13}  {:>10}  {}",
+            st["step"],
+            st["double_frames"].as_u64().unwrap_or(0),
+            st["single_frames"].as_u64().unwrap_or(0),
+            st["search_rounds"].as_u64().unwrap_or(0),
+            st["length"].as_f64().map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into()),
+            vetoes.unwrap_or_else(|| "none".into())
+        );
+    }
+    let _ = writeln!(s, "\nvetoes: {}", r["vetoes"]);
+    for v in r["veto_reasons"].as_array().into_iter().flatten() {
+        let _ = writeln!(s, "  {:<24} {}", v["reason"].as_str().unwrap_or("?"), v["count"]);
+    }
+    let _ = writeln!(s, "\narbitration: one controller per joint (no arbitration in this run)");
+    let _ = writeln!(s, "\ntime per agent                 working (s)  waiting (s)  messages  pids");
+    for (role, a) in r["agents"].as_object().into_iter().flatten() {
+        let _ = writeln!(
+            s,
+            "  {:<28} {:>11.3}  {:>11.3}  {:>8}  {}",
+            role,
+            a["busy_s"].as_f64().or(a["walk_s"].as_f64()).unwrap_or(0.0),
+            a["waiting_s"].as_f64().unwrap_or(0.0),
+            a["messages"].as_f64().unwrap_or(0.0),
+            a["pids"]
+        );
+    }
+    let _ = writeln!(s, "\nrestarts: {}", r["restarts"].as_array().map(Vec::len).unwrap_or(0));
+    for x in r["restarts"].as_array().into_iter().flatten() {
+        let _ = writeln!(s, "  {} ({})", x["agent"].as_str().unwrap_or("?"), x["why"].as_str().unwrap_or("?"));
+    }
+    let _ = writeln!(s, "deadline misses: {}", r["deadline_misses"].as_array().map(Vec::len).unwrap_or(0));
+    let _ = writeln!(s, "rejected messages: {}", r["rejected_messages"].as_array().map(Vec::len).unwrap_or(0));
+    for x in r["rejected_messages"].as_array().into_iter().flatten().take(20) {
+        let _ = writeln!(
+            s,
+            "  {} by {} (agent {}, kind {})",
+            x["what"].as_str().unwrap_or("?"),
+            x["by"].as_str().unwrap_or("?"),
+            x["agent"],
+            x["kind"]
+        );
+    }
+    s
+}

@@ -1,0 +1,82 @@
+//! `iziman inspect`: the report, `--frame`, `--json` and the Chrome export, on real runs.
+
+use std::path::Path;
+use std::time::Duration;
+
+use crate::runtime::{bin, config, finish, launch, serial, slot_pid, wait_for_agents};
+use crate::{iziman, summary};
+
+fn inspect_json(dir: &Path) -> serde_json::Value {
+    let o = iziman(&["inspect", dir.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("inspect --json is JSON")
+}
+
+#[test]
+fn inspect_reports_every_step_and_the_chrome_export_has_eight_tracks() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success());
+    let r = inspect_json(&out);
+    let steps = r["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 10, "{steps:?}");
+    assert!(steps.iter().all(|s| s["single_frames"].as_u64().unwrap() > 0 && s["search_rounds"].as_u64().unwrap() > 0));
+    assert_eq!(r["vetoes"], summary(&out)["vetoes"]);
+    assert_eq!(r["agents"].as_object().unwrap().keys().filter(|k| k.starts_with("swarm-")).count(), 6);
+    let text = iziman(&["inspect", out.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    for needle in ["steps", "vetoes: 0", "time per agent", "restarts: 0", "rejected messages: 0"] {
+        assert!(text.contains(needle), "{needle:?} missing from\n{text}");
+    }
+    let chrome = dir.path().join("walk.trace.json");
+    let o = iziman(&["inspect", out.to_str().unwrap(), "--chrome", chrome.to_str().unwrap()]);
+    assert!(o.status.success());
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&chrome).unwrap()).unwrap();
+    let events = doc["traceEvents"].as_array().unwrap();
+    let tracks: std::collections::BTreeSet<u64> = events
+        .iter()
+        .filter(|e| e["ph"] == "M" && e["name"] == "process_name")
+        .map(|e| e["pid"].as_u64().unwrap())
+        .collect();
+    assert_eq!(tracks.len(), 8, "one track per agent process");
+    assert!(events.iter().all(|e| e["ts"].as_f64().unwrap_or(0.0) >= 0.0));
+    assert!(events.iter().any(|e| e["ph"] == "X" && e["name"] == "frame"));
+    let f = iziman(&["inspect", out.to_str().unwrap(), "--frame", "40", "--json"]);
+    let lines: serde_json::Value = serde_json::from_slice(&f.stdout).unwrap();
+    let lines = lines.as_array().unwrap();
+    assert!(!lines.is_empty());
+    assert!(lines.iter().any(|l| l["message"] == "close" && l["span"]["name"] == "frame" && l["span"]["frame"] == 40));
+}
+
+#[test]
+fn inspect_reports_injected_vetoes_and_a_restart() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let veto = format!("[launch]\nstability = [{:?}, \"--every\", \"9\"]\n", bin("iziman-fault-veto"));
+    let cfg = config(dir.path(), "veto.toml", 300, &veto);
+    let out = dir.path().join("run");
+    let child = launch(&cfg, &out, &[]);
+    let agents = wait_for_agents(child.id());
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: kill(2) on a pid we just read.
+    unsafe { libc::kill(slot_pid(&agents, 2) as i32, libc::SIGKILL) };
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    let s = summary(&out);
+    let r = inspect_json(&out);
+    assert!(s["vetoes"].as_u64().unwrap() > 0);
+    assert_eq!(r["vetoes"], s["vetoes"], "inspect and summary disagree on vetoes");
+    assert_eq!(r["veto_reasons"][0]["reason"], "outside_polygon");
+    let restarts = r["restarts"].as_array().unwrap();
+    assert_eq!(restarts.len(), 1);
+    assert_eq!(restarts[0]["agent"], "swarm-l_ankle");
+    assert_eq!(s["restarts"], 1);
+    let per_step: u64 =
+        r["steps"].as_array().unwrap().iter().filter_map(|st| st["vetoes"]["outside_polygon"].as_u64()).sum::<u64>()
+            + r["stance"]["vetoes"]["outside_polygon"].as_u64().unwrap_or(0);
+    assert_eq!(per_step, s["vetoes"].as_u64().unwrap(), "every veto belongs to a step");
+    let ankle = &r["agents"]["swarm-l_ankle"]["pids"];
+    assert_eq!(ankle.as_array().map(Vec::len), Some(1), "the killed process wrote no exit record; its successor did");
+}
