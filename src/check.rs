@@ -121,26 +121,49 @@ fn spec(v: &Value, file: &str) -> Result<Spec, CheckError> {
     })
 }
 
+/// One row of `trajectory.csv`, as written.
 #[derive(Debug, Clone)]
-struct Row {
-    frame: i64,
-    t: f64,
-    phase: String,
-    support: String,
-    /// pelvis, neck, l hip knee ankle heel toe, r hip knee ankle heel toe
-    p: [Vec3; 12],
-    angles: [f64; 10],
-    com: Vec3,
-    margin: f64,
+pub struct Row {
+    /// Frame number.
+    pub frame: i64,
+    /// Time, s.
+    pub t: f64,
+    /// `double` or `single`.
+    pub phase: String,
+    /// `left`, `right` or `both`.
+    pub support: String,
+    /// Pelvis, neck, then left hip, knee, ankle, heel, toe, then the same on the right.
+    pub p: [Vec3; 12],
+    /// The ten joint angles in CSV order, degrees.
+    pub angles: [f64; 10],
+    /// COM.
+    pub com: Vec3,
+    /// Margin, m.
+    pub margin: f64,
 }
 
-const L: usize = 2;
-const R: usize = 7;
-const HIP: usize = 0;
-const KNEE: usize = 1;
-const ANKLE: usize = 2;
-const HEEL: usize = 3;
-const TOE: usize = 4;
+/// Reads a run's `trajectory.csv`.
+pub fn read_trajectory(dir: &Path) -> Result<Vec<Row>, CheckError> {
+    let path = dir.join("trajectory.csv");
+    let text =
+        std::fs::read_to_string(&path).map_err(|source| CheckError::Io { path: path.display().to_string(), source })?;
+    parse_rows(&text, "trajectory.csv")
+}
+
+/// Index of the left hip in [`Row::p`]; the right leg starts at [`R`].
+pub const L: usize = 2;
+/// Index of the right hip in [`Row::p`].
+pub const R: usize = 7;
+/// Offsets within a leg.
+pub const HIP: usize = 0;
+/// Knee offset.
+pub const KNEE: usize = 1;
+/// Ankle offset.
+pub const ANKLE: usize = 2;
+/// Heel offset.
+pub const HEEL: usize = 3;
+/// Toe offset.
+pub const TOE: usize = 4;
 
 fn parse_rows(text: &str, file: &str) -> Result<Vec<Row>, CheckError> {
     let mut lines = text.lines();

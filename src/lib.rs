@@ -29,6 +29,7 @@ pub mod inspect;
 pub mod kinematics;
 pub mod launcher;
 pub mod output;
+pub mod plot;
 pub mod polygon;
 pub mod protocol;
 pub mod pso;

@@ -44,6 +44,23 @@ enum Command {
         /// Filter of the JSON traces in `DIR/trace` (`RUST_LOG` syntax; `off` writes none).
         #[arg(long, default_value = iziman::trace::DEFAULT_TRACE_FILTER)]
         trace: String,
+        /// Do not write `DIR/plots/`.
+        #[arg(long)]
+        no_plots: bool,
+        /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
+        #[arg(long, value_name = "FILE")]
+        reference: Option<PathBuf>,
+    },
+    /// Draw the plots of a run into `DIR/plots/` (SVG): joint angles over the gait cycle, the COM
+    /// path over the footprints, side-view stick figures, the search's convergence.
+    ///
+    /// Example: iziman plot runs/walk --reference lab/normative.csv
+    Plot {
+        /// The run directory.
+        dir: PathBuf,
+        /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
+        #[arg(long, value_name = "FILE")]
+        reference: Option<PathBuf>,
     },
     /// Check a run directory against every invariant of GAIT.md; exit 0 only when all hold.
     ///
@@ -157,6 +174,18 @@ fn run(
     Ok(())
 }
 
+fn plot(dir: &Path, reference: Option<&Path>) -> Result<bool, Failure> {
+    let reference = reference.map(iziman::plot::read_reference).transpose().map_err(|e| Failure::Input(e.into()))?;
+    let written = iziman::plot::plot_run(dir, reference.as_ref()).map_err(|e| match e {
+        iziman::plot::PlotError::Read(_) => Failure::Input(e.into()),
+        e => Failure::Run(e.into()),
+    })?;
+    for p in written {
+        println!("{}", p.display());
+    }
+    Ok(true)
+}
+
 fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option<&Path>) -> Result<bool, Failure> {
     let input = |e: iziman::inspect::InspectError| Failure::Input(e.into());
     if let Some(path) = chrome {
@@ -235,9 +264,25 @@ fn main() -> ExitCode {
             .try_init();
     }
     let result = match &cli.command {
-        Command::Run { config, out, seed, in_process, trace } => {
-            run(config, out, *seed, *in_process, cli.log.as_deref(), trace).map(|_| true)
+        Command::Run { config, out, seed, in_process, trace, no_plots, reference } => {
+            let reference = match reference.as_deref().map(iziman::plot::read_reference).transpose() {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            run(config, out, *seed, *in_process, cli.log.as_deref(), trace).and_then(|_| {
+                if *no_plots {
+                    return Ok(true);
+                }
+                let written = iziman::plot::plot_run(out, reference.as_ref())
+                    .map_err(|e| Failure::Run(anyhow::Error::new(e).context("cannot draw the plots")))?;
+                eprintln!("plots: {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+                Ok(true)
+            })
         }
+        Command::Plot { dir, reference } => plot(dir, reference.as_deref()),
         Command::Check { dir, json } => check(dir, *json),
         Command::Inspect { dir, frame, json, chrome } => inspect(dir, *frame, *json, chrome.as_deref()),
         Command::Agent(_) => unreachable!("handled above"),

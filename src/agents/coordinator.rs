@@ -291,6 +291,7 @@ impl Coordinator {
         self.send_task(bus, task, attempt)?;
         let mut context = coords(&self.model.walker, &self.memory);
         let active = task.active_joints();
+        let mut by_round = Vec::with_capacity(self.params.rounds);
         for round in 0..self.params.rounds as u32 {
             let _r = tracing::debug_span!("round", round).entered();
             fs.rounds += 1;
@@ -319,8 +320,16 @@ impl Coordinator {
                 context[j.index()] = reply.best;
                 rms[j.index()] = reply.velocity_rms;
                 debug!(joint = j.name(), round, fitness = reply.fitness, "best moves up the hierarchy");
+                // The last swarm of a round scored the whole assembled candidate.
+                if by_round.len() == round as usize {
+                    by_round.push(reply.fitness);
+                } else if let Some(last) = by_round.last_mut() {
+                    *last = reply.fitness;
+                }
             }
         }
+        let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
+        info!(frame = task.frame, attempt, fitness_by_round = %list, "search converged");
         let verdict = self.ask_verdict(bus, task.frame, attempt, &context)?;
         Ok((context, verdict))
     }

@@ -4,6 +4,7 @@ mod bad_input;
 mod check;
 mod gait;
 mod inspect;
+mod plots;
 mod runtime;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,74 @@
+//! The plots: four valid SVG files with the expected series, each rendering to a non-blank image.
+
+use std::path::Path;
+
+use crate::iziman;
+
+/// Renders an SVG and counts the pixels that are not white.
+fn inked_fraction(svg: &[u8]) -> f64 {
+    let tree = resvg::usvg::Tree::from_data(svg, &resvg::usvg::Options::default()).expect("valid SVG");
+    let size = tree.size().to_int_size();
+    let mut pix = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
+    pix.fill(resvg::tiny_skia::Color::WHITE);
+    resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pix.as_mut());
+    let inked = pix.pixels().iter().filter(|p| p.red() < 240 || p.green() < 240 || p.blue() < 240).count();
+    inked as f64 / (size.width() * size.height()) as f64
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join("plots").join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn run_writes_four_plots_that_render_with_their_series() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in iziman::plot::PLOTS {
+        let svg = read(&out, name);
+        assert!(svg.starts_with("<svg") || svg.contains("<svg"), "{name} is not SVG");
+        let ink = inked_fraction(svg.as_bytes());
+        assert!(ink > 0.01, "{name} renders blank ({ink})");
+    }
+    let joints = read(&out, "joint_angles.svg");
+    for label in ["hip pitch", "knee pitch", "ankle pitch", "gait cycle (%)", "angle (°)", "left", "right"] {
+        assert!(joints.contains(label), "joint_angles.svg lacks {label:?}");
+    }
+    assert!(joints.matches("<polyline").count() >= 6, "two curves per joint");
+    let com = read(&out, "com_path.svg");
+    for label in ["COM projection", "left sole", "right sole", "x, forward (m)"] {
+        assert!(com.contains(label), "com_path.svg lacks {label:?}");
+    }
+    assert!(com.matches("<polygon").count() >= 11, "a footprint per planted position");
+    assert!(read(&out, "stick_figures.svg").contains("z, up (m)"));
+    let conv = read(&out, "convergence.svg");
+    assert!(conv.contains("exchange round") && conv.matches("frame ").count() >= 4);
+}
+
+#[test]
+fn a_reference_band_is_drawn_behind_the_joint_curves() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots"]);
+    assert!(o.status.success());
+    assert!(!out.join("plots").exists(), "--no-plots wrote plots");
+    let reference = dir.path().join("normative.csv");
+    let mut csv = String::from("percent,joint,mean,sd\n");
+    for p in (0..=100).step_by(10) {
+        for (j, m) in [("hip", 15.0), ("knee", 30.0), ("ankle", 5.0)] {
+            csv.push_str(&format!("{p},{j},{m},3\n"));
+        }
+    }
+    std::fs::write(&reference, csv).unwrap();
+    let o = iziman(&["plot", out.to_str().unwrap(), "--reference", reference.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let joints = read(&out, "joint_angles.svg");
+    assert!(joints.contains("reference (mean ± sd)"));
+    assert!(joints.matches("<polygon").count() >= 3, "a band per joint");
+
+    std::fs::write(&reference, "percent,joint,mean\n0,hip,1\n").unwrap();
+    let o = iziman(&["plot", out.to_str().unwrap(), "--reference", reference.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("percent,joint,mean,sd"));
+}
