@@ -49,6 +49,8 @@ pub struct LaunchOptions {
     pub trace_filter: String,
     /// The run's iceoryx2 prefix, which is also its run id in the traces.
     pub prefix: String,
+    /// Show a progress bar (on a terminal, after a second).
+    pub progress: bool,
 }
 
 /// A completed multi-process walk.
@@ -380,6 +382,7 @@ async fn drive(
     walk_s: &mut f64,
 ) -> Result<u64, LaunchError> {
     let mut walk_start = Instant::now();
+    let mut progress = crate::progress::Progress::new(cfg.gait.steps, opts.progress);
     for slot in 0..AGENTS {
         children.spawn(cfg, opts, prefix, slot)?;
     }
@@ -485,6 +488,7 @@ async fn drive(
                                 )));
                             }
                             *walk_s = walk_start.elapsed().as_secs_f64();
+                            progress.finish();
                             info!(frames = journal.len(), restarts = total_restarts, walk_s = *walk_s, "walk complete");
                             return Ok(total_restarts);
                         }
@@ -506,6 +510,7 @@ async fn drive(
                             )));
                         }
                         journal.push(r);
+                        progress.frame(r.task.step, journal.len());
                     }
                     // Replies meant for the coordinator: not the launcher's business.
                     _ => {}

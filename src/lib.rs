@@ -31,6 +31,7 @@ pub mod launcher;
 pub mod output;
 pub mod plot;
 pub mod polygon;
+pub mod progress;
 pub mod protocol;
 pub mod pso;
 pub mod runtime;

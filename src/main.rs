@@ -47,6 +47,9 @@ enum Command {
         /// Do not write `DIR/plots/`.
         #[arg(long)]
         no_plots: bool,
+        /// No progress bar and no closing summary.
+        #[arg(long, short)]
+        quiet: bool,
         /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
@@ -110,6 +113,7 @@ fn run(
     in_process: bool,
     log: Option<&str>,
     trace: &str,
+    quiet: bool,
 ) -> Result<(), Failure> {
     let mut cfg = config::load(config_path).map_err(|e: ConfigError| Failure::Input(e.into()))?;
     if let Some(s) = seed {
@@ -118,7 +122,8 @@ fn run(
     let start = Instant::now();
     let (walk, info) = if in_process {
         let _trace = start_trace(out, "iziman", "in-process", log, trace);
-        let walk = iziman::runtime::run_in_process(&cfg)
+        let progress = iziman::progress::Progress::new(cfg.gait.steps, !quiet);
+        let walk = iziman::runtime::run_in_process_with(&cfg, Some(progress))
             .map_err(|e| Failure::Run(anyhow::Error::new(e).context("the walk failed")))?;
         (walk, RunInfo::in_process(start.elapsed().as_secs_f64()))
     } else {
@@ -130,6 +135,7 @@ fn run(
             trace_dir: (trace != "off").then(|| out.join("trace")),
             trace_filter: trace.to_string(),
             prefix: iziman::transport::new_prefix(),
+            progress: !quiet,
         };
         launcher::check_programs(&cfg, &opts).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
         let _trace = start_trace(out, "launcher", &opts.prefix, log, trace);
@@ -158,19 +164,26 @@ fn run(
     };
     write_run(out, &cfg, &walk, &info)
         .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", out.display()))))?;
-    let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
-    eprintln!(
-        "walked {} steps in {} frames ({:.3} s simulated), min margin {:.5} m, {} vetoes, {} restarts, {:.3} s wall ({}); wrote {}",
-        walk.steps.len(),
-        walk.frames.len(),
-        (walk.frames.len() - 1) as f64 * cfg.gait.dt,
-        min_margin,
-        walk.stats.total_vetoes(),
-        info.restarts,
-        info.wall_s,
-        info.mode,
-        out.display()
-    );
+    if !quiet {
+        let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
+        let mid = |f: &iziman::agents::coordinator::FrameRecord| {
+            0.5 * (f.eval.body.legs[0].ankle.x + f.eval.body.legs[1].ankle.x)
+        };
+        let distance = walk.frames.last().map(mid).unwrap_or(0.0) - walk.frames.first().map(mid).unwrap_or(0.0);
+        eprintln!(
+            "walked {} steps, {:.3} m, in {} frames ({:.2} s of gait); min margin {:.4} m (limit {:.4} m); {} vetoes; {} restarts; {:.2} s wall, {}",
+            walk.steps.len(),
+            distance,
+            walk.frames.len(),
+            (walk.frames.len() - 1) as f64 * cfg.gait.dt,
+            min_margin,
+            cfg.gait.min_margin,
+            walk.stats.total_vetoes(),
+            info.restarts,
+            info.wall_s,
+            info.mode,
+        );
+    }
     Ok(())
 }
 
@@ -264,7 +277,7 @@ fn main() -> ExitCode {
             .try_init();
     }
     let result = match &cli.command {
-        Command::Run { config, out, seed, in_process, trace, no_plots, reference } => {
+        Command::Run { config, out, seed, in_process, trace, no_plots, reference, quiet } => {
             let reference = match reference.as_deref().map(iziman::plot::read_reference).transpose() {
                 Ok(r) => r,
                 Err(e) => {
@@ -272,13 +285,15 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            run(config, out, *seed, *in_process, cli.log.as_deref(), trace).and_then(|_| {
-                if *no_plots {
-                    return Ok(true);
+            run(config, out, *seed, *in_process, cli.log.as_deref(), trace, *quiet).and_then(|_| {
+                if !*no_plots {
+                    iziman::plot::plot_run(out, reference.as_ref())
+                        .map_err(|e| Failure::Run(anyhow::Error::new(e).context("cannot draw the plots")))?;
                 }
-                let written = iziman::plot::plot_run(out, reference.as_ref())
-                    .map_err(|e| Failure::Run(anyhow::Error::new(e).context("cannot draw the plots")))?;
-                eprintln!("plots: {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+                if !*quiet {
+                    let plots = if *no_plots { String::new() } else { format!(", {}/plots/", out.display()) };
+                    eprintln!("files: {0}/trajectory.csv, {0}/summary.json, {0}/trace/{plots}", out.display());
+                }
                 Ok(true)
             })
         }

@@ -19,6 +19,8 @@ pub struct LocalBus {
     swarms: Vec<JointSwarm>,
     stability: StabilityAgent,
     inbox: [VecDeque<Msg>; 7],
+    progress: Option<crate::progress::Progress>,
+    frames: usize,
 }
 
 fn slot(a: Addr) -> usize {
@@ -36,6 +38,8 @@ impl LocalBus {
             swarms: JointId::ALL.iter().map(|&j| JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed)).collect(),
             stability: StabilityAgent::new(model),
             inbox: Default::default(),
+            progress: None,
+            frames: 0,
         }
     }
 }
@@ -56,6 +60,14 @@ impl Bus for LocalBus {
         }
     }
 
+    fn record(&mut self, record: &crate::protocol::Record) -> Result<(), BusError> {
+        self.frames += 1;
+        if let Some(p) = &mut self.progress {
+            p.frame(record.task.step, self.frames);
+        }
+        Ok(())
+    }
+
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
         while let Some(m) = self.inbox[slot(from)].pop_front() {
             if accept(&m) {
@@ -69,7 +81,17 @@ impl Bus for LocalBus {
 
 /// Runs a whole walk with every agent in this process.
 pub fn run_in_process(cfg: &RunConfig) -> Result<Walk, WalkError> {
+    run_in_process_with(cfg, None)
+}
+
+/// Runs a whole walk in this process, reporting every committed frame to `progress`.
+pub fn run_in_process_with(cfg: &RunConfig, progress: Option<crate::progress::Progress>) -> Result<Walk, WalkError> {
     let mut bus = LocalBus::new(cfg);
+    bus.progress = progress;
     let mut coordinator = Coordinator::new(Model::new(cfg), cfg.swarm);
-    coordinator.run(&mut bus)
+    let walk = coordinator.run(&mut bus);
+    if let Some(p) = &bus.progress {
+        p.finish();
+    }
+    walk
 }
