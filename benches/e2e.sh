@@ -14,7 +14,7 @@ trap 'rm -rf "$tmp"' EXIT
 # Prints "frames walk_s evaluations" for one run.
 one() {
   local cfg=$1; shift
-  "$bin" run "$cfg" --out "$tmp/out" "$@" 2>/dev/null
+  "$bin" run "$cfg" --out "$tmp/out" --quiet --no-plots "$@" 2>/dev/null
   python3 - "$tmp/out/summary.json" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
@@ -54,6 +54,11 @@ one, pinned, free = 1/$s1, 1/$s2, 1/$s3
 print(f'| in-process | {one:.0f} | 1.00 |')
 print(f'| 8 processes, one core (default) | {pinned:.0f} | {pinned/one:.2f} |')
 print(f'| 8 processes, placed by the kernel | {free:.0f} | {free/one:.2f} |')"
+
+echo "## tracing at the default level (median of $runs; 8 processes, one core)"
+read -r _ s_on _ < <(median config/walk.toml --trace info)
+read -r _ s_off _ < <(median config/walk.toml --trace off)
+python3 -c "print(f'| --trace info (default) | {1/$s_on:.0f} fps | --trace off | {1/$s_off:.0f} fps | cost {($s_on/$s_off - 1)*100:+.1f} % |')"
 
 echo "## cost per frame against particles per swarm (iterations 20, 8 processes, one core)"
 for p in 10 30 100 300 1000; do
