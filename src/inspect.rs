@@ -122,7 +122,6 @@ pub fn report(dir: &Path) -> Result<Value, InspectError> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
-    let rounds_per_search = summary["swarm"]["rounds"].as_u64().unwrap_or(1);
     let mut steps: BTreeMap<u64, Map<String, Value>> = BTreeMap::new();
     let mut veto_reasons: BTreeMap<String, u64> = BTreeMap::new();
     let mut agents: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
@@ -156,11 +155,17 @@ pub fn report(dir: &Path) -> Result<Value, InspectError> {
                     }
                 }
             }
-            "close" if l.span.get("name").and_then(Value::as_str) == Some("search") => {
+            "search converged" => {
                 if let Some(s) = step {
+                    let rounds = l
+                        .fields
+                        .get("fitness_by_round")
+                        .and_then(Value::as_str)
+                        .map(|v| v.split(',').count())
+                        .unwrap_or(0);
                     let e = steps.entry(s).or_default();
                     let n = e.get("search_rounds").and_then(Value::as_u64).unwrap_or(0);
-                    e.insert("search_rounds".into(), json!(n + rounds_per_search));
+                    e.insert("search_rounds".into(), json!(n + rounds as u64));
                 }
             }
             "close" if l.span.get("name").and_then(Value::as_str) == Some("frame") => {

@@ -287,7 +287,7 @@ impl Coordinator {
         fs: &mut FrameStats,
         rms: &mut [[f64; 2]; 6],
     ) -> Result<(Coords, Verdict), WalkError> {
-        let _span = info_span!("search", frame = task.frame, attempt).entered();
+        let _span = tracing::debug_span!("search", frame = task.frame, attempt).entered();
         self.send_task(bus, task, attempt)?;
         let mut context = coords(&self.model.walker, &self.memory);
         let active = task.active_joints();
@@ -394,7 +394,7 @@ impl Coordinator {
         self.stats.evaluations += fs.evaluations;
         self.stats.rounds += fs.rounds;
         self.stats.holds += held as u64;
-        debug!(frame = task.frame, margin = eval.margin, com_x = eval.com.x, com_y = eval.com.y, held, "commit");
+        info!(frame = task.frame, margin = eval.margin, com_x = eval.com.x, com_y = eval.com.y, held, "commit");
         self.frames.push(FrameRecord { frame: task.frame, step: task.step, phase: task.phase, support, eval, held });
     }
 
