@@ -564,13 +564,41 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     }
     let max_joint_speed_deg = positive("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s)?;
     let stance_knee_deg = g.stance_knee_deg;
+    // Straighter, and the swing leg cannot reach forward from the stance height; more crouched,
+    // and the ankles run into their dorsiflexion limit while the COM shifts (measured: 50° stalls).
+    if !(stance_knee_deg.is_finite() && (30.0..=45.0).contains(&stance_knee_deg)) {
+        return Err(invalid("gait.stance_knee_deg", stance_knee_deg, "must be from 30 to 45 degrees"));
+    }
     let [klo, khi] = lim.knee_pitch;
-    if !(stance_knee_deg.is_finite() && stance_knee_deg > klo.max(0.0) && stance_knee_deg < khi.min(90.0)) {
+    if stance_knee_deg <= klo || stance_knee_deg >= khi {
         return Err(invalid(
             "gait.stance_knee_deg",
             stance_knee_deg,
-            format!("must lie strictly inside the knee limits and below 90 (knee limits [{klo}, {khi}])"),
+            format!("must lie strictly inside walker.limits.knee_pitch [{klo}, {khi}]"),
         ));
+    }
+    // The standing posture (feet under the hips, knees at the stance flexion) must itself be
+    // within the joint limits, or not even frame 0 is valid.
+    {
+        let k = stance_knee_deg.to_radians();
+        let hip = (walker.shank * k.sin()).atan2(walker.thigh + walker.shank * k.cos());
+        for (field, value, range) in [
+            ("walker.limits.hip_pitch", hip, walker.limits.hip_pitch),
+            ("walker.limits.ankle_pitch", k - hip, walker.limits.ankle_pitch),
+            ("walker.limits.hip_roll", 0.0, walker.limits.hip_roll),
+            ("walker.limits.ankle_roll", 0.0, walker.limits.ankle_roll),
+        ] {
+            if value < range[0] || value > range[1] {
+                return Err(invalid(
+                    field,
+                    format!("[{:.1}, {:.1}]", range[0].to_degrees(), range[1].to_degrees()),
+                    format!(
+                        "must contain the standing posture's {:.1}° (gait.stance_knee_deg {stance_knee_deg})",
+                        value.to_degrees()
+                    ),
+                ));
+            }
+        }
     }
     let step_length = match g.step_length_m {
         Some(v) => positive("gait.step_length_m", v)?,

@@ -71,3 +71,8 @@ fn a_launch_program_that_does_not_exist() {
 fn an_unknown_joint_in_launch() {
     refused(&format!("{WALKER}[launch.joints]\nl_elbow = [\"x\"]\n"), &["launch.joints", "l_elbow"]);
 }
+
+#[test]
+fn a_stance_too_crouched() {
+    refused(&format!("{WALKER}[gait]\nstance_knee_deg = 60\n"), &["gait.stance_knee_deg", "60", "30 to 45"]);
+}
