@@ -295,6 +295,10 @@ fn messages_outside_the_hierarchy_are_dropped() {
     assert!(trajectory(&out) == reference, "a message outside the hierarchy was acted on");
     assert!(err.contains("message outside the protocol dropped"), "no trace of the dropped messages");
     assert_eq!(summary(&out)["restarts"], 0);
+    let o = iziman(&["inspect", out.to_str().unwrap(), "--json"]);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rejected = r["rejected_messages"].as_array().unwrap();
+    assert!(rejected.iter().any(|m| m["agent"] == "swarm-r_knee"), "inspect does not list the rejected messages");
 }
 
 #[test]
