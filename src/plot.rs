@@ -304,7 +304,8 @@ fn stick_figures(rows: &[Row], path: &Path) -> Result<(), PlotError> {
     root.present().map_err(|x| e(&x))
 }
 
-/// `(frame, fitness after each round)` of the committed attempts, from the coordinator's trace.
+/// `(frame, fitness before the search and after each round, relative to before)` of the
+/// committed attempts, from the coordinator's trace.
 fn convergence_data(dir: &Path) -> Vec<(u64, Vec<f64>)> {
     let Ok(lines) = crate::inspect::read_traces(dir) else { return Vec::new() };
     let mut by_frame: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
@@ -314,9 +315,10 @@ fn convergence_data(dir: &Path) -> Vec<(u64, Vec<f64>)> {
         else {
             continue;
         };
+        let start = l.fields.get("start_fitness").and_then(|v| v.as_f64()).filter(|s| *s > 0.0);
         let v: Vec<f64> = list.split(',').filter_map(|x| x.parse().ok()).collect();
-        if !v.is_empty() {
-            by_frame.insert(f, v);
+        if let (Some(start), false) = (start, v.is_empty()) {
+            by_frame.insert(f, std::iter::once(1.0).chain(v.iter().map(|x| x / start)).collect());
         }
     }
     by_frame.into_iter().collect()
@@ -331,7 +333,7 @@ fn convergence(dir: &Path, path: &Path) -> Result<(), PlotError> {
     } else {
         (1..=4).map(|k| &data[k * (data.len() - 1) / 5]).collect()
     };
-    let rounds = picked.iter().map(|(_, v)| v.len()).max().unwrap_or(1);
+    let rounds = picked.iter().map(|(_, v)| v.len().saturating_sub(1)).max().unwrap_or(1);
     let (lo, hi) = picked
         .iter()
         .flat_map(|(_, v)| v.iter().copied())
@@ -340,17 +342,25 @@ fn convergence(dir: &Path, path: &Path) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption("Search convergence: fitness of the assembled posture after each round", ("sans-serif", 18))
+        .caption(
+            "Search convergence: fitness of the assembled posture, relative to the memory posture",
+            ("sans-serif", 16),
+        )
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(1f64..(rounds.max(2) as f64), (lo - 0.05 * (hi - lo))..(hi + 0.05 * (hi - lo)))
+        .build_cartesian_2d(0f64..(rounds.max(1) as f64), (lo - 0.05 * (hi - lo))..(hi + 0.05 * (hi - lo)))
         .map_err(|x| e(&x))?;
-    chart.configure_mesh().x_desc("exchange round").y_desc("fitness (dimensionless)").draw().map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("exchange round (0: before the search)")
+        .y_desc("fitness / fitness before the search")
+        .draw()
+        .map_err(|x| e(&x))?;
     for (k, (frame, v)) in picked.iter().enumerate() {
         let col = Palette99::pick(k).to_rgba();
         chart
-            .draw_series(LineSeries::new(v.iter().enumerate().map(|(i, f)| ((i + 1) as f64, *f)), col.stroke_width(2)))
+            .draw_series(LineSeries::new(v.iter().enumerate().map(|(i, f)| (i as f64, *f)), col.stroke_width(2)))
             .map_err(|x| e(&x))?
             .label(format!("frame {frame}"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));

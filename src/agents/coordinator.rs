@@ -292,6 +292,8 @@ impl Coordinator {
         let mut context = coords(&self.model.walker, &self.memory);
         let active = task.active_joints();
         let mut by_round = Vec::with_capacity(self.params.rounds);
+        // Where the search starts from: the memory particles in this frame's task.
+        let start_fitness = evaluate(&self.model, task, &context).fitness;
         for round in 0..self.params.rounds as u32 {
             let _r = tracing::debug_span!("round", round).entered();
             fs.rounds += 1;
@@ -329,7 +331,7 @@ impl Coordinator {
             }
         }
         let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
-        info!(frame = task.frame, attempt, fitness_by_round = %list, "search converged");
+        info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, "search converged");
         let verdict = self.ask_verdict(bus, task.frame, attempt, &context)?;
         Ok((context, verdict))
     }
