@@ -202,9 +202,8 @@ pub fn report(dir: &Path) -> Result<Value, InspectError> {
             }
             _ => {}
         }
-        if l.message == "agent time"
-            || l.message == "close" && l.span.get("name").and_then(Value::as_str) == Some("agent")
-        {
+        let agent_close = l.message == "close" && l.span.get("name").and_then(Value::as_str) == Some("agent");
+        if l.role != "launcher" && (l.message == "agent time" || agent_close) {
             let a = agents.entry(l.role.clone()).or_default();
             let pids = a.entry("pids").or_insert_with(|| json!([]));
             if let Some(arr) = pids.as_array_mut()
