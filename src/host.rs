@@ -306,6 +306,9 @@ pub struct ProcessBus {
     wake: Wakeup,
     deadline: Duration,
     journal_len: u64,
+    /// Time spent blocked waiting for agents' replies, and messages sent.
+    waiting: Duration,
+    sent: u64,
 }
 
 fn slot_of(a: Addr) -> usize {
@@ -328,6 +331,8 @@ impl ProcessBus {
             wake: t.wakeup()?,
             deadline,
             journal_len: 0,
+            waiting: Duration::ZERO,
+            sent: 0,
             t,
         };
         bus.tell_launcher(&Msg::Control(Control::new(ControlKind::Hello, COORDINATOR as u8, 0)))?;
@@ -376,11 +381,13 @@ impl ProcessBus {
 
 impl Bus for ProcessBus {
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
+        self.sent += 1;
         let seq = self.t.next_seq();
         self.to[slot_of(to)].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
+        self.sent += 1;
         let seq = self.t.next_seq();
         self.to[slot_of(to)].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
@@ -435,7 +442,9 @@ impl Bus for ProcessBus {
                 })?;
                 return Err(BusError::Restarted(from));
             }
+            let blocked = Instant::now();
             self.wake.wait(until - now).map_err(t)?;
+            self.waiting += blocked.elapsed();
         }
     }
 
@@ -468,7 +477,16 @@ fn coordinator_process(prefix: &str, cfg: &RunConfig) -> Result<(), HostError> {
         info!(frames = replay, "resuming from the journal");
     }
     let mut coordinator = Coordinator::new(Model::new(cfg), cfg.swarm);
-    match coordinator.run(&mut bus) {
+    let started = Instant::now();
+    let outcome = coordinator.run(&mut bus);
+    let wall = started.elapsed();
+    info!(
+        busy_s = wall.saturating_sub(bus.waiting).as_secs_f64(),
+        waiting_s = bus.waiting.as_secs_f64(),
+        messages = bus.sent,
+        "agent time"
+    );
+    match outcome {
         Ok(walk) => {
             bus.tell_launcher(&Msg::Control(Control::new(
                 ControlKind::Done,
