@@ -28,6 +28,19 @@ fn raw_config(prefix: &str) -> Config {
     c
 }
 
+type PubSub = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, u64, ()>;
+type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// The raw iceoryx2 baseline's services: ping and pong, each with its event.
+fn raw_services(prefix: &str) -> (Node<ipc::Service>, PubSub, PubSub, Event, Event) {
+    let node = NodeBuilder::new().config(&raw_config(prefix)).create::<ipc::Service>().unwrap();
+    let ps =
+        |n: &str| node.service_builder(&n.try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();
+    let ev = |n: &str| node.service_builder(&n.try_into().unwrap()).event().open_or_create().unwrap();
+    let (ping, pong, ping_ev, pong_ev) = (ps("ping"), ps("pong"), ev("ping_ev"), ev("pong_ev"));
+    (node, ping, pong, ping_ev, pong_ev)
+}
+
 /// The echo side: iziman agent ports answering every message with itself, or raw iceoryx2.
 fn echo(kind: &str, prefix: &str) {
     if kind == "iziman" {
@@ -38,13 +51,7 @@ fn echo(kind: &str, prefix: &str) {
             }
         }
     } else {
-        let node = NodeBuilder::new().config(&raw_config(prefix)).create::<ipc::Service>().unwrap();
-        let ping =
-            node.service_builder(&"ping".try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();
-        let pong =
-            node.service_builder(&"pong".try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();
-        let ping_ev = node.service_builder(&"ping_ev".try_into().unwrap()).event().open_or_create().unwrap();
-        let pong_ev = node.service_builder(&"pong_ev".try_into().unwrap()).event().open_or_create().unwrap();
+        let (_node, ping, pong, ping_ev, pong_ev) = raw_services(prefix);
         let sub = ping.subscriber_builder().create().unwrap();
         let publ = pong.publisher_builder().create().unwrap();
         let listener = ping_ev.listener_builder().create().unwrap();
@@ -122,13 +129,7 @@ fn ipc(c: &mut Criterion) {
 
         // iceoryx2 alone: a u64 over publish-subscribe, woken by an event, and back.
         let prefix = iziman::transport::new_prefix();
-        let node = NodeBuilder::new().config(&raw_config(&prefix)).create::<ipc::Service>().unwrap();
-        let ping =
-            node.service_builder(&"ping".try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();
-        let pong =
-            node.service_builder(&"pong".try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();
-        let ping_ev = node.service_builder(&"ping_ev".try_into().unwrap()).event().open_or_create().unwrap();
-        let pong_ev = node.service_builder(&"pong_ev".try_into().unwrap()).event().open_or_create().unwrap();
+        let (node, ping, pong, ping_ev, pong_ev) = raw_services(&prefix);
         let publ = ping.publisher_builder().create().unwrap();
         let sub = pong.subscriber_builder().create().unwrap();
         let notifier = ping_ev.notifier_builder().create().unwrap();

@@ -71,6 +71,9 @@ pub struct Model {
     pub lift_span: f64,
     /// The final centring ends when the COM is this close to the polygon centre, m.
     pub centre_tolerance: f64,
+    /// Hip-to-ankle distance with the knee at `MIN_IK_KNEE`: the farthest the leg that reaches
+    /// its planted foot by inverse kinematics may be stretched, m.
+    pub ik_reach: f64,
 }
 
 impl Model {
@@ -86,6 +89,7 @@ impl Model {
             landing_span: 0.5 * g.step_length,
             lift_span: 0.25 * g.step_length,
             centre_tolerance: 0.1 * w.foot_breadth,
+            ik_reach: w.hip_ankle_distance(MIN_IK_KNEE.to_radians()),
             walker: w,
             gait: g,
         }
@@ -266,7 +270,7 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
         // Projection: a pelvis the other leg cannot reach without straightening past
         // `MIN_IK_KNEE` is lowered until it can, and the root leg solved again for it.
         let r = t.other_ankle - (pelvis + hip_offset(w, other));
-        let reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
+        let reach = m.ik_reach;
         let rxy2 = r.x * r.x + r.y * r.y;
         if r.norm() > reach && rxy2 < reach * reach && r.z < 0.0 {
             pelvis.z -= -(reach * reach - rxy2).sqrt() - r.z;
@@ -326,7 +330,10 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
     };
     let c = xy(&com);
     let margin = poly.margin(c);
-    let root_margin = root_poly.margin(c);
+    let root_margin = match t.phase {
+        Phase::Double => root_poly.margin(c),
+        Phase::Single => margin,
+    };
     let centre = poly.centroid();
     let eq14 = ((c[0] - centre[0]).powi(2) + (c[1] - centre[1]).powi(2)).sqrt();
 
