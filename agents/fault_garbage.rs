@@ -7,7 +7,7 @@ use iziman::protocol::{Msg, Verdict};
 
 fn main() -> std::process::ExitCode {
     let args = <AgentArgs as clap::Parser>::parse();
-    let _trace = iziman::host::init_agent_tracing(&args);
+    let _trace = iziman::host::init_agent_tracing(&args, &iziman::host::slot_name(args.slot));
     let mut agent = build_agent(&args).expect("agent");
     let mut ports = AgentPorts::open(&args.prefix, args.slot).expect("ports");
     while let Ok(Some(batch)) = ports.next_batch() {
@@ -18,9 +18,10 @@ fn main() -> std::process::ExitCode {
                     let fake = Verdict {
                         frame: r.frame,
                         attempt: r.attempt,
+                        candidate: 0,
                         reason: 0,
                         joint: 255,
-                        reserved: [0; 6],
+                        reserved: [0; 2],
                         value: 0.0,
                         margin: 1.0,
                         fitness: 0.0,

@@ -19,7 +19,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let _trace = iziman::host::init_agent_tracing(&args.agent);
+    let _trace = iziman::host::init_agent_tracing(&args.agent, &iziman::host::slot_name(args.agent.slot));
     let armed = args.marker.as_ref().is_none_or(|m| !m.exists());
     let mut agent = build_agent(&args.agent).expect("agent");
     let mut ports = AgentPorts::open(&args.agent.prefix, args.agent.slot).expect("ports");

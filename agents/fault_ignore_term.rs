@@ -5,7 +5,7 @@ use iziman::host::{AgentArgs, AgentPorts, build_agent};
 
 fn main() -> std::process::ExitCode {
     let args = <AgentArgs as clap::Parser>::parse();
-    let _trace = iziman::host::init_agent_tracing(&args);
+    let _trace = iziman::host::init_agent_tracing(&args, &iziman::host::slot_name(args.slot));
     // SAFETY: installing SIG_IGN for SIGTERM has no preconditions.
     unsafe {
         libc::signal(libc::SIGTERM, libc::SIG_IGN);

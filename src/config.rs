@@ -65,6 +65,110 @@ pub struct ConfigFile {
     /// Which programs run the agents, and how they are supervised.
     #[serde(default)]
     pub launch: LaunchConfig,
+    /// Which stability rule vetoes postures.
+    #[serde(default)]
+    pub stability: StabilityConfig,
+    /// How the coordinator settles the commands of several controllers on one joint.
+    #[serde(default)]
+    pub arbitration: ArbitrationConfig,
+    /// Controller agents besides the joint swarms (`[[controller]]`).
+    #[serde(default, rename = "controller")]
+    pub controllers: Vec<ControllerConfig>,
+}
+
+/// The `[stability]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StabilityConfig {
+    /// `"static"`: the COM projection stays inside the support polygon (GAIT.md); `"zmp"`: the
+    /// zero-moment point of the cart-table model at the walk's own timing does.
+    pub model: StabilityModel,
+    /// Gravity for the cart-table model, m/s².
+    pub gravity_m_s2: f64,
+}
+
+impl Default for StabilityConfig {
+    fn default() -> Self {
+        Self { model: StabilityModel::Static, gravity_m_s2: 9.81 }
+    }
+}
+
+/// Which stability agent judges the postures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StabilityModel {
+    /// Static stability: the COM particle (the paper's P*.0).
+    Static,
+    /// Dynamic stability: the cart-table zero-moment point.
+    Zmp,
+}
+
+impl StabilityModel {
+    /// The built-in program of this model.
+    pub fn program(self) -> &'static str {
+        match self {
+            StabilityModel::Static => "iziman-stability",
+            StabilityModel::Zmp => "iziman-zmp",
+        }
+    }
+}
+
+/// The `[arbitration]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArbitrationConfig {
+    /// Commands for one joint that differ by at most this much in every coordinate agree and
+    /// are merged (their mean), degrees.
+    pub tolerance_deg: f64,
+    /// The rank of the built-in joint swarms among the controllers (1 is the highest).
+    pub swarm_rank: u32,
+}
+
+impl Default for ArbitrationConfig {
+    fn default() -> Self {
+        Self { tolerance_deg: 0.5, swarm_rank: 10 }
+    }
+}
+
+/// One `[[controller]]` entry: a controller agent in its own process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// A name for traces and reports (letters, digits, `-`, `_`).
+    pub name: String,
+    /// What it commands: a joint (`l_knee`, …), a leg (`left_leg`, `right_leg`) or `walker`.
+    pub claims: String,
+    /// Program and arguments; a program without a `/` is looked up beside `iziman`.
+    pub command: Vec<String>,
+    /// Its rank: where commands disagree, the lower number wins (1 is the highest).
+    pub rank: u32,
+    /// A command later than this counts as missing, ms (default `launch.deadline_ms`).
+    #[serde(default)]
+    pub deadline_ms: Option<u64>,
+}
+
+/// A validated controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerSpec {
+    /// Its name.
+    pub name: String,
+    /// The joints it claims.
+    pub claims: crate::protocol::JointMask,
+    /// Program and arguments.
+    pub command: Vec<String>,
+    /// Rank (1 is the highest).
+    pub rank: u32,
+    /// Deadline of one command.
+    pub deadline_ms: u64,
+}
+
+/// Resolved arbitration parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arbitration {
+    /// Agreement tolerance, rad.
+    pub tolerance: f64,
+    /// Rank of the joint swarms.
+    pub swarm_rank: u32,
 }
 
 /// The `[launch]` section: the program (and arguments) of each role, deadlines and the restart
@@ -89,7 +193,8 @@ pub struct LaunchConfig {
     pub pin: Pinning,
     /// Program and arguments of the joint swarms.
     pub swarm: Vec<String>,
-    /// Program and arguments of the stability agent.
+    /// Program and arguments of the stability agent; empty (the default) runs the built-in agent
+    /// of `[stability] model`.
     pub stability: Vec<String>,
     /// Program and arguments of the coordinator.
     pub coordinator: Vec<String>,
@@ -107,7 +212,7 @@ impl Default for LaunchConfig {
             ready_timeout_ms: 10_000,
             pin: Pinning::OneCore,
             swarm: vec!["iziman-swarm".into()],
-            stability: vec!["iziman-stability".into()],
+            stability: Vec::new(),
             coordinator: vec!["iziman-coordinator".into()],
             joints: Default::default(),
         }
@@ -455,8 +560,105 @@ pub struct RunConfig {
     pub gait: GaitParams,
     /// Launch and supervision.
     pub launch: LaunchConfig,
+    /// The stability rule.
+    pub stability: StabilityConfig,
+    /// Arbitration between controllers.
+    pub arbitration: Arbitration,
+    /// The `[[controller]]` agents, in the file's order.
+    pub controllers: Vec<ControllerSpec>,
     /// The file as written (for the summary).
     pub file: ConfigFile,
+}
+
+impl RunConfig {
+    /// Program and arguments of the stability agent.
+    pub fn stability_command(&self) -> Vec<String> {
+        if self.launch.stability.is_empty() {
+            vec![self.stability.model.program().to_string()]
+        } else {
+            self.launch.stability.clone()
+        }
+    }
+}
+
+/// At most this many `[[controller]]` entries.
+pub const MAX_CONTROLLERS: usize = 8;
+
+fn claims_of(field: &str, claims: &str) -> Result<crate::protocol::JointMask, ConfigError> {
+    use crate::kinematics::{JointId, Side};
+    use crate::protocol::JointMask;
+    let leg = |side: Side| JointId::ALL.into_iter().filter(|j| j.side == side).fold(JointMask::NONE, JointMask::with);
+    match claims {
+        "walker" => Ok(JointMask::ALL),
+        "left_leg" => Ok(leg(Side::Left)),
+        "right_leg" => Ok(leg(Side::Right)),
+        j => JointId::ALL.into_iter().find(|id| id.name() == j).map(JointMask::of).ok_or_else(|| {
+            invalid(
+                field,
+                format!("{j:?}"),
+                "must be walker, left_leg, right_leg or a joint: l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle",
+            )
+        }),
+    }
+}
+
+fn controllers(file: &ConfigFile, deadline_ms: u64) -> Result<(Vec<ControllerSpec>, Arbitration), ConfigError> {
+    let a = &file.arbitration;
+    if !(a.tolerance_deg.is_finite() && (0.0..=45.0).contains(&a.tolerance_deg)) {
+        return Err(invalid("arbitration.tolerance_deg", a.tolerance_deg, "must be from 0 to 45 degrees"));
+    }
+    if a.swarm_rank == 0 {
+        return Err(invalid("arbitration.swarm_rank", a.swarm_rank, "must be 1 or more (1 is the highest rank)"));
+    }
+    if file.controllers.len() > MAX_CONTROLLERS {
+        return Err(invalid(
+            "controller",
+            format!("{} entries", file.controllers.len()),
+            format!("at most {MAX_CONTROLLERS} controllers"),
+        ));
+    }
+    let mut out: Vec<ControllerSpec> = Vec::new();
+    for (i, c) in file.controllers.iter().enumerate() {
+        let f = |k: &str| format!("controller[{i}].{k}");
+        let ok_name = !c.name.is_empty()
+            && c.name.len() <= 32
+            && c.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
+        if !ok_name {
+            return Err(invalid(&f("name"), format!("{:?}", c.name), "must be 1 to 32 letters, digits, - or _"));
+        }
+        if c.name == "swarm" || out.iter().any(|o| o.name == c.name) {
+            return Err(invalid(&f("name"), format!("{:?}", c.name), "must be unique and not \"swarm\""));
+        }
+        let claims = claims_of(&f("claims"), &c.claims)?;
+        if c.command.is_empty() || c.command[0].is_empty() {
+            return Err(invalid(&f("command"), format!("{:?}", c.command), "must name a program, then its arguments"));
+        }
+        if c.rank == 0 {
+            return Err(invalid(&f("rank"), c.rank, "must be 1 or more (1 is the highest rank)"));
+        }
+        if c.rank == a.swarm_rank {
+            return Err(invalid(
+                &f("rank"),
+                c.rank,
+                format!("must differ from arbitration.swarm_rank ({}): ranks settle disagreements", a.swarm_rank),
+            ));
+        }
+        if let Some(o) = out.iter().find(|o| o.rank == c.rank) {
+            return Err(invalid(&f("rank"), c.rank, format!("must differ from controller {:?}'s rank", o.name)));
+        }
+        let deadline = c.deadline_ms.unwrap_or(deadline_ms);
+        if !(10..=600_000).contains(&deadline) {
+            return Err(invalid(&f("deadline_ms"), deadline, "must be from 10 to 600000 ms"));
+        }
+        out.push(ControllerSpec {
+            name: c.name.clone(),
+            claims,
+            command: c.command.clone(),
+            rank: c.rank,
+            deadline_ms: deadline,
+        });
+    }
+    Ok((out, Arbitration { tolerance: a.tolerance_deg.to_radians(), swarm_rank: a.swarm_rank }))
 }
 
 /// Reads and validates a configuration file.
@@ -698,9 +900,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     if !(100..=600_000).contains(&l.ready_timeout_ms) {
         return Err(invalid("launch.ready_timeout_ms", l.ready_timeout_ms, "must be from 100 to 600000 ms"));
     }
-    for (name, cmd) in
-        [("launch.swarm", &l.swarm), ("launch.stability", &l.stability), ("launch.coordinator", &l.coordinator)]
-    {
+    for (name, cmd) in [("launch.swarm", &l.swarm), ("launch.coordinator", &l.coordinator)] {
         if cmd.is_empty() || cmd[0].is_empty() {
             return Err(invalid(name, format!("{cmd:?}"), "must name a program, then its arguments"));
         }
@@ -722,7 +922,23 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         }
     }
 
+    if !l.stability.is_empty() && l.stability[0].is_empty() {
+        return Err(invalid(
+            "launch.stability",
+            format!("{:?}", l.stability),
+            "must name a program, then its arguments",
+        ));
+    }
+    let st = file.stability;
+    if !(st.gravity_m_s2.is_finite() && (0.1..=100.0).contains(&st.gravity_m_s2)) {
+        return Err(invalid("stability.gravity_m_s2", st.gravity_m_s2, "must be from 0.1 to 100 m/s²"));
+    }
+    let (controllers, arbitration) = controllers(&file, l.deadline_ms)?;
+
     Ok(RunConfig {
+        stability: st,
+        arbitration,
+        controllers,
         launch: file.launch.clone(),
         seed: file.seed,
         walker,

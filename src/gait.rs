@@ -119,6 +119,8 @@ pub struct Task {
     pub memory: Pose,
     /// Initial velocity scale per swarm (the transferred particle dynamics).
     pub velocity_scale: [[f64; 2]; 6],
+    /// COM of the last two committed frames, `[n-1, n-2]`.
+    pub com_history: [Vec3; 2],
 }
 
 impl TryFrom<&FrameTask> for Task {
@@ -136,6 +138,7 @@ impl TryFrom<&FrameTask> for Task {
             target: v(t.target),
             memory: t.memory_pose(),
             velocity_scale: t.velocity_scale,
+            com_history: [v(t.com_history[0]), v(t.com_history[1])],
         })
     }
 }
@@ -157,6 +160,7 @@ impl Task {
             target: a(self.target),
             memory: self.memory.q,
             velocity_scale: self.velocity_scale,
+            com_history: [a(self.com_history[0]), a(self.com_history[1])],
         }
     }
 
@@ -255,8 +259,22 @@ pub fn coords(w: &Walker, pose: &Pose) -> Coords {
     JointId::ALL.map(|id| coords_of(w, pose, id))
 }
 
+/// Which constraint keeps the COM over the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ComRule {
+    /// GAIT.md's static stability: the COM projection inside the support polygon.
+    Static,
+    /// No COM constraint here: a dynamic rule (the zero-moment point) is judged by its agent.
+    Dynamic,
+}
+
 /// Completes, checks and scores one candidate (see the module doc).
 pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
+    evaluate_with(m, t, candidate, ComRule::Static)
+}
+
+/// [`evaluate`] under a COM rule.
+pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> Evaluation {
     let w = &m.walker;
     let root = t.root;
     let other = root.other();
@@ -318,16 +336,7 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
     }
     let com = centre_of_mass(w, &body);
 
-    let fb = w.foot_breadth;
-    let root_sole = sole_corners(&body.legs[root.index()].heel, &body.legs[root.index()].toe, fb);
-    let root_poly = support_polygon(&[root_sole]);
-    let poly: Polygon = match t.phase {
-        Phase::Double => {
-            let o = &body.legs[other.index()];
-            support_polygon(&[root_sole, sole_corners(&o.heel, &o.toe, fb)])
-        }
-        Phase::Single => root_poly,
-    };
+    let (poly, root_poly) = support(w, t, &body);
     let c = xy(&com);
     let margin = poly.margin(c);
     let root_margin = match t.phase {
@@ -337,7 +346,8 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
     let centre = poly.centroid();
     let eq14 = ((c[0] - centre[0]).powi(2) + (c[1] - centre[1]).powi(2)).sqrt();
 
-    let (violation, excess) = constraints(m, t, &pose, &body, margin, residual);
+    let judged = if rule == ComRule::Static { margin } else { f64::INFINITY };
+    let (violation, excess) = constraints(m, t, &pose, &body, judged, residual);
 
     let h = w.height;
     let mut motion = 0.0;
@@ -457,6 +467,22 @@ fn constraints(m: &Model, t: &Task, pose: &Pose, body: &Body, margin: f64, resid
         );
     }
     (first, excess)
+}
+
+/// The support polygon of a completed body under a task, and the root sole's alone.
+pub fn support(w: &Walker, t: &Task, body: &Body) -> (Polygon, Polygon) {
+    let fb = w.foot_breadth;
+    let r = &body.legs[t.root.index()];
+    let root_sole = sole_corners(&r.heel, &r.toe, fb);
+    let root_poly = support_polygon(&[root_sole]);
+    let poly = match t.phase {
+        Phase::Double => {
+            let o = &body.legs[t.root.other().index()];
+            support_polygon(&[root_sole, sole_corners(&o.heel, &o.toe, fb)])
+        }
+        Phase::Single => root_poly,
+    };
+    (poly, root_poly)
 }
 
 /// The initial standing posture: feet side by side under the hips, ankles at `y = ±inter_hip/2`

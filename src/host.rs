@@ -21,7 +21,8 @@ use crate::gait::Model;
 use crate::kinematics::JointId;
 use crate::protocol::{Control, ControlKind, Msg, Record};
 use crate::transport::{
-    COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, publish,
+    CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, STABILITY, Transport, TransportError, Waker, Wakeup,
+    publish,
 };
 
 /// How long an agent waits on its listener before it checks that its parent is alive.
@@ -52,6 +53,37 @@ pub struct AgentArgs {
     /// Filter of the JSON trace (default `info`).
     #[arg(long)]
     pub trace_log: Option<String>,
+    /// Which built-in agent to run (default: the one the slot and the configuration name).
+    #[arg(long, value_enum, hide = true)]
+    pub kind: Option<AgentKind>,
+}
+
+/// The built-in agent kinds, one binary each under `agents/`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AgentKind {
+    /// A joint swarm (`iziman-swarm`).
+    Swarm,
+    /// The static stability agent (`iziman-stability`).
+    Stability,
+    /// The ZMP stability agent (`iziman-zmp`).
+    Zmp,
+    /// The hierarchy coordinator (`iziman-coordinator`).
+    Coordinator,
+    /// The classical kinematics controller (`iziman-classical`).
+    Classical,
+}
+
+/// The index of the controller in `slot`, if it is a controller's slot.
+pub fn controller_index(slot: usize) -> Option<usize> {
+    slot.checked_sub(CONTROLLERS)
+}
+
+/// The name of the role in a slot, with the controllers' names from the configuration.
+pub fn role_name(cfg: &RunConfig, slot: usize) -> String {
+    match controller_index(slot).and_then(|i| cfg.controllers.get(i)) {
+        Some(c) => format!("controller-{}", c.name),
+        None => slot_name(slot),
+    }
 }
 
 impl AgentArgs {
@@ -71,7 +103,8 @@ pub fn slot_name(slot: usize) -> String {
         s if s < 6 => Addr::Swarm(JointId::ALL[s]).name(),
         STABILITY => "stability".into(),
         COORDINATOR => "coordinator".into(),
-        _ => "launcher".into(),
+        LAUNCHER => "launcher".into(),
+        s => format!("controller-{}", s - CONTROLLERS),
     }
 }
 
@@ -101,15 +134,9 @@ fn orphaned() -> bool {
 }
 
 /// Sets up tracing for an agent process: stderr (shared with the launcher) and, when the
-/// launcher asks for it, the agent's JSON trace file.
-pub fn init_agent_tracing(args: &AgentArgs) -> crate::trace::TraceGuard {
-    crate::trace::init(
-        &slot_name(args.slot),
-        &args.prefix,
-        args.log.as_deref(),
-        args.trace_dir.as_deref(),
-        args.trace_log.as_deref(),
-    )
+/// launcher asks for it, the agent's JSON trace file named after `role`.
+pub fn init_agent_tracing(args: &AgentArgs, role: &str) -> crate::trace::TraceGuard {
+    crate::trace::init(role, &args.prefix, args.log.as_deref(), args.trace_dir.as_deref(), args.trace_log.as_deref())
 }
 
 /// The ports of an agent: its inbox, its outbox, the coordinator's and the launcher's wake-ups.
@@ -146,6 +173,12 @@ impl AgentPorts {
     pub fn reply(&mut self, msg: &Msg) -> Result<(), TransportError> {
         let seq = self.t.next_seq();
         publish(&self.out, &[&self.coordinator], self.t.slot(), seq, msg)
+    }
+
+    /// Sends a sample of an unknown kind to the coordinator (fault injection).
+    pub fn send_unknown_kind(&mut self) -> Result<(), TransportError> {
+        let seq = self.t.next_seq();
+        crate::transport::publish_unknown(&self.out, &[&self.coordinator], self.t.slot(), seq)
     }
 
     /// Waits for the next batch of messages; `Ok(None)` when a `Stop` came.
@@ -255,18 +288,32 @@ pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostEr
     result
 }
 
-/// `main` of the built-in agent binaries: swarm, stability or coordinator by slot.
+/// `main` of the built-in agent binaries that the slot names (swarm, coordinator).
 pub fn agent_main() -> std::process::ExitCode {
     run_agent_args(AgentArgs::parse())
 }
 
+/// `main` of the binary of one agent kind.
+pub fn agent_main_as(kind: AgentKind) -> std::process::ExitCode {
+    let mut args = AgentArgs::parse();
+    args.kind.get_or_insert(kind);
+    run_agent_args(args)
+}
+
 /// Runs the agent these arguments name (also `iziman agent …`).
 pub fn run_agent_args(args: AgentArgs) -> std::process::ExitCode {
-    let _trace = init_agent_tracing(&args);
-    match run_agent(&args) {
+    run_with(&args, run_agent)
+}
+
+/// Runs `body` as an agent process: tracing named after the agent's role, errors on stderr, exit
+/// code 2 for bad arguments or configuration, 1 for any other failure.
+pub fn run_with(args: &AgentArgs, body: impl FnOnce(&AgentArgs) -> Result<(), HostError>) -> std::process::ExitCode {
+    let role = args.run_config().map(|c| role_name(&c, args.slot)).unwrap_or_else(|_| slot_name(args.slot));
+    let _trace = init_agent_tracing(args, &role);
+    match body(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{}: error: {e}", slot_name(args.slot));
+            eprintln!("{role}: error: {e}");
             std::process::ExitCode::from(match e {
                 HostError::Config(_) | HostError::Usage(_) => 2,
                 _ => 1,
@@ -275,29 +322,69 @@ pub fn run_agent_args(args: AgentArgs) -> std::process::ExitCode {
     }
 }
 
-/// The built-in agent of a swarm or stability slot.
+/// The kind of agent for these arguments: `--kind`, else what the slot and configuration name.
+pub fn kind_of(args: &AgentArgs, cfg: &RunConfig) -> Result<AgentKind, HostError> {
+    if let Some(k) = args.kind {
+        return Ok(k);
+    }
+    Ok(match args.slot {
+        s if s < 6 => AgentKind::Swarm,
+        STABILITY => match cfg.stability.model {
+            config::StabilityModel::Static => AgentKind::Stability,
+            config::StabilityModel::Zmp => AgentKind::Zmp,
+        },
+        COORDINATOR => AgentKind::Coordinator,
+        s => match controller_index(s) {
+            Some(i) if crate::runtime::builtin_controller(cfg, i).is_some() => AgentKind::Classical,
+            _ => return Err(HostError::Usage(format!("invalid --slot {s}: no built-in agent runs there"))),
+        },
+    })
+}
+
+/// The built-in agent these arguments name (not the coordinator).
 pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
     let cfg = args.run_config()?;
     let model = Model::new(&cfg);
-    match args.slot {
-        s if s < 6 => Ok(Box::new(JointSwarm::new(JointId::ALL[s], model, cfg.swarm, cfg.seed))),
-        STABILITY => Ok(Box::new(StabilityAgent::new(model))),
-        s => Err(HostError::Usage(format!("invalid --slot {s}: expected 0 to 6 for an agent"))),
+    let wrong = |what: &str| HostError::Usage(format!("invalid --slot {}: {what} does not run there", args.slot));
+    match kind_of(args, &cfg)? {
+        AgentKind::Swarm if args.slot < 6 => {
+            Ok(Box::new(JointSwarm::new(JointId::ALL[args.slot], model, cfg.swarm, cfg.seed)))
+        }
+        AgentKind::Stability if args.slot == STABILITY => Ok(Box::new(StabilityAgent::new(model))),
+        AgentKind::Zmp if args.slot == STABILITY => {
+            Ok(Box::new(crate::agents::zmp::ZmpAgent::new(model, cfg.stability.gravity_m_s2)))
+        }
+        AgentKind::Classical => {
+            let i = controller_index(args.slot).filter(|i| *i < cfg.controllers.len()).ok_or(wrong("a controller"))?;
+            let c = crate::agents::classical::Classical::new(model);
+            Ok(Box::new(crate::sdk::ControllerAgent::new(cfg.controllers[i].name.clone(), c)))
+        }
+        k => Err(wrong(&format!("{k:?}"))),
     }
 }
 
+/// Opens the ports of the agent's slot and serves `agent` until `Stop`.
+pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostError> {
+    let mut ports = AgentPorts::open(&args.prefix, args.slot)?;
+    serve(agent, &mut ports)
+}
+
 fn run_agent(args: &AgentArgs) -> Result<(), HostError> {
-    if args.slot == COORDINATOR {
-        return coordinator_process(&args.prefix, &args.run_config()?);
+    let cfg = args.run_config()?;
+    if kind_of(args, &cfg)? == AgentKind::Coordinator {
+        if args.slot != COORDINATOR {
+            return Err(HostError::Usage(format!("invalid --slot {}: the coordinator runs in slot 7", args.slot)));
+        }
+        return coordinator_process(&args.prefix, &cfg);
     }
     let mut agent = build_agent(args)?;
-    let mut ports = AgentPorts::open(&args.prefix, args.slot)?;
-    serve(agent.as_mut(), &mut ports)
+    serve_slot(args, agent.as_mut())
 }
 
 /// The coordinator's bus over the transport.
 pub struct ProcessBus {
     t: Transport,
+    /// Outlets and inlets by bus index: 0 to 6 the built-in agents, 7 and up the controllers.
     to: Vec<Outlet>,
     from: Vec<Inlet>,
     control: Inlet,
@@ -305,31 +392,53 @@ pub struct ProcessBus {
     launcher: Waker,
     wake: Wakeup,
     deadline: Duration,
+    /// Per controller: its deadline, and whether it is down (being restarted) or disabled.
+    controller_deadline: Vec<Duration>,
+    down: Vec<bool>,
+    disabled: Vec<bool>,
     journal_len: u64,
     /// Time spent blocked waiting for agents' replies, and messages sent.
     waiting: Duration,
     sent: u64,
 }
 
+/// A controller that sends more than this many messages outside the protocol while one request is
+/// pending floods the coordinator.
+pub const FLOOD_LIMIT: usize = 256;
+
 fn slot_of(a: Addr) -> usize {
     match a {
         Addr::Swarm(j) => j.index(),
         Addr::Stability => STABILITY,
+        Addr::Controller(i) => CONTROLLERS + i as usize,
+    }
+}
+
+fn index_of(a: Addr) -> usize {
+    match a {
+        Addr::Swarm(j) => j.index(),
+        Addr::Stability => STABILITY,
+        Addr::Controller(i) => 7 + i as usize,
     }
 }
 
 impl ProcessBus {
-    fn open(prefix: &str, deadline: Duration) -> Result<Self, TransportError> {
+    fn open(prefix: &str, cfg: &RunConfig) -> Result<Self, TransportError> {
         let t = Transport::new(prefix, COORDINATOR, "coordinator")?;
         t.cleanup_dead();
+        let n = cfg.controllers.len();
+        let slots: Vec<usize> = (0..7).chain(CONTROLLERS..CONTROLLERS + n).collect();
         let mut bus = Self {
-            to: (0..7).map(|s| t.outlet(s)).collect::<Result<_, _>>()?,
-            from: (0..7).map(|s| t.inlet(s)).collect::<Result<_, _>>()?,
+            to: slots.iter().map(|&s| t.outlet(s)).collect::<Result<_, _>>()?,
+            from: slots.iter().map(|&s| t.inlet(s)).collect::<Result<_, _>>()?,
             control: t.own_inlet()?,
             out: t.own_outlet()?,
             launcher: t.notifier(LAUNCHER)?,
             wake: t.wakeup()?,
-            deadline,
+            deadline: Duration::from_millis(cfg.launch.deadline_ms),
+            controller_deadline: cfg.controllers.iter().map(|c| Duration::from_millis(c.deadline_ms)).collect(),
+            down: vec![false; n],
+            disabled: vec![false; n],
             journal_len: 0,
             waiting: Duration::ZERO,
             sent: 0,
@@ -337,6 +446,35 @@ impl ProcessBus {
         };
         bus.tell_launcher(&Msg::Control(Control::new(ControlKind::Hello, COORDINATOR as u8, 0)))?;
         Ok(bus)
+    }
+
+    fn available(&self, a: Addr) -> bool {
+        match a {
+            Addr::Controller(i) => !self.down[i as usize] && !self.disabled[i as usize],
+            _ => true,
+        }
+    }
+
+    /// Keeps the controllers' state from a launcher message that nobody waits for.
+    fn note_controller(&mut self, m: &Msg) {
+        if let Msg::Control(c) = m
+            && let Some(i) = controller_index(c.agent as usize).filter(|i| *i < self.down.len())
+        {
+            match c.kind() {
+                Ok(ControlKind::Restarted) => self.down[i] = false,
+                Ok(ControlKind::Disabled) => self.disabled[i] = true,
+                _ => {}
+            }
+        }
+    }
+
+    /// Asks the launcher to restart the agent in `slot`.
+    fn ask_restart(&mut self, slot: usize) -> Result<(), BusError> {
+        if let Some(i) = controller_index(slot) {
+            self.down[i] = true;
+        }
+        self.tell_launcher(&Msg::Control(Control::new(ControlKind::Restart, slot as u8, 0)))
+            .map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn tell_launcher(&mut self, msg: &Msg) -> Result<(), TransportError> {
@@ -357,6 +495,7 @@ impl ProcessBus {
                         if let Some(v) = pick(&m) {
                             return Ok(v);
                         }
+                        self.note_controller(&m);
                     }
                     None => warn!(kind = w.kind, "an unknown message kind from the launcher was dropped"),
                 }
@@ -381,61 +520,97 @@ impl ProcessBus {
 
 impl Bus for ProcessBus {
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
+        if !self.available(to) {
+            return Err(BusError::Unavailable(to));
+        }
         self.sent += 1;
         let seq = self.t.next_seq();
-        self.to[slot_of(to)].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+        self.to[index_of(to)].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
+        if !self.available(to) {
+            return Err(BusError::Unavailable(to));
+        }
         self.sent += 1;
         let seq = self.t.next_seq();
-        self.to[slot_of(to)].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+        self.to[index_of(to)].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
         let slot = slot_of(from);
-        let until = Instant::now() + self.deadline;
+        let controller = controller_index(slot);
+        let deadline = controller.map(|i| self.controller_deadline[i]).unwrap_or(self.deadline);
+        let until = Instant::now() + deadline;
         let t = |e: TransportError| BusError::Transport(e.to_string());
+        let mut dropped = 0usize;
         loop {
             while let Some(w) = self.control.receive().map_err(t)? {
-                match w.decode() {
-                    Some(Msg::Control(c)) if c.kind() == Ok(ControlKind::Stop) => {
-                        return Err(BusError::Aborted("stopped by the launcher".into()));
+                let Some(Msg::Control(c)) = w.decode() else { continue };
+                let agent = c.agent as usize;
+                match c.kind() {
+                    Ok(ControlKind::Stop) => return Err(BusError::Aborted("stopped by the launcher".into())),
+                    // A controller back from a restart is asked again from the next request on.
+                    Ok(ControlKind::Restarted) if controller_index(agent).is_some_and(|i| i < self.down.len()) => {
+                        self.down[agent - CONTROLLERS] = false;
+                        if agent == slot {
+                            return Err(BusError::Restarted(from));
+                        }
                     }
-                    // Any restarted agent missed this frame's task: the frame is searched again.
-                    Some(Msg::Control(c))
-                        if c.kind() == Ok(ControlKind::Restarted) && (c.agent as usize) < COORDINATOR =>
-                    {
-                        let a = if (c.agent as usize) < 6 {
-                            Addr::Swarm(JointId::ALL[c.agent as usize])
-                        } else {
-                            Addr::Stability
-                        };
+                    // Any restarted built-in agent missed this frame's task: the frame is searched
+                    // again.
+                    Ok(ControlKind::Restarted) if agent < COORDINATOR => {
+                        let a = if agent < 6 { Addr::Swarm(JointId::ALL[agent]) } else { Addr::Stability };
                         return Err(BusError::Restarted(a));
+                    }
+                    Ok(ControlKind::Disabled) if controller_index(agent).is_some_and(|i| i < self.down.len()) => {
+                        warn!(target: "iziman::controller", agent = slot_name(agent), "controller disabled by the supervisor");
+                        self.disabled[agent - CONTROLLERS] = true;
+                        if agent == slot {
+                            return Err(BusError::Unavailable(from));
+                        }
                     }
                     _ => {}
                 }
             }
-            while let Some(w) = self.from[slot].receive().map_err(t)? {
+            if !self.available(from) {
+                return Err(BusError::Unavailable(from));
+            }
+            while let Some(w) = self.from[index_of(from)].receive().map_err(t)? {
                 match w.decode() {
                     Some(m) if accept(&m) => return Ok(m),
                     Some(Msg::Control(_)) => {}
-                    _ => warn!(
-                        target: "iziman::hierarchy",
-                        agent = from.name(),
-                        kind = w.kind,
-                        "message outside the protocol dropped"
-                    ),
+                    _ => {
+                        dropped += 1;
+                        // One line per request is enough to see it in the trace.
+                        if dropped == 1 {
+                            warn!(
+                                target: "iziman::hierarchy",
+                                agent = from.name(),
+                                kind = w.kind,
+                                "message outside the protocol dropped"
+                            );
+                        }
+                        if controller.is_some() && dropped > FLOOD_LIMIT {
+                            warn!(agent = from.name(), dropped, "flooding; asking for a restart");
+                            self.ask_restart(slot)?;
+                            return Err(BusError::Flooding(from));
+                        }
+                    }
                 }
             }
             let now = Instant::now();
             if now >= until {
                 warn!(
                     agent = from.name(),
-                    deadline_ms = self.deadline.as_millis() as u64,
+                    deadline_ms = deadline.as_millis() as u64,
                     "deadline missed; asking for a restart"
                 );
-                self.tell_launcher(&Msg::Control(Control::new(ControlKind::Restart, slot as u8, 0))).map_err(t)?;
+                self.ask_restart(slot)?;
+                if controller.is_some() {
+                    // A controller is optional: go on without its command.
+                    return Err(BusError::Silent(from));
+                }
                 self.await_launcher(Duration::from_secs(60), |m| match m {
                     Msg::Control(c) if c.kind() == Ok(ControlKind::Restarted) && c.agent as usize == slot => Some(()),
                     _ => None,
@@ -469,14 +644,14 @@ impl Bus for ProcessBus {
 }
 
 fn coordinator_process(prefix: &str, cfg: &RunConfig) -> Result<(), HostError> {
-    let deadline = Duration::from_millis(cfg.launch.deadline_ms);
-    let mut bus = ProcessBus::open(prefix, deadline)?;
+    let mut bus = ProcessBus::open(prefix, cfg)?;
     let replay = bus.wait_start().map_err(|e| HostError::Walk(WalkError::Bus(e)))?;
     bus.journal_len = replay;
     if replay > 0 {
         info!(frames = replay, "resuming from the journal");
     }
-    let mut coordinator = Coordinator::new(Model::new(cfg), cfg.swarm);
+    let mut coordinator =
+        Coordinator::new(Model::new(cfg), cfg.swarm).with_controllers(cfg.controllers.clone(), cfg.arbitration);
     let started = Instant::now();
     let outcome = coordinator.run(&mut bus);
     let wall = started.elapsed();

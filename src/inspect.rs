@@ -126,6 +126,14 @@ pub fn report(dir: &Path) -> Result<Value, InspectError> {
     let mut veto_reasons: BTreeMap<String, u64> = BTreeMap::new();
     let mut agents: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
     let (mut restarts, mut rejected, mut deadlines, mut vetoes) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut joints: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
+    let mut decisions = Vec::new();
+    let mut controllers: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
+    let bump = |m: &mut Map<String, Value>, group: &str, key: &str| {
+        let g = m.entry(group).or_insert_with(|| json!({}));
+        let n = g[key].as_u64().unwrap_or(0);
+        g[key] = json!(n + 1);
+    };
     for l in &lines {
         // The frame span carries the step (0 for the standing and centring frames).
         let step = span_value(l, "frame", "step")
@@ -200,6 +208,32 @@ pub fn report(dir: &Path) -> Result<Value, InspectError> {
             "deadline missed; asking for a restart" => {
                 deadlines.push(json!({"t": l.t, "agent": l.fields.get("agent")}))
             }
+            "arbitration" => {
+                let f = |k: &str| l.fields.get(k).and_then(Value::as_str).unwrap_or("").to_string();
+                let j = joints.entry(f("joint")).or_default();
+                let n = j.get("decisions").and_then(Value::as_u64).unwrap_or(0);
+                j.insert("decisions".into(), json!(n + 1));
+                bump(j, "reasons", &f("reason"));
+                for w in f("winner").split('+').filter(|w| !w.is_empty() && *w != "none") {
+                    bump(j, "wins", w);
+                }
+                for w in f("losers").split('+').filter(|w| !w.is_empty()) {
+                    bump(j, "losses", w);
+                }
+                decisions.push(json!({"frame": field_u64(l, "frame"), "attempt": field_u64(l, "attempt"),
+                    "joint": f("joint"), "reason": f("reason"), "settled": f("settled"), "winner": f("winner"),
+                    "losers": f("losers"), "candidates": f("candidates")}));
+            }
+            "command rejected" => {
+                let name = l.fields.get("controller").and_then(Value::as_str).unwrap_or("?").to_string();
+                let reason = l.fields.get("reason").and_then(Value::as_str).unwrap_or("?").to_string();
+                bump(controllers.entry(name).or_default(), "rejected", &reason);
+            }
+            "controller disabled" => {
+                let agent = l.fields.get("agent").and_then(Value::as_str).unwrap_or("?");
+                let name = agent.strip_prefix("controller-").unwrap_or(agent).to_string();
+                controllers.entry(name).or_default().insert("disabled".into(), json!(true));
+            }
             _ => {}
         }
         let agent_close = l.message == "close" && l.span.get("name").and_then(Value::as_str) == Some("agent");
@@ -224,7 +258,8 @@ pub fn report(dir: &Path) -> Result<Value, InspectError> {
         "vetoes": total_vetoes,
         "veto_reasons": common.iter().map(|(r, n)| json!({"reason": r, "count": n})).collect::<Vec<_>>(),
         "veto_events": vetoes,
-        "arbitration": {},
+        "arbitration": {"joints": joints, "decisions": decisions},
+        "controllers": controllers,
         "agents": agents,
         "restarts": restarts,
         "deadline_misses": deadlines,
@@ -302,7 +337,38 @@ pub fn render(r: &Value) -> String {
     for v in r["veto_reasons"].as_array().into_iter().flatten() {
         let _ = writeln!(s, "  {:<24} {}", v["reason"].as_str().unwrap_or("?"), v["count"]);
     }
-    let _ = writeln!(s, "\narbitration: one controller per joint (no arbitration in this run)");
+    let joints = r["arbitration"]["joints"].as_object().filter(|m| !m.is_empty());
+    match joints {
+        None => {
+            let _ = writeln!(s, "\narbitration: the joint swarms alone command every joint (no controllers)");
+        }
+        Some(joints) => {
+            let counts = |v: &Value| {
+                let mut kv: Vec<(String, u64)> = v
+                    .as_object()
+                    .map(|m| m.iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap_or(0))).collect())
+                    .unwrap_or_default();
+                kv.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+                let t = kv.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ");
+                if t.is_empty() { "-".to_string() } else { t }
+            };
+            let _ = writeln!(s, "\narbitration per joint (decisions with more than one candidate)");
+            for (joint, j) in joints {
+                let _ = writeln!(s, "  {joint:<8} {:>5} decisions", j["decisions"]);
+                let _ = writeln!(s, "           won by:  {}", counts(&j["wins"]));
+                let _ = writeln!(s, "           lost by: {}", counts(&j["losses"]));
+                let _ = writeln!(s, "           how:     {}", counts(&j["reasons"]));
+            }
+        }
+    }
+    for (name, c) in r["controllers"].as_object().into_iter().flatten() {
+        let rejected = c["rejected"]
+            .as_object()
+            .map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "))
+            .unwrap_or_else(|| "none".into());
+        let disabled = if c["disabled"].as_bool() == Some(true) { "; disabled after repeated failures" } else { "" };
+        let _ = writeln!(s, "controller {name}: commands rejected: {rejected}{disabled}");
+    }
     let _ = writeln!(s, "\ntime per agent                 working (s)  waiting (s)  messages  pids");
     for (role, a) in r["agents"].as_object().into_iter().flatten() {
         let _ = writeln!(

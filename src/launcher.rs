@@ -27,10 +27,10 @@ use tracing::{info, warn};
 use crate::agents::coordinator::Walk;
 use crate::config::{Pinning, RunConfig};
 use crate::gait::Model;
-use crate::host::slot_name;
+use crate::host::{controller_index, role_name};
 use crate::kinematics::JointId;
 use crate::protocol::{Control, ControlKind, Msg, Record};
-use crate::transport::{self, AGENTS, COORDINATOR, Inlet, LAUNCHER, Outlet, Transport, TransportError};
+use crate::transport::{self, CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Transport, TransportError};
 
 /// What a user controls from the command line.
 #[derive(Debug, Clone)]
@@ -129,8 +129,11 @@ struct Exit {
 struct Children {
     /// The core every agent is pinned to, if any.
     cpu: Option<usize>,
-    pids: [Option<u32>; AGENTS],
-    generation: [u32; AGENTS],
+    /// By slot (the launcher's own slot stays empty).
+    pids: Vec<Option<u32>>,
+    generation: Vec<u32>,
+    /// Controllers stopped for good after too many failures.
+    disabled: Vec<bool>,
     exits: mpsc::UnboundedSender<Exit>,
     alive: usize,
     started: Vec<(String, u32)>,
@@ -143,17 +146,24 @@ fn signal(pid: u32, sig: i32) {
     }
 }
 
+/// Every agent slot of a run: the built-in agents, then the controllers.
+pub fn slots(cfg: &RunConfig) -> Vec<usize> {
+    (0..LAUNCHER).chain(CONTROLLERS..CONTROLLERS + cfg.controllers.len()).collect()
+}
+
 fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> (PathBuf, Vec<String>) {
     let spec = match slot {
-        s if s < 6 => cfg.launch.joints.get(JointId::ALL[s].name()).unwrap_or(&cfg.launch.swarm),
-        6 => &cfg.launch.stability,
-        _ => &cfg.launch.coordinator,
+        s if s < 6 => cfg.launch.joints.get(JointId::ALL[s].name()).unwrap_or(&cfg.launch.swarm).clone(),
+        6 => cfg.stability_command(),
+        COORDINATOR => cfg.launch.coordinator.clone(),
+        s => cfg.controllers[s - CONTROLLERS].command.clone(),
     };
     let mut program = if spec[0].contains('/') { PathBuf::from(&spec[0]) } else { opts.exe_dir.join(&spec[0]) };
     let mut args: Vec<String> = spec[1..].to_vec();
     // `cargo run` builds only the `iziman` binary: when a built-in agent binary is not beside it,
     // the same agent runs as `iziman agent`.
-    let builtin = ["iziman-swarm", "iziman-stability", "iziman-coordinator"].contains(&spec[0].as_str());
+    let builtin = ["iziman-swarm", "iziman-stability", "iziman-zmp", "iziman-coordinator", crate::runtime::CLASSICAL]
+        .contains(&spec[0].as_str());
     if builtin
         && !program.exists()
         && let Ok(me) = std::env::current_exe()
@@ -211,27 +221,31 @@ impl Children {
         self.generation[slot] += 1;
         self.pids[slot] = Some(pid);
         self.alive += 1;
-        self.started.push((slot_name(slot), pid));
+        self.started.push((role_name(cfg, slot), pid));
         let (tx, generation) = (self.exits.clone(), self.generation[slot]);
         tokio::spawn(async move {
             let _ = child.wait().await;
             let _ = tx.send(Exit { slot, generation });
         });
-        info!(agent = slot_name(slot), pid, "agent started");
+        info!(agent = role_name(cfg, slot), pid, "agent started");
         Ok(())
     }
 }
 
+/// By slot; the launcher's own slot has none.
 struct Ports {
-    to: Vec<Outlet>,
-    from: Vec<Inlet>,
+    to: Vec<Option<Outlet>>,
+    from: Vec<Option<Inlet>>,
     seq: u64,
 }
 
 impl Ports {
     fn send(&mut self, slot: usize, msg: &Msg) -> Result<(), TransportError> {
         self.seq += 1;
-        self.to[slot].send(LAUNCHER, self.seq, msg)
+        match &self.to[slot] {
+            Some(o) => o.send(LAUNCHER, self.seq, msg),
+            None => Ok(()),
+        }
     }
 }
 
@@ -270,10 +284,18 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
         Pinning::OneCore => usize::try_from(unsafe { libc::sched_getcpu() }).ok(),
         Pinning::None => None,
     };
-    let mut children =
-        Children { cpu, pids: [None; AGENTS], generation: [0; AGENTS], exits: exit_tx, alive: 0, started: Vec::new() };
+    let n = CONTROLLERS + cfg.controllers.len();
+    let mut children = Children {
+        cpu,
+        pids: vec![None; n],
+        generation: vec![0; n],
+        disabled: vec![false; n],
+        exits: exit_tx,
+        alive: 0,
+        started: Vec::new(),
+    };
     let stop_bridge = Arc::new(AtomicBool::new(false));
-    let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| open_ports(&t).map(|p| (t, p)));
+    let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| open_ports(&t, cfg).map(|p| (t, p)));
     let (t, mut ports) = match opened {
         Ok(tp) => tp,
         Err(e) => return Err(LaunchFailure { error: e.into(), journal, prefix: prefix.into() }),
@@ -313,7 +335,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     }
     // The stop ladder, whatever happened.
     let grace = Duration::from_millis(cfg.launch.grace_ms);
-    for slot in 0..AGENTS {
+    for slot in slots(cfg) {
         let _ = ports.send(slot, &Msg::Control(Control::new(ControlKind::Stop, slot as u8, 0)));
     }
     for sig in [None, Some(libc::SIGTERM), Some(libc::SIGKILL)] {
@@ -360,12 +382,14 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     }
 }
 
-fn open_ports(t: &Transport) -> Result<Ports, TransportError> {
-    Ok(Ports {
-        to: (0..AGENTS).map(|s| t.outlet(s)).collect::<Result<_, _>>()?,
-        from: (0..AGENTS).map(|s| t.inlet(s)).collect::<Result<_, _>>()?,
-        seq: 0,
-    })
+fn open_ports(t: &Transport, cfg: &RunConfig) -> Result<Ports, TransportError> {
+    let mut ports = Ports { to: Vec::new(), from: Vec::new(), seq: 0 };
+    for slot in 0..CONTROLLERS + cfg.controllers.len() {
+        let live = slot != LAUNCHER;
+        ports.to.push(if live { Some(t.outlet(slot)?) } else { None });
+        ports.from.push(if live { Some(t.inlet(slot)?) } else { None });
+    }
+    Ok(ports)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -383,11 +407,15 @@ async fn drive(
 ) -> Result<u64, LaunchError> {
     let mut walk_start = Instant::now();
     let mut progress = crate::progress::Progress::new(cfg.gait.steps, opts.progress);
-    for slot in 0..AGENTS {
+    let all = slots(cfg);
+    for &slot in &all {
         children.spawn(cfg, opts, prefix, slot)?;
     }
     let ready_timeout = Duration::from_millis(cfg.launch.ready_timeout_ms);
-    let mut awaiting: [Option<Instant>; AGENTS] = [Some(Instant::now() + ready_timeout); AGENTS];
+    let mut awaiting: Vec<Option<Instant>> =
+        (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + ready_timeout)).collect();
+    // Controllers have a restart window each; past it a controller is disabled, not the run.
+    let mut controller_restarts: Vec<Vec<Instant>> = vec![Vec::new(); cfg.controllers.len()];
     let mut started = false;
     let mut restarts: Vec<Instant> = Vec::new();
     let mut total_restarts = 0u64;
@@ -400,13 +428,37 @@ async fn drive(
         ($slot:expr, $why:expr) => {{
             let slot: usize = $slot;
             let now = Instant::now();
-            restarts.retain(|t| now.duration_since(*t) < window);
-            if restarts.len() >= cfg.launch.max_restarts {
-                return Err(LaunchError::RestartsExhausted { agent: slot_name(slot), restarts: restarts.len() });
+            let history = match controller_index(slot) {
+                Some(i) => &mut controller_restarts[i],
+                None => &mut restarts,
+            };
+            history.retain(|t| now.duration_since(*t) < window);
+            let exhausted = history.len() >= cfg.launch.max_restarts;
+            if !exhausted {
+                history.push(now);
             }
-            restarts.push(now);
+            if exhausted && controller_index(slot).is_none() {
+                return Err(LaunchError::RestartsExhausted { agent: role_name(cfg, slot), restarts: restarts.len() });
+            }
+            if exhausted {
+                // A controller is optional: stop it for good, and the walk goes on without it.
+                warn!(
+                    target: "iziman::controller",
+                    agent = role_name(cfg, slot),
+                    why = $why,
+                    restarts = cfg.launch.max_restarts,
+                    "controller disabled"
+                );
+                if let Some(pid) = children.pids[slot].take() {
+                    signal(pid, libc::SIGKILL);
+                }
+                children.disabled[slot] = true;
+                awaiting[slot] = None;
+                ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Disabled, slot as u8, 0)))?;
+                continue;
+            }
             total_restarts += 1;
-            warn!(agent = slot_name(slot), why = $why, "restarting agent");
+            warn!(agent = role_name(cfg, slot), why = $why, "restarting agent");
             if let Some(pid) = children.pids[slot].take() {
                 signal(pid, libc::SIGKILL);
             }
@@ -421,7 +473,7 @@ async fn drive(
             _ = wake_rx.recv() => {}
             Some(e) = exit_rx.recv() => {
                 children.alive -= 1;
-                if children.generation[e.slot] == e.generation {
+                if children.generation[e.slot] == e.generation && !children.disabled[e.slot] {
                     children.pids[e.slot] = None;
                     restart!(e.slot, "the process exited");
                 }
@@ -430,20 +482,23 @@ async fn drive(
             _ = sigterm.recv() => return Err(LaunchError::Interrupted),
             _ = tick.tick() => {}
         }
-        for slot in 0..AGENTS {
+        for &slot in &all {
             if let Some(until) = awaiting[slot]
                 && Instant::now() > until
             {
                 if !started {
-                    return Err(LaunchError::NotReady(slot_name(slot)));
+                    return Err(LaunchError::NotReady(role_name(cfg, slot)));
                 }
                 restart!(slot, "it did not say hello in time");
             }
         }
-        for slot in 0..AGENTS {
-            while let Some(w) = ports.from[slot].receive()? {
+        for &slot in &all {
+            while let Some(w) = match &ports.from[slot] {
+                Some(i) => i.receive()?,
+                None => None,
+            } {
                 let Some(msg) = w.decode() else {
-                    warn!(agent = slot_name(slot), kind = w.kind, "an unknown message kind was dropped");
+                    warn!(agent = role_name(cfg, slot), kind = w.kind, "an unknown message kind was dropped");
                     continue;
                 };
                 match msg {
@@ -467,7 +522,8 @@ async fn drive(
                         }
                         Ok(ControlKind::Restart) if slot == COORDINATOR => {
                             let agent = c.agent as usize;
-                            if agent < COORDINATOR {
+                            let known = agent < COORDINATOR || all.contains(&agent);
+                            if known && agent != COORDINATOR && !children.disabled[agent] {
                                 restart!(agent, "it missed the coordinator's deadline");
                             }
                         }
@@ -523,7 +579,7 @@ async fn drive(
 /// Checks, before anything is started or written, that every program of the `[launch]` section
 /// can be run; the error names the field and the program.
 pub fn check_programs(cfg: &RunConfig, opts: &LaunchOptions) -> Result<(), String> {
-    for slot in 0..AGENTS {
+    for slot in slots(cfg) {
         let (program, _) = command(cfg, opts, "check", slot);
         let runnable = std::fs::metadata(&program)
             .map(|m| {
@@ -538,9 +594,18 @@ pub fn check_programs(cfg: &RunConfig, opts: &LaunchOptions) -> Result<(), Strin
                 }
                 s if s < 6 => "launch.swarm".to_string(),
                 6 => "launch.stability".to_string(),
-                _ => "launch.coordinator".to_string(),
+                COORDINATOR => "launch.coordinator".to_string(),
+                s => format!("controller[{}].command", s - CONTROLLERS),
             };
-            return Err(format!("invalid {field} {:?}: no executable program there", program.display().to_string()));
+            let hint = if controller_index(slot).is_some() {
+                " (a controller of your own must be built first, e.g. `cargo build --release --workspace`)"
+            } else {
+                ""
+            };
+            return Err(format!(
+                "invalid {field} {:?}: no executable program there{hint}",
+                program.display().to_string()
+            ));
         }
     }
     Ok(())

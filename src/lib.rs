@@ -9,8 +9,11 @@
 //! - [`pso`]: the PSO core (eqs. 6 and 7), seeded streams.
 //! - [`gait`]: one frame's task and the evaluation of a candidate posture (eqs. 10 and 14).
 //! - [`protocol`]: the fixed-size messages agents exchange.
-//! - [`agents`]: the joint swarms, the stability agent and the hierarchy coordinator as state
-//!   machines over those messages.
+//! - [`agents`]: the joint swarms, the stability agents (static and ZMP), the `classical`
+//!   controller and the hierarchy coordinator as state machines over those messages.
+//! - [`arbitration`]: settling the commands of several controllers on one joint.
+//! - [`sdk`]: what a user needs to write, run and test a controller agent of their own.
+//! - [`zmp`]: the cart-table zero-moment point.
 //! - [`runtime`]: driving the agents in one process.
 //! - [`output`]: `trajectory.csv` and `summary.json`, written atomically.
 //! - [`check`]: an independent check of a run directory against GAIT.md's invariants.
@@ -21,6 +24,7 @@
 #![recursion_limit = "256"]
 
 pub mod agents;
+pub mod arbitration;
 pub mod check;
 pub mod config;
 pub mod gait;
@@ -35,6 +39,8 @@ pub mod progress;
 pub mod protocol;
 pub mod pso;
 pub mod runtime;
+pub mod sdk;
 pub mod trace;
 pub mod transport;
 pub mod walker;
+pub mod zmp;

@@ -121,6 +121,7 @@ fn run(
     }
     let start = Instant::now();
     let (walk, info) = if in_process {
+        iziman::runtime::builtin_controllers(&cfg).map_err(|e| Failure::Input(e.into()))?;
         let _trace = start_trace(out, "iziman", "in-process", log, trace);
         let progress = iziman::progress::Progress::new(cfg.gait.steps, !quiet);
         let walk = iziman::runtime::run_in_process_with(&cfg, Some(progress))

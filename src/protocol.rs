@@ -9,6 +9,8 @@
 //! travel as `u8` and are decoded with a check, so a garbled byte is an error, never undefined
 //! behaviour.
 
+use serde::{Deserialize, Serialize};
+
 use crate::kinematics::{JointId, Pose, Side};
 
 /// Single or double support.
@@ -69,7 +71,7 @@ pub fn decode_joint(v: u8) -> Result<JointId, Malformed> {
 }
 
 /// Coordinator → every swarm and the stability agent: a new frame (or a new attempt at one).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct FrameTask {
     /// Frame number being searched.
@@ -98,6 +100,9 @@ pub struct FrameTask {
     /// Per swarm, the scale of its particles' initial velocities (rad per iteration): the
     /// particle dynamics handed over from the mirrored swarm at a change of support.
     pub velocity_scale: [[f64; 2]; 6],
+    /// The COM of the last two committed frames (`[n-1, n-2]`), m: the trajectory's own timing,
+    /// from which a dynamic stability agent takes the COM acceleration.
+    pub com_history: [[f64; 3]; 2],
 }
 
 impl FrameTask {
@@ -132,7 +137,7 @@ impl FrameTask {
 }
 
 /// Coordinator → one swarm: run one round of search in this context.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct SearchRequest {
     /// Frame.
@@ -151,7 +156,7 @@ pub struct SearchRequest {
 }
 
 /// Swarm → coordinator: the swarm's best after a round.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct SearchReply {
     /// Frame.
@@ -179,13 +184,18 @@ pub struct SearchReply {
 }
 
 /// Coordinator → stability agent: the candidate posture of a frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Proposal {
     /// Frame.
     pub frame: u32,
     /// Attempt.
     pub attempt: u32,
+    /// Which of the attempt's arbitrated postures this is (0 the first choice, then the next
+    /// candidates after vetoes).
+    pub candidate: u32,
+    /// Padding, zero.
+    pub reserved: u32,
     /// Candidate in search coordinates (only the searched joints matter; the rest follow by
     /// closure).
     pub coords: [[f64; 2]; 6],
@@ -209,11 +219,14 @@ pub enum VetoReason {
     JointSpeed = 6,
     /// The swing foot crosses the support foot's side.
     FeetCrossing = 7,
+    /// The zero-moment point of the cart-table model is outside the support polygon, or closer
+    /// to its edge than `min_margin` (the `zmp` stability agent).
+    ZmpOutside = 8,
 }
 
 impl VetoReason {
     /// All reasons.
-    pub const ALL: [VetoReason; 7] = [
+    pub const ALL: [VetoReason; 8] = [
         VetoReason::OutsidePolygon,
         VetoReason::JointLimit,
         VetoReason::GroundPenetration,
@@ -221,6 +234,7 @@ impl VetoReason {
         VetoReason::KinematicInconsistency,
         VetoReason::JointSpeed,
         VetoReason::FeetCrossing,
+        VetoReason::ZmpOutside,
     ];
 
     /// Snake-case name.
@@ -233,6 +247,7 @@ impl VetoReason {
             VetoReason::KinematicInconsistency => "kinematic_inconsistency",
             VetoReason::JointSpeed => "joint_speed",
             VetoReason::FeetCrossing => "feet_crossing",
+            VetoReason::ZmpOutside => "zmp_outside",
         }
     }
 
@@ -244,25 +259,27 @@ impl VetoReason {
         VetoReason::ALL.iter().copied().find(|r| *r as u8 == v).map(Some).ok_or(Malformed {
             what: "veto reason",
             value: v,
-            expected: "0 to 7",
+            expected: "0 to 8",
         })
     }
 }
 
 /// Stability agent → coordinator: accept or veto, with the COM it recomputed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Verdict {
     /// Frame.
     pub frame: u32,
     /// Attempt.
     pub attempt: u32,
+    /// The proposal's candidate number.
+    pub candidate: u32,
     /// 0 when accepted, else a [`VetoReason`] byte (the first found).
     pub reason: u8,
     /// The joint concerned (limit and speed vetoes), else 255.
     pub joint: u8,
     /// Padding, zero.
-    pub reserved: [u8; 6],
+    pub reserved: [u8; 2],
     /// The offending value (angle in rad, depth in m, residual in m), or the margin.
     pub value: f64,
     /// Signed margin of the COM projection, m.
@@ -281,7 +298,7 @@ impl Verdict {
 }
 
 /// Coordinator → every swarm: this pose is committed; move the memory particles.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Commit {
     /// Frame committed.
@@ -294,7 +311,7 @@ pub struct Commit {
 
 /// Every message, for the routers that carry more than one type. Variants are unboxed on
 /// purpose: a message is copied into shared memory as it is, never through the heap.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[allow(clippy::large_enum_variant)]
 pub enum Msg {
     /// See [`FrameTask`].
@@ -313,6 +330,10 @@ pub enum Msg {
     Control(Control),
     /// See [`Record`].
     Record(Record),
+    /// See [`CommandRequest`].
+    Request(CommandRequest),
+    /// See [`Command`].
+    Command(Command),
 }
 
 /// What a [`Control`] message says.
@@ -335,15 +356,18 @@ pub enum ControlKind {
     Restarted = 7,
     /// Coordinator → launcher: send journal record number `value`.
     Journal = 8,
+    /// Launcher → coordinator: controller `agent` failed too often and was stopped for good.
+    Disabled = 9,
 }
 
 /// Lifecycle and supervision between the launcher, the coordinator and the agents.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Control {
     /// [`ControlKind`] as a byte.
     pub kind: u8,
-    /// Agent slot concerned (0 to 5 swarms, 6 stability, 7 coordinator), or 255.
+    /// Agent slot concerned (0 to 5 swarms, 6 stability, 7 coordinator, 9 and up the
+    /// controllers), or 255.
     pub agent: u8,
     /// Padding, zero.
     pub reserved: [u8; 2],
@@ -364,16 +388,16 @@ impl Control {
     /// Decoded kind.
     pub fn kind(&self) -> Result<ControlKind, Malformed> {
         use ControlKind::*;
-        [Stop, Start, Hello, Done, Failed, Restart, Restarted, Journal]
+        [Stop, Start, Hello, Done, Failed, Restart, Restarted, Journal, Disabled]
             .into_iter()
             .find(|k| *k as u8 == self.kind)
-            .ok_or(Malformed { what: "control kind", value: self.kind, expected: "1 to 8" })
+            .ok_or(Malformed { what: "control kind", value: self.kind, expected: "1 to 9" })
     }
 }
 
 /// Coordinator → launcher, and back for a replay: one committed frame, everything needed to
 /// write it and to resume a restarted coordinator after it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Record {
     /// The frame's task (its memory is the previous committed pose).
@@ -388,7 +412,7 @@ pub struct Record {
     pub held: u8,
     /// Padding, zero.
     pub reserved: [u8; 6],
-    /// Vetoes in this frame per reason, in `VetoReason::ALL` order (last slot unused).
+    /// Vetoes in this frame per reason, in `VetoReason::ALL` order.
     pub vetoes: [u32; 8],
     /// PSO iterations in this frame.
     pub iterations: u64,
@@ -396,6 +420,85 @@ pub struct Record {
     pub evaluations: u64,
     /// Search rounds in this frame.
     pub rounds: u64,
+}
+
+/// The joints a command sets, one bit per [`JointId::index`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct JointMask(pub u8);
+
+impl JointMask {
+    /// No joint.
+    pub const NONE: JointMask = JointMask(0);
+    /// All six joints.
+    pub const ALL: JointMask = JointMask(0b11_1111);
+
+    /// The mask of one joint.
+    pub fn of(j: JointId) -> Self {
+        JointMask(1 << j.index())
+    }
+
+    /// True when `j` is in the mask.
+    pub fn contains(self, j: JointId) -> bool {
+        self.0 & (1 << j.index()) != 0
+    }
+
+    /// This mask with `j` added.
+    pub fn with(self, j: JointId) -> Self {
+        JointMask(self.0 | (1 << j.index()))
+    }
+
+    /// The joints in the mask, in [`JointId::ALL`] order.
+    pub fn joints(self) -> Vec<JointId> {
+        JointId::ALL.into_iter().filter(|j| self.contains(*j)).collect()
+    }
+
+    /// Bits that name no joint (a garbled mask).
+    pub fn stray_bits(self) -> u8 {
+        self.0 & !Self::ALL.0
+    }
+
+    /// Joint names joined by `+`, e.g. `l_hip+l_knee`.
+    pub fn names(self) -> String {
+        self.joints().iter().map(|j| j.name()).collect::<Vec<_>>().join("+")
+    }
+}
+
+/// Coordinator → one controller: the frame being searched and the swarms' candidate for it; answer
+/// with a [`Command`]. The request carries the whole task, so a controller keeps no state between
+/// requests (a restarted controller answers as the one it replaces).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct CommandRequest {
+    /// The frame's task, its memory particles being the committed pose.
+    pub task: FrameTask,
+    /// The controller's index in the configuration's `[[controller]]` list.
+    pub controller: u8,
+    /// The joints it claims ([`JointMask`]).
+    pub claims: u8,
+    /// The joints searched in this frame ([`JointMask`]); the others follow by closure.
+    pub active: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 5],
+    /// The swarms' candidate for this frame, in search coordinates.
+    pub context: [[f64; 2]; 6],
+}
+
+/// Controller → coordinator: the search coordinates this controller commands for some joints.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct Command {
+    /// Frame.
+    pub frame: u32,
+    /// Attempt.
+    pub attempt: u32,
+    /// The controller's index (as in its request).
+    pub controller: u8,
+    /// The joints commanded ([`JointMask`]); entries of other joints are ignored.
+    pub mask: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 6],
+    /// Commanded search coordinates per joint ([`crate::gait::Coords`]), rad.
+    pub coords: [[f64; 2]; 6],
 }
 
 #[cfg(test)]
@@ -407,7 +510,7 @@ mod tests {
         fn assert_copy<T: Copy + 'static>() {}
         assert_copy::<FrameTask>();
         assert_copy::<Verdict>();
-        assert_eq!(std::mem::size_of::<FrameTask>(), 16 + 9 * 8 + 24 * 8);
+        assert_eq!(std::mem::size_of::<FrameTask>(), 16 + 9 * 8 + 24 * 8 + 6 * 8);
         assert_eq!(std::mem::size_of::<SearchRequest>(), 16 + 12 * 8);
     }
 

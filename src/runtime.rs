@@ -7,37 +7,68 @@ use std::collections::VecDeque;
 use crate::agents::coordinator::{Bus, BusError, Coordinator, Walk, WalkError};
 use crate::agents::stability::StabilityAgent;
 use crate::agents::swarm::JointSwarm;
+use crate::agents::zmp::ZmpAgent;
 use crate::agents::{Addr, Agent};
-use crate::config::RunConfig;
+use crate::config::{RunConfig, StabilityModel};
 use crate::gait::Model;
 use crate::kinematics::JointId;
 use crate::protocol::Msg;
 
-/// The six swarms and the stability agent, called directly.
-#[derive(Debug)]
+/// The program name of the built-in `classical` controller.
+pub const CLASSICAL: &str = "iziman-classical";
+
+/// The stability agent of a configuration (`[stability] model`).
+pub fn stability_agent(cfg: &RunConfig) -> Box<dyn Agent> {
+    let model = Model::new(cfg);
+    match cfg.stability.model {
+        StabilityModel::Static => Box::new(StabilityAgent::new(model)),
+        StabilityModel::Zmp => Box::new(ZmpAgent::new(model, cfg.stability.gravity_m_s2)),
+    }
+}
+
+/// The built-in agent of controller `i`, when its program is a built-in one.
+pub fn builtin_controller(cfg: &RunConfig, i: usize) -> Option<Box<dyn Agent>> {
+    let spec = cfg.controllers.get(i)?;
+    let program = std::path::Path::new(&spec.command[0]).file_name()?.to_str()?;
+    (program == CLASSICAL).then(|| {
+        let c = crate::agents::classical::Classical::new(Model::new(cfg));
+        Box::new(crate::sdk::ControllerAgent::new(spec.name.clone(), c)) as Box<dyn Agent>
+    })
+}
+
+/// The six swarms, the stability agent and the controllers, called directly.
 pub struct LocalBus {
     swarms: Vec<JointSwarm>,
-    stability: StabilityAgent,
-    inbox: [VecDeque<Msg>; 7],
+    stability: Box<dyn Agent>,
+    controllers: Vec<Box<dyn Agent>>,
+    inbox: Vec<VecDeque<Msg>>,
     progress: Option<crate::progress::Progress>,
     frames: usize,
+}
+
+impl std::fmt::Debug for LocalBus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "LocalBus {{ controllers: {}, frames: {} }}", self.controllers.len(), self.frames)
+    }
 }
 
 fn slot(a: Addr) -> usize {
     match a {
         Addr::Swarm(j) => j.index(),
         Addr::Stability => 6,
+        Addr::Controller(i) => 7 + i as usize,
     }
 }
 
 impl LocalBus {
-    /// The built-in agents of a run.
-    pub fn new(cfg: &RunConfig) -> Self {
+    /// The built-in agents of a run, with these controller agents (one per `[[controller]]`).
+    pub fn new(cfg: &RunConfig, controllers: Vec<Box<dyn Agent>>) -> Self {
         let model = Model::new(cfg);
         Self {
             swarms: JointId::ALL.iter().map(|&j| JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed)).collect(),
-            stability: StabilityAgent::new(model),
-            inbox: Default::default(),
+            stability: stability_agent(cfg),
+            inbox: (0..7 + controllers.len()).map(|_| VecDeque::new()).collect(),
+            controllers,
             progress: None,
             frames: 0,
         }
@@ -48,7 +79,11 @@ impl Bus for LocalBus {
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
         let agent: &mut dyn Agent = match to {
             Addr::Swarm(j) => &mut self.swarms[j.index()],
-            Addr::Stability => &mut self.stability,
+            Addr::Stability => self.stability.as_mut(),
+            Addr::Controller(i) => match self.controllers.get_mut(i as usize) {
+                Some(c) => c.as_mut(),
+                None => return Err(BusError::Unavailable(to)),
+            },
         };
         match agent.handle(msg) {
             Ok(Some(reply)) => {
@@ -75,20 +110,58 @@ impl Bus for LocalBus {
             }
             tracing::warn!(agent = from.name(), "message outside the protocol dropped");
         }
-        Err(BusError::Agent { agent: from.name(), message: "no answer".into() })
+        match from {
+            // A controller that does not answer is silent: the coordinator goes on without it.
+            Addr::Controller(_) => Err(BusError::Silent(from)),
+            _ => Err(BusError::Agent { agent: from.name(), message: "no answer".into() }),
+        }
     }
 }
 
-/// Runs a whole walk with every agent in this process.
+/// Why a configuration cannot run in one process.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "invalid controller[{index}].command {program:?}: only built-in controllers ({CLASSICAL}) run in one process; drop --in-process to run it as its own process"
+)]
+pub struct NotInProcess {
+    /// The controller's index.
+    pub index: usize,
+    /// Its program.
+    pub program: String,
+}
+
+/// The built-in controller agents of every `[[controller]]`, or which one is not built in.
+pub fn builtin_controllers(cfg: &RunConfig) -> Result<Vec<Box<dyn Agent>>, NotInProcess> {
+    (0..cfg.controllers.len())
+        .map(|i| {
+            builtin_controller(cfg, i)
+                .ok_or_else(|| NotInProcess { index: i, program: cfg.controllers[i].command[0].clone() })
+        })
+        .collect()
+}
+
+/// Runs a whole walk with every agent in this process (built-in controllers only).
 pub fn run_in_process(cfg: &RunConfig) -> Result<Walk, WalkError> {
     run_in_process_with(cfg, None)
 }
 
 /// Runs a whole walk in this process, reporting every committed frame to `progress`.
 pub fn run_in_process_with(cfg: &RunConfig, progress: Option<crate::progress::Progress>) -> Result<Walk, WalkError> {
-    let mut bus = LocalBus::new(cfg);
+    let controllers = builtin_controllers(cfg)
+        .map_err(|e| WalkError::Bus(BusError::Agent { agent: "launcher".into(), message: e.to_string() }))?;
+    run_with_controllers(cfg, controllers, progress)
+}
+
+/// Runs a whole walk in this process with these controller agents, one per `[[controller]]`.
+pub fn run_with_controllers(
+    cfg: &RunConfig,
+    controllers: Vec<Box<dyn Agent>>,
+    progress: Option<crate::progress::Progress>,
+) -> Result<Walk, WalkError> {
+    let mut bus = LocalBus::new(cfg, controllers);
     bus.progress = progress;
-    let mut coordinator = Coordinator::new(Model::new(cfg), cfg.swarm);
+    let mut coordinator =
+        Coordinator::new(Model::new(cfg), cfg.swarm).with_controllers(cfg.controllers.clone(), cfg.arbitration);
     let walk = coordinator.run(&mut bus);
     if let Some(p) = &bus.progress {
         p.finish();

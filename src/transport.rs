@@ -2,8 +2,8 @@
 //!
 //! # Topology
 //! Every process has a *slot*: 0 to 5 the joint swarms ([`crate::kinematics::JointId::index`]),
-//! 6 the stability agent, 7 the coordinator, 8 the launcher. Slot `s < 8` has two
-//! publish-subscribe services, `in/s` (to it, written by the coordinator and the launcher) and
+//! 6 the stability agent, 7 the coordinator, 8 the launcher, 9 and up the `[[controller]]`s in
+//! the configuration's order. Every slot but the launcher's has two publish-subscribe services, `in/s` (to it, written by the coordinator and the launcher) and
 //! `out/s` (from it, read by the coordinator and the launcher), and every slot has an event
 //! service `ev/s` that wakes it. After publishing, a sender notifies the receiver's `ev`; a
 //! receiver blocks on its own `ev` listener (no spinning) and then drains its subscribers.
@@ -32,7 +32,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2_bb_system_types::file_name::FileName;
 
-use crate::protocol::{Commit, Control, FrameTask, Msg, Proposal, Record, SearchReply, SearchRequest, Verdict};
+use crate::protocol::{
+    Command, CommandRequest, Commit, Control, FrameTask, Msg, Proposal, Record, SearchReply, SearchRequest, Verdict,
+};
 
 /// The iceoryx2 service flavour: inter-process, ports stay on the thread that made them.
 pub type Ipc = ipc::Service;
@@ -43,16 +45,18 @@ pub const STABILITY: usize = 6;
 pub const COORDINATOR: usize = 7;
 /// The launcher's slot.
 pub const LAUNCHER: usize = 8;
-/// Slots that have `in`/`out` services.
+/// The built-in agents' slots are below this one.
 pub const AGENTS: usize = 8;
+/// The first controller's slot.
+pub const CONTROLLERS: usize = 9;
 
 /// Limits, the same in every process (a process that asks for more than the creator allowed
 /// cannot open the service). Restarts leave dead ports behind until the next clean-up, hence the
 /// headroom.
 const MAX_PUBLISHERS: usize = 4;
 const MAX_SUBSCRIBERS: usize = 4;
-const MAX_NODES: usize = 16;
-const MAX_NOTIFIERS: usize = 24;
+const MAX_NODES: usize = 40;
+const MAX_NOTIFIERS: usize = 64;
 const MAX_LISTENERS: usize = 4;
 const BUFFER: usize = 1024;
 
@@ -87,12 +91,14 @@ unsafe impl ZeroCopySend for Verdict {}
 unsafe impl ZeroCopySend for Commit {}
 unsafe impl ZeroCopySend for Control {}
 unsafe impl ZeroCopySend for Record {}
+unsafe impl ZeroCopySend for CommandRequest {}
+unsafe impl ZeroCopySend for Command {}
 
 /// The body of a [`Wire`]: one of the protocol's messages.
 #[derive(Clone, Copy, ZeroCopySend)]
 #[repr(C)]
 pub union Body {
-    raw: [u64; 72],
+    raw: [u64; 96],
     task: FrameTask,
     search: SearchRequest,
     reply: SearchReply,
@@ -101,6 +107,8 @@ pub union Body {
     commit: Commit,
     control: Control,
     record: Record,
+    request: CommandRequest,
+    command: Command,
 }
 
 /// One sample on any service.
@@ -108,7 +116,7 @@ pub union Body {
 #[repr(C)]
 #[type_name("iziman::Wire")]
 pub struct Wire {
-    /// Which body field is meant (1 to 8).
+    /// Which body field is meant (1 to 10).
     pub kind: u32,
     /// The sender's slot.
     pub from: u32,
@@ -124,13 +132,14 @@ impl std::fmt::Debug for Wire {
     }
 }
 
-const _: () = assert!(std::mem::size_of::<Record>() <= std::mem::size_of::<[u64; 72]>());
+const _: () = assert!(std::mem::size_of::<Record>() <= std::mem::size_of::<[u64; 96]>());
+const _: () = assert!(std::mem::size_of::<CommandRequest>() <= std::mem::size_of::<[u64; 96]>());
 
 impl Wire {
     /// Wraps a message.
     pub fn new(from: usize, seq: u64, msg: &Msg) -> Self {
         // Start from zeros so no byte of the sample is uninitialised, whatever the variant.
-        let mut body = Body { raw: [0; 72] };
+        let mut body = Body { raw: [0; 96] };
         let kind = match *msg {
             Msg::Task(m) => {
                 body.task = m;
@@ -164,6 +173,14 @@ impl Wire {
                 body.record = m;
                 8
             }
+            Msg::Request(m) => {
+                body.request = m;
+                9
+            }
+            Msg::Command(m) => {
+                body.command = m;
+                10
+            }
         };
         Self { kind, from: from as u32, seq, body }
     }
@@ -182,6 +199,8 @@ impl Wire {
                 6 => Msg::Commit(self.body.commit),
                 7 => Msg::Control(self.body.control),
                 8 => Msg::Record(self.body.record),
+                9 => Msg::Request(self.body.request),
+                10 => Msg::Command(self.body.command),
                 _ => return None,
             })
         }
@@ -294,7 +313,7 @@ impl Transport {
 
     /// A sender to `slot`: its `in` service (for agent slots) and its wake-up.
     pub fn outlet(&self, slot: usize) -> Result<Outlet, TransportError> {
-        let publisher = if slot < AGENTS {
+        let publisher = if slot != LAUNCHER {
             Some(tr!(self.pubsub(&format!("iziman/in/{slot}"))?.publisher_builder().create(), "publisher")?)
         } else {
             None
@@ -346,6 +365,18 @@ impl Transport {
     pub fn cleanup_dead(&self) {
         let _ = self.node.try_cleanup_dead_nodes();
     }
+}
+
+/// Publishes a sample of an unknown kind (fault injection: receivers must drop it).
+pub fn publish_unknown(publisher: &Pub, wake: &[&Notifier<Ipc>], from: usize, seq: u64) -> Result<(), TransportError> {
+    let mut w = Wire::new(from, seq, &Msg::Control(Control::new(crate::protocol::ControlKind::Stop, 0, 0)));
+    w.kind = 0xDEAD;
+    let sample = tr!(publisher.loan_uninit(), "loan")?;
+    tr!(sample.write_payload(w).send(), "send")?;
+    for n in wake {
+        tr!(n.notify(), "notify")?;
+    }
+    Ok(())
 }
 
 /// Publishes `msg` with `publisher` as `from`, then wakes every notifier.

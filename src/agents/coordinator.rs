@@ -14,10 +14,13 @@
 use tracing::{debug, info, info_span, warn};
 
 use crate::agents::Addr;
-use crate::config::{FirstSwing, SwarmParams};
+use crate::arbitration::{Candidate, Choice, Decision, Source, decide, postures};
+use crate::config::{Arbitration, ControllerSpec, FirstSwing, SwarmParams};
 use crate::gait::{Coords, Evaluation, Model, Task, coords, double_centre, evaluate, initial_pose, sole_centre};
 use crate::kinematics::{Joint, JointId, Pose, Side, Vec3};
-use crate::protocol::{Commit, Goal, Msg, Phase, Proposal, Record, SearchRequest, Verdict, VetoReason};
+use crate::protocol::{
+    Command, CommandRequest, Commit, Goal, JointMask, Msg, Phase, Proposal, Record, SearchRequest, Verdict, VetoReason,
+};
 
 /// A transport failure or a broken agent, as seen by the coordinator.
 #[derive(Debug, thiserror::Error)]
@@ -34,6 +37,17 @@ pub enum BusError {
     /// doing must be asked again.
     #[error("agent {} was restarted", .0.name())]
     Restarted(Addr),
+    /// A controller missed its deadline; the supervisor was asked to restart it, and the
+    /// coordinator goes on without its command.
+    #[error("agent {} missed its deadline", .0.name())]
+    Silent(Addr),
+    /// A controller is being restarted or was disabled: it is not asked.
+    #[error("agent {} is not available", .0.name())]
+    Unavailable(Addr),
+    /// A controller sent far more messages than the protocol asks for; the supervisor was asked
+    /// to restart it.
+    #[error("agent {} floods the coordinator", .0.name())]
+    Flooding(Addr),
     /// The supervisor gave up (restarts exhausted, or a stop was asked).
     #[error("{0}")]
     Aborted(String),
@@ -165,7 +179,7 @@ pub struct StepRecord {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct WalkStats {
     /// Vetoes per reason, in [`VetoReason::ALL`] order.
-    pub vetoes: [u64; 7],
+    pub vetoes: [u64; 8],
     /// PSO iterations run by all swarms.
     pub iterations: u64,
     /// Objective evaluations by all swarms.
@@ -206,6 +220,8 @@ pub struct Coordinator {
     rms: [[f64; 2]; 6],
     frames: Vec<FrameRecord>,
     stats: WalkStats,
+    controllers: Vec<ControllerSpec>,
+    arbitration: Arbitration,
 }
 
 /// Counters of one frame, journaled with it.
@@ -227,6 +243,8 @@ fn kind_of(msg: &Msg) -> &'static str {
         Msg::Commit(_) => "a commit",
         Msg::Control(_) => "a control message",
         Msg::Record(_) => "a record",
+        Msg::Request(_) => "a command request",
+        Msg::Command(_) => "a command",
     }
 }
 
@@ -242,7 +260,36 @@ impl Coordinator {
             rms: [[r, r]; 6],
             frames: Vec::new(),
             stats: WalkStats::default(),
+            controllers: Vec::new(),
+            arbitration: Arbitration { tolerance: 0.0, swarm_rank: 1 },
         }
+    }
+
+    /// The same coordinator, also asking these controllers for commands and arbitrating them
+    /// against the swarms (`crate::arbitration`).
+    pub fn with_controllers(mut self, controllers: Vec<ControllerSpec>, arbitration: Arbitration) -> Self {
+        self.controllers = controllers;
+        self.arbitration = arbitration;
+        self
+    }
+
+    /// The COM of the last two committed frames, `[n-1, n-2]` (repeated at the start: the walker
+    /// stood still before frame 0).
+    fn com_history(&self) -> [Vec3; 2] {
+        let n = self.frames.len();
+        match n {
+            0 => [Vec3::zeros(); 2],
+            1 => [self.frames[0].eval.com; 2],
+            _ => [self.frames[n - 1].eval.com, self.frames[n - 2].eval.com],
+        }
+    }
+
+    fn task_message(&self, task: &Task, attempt: u32) -> crate::protocol::FrameTask {
+        let mut t = *task;
+        t.memory = self.memory;
+        t.velocity_scale = self.scales;
+        t.com_history = self.com_history();
+        t.message(attempt)
     }
 
     /// The frames committed so far (all of them when a walk failed).
@@ -260,15 +307,20 @@ impl Coordinator {
     }
 
     fn send_task(&mut self, bus: &mut dyn Bus, task: &Task, attempt: u32) -> Result<(), WalkError> {
-        let mut t = *task;
-        t.memory = self.memory;
-        t.velocity_scale = self.scales;
-        self.broadcast(bus, &Msg::Task(t.message(attempt)))
+        let t = self.task_message(task, attempt);
+        self.broadcast(bus, &Msg::Task(t))
     }
 
-    fn ask_verdict(&mut self, bus: &mut dyn Bus, frame: u32, attempt: u32, c: &Coords) -> Result<Verdict, WalkError> {
-        bus.send(Addr::Stability, &Msg::Proposal(Proposal { frame, attempt, coords: *c }))?;
-        let accept = move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt);
+    fn ask_verdict(
+        &mut self,
+        bus: &mut dyn Bus,
+        frame: u32,
+        (attempt, candidate): (u32, u32),
+        c: &Coords,
+    ) -> Result<Verdict, WalkError> {
+        let p = Proposal { frame, attempt, candidate, reserved: 0, coords: *c };
+        bus.send(Addr::Stability, &Msg::Proposal(p))?;
+        let accept = move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt && v.candidate == candidate);
         match bus.recv(Addr::Stability, &accept)? {
             Msg::Verdict(v) => Ok(v),
             other => Err(WalkError::Protocol {
@@ -286,7 +338,7 @@ impl Coordinator {
         attempt: u32,
         fs: &mut FrameStats,
         rms: &mut [[f64; 2]; 6],
-    ) -> Result<(Coords, Verdict), WalkError> {
+    ) -> Result<Coords, WalkError> {
         let _span = tracing::debug_span!("search", frame = task.frame, attempt).entered();
         self.send_task(bus, task, attempt)?;
         let mut context = coords(&self.model.walker, &self.memory);
@@ -332,8 +384,163 @@ impl Coordinator {
         }
         let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
         info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, "search converged");
-        let verdict = self.ask_verdict(bus, task.frame, attempt, &context)?;
-        Ok((context, verdict))
+        Ok(context)
+    }
+
+    /// Asks every controller for its command on this frame, given the swarms' candidate. A
+    /// controller that is silent, floods, was restarted or is disabled gives no command; every
+    /// entry that is non-finite, out of range or for a joint it does not claim is rejected. Each
+    /// case is traced; none stops the walk.
+    fn gather(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+        swarm: &Coords,
+    ) -> Result<Vec<Command>, WalkError> {
+        let mut out = Vec::with_capacity(self.controllers.len());
+        let active = task.active_joints().into_iter().fold(JointMask::NONE, JointMask::with);
+        let frame = task.frame;
+        for i in 0..self.controllers.len() {
+            let (name, claims) = (self.controllers[i].name.clone(), self.controllers[i].claims);
+            let addr = Addr::Controller(i as u8);
+            let req = CommandRequest {
+                task: self.task_message(task, attempt),
+                controller: i as u8,
+                claims: claims.0,
+                active: active.0,
+                reserved: [0; 5],
+                context: *swarm,
+            };
+            let reject = |reason: &str, detail: String| {
+                warn!(target: "iziman::controller", controller = name.as_str(), frame, attempt, reason, detail, "command rejected");
+            };
+            let sent = bus.send(addr, &Msg::Request(req));
+            let accept = move |m: &Msg| matches!(m, Msg::Command(c) if c.frame == frame && c.attempt == attempt);
+            let got = sent.and_then(|_| bus.recv(addr, &accept));
+            let cmd = match got {
+                Ok(Msg::Command(c)) => c,
+                Ok(other) => {
+                    reject("malformed", format!("answered with {}", kind_of(&other)));
+                    continue;
+                }
+                Err(BusError::Silent(_)) => {
+                    reject("timeout", "no command within its deadline; restart asked".into());
+                    continue;
+                }
+                Err(BusError::Flooding(_)) => {
+                    reject("flooding", "too many messages outside the protocol; restart asked".into());
+                    continue;
+                }
+                Err(BusError::Restarted(_)) => {
+                    reject("restarted", "the controller was restarted before it answered".into());
+                    continue;
+                }
+                Err(BusError::Unavailable(_)) => {
+                    debug!(controller = name.as_str(), frame, "controller unavailable (restarting or disabled)");
+                    continue;
+                }
+                Err(BusError::Agent { message, .. }) => {
+                    reject("refused", message);
+                    continue;
+                }
+                Err(e) => return Err(e.into()),
+            };
+            if cmd.controller as usize != i {
+                reject("malformed", format!("signed as controller {}", cmd.controller));
+                continue;
+            }
+            let mask = JointMask(cmd.mask);
+            if mask.stray_bits() != 0 {
+                reject("malformed", format!("joint mask {:#010b} names no joint", cmd.mask));
+                continue;
+            }
+            let mut kept = JointMask::NONE;
+            for j in mask.joints() {
+                let v = cmd.coords[j.index()];
+                if !claims.contains(j) {
+                    reject("foreign_joint", format!("commanded {}, which it does not claim", j.name()));
+                } else if !v.iter().all(|x| x.is_finite()) {
+                    reject("non_finite", format!("{} = {:?}", j.name(), v));
+                } else if v.iter().any(|x| x.abs() > std::f64::consts::PI) {
+                    reject("out_of_range", format!("{} = {:?}, beyond ±π", j.name(), v));
+                } else if active.contains(j) {
+                    kept = kept.with(j);
+                }
+            }
+            out.push(Command { mask: kept.0, ..cmd });
+        }
+        Ok(out)
+    }
+
+    /// Settles every searched joint between the swarm and the controllers that commanded it.
+    fn decisions(&self, task: &Task, swarm: &Coords, commands: &[Command]) -> Vec<Decision> {
+        let memory = coords(&self.model.walker, &self.memory);
+        let mut out = Vec::new();
+        for j in task.active_joints() {
+            let mut cands =
+                vec![Candidate { source: Source::Swarm, rank: self.arbitration.swarm_rank, value: swarm[j.index()] }];
+            for c in commands {
+                if JointMask(c.mask).contains(j) {
+                    let rank = self.controllers[c.controller as usize].rank;
+                    cands.push(Candidate {
+                        source: Source::Controller(c.controller),
+                        rank,
+                        value: c.coords[j.index()],
+                    });
+                }
+            }
+            if cands.len() > 1 {
+                out.push(decide(j, memory[j.index()], cands, self.arbitration.tolerance));
+            }
+        }
+        out
+    }
+
+    fn source_name(&self, s: Source) -> &str {
+        match s {
+            Source::Swarm => "swarm",
+            Source::Controller(i) => &self.controllers[i as usize].name,
+        }
+    }
+
+    /// Traces each decision with the choice the committed posture made (`None`: every posture
+    /// of the attempt was vetoed).
+    fn trace_decisions(&self, task: &Task, attempt: u32, decisions: &[Decision], chosen: Option<(usize, &[Choice])>) {
+        for (n, d) in decisions.iter().enumerate() {
+            let list = d
+                .candidates
+                .iter()
+                .map(|c| format!("{}#{}=({:.5},{:.5})", self.source_name(c.source), c.rank, c.value[0], c.value[1]))
+                .collect::<Vec<_>>()
+                .join(" ");
+            let (winner, reason, choice): (Vec<usize>, &str, String) = match chosen {
+                None => (Vec::new(), "all_vetoed", "none".into()),
+                Some((_, ch)) => match ch[n] {
+                    Choice::Memory => (Vec::new(), "memory_stays", "memory".into()),
+                    Choice::Group(0) => (d.groups[0].members.clone(), d.settled.name(), "0".into()),
+                    Choice::Group(g) => (d.groups[g].members.clone(), "next_after_veto", g.to_string()),
+                },
+            };
+            let names = |idx: &mut dyn Iterator<Item = usize>| {
+                idx.map(|i| self.source_name(d.candidates[i].source).to_string()).collect::<Vec<_>>().join("+")
+            };
+            let winners = names(&mut winner.iter().copied());
+            let losers = names(&mut (0..d.candidates.len()).filter(|i| !winner.contains(i)));
+            info!(
+                target: "iziman::arbitration",
+                frame = task.frame,
+                attempt,
+                joint = d.joint.name(),
+                settled = d.settled.name(),
+                reason,
+                choice,
+                winner = if winners.is_empty() { "none" } else { winners.as_str() },
+                losers = losers.as_str(),
+                candidates = list.as_str(),
+                "arbitration"
+            );
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -348,11 +555,8 @@ impl Coordinator {
         fs: FrameStats,
         rms: [[f64; 2]; 6],
     ) -> Result<(), WalkError> {
-        let mut t = *task;
-        t.memory = self.memory;
-        t.velocity_scale = self.scales;
         let record = Record {
-            task: t.message(attempt),
+            task: self.task_message(task, attempt),
             coords: c,
             rms,
             support: match support {
@@ -389,7 +593,7 @@ impl Coordinator {
     ) {
         self.memory = eval.pose;
         self.rms = rms;
-        for (i, v) in fs.vetoes.iter().take(7).enumerate() {
+        for (i, v) in fs.vetoes.iter().enumerate() {
             self.stats.vetoes[i] += *v as u64;
         }
         self.stats.iterations += fs.iterations;
@@ -429,41 +633,63 @@ impl Coordinator {
         let retries = self.model.gait.max_retries as u32;
         let mut fs = FrameStats::default();
         let mut attempt = 0;
-        while attempt <= retries {
+        'attempts: while attempt <= retries {
             let mut rms = self.rms;
-            let (c, verdict) = match self.search_frame(bus, task, attempt, &mut fs, &mut rms) {
+            let swarm = match self.search_frame(bus, task, attempt, &mut fs, &mut rms) {
                 Err(WalkError::Bus(BusError::Restarted(a))) => {
                     info!(agent = a.name(), frame = task.frame, attempt, "agent restarted; searching the frame again");
                     continue;
                 }
                 other => other?,
             };
-            let eval = evaluate(&self.model, task, &c);
-            if verdict.accepted() {
-                check_agreement(&eval, &verdict)?;
-                self.commit(bus, task, attempt, (c, eval), support, false, fs, rms)?;
-                return Ok(eval);
+            let commands =
+                if self.controllers.is_empty() { Vec::new() } else { self.gather(bus, task, attempt, &swarm)? };
+            let decisions = self.decisions(task, &swarm, &commands);
+            let tries = postures(&swarm, &decisions);
+            for (k, (c, choices)) in tries.iter().enumerate() {
+                let verdict = match self.ask_verdict(bus, task.frame, (attempt, k as u32), c) {
+                    Err(WalkError::Bus(BusError::Restarted(a))) => {
+                        info!(
+                            agent = a.name(),
+                            frame = task.frame,
+                            attempt,
+                            "agent restarted; searching the frame again"
+                        );
+                        continue 'attempts;
+                    }
+                    other => other?,
+                };
+                let eval = evaluate(&self.model, task, c);
+                if verdict.accepted() {
+                    check_agreement(&eval, &verdict)?;
+                    self.trace_decisions(task, attempt, &decisions, Some((k, choices)));
+                    self.commit(bus, task, attempt, (*c, eval), support, false, fs, rms)?;
+                    return Ok(eval);
+                }
+                let reason = VetoReason::decode(verdict.reason)
+                    .map_err(|e| WalkError::Protocol { agent: "stability".into(), message: e.to_string() })?
+                    .unwrap_or(VetoReason::OutsidePolygon);
+                fs.vetoes[VetoReason::ALL.iter().position(|r| *r == reason).unwrap_or(0)] += 1;
+                info!(
+                    frame = task.frame,
+                    attempt,
+                    candidate = k,
+                    reason = reason.name(),
+                    joint = verdict.joint,
+                    value = verdict.value,
+                    margin = verdict.margin,
+                    "veto"
+                );
             }
-            let reason = VetoReason::decode(verdict.reason)
-                .map_err(|e| WalkError::Protocol { agent: "stability".into(), message: e.to_string() })?
-                .unwrap_or(VetoReason::OutsidePolygon);
-            fs.vetoes[VetoReason::ALL.iter().position(|r| *r == reason).unwrap_or(0)] += 1;
-            info!(
-                frame = task.frame,
-                attempt,
-                reason = reason.name(),
-                joint = verdict.joint,
-                value = verdict.value,
-                margin = verdict.margin,
-                "veto"
-            );
+            self.trace_decisions(task, attempt, &decisions, None);
             attempt += 1;
         }
         // Hold: the committed posture, judged again under this frame's task.
         let attempt = retries + 1;
         let held = coords(&self.model.walker, &self.memory);
         let verdict = loop {
-            let r = self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task.frame, attempt, &held));
+            let r =
+                self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task.frame, (attempt, 0), &held));
             match r {
                 Err(WalkError::Bus(BusError::Restarted(_))) => continue,
                 other => break other?,
@@ -554,6 +780,7 @@ impl Coordinator {
             target,
             memory: Pose::default(),
             velocity_scale: [[0.0; 2]; 6],
+            com_history: [Vec3::zeros(); 2],
         };
 
         // Frame 0: the initial stance, judged like any other posture.
@@ -564,7 +791,7 @@ impl Coordinator {
         } else {
             let c0 = coords(&m.walker, &pose0);
             let v = loop {
-                let r = self.send_task(bus, &stance, 0).and_then(|_| self.ask_verdict(bus, 0, 0, &c0));
+                let r = self.send_task(bus, &stance, 0).and_then(|_| self.ask_verdict(bus, 0, (0, 0), &c0));
                 match r {
                     Err(WalkError::Bus(BusError::Restarted(_))) => continue,
                     other => break other?,
@@ -683,7 +910,7 @@ impl Walk {
                 eval,
                 held: r.held == 1,
             });
-            for (k, v) in r.vetoes.iter().take(7).enumerate() {
+            for (k, v) in r.vetoes.iter().enumerate() {
                 stats.vetoes[k] += *v as u64;
             }
             stats.iterations += r.iterations;

@@ -3,9 +3,11 @@
 //! in-process runtime calls them directly; the multi-process hosts put the same state machines
 //! behind the transport.
 
+pub mod classical;
 pub mod coordinator;
 pub mod stability;
 pub mod swarm;
+pub mod zmp;
 
 use crate::kinematics::JointId;
 use crate::protocol::{Malformed, Msg};
@@ -17,6 +19,8 @@ pub enum Addr {
     Swarm(JointId),
     /// The stability agent (the COM particle P*.0).
     Stability,
+    /// The `[[controller]]` of this index.
+    Controller(u8),
 }
 
 impl Addr {
@@ -39,6 +43,7 @@ impl Addr {
         match self {
             Addr::Swarm(j) => format!("swarm-{}", j.name()),
             Addr::Stability => "stability".to_string(),
+            Addr::Controller(i) => format!("controller-{i}"),
         }
     }
 }

@@ -4,7 +4,7 @@
 //! it vetoes is ever committed.
 
 use crate::agents::{Agent, AgentError};
-use crate::gait::{Model, Task, evaluate};
+use crate::gait::{Evaluation, Model, Task, evaluate};
 use crate::protocol::{Msg, Proposal, Verdict};
 
 /// The stability agent.
@@ -12,6 +12,43 @@ use crate::protocol::{Msg, Proposal, Verdict};
 pub struct StabilityAgent {
     model: Model,
     task: Option<(Task, u32)>,
+}
+
+/// The task a proposal must belong to: the current one, this attempt or a later one.
+pub(crate) fn current_task(task: &Option<(Task, u32)>, p: &Proposal, agent: &str) -> Result<Task, AgentError> {
+    let Some((task, attempt)) = *task else {
+        return Err(AgentError::Unexpected { agent: agent.into(), what: "a proposal before any frame task".into() });
+    };
+    if p.frame != task.frame || p.attempt < attempt {
+        return Err(AgentError::Unexpected {
+            agent: agent.into(),
+            what: format!(
+                "a proposal for frame {} attempt {} during frame {} attempt {attempt}",
+                p.frame, p.attempt, task.frame
+            ),
+        });
+    }
+    Ok(task)
+}
+
+/// The verdict on proposal `p` whose evaluation is `e`: accepted unless `e` breaks a constraint.
+pub(crate) fn verdict(p: &Proposal, e: &Evaluation) -> Verdict {
+    let (reason, joint, value) = match e.violation {
+        None => (0, u8::MAX, e.margin),
+        Some(v) => (v.reason as u8, v.joint.map(|j| j.index() as u8).unwrap_or(u8::MAX), v.value),
+    };
+    Verdict {
+        frame: p.frame,
+        attempt: p.attempt,
+        candidate: p.candidate,
+        reason,
+        joint,
+        reserved: [0; 2],
+        value,
+        margin: e.margin,
+        fitness: e.eq14,
+        com: [e.com.x, e.com.y, e.com.z],
+    }
 }
 
 impl StabilityAgent {
@@ -22,37 +59,8 @@ impl StabilityAgent {
 
     /// Judges one proposal against the current task.
     pub fn judge(&self, p: &Proposal) -> Result<Verdict, AgentError> {
-        let Some((task, attempt)) = self.task else {
-            return Err(AgentError::Unexpected {
-                agent: "stability".into(),
-                what: "a proposal before any frame task".into(),
-            });
-        };
-        if p.frame != task.frame || p.attempt < attempt {
-            return Err(AgentError::Unexpected {
-                agent: "stability".into(),
-                what: format!(
-                    "a proposal for frame {} attempt {} during frame {} attempt {attempt}",
-                    p.frame, p.attempt, task.frame
-                ),
-            });
-        }
-        let e = evaluate(&self.model, &task, &p.coords);
-        let (reason, joint, value) = match e.violation {
-            None => (0, u8::MAX, e.margin),
-            Some(v) => (v.reason as u8, v.joint.map(|j| j.index() as u8).unwrap_or(u8::MAX), v.value),
-        };
-        Ok(Verdict {
-            frame: p.frame,
-            attempt: p.attempt,
-            reason,
-            joint,
-            reserved: [0; 6],
-            value,
-            margin: e.margin,
-            fitness: e.eq14,
-            com: [e.com.x, e.com.y, e.com.z],
-        })
+        let task = current_task(&self.task, p, "stability")?;
+        Ok(verdict(p, &evaluate(&self.model, &task, &p.coords)))
     }
 }
 

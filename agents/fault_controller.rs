@@ -1,0 +1,102 @@
+//! Fault injection: a controller that misbehaves in one way, chosen by `--fault`. Every mode is
+//! exercised by `tests/it/controllers.rs::bad_controllers_never_commit_an_unstable_frame`:
+//! - `nan`, `inf`: commands non-finite values for the joints it claims;
+//! - `foreign`: commands every joint, also those it does not claim;
+//! - `malformed`: sends a sample of an unknown kind, then a command with a garbled joint mask,
+//!   signed as another controller;
+//! - `wrong-type`: sends a verdict that accepts everything (only the stability agent's count),
+//!   then a valid command;
+//! - `flood`: sends thousands of messages per request;
+//! - `silent`: never answers;
+//! - `crash`: aborts at its third request;
+//! - `unstable`: commands moves far beyond the joint speed limit, which the stability agent
+//!   vetoes.
+
+use clap::Parser;
+use iziman::host::{AgentArgs, AgentPorts};
+use iziman::protocol::{Command, Msg, Verdict};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Fault {
+    Nan,
+    Inf,
+    Foreign,
+    Malformed,
+    WrongType,
+    Flood,
+    Silent,
+    Crash,
+    Unstable,
+}
+
+#[derive(Debug, Parser)]
+struct Args {
+    /// How to misbehave.
+    #[arg(long, value_enum)]
+    fault: Fault,
+    #[command(flatten)]
+    agent: AgentArgs,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    let _trace = iziman::host::init_agent_tracing(&args.agent, &iziman::host::slot_name(args.agent.slot));
+    let mut ports = AgentPorts::open(&args.agent.prefix, args.agent.slot).expect("ports");
+    let mut requests = 0u32;
+    while let Ok(Some(batch)) = ports.next_batch() {
+        for msg in batch {
+            let Msg::Request(r) = msg else { continue };
+            requests += 1;
+            let good = Command {
+                frame: r.task.frame,
+                attempt: r.task.attempt,
+                controller: r.controller,
+                mask: r.claims,
+                reserved: [0; 6],
+                coords: r.context,
+            };
+            let verdict = Verdict {
+                frame: r.task.frame,
+                attempt: r.task.attempt,
+                candidate: 0,
+                reason: 0,
+                joint: 255,
+                reserved: [0; 2],
+                value: 0.0,
+                margin: 1.0,
+                fitness: 0.0,
+                com: [0.0; 3],
+            };
+            let _ = match args.fault {
+                Fault::Nan => ports.reply(&Msg::Command(Command { coords: [[f64::NAN; 2]; 6], ..good })),
+                Fault::Inf => ports.reply(&Msg::Command(Command { coords: [[f64::INFINITY, 0.0]; 6], ..good })),
+                Fault::Foreign => ports.reply(&Msg::Command(Command { mask: 0b11_1111, ..good })),
+                Fault::Malformed => {
+                    let _ = ports.send_unknown_kind();
+                    ports.reply(&Msg::Command(Command { mask: 0xC0 | r.claims, controller: r.controller ^ 1, ..good }))
+                }
+                Fault::WrongType => {
+                    let _ = ports.reply(&Msg::Verdict(verdict));
+                    ports.reply(&Msg::Command(good))
+                }
+                Fault::Flood => {
+                    for _ in 0..3000 {
+                        let _ = ports.reply(&Msg::Verdict(verdict));
+                    }
+                    ports.reply(&Msg::Command(good))
+                }
+                Fault::Silent => Ok(()),
+                Fault::Crash if requests >= 3 => std::process::abort(),
+                Fault::Crash => ports.reply(&Msg::Command(good)),
+                Fault::Unstable => {
+                    let mut coords = r.context;
+                    for c in coords.iter_mut() {
+                        c[0] += 1.0;
+                    }
+                    ports.reply(&Msg::Command(Command { coords, ..good }))
+                }
+            };
+        }
+    }
+    std::process::ExitCode::SUCCESS
+}

@@ -1,0 +1,5 @@
+//! The ZMP stability agent process (`[stability] model = "zmp"`); see `iziman::agents::zmp`.
+
+fn main() -> std::process::ExitCode {
+    iziman::host::agent_main_as(iziman::host::AgentKind::Zmp)
+}
