@@ -44,6 +44,7 @@ fn mid_swing() -> (Model, Task, iziman::gait::Coords) {
             + nalgebra::Vector3::new(0.04, 2.0 * body.legs[swing.index()].ankle.y, 0.0),
         memory: prev.eval.pose,
         velocity_scale: [[0.01; 2]; 6],
+        com_history: [prev.eval.com; 2],
     };
     let c = coords(&model.walker, &prev.eval.pose);
     (model, task, c)

@@ -244,7 +244,7 @@ mod tests {
                 prop_assert!(g.members.iter().all(|&m| agree(&lead, &d.candidates[m].value, tol)));
                 prop_assert!(g.value[0] >= -1.0 && g.value[0] <= 1.0);
             }
-            let ps = postures(&[[0.0; 2]; 6], &[d.clone()]);
+            let ps = postures(&[[0.0; 2]; 6], std::slice::from_ref(&d));
             prop_assert_eq!(ps[0].0[KNEE.index()], d.groups[0].value);
         }
     }

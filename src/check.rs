@@ -69,6 +69,8 @@ struct Spec {
     max_step_deg: f64,
     step_length: f64,
     steps: usize,
+    /// Gravity when the run was judged by the ZMP rule (`stability.model = "zmp"`).
+    zmp_gravity: Option<f64>,
 }
 
 fn num(v: &Value, path: &[&str], file: &str) -> Result<f64, CheckError> {
@@ -118,6 +120,10 @@ fn spec(v: &Value, file: &str) -> Result<Spec, CheckError> {
         max_step_deg: max_speed * dt,
         step_length: n(&["gait", "step_length_m"])?,
         steps: n(&["gait", "steps"])? as usize,
+        zmp_gravity: match v["stability"]["model"].as_str() {
+            Some("zmp") => Some(n(&["stability", "gravity_m_s2"])?),
+            _ => None,
+        },
     })
 }
 
@@ -309,9 +315,25 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
         if r.phase != expected_phase {
             add(fr, 1, format!("phase {:?} with support {:?}", r.phase, r.support), 0.0);
         }
-        let margin = support_polygon(&soles).margin([com.x, com.y]);
-        if margin < s.min_margin - 1e-9 {
-            add(fr, 1, format!("margin {margin} m below min_margin {} m", s.min_margin), margin);
+        let poly = support_polygon(&soles);
+        let margin = poly.margin([com.x, com.y]);
+        match s.zmp_gravity {
+            // Dynamic stability: the cart-table ZMP, from this frame's COM and the two before
+            // it (the walker stood still before frame 0).
+            Some(g) => {
+                let c = |k: usize| rows[k].com;
+                let (c1, c2) = (c(i.saturating_sub(1)), c(i.saturating_sub(2)));
+                let a = (r.com - 2.0 * c1 + c2) / (s.dt * s.dt);
+                let zmp = [r.com.x - r.com.z / g * a.x, r.com.y - r.com.z / g * a.y];
+                let zm = poly.margin(zmp);
+                if zm < s.min_margin - 1e-9 {
+                    add(fr, 1, format!("ZMP margin {zm} m below min_margin {} m", s.min_margin), zm);
+                }
+            }
+            None if margin < s.min_margin - 1e-9 => {
+                add(fr, 1, format!("margin {margin} m below min_margin {} m", s.min_margin), margin);
+            }
+            None => {}
         }
         if (margin - r.margin).abs() > TOL {
             add(fr, 1, format!("written margin {} m, recomputed {margin} m", r.margin), r.margin);

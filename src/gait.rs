@@ -74,6 +74,8 @@ pub struct Model {
     /// Hip-to-ankle distance with the knee at `MIN_IK_KNEE`: the farthest the leg that reaches
     /// its planted foot by inverse kinematics may be stretched, m.
     pub ik_reach: f64,
+    /// The stability rule the swarms search under and the stability agent judges.
+    pub rule: ComRule,
 }
 
 impl Model {
@@ -90,6 +92,10 @@ impl Model {
             lift_span: 0.25 * g.step_length,
             centre_tolerance: 0.1 * w.foot_breadth,
             ik_reach: w.hip_ankle_distance(MIN_IK_KNEE.to_radians()),
+            rule: match cfg.stability.model {
+                crate::config::StabilityModel::Static => ComRule::Static,
+                crate::config::StabilityModel::Zmp => ComRule::Zmp { gravity: cfg.stability.gravity_m_s2 },
+            },
             walker: w,
             gait: g,
         }
@@ -189,6 +195,20 @@ pub struct Violation {
     pub value: f64,
 }
 
+/// The zero-moment point of a candidate under the ZMP rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZmpEval {
+    /// Signed margin of the ZMP in the support polygon, m.
+    pub margin: f64,
+    /// Signed margin, in the same polygon, of the ZMP the walker would have if it held this
+    /// posture in the next frame (stopped at once), m. Keeping it inside keeps a hold possible:
+    /// a one-frame search cannot plan a deceleration, so it must never need one.
+    pub stop_margin: f64,
+    /// The same stop ZMP's margin in the root sole alone, m: a shift ends only once the walker
+    /// could stop over the sole it is about to stand on.
+    pub stop_root_margin: f64,
+}
+
 /// A completed, checked and scored candidate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Evaluation {
@@ -208,6 +228,8 @@ pub struct Evaluation {
     pub task: f64,
     /// The fitness the swarms minimise.
     pub fitness: f64,
+    /// Under the ZMP rule, the zero-moment point's margins.
+    pub zmp: Option<ZmpEval>,
     /// The first constraint broken, if any.
     pub violation: Option<Violation>,
     /// The swing foot touched down in this candidate.
@@ -259,18 +281,23 @@ pub fn coords(w: &Walker, pose: &Pose) -> Coords {
     JointId::ALL.map(|id| coords_of(w, pose, id))
 }
 
-/// Which constraint keeps the COM over the ground.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which point must stay inside the support polygon (by `min_margin`).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ComRule {
-    /// GAIT.md's static stability: the COM projection inside the support polygon.
+    /// GAIT.md's static stability: the COM projection.
     Static,
-    /// No COM constraint here: a dynamic rule (the zero-moment point) is judged by its agent.
-    Dynamic,
+    /// Dynamic stability: the zero-moment point of the cart-table model ([`crate::zmp`]) at the
+    /// walk's own timing, from the candidate's COM and the two committed before it.
+    Zmp {
+        /// Gravity, m/s².
+        gravity: f64,
+    },
 }
 
-/// Completes, checks and scores one candidate (see the module doc).
+/// Completes, checks and scores one candidate (see the module doc) under the model's stability
+/// rule, so the swarms search for what the stability agent accepts.
 pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
-    evaluate_with(m, t, candidate, ComRule::Static)
+    evaluate_with(m, t, candidate, m.rule)
 }
 
 /// [`evaluate`] under a COM rule.
@@ -346,7 +373,26 @@ pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> 
     let centre = poly.centroid();
     let eq14 = ((c[0] - centre[0]).powi(2) + (c[1] - centre[1]).powi(2)).sqrt();
 
-    let judged = if rule == ComRule::Static { margin } else { f64::INFINITY };
+    let zmp = match rule {
+        ComRule::Static => None,
+        ComRule::Zmp { gravity } => {
+            // Frame 0 has no history: the walker stood still.
+            let [p1, p2] = if t.frame == 0 { [com, com] } else { t.com_history };
+            let dt = m.gait.dt;
+            let z = crate::zmp::zmp(&com, &p1, &p2, dt, gravity);
+            // Holding this posture in the next frame stops the COM at once: the ZMP of that stop.
+            let stop = crate::zmp::zmp(&com, &com, &p1, dt, gravity);
+            Some(ZmpEval {
+                margin: poly.margin(z),
+                stop_margin: poly.margin(stop),
+                stop_root_margin: root_poly.margin(stop),
+            })
+        }
+    };
+    let judged = match zmp {
+        None => (margin, VetoReason::OutsidePolygon),
+        Some(z) => (z.margin.min(z.stop_margin), VetoReason::ZmpOutside),
+    };
     let (violation, excess) = constraints(m, t, &pose, &body, judged, residual);
 
     let h = w.height;
@@ -384,13 +430,20 @@ pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> 
     if !fitness.is_finite() {
         fitness = f64::MAX;
     }
-    Evaluation { pose, body, com, margin, root_margin, eq14, task, fitness, violation, touchdown }
+    Evaluation { pose, body, com, margin, root_margin, eq14, task, fitness, zmp, violation, touchdown }
 }
 
 /// Checks every constraint of GAIT.md's invariants that a single frame can break. Returns the
 /// first violation (in the order of [`VetoReason`]'s severity used here) and the summed excess
 /// of all of them, normalised, which gives the swarms a slope back to feasibility.
-fn constraints(m: &Model, t: &Task, pose: &Pose, body: &Body, margin: f64, residual: f64) -> (Option<Violation>, f64) {
+fn constraints(
+    m: &Model,
+    t: &Task,
+    pose: &Pose,
+    body: &Body,
+    (margin, outside): (f64, VetoReason),
+    residual: f64,
+) -> (Option<Violation>, f64) {
     let w = &m.walker;
     let mut first: Option<Violation> = None;
     let mut excess = 0.0;
@@ -461,7 +514,7 @@ fn constraints(m: &Model, t: &Task, pose: &Pose, body: &Body, margin: f64, resid
     }
     if margin < m.gait.min_margin {
         flag(
-            Violation { reason: VetoReason::OutsidePolygon, joint: None, value: margin },
+            Violation { reason: outside, joint: None, value: margin },
             (m.gait.min_margin - margin) / w.height,
             &mut first,
         );

@@ -396,6 +396,8 @@ pub struct ProcessBus {
     controller_deadline: Vec<Duration>,
     down: Vec<bool>,
     disabled: Vec<bool>,
+    /// Slots whose dropped messages were already reported as a warning.
+    warned: std::collections::BTreeSet<usize>,
     journal_len: u64,
     /// Time spent blocked waiting for agents' replies, and messages sent.
     waiting: Duration,
@@ -439,6 +441,7 @@ impl ProcessBus {
             controller_deadline: cfg.controllers.iter().map(|c| Duration::from_millis(c.deadline_ms)).collect(),
             down: vec![false; n],
             disabled: vec![false; n],
+            warned: Default::default(),
             journal_len: 0,
             waiting: Duration::ZERO,
             sent: 0,
@@ -583,8 +586,15 @@ impl Bus for ProcessBus {
                     _ => {
                         dropped += 1;
                         // One line per request is enough to see it in the trace.
-                        if dropped == 1 {
+                        if dropped == 1 && self.warned.insert(slot) {
                             warn!(
+                                target: "iziman::hierarchy",
+                                agent = from.name(),
+                                kind = w.kind,
+                                "message outside the protocol dropped"
+                            );
+                        } else if dropped == 1 {
+                            info!(
                                 target: "iziman::hierarchy",
                                 agent = from.name(),
                                 kind = w.kind,

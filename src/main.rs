@@ -75,6 +75,24 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Which speeds of a written walk the `zmp` stability agent would accept: the walk's COM
+    /// path replayed with its frames `dt / speed` apart, the cart-table ZMP (and the ZMP of a
+    /// stop) checked against each frame's support polygon.
+    ///
+    /// Example: iziman zmp runs/walk --speeds 0.5,1,2,4
+    Zmp {
+        /// The run directory.
+        dir: PathBuf,
+        /// Speed factors to try (1 = the walk's own timing).
+        #[arg(long, value_delimiter = ',', default_value = "0.5,1,1.5,2,3,4")]
+        speeds: Vec<f64>,
+        /// Gravity, m/s².
+        #[arg(long, default_value_t = 9.81)]
+        gravity: f64,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Report what happened in a run: per-step timeline, vetoes by reason, time per agent,
     /// restarts, rejected messages (from the traces in `DIR/trace`).
     ///
@@ -263,6 +281,44 @@ fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
     Ok(findings.is_empty())
 }
 
+fn zmp(dir: &Path, speeds: &[f64], gravity: f64, json: bool) -> Result<bool, Failure> {
+    let bad = |what: String| Failure::Input(anyhow::anyhow!(what));
+    if let Some(s) = speeds.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        return Err(bad(format!("invalid --speeds {s}: every speed must be a finite number > 0")));
+    }
+    if !(gravity.is_finite() && gravity > 0.0) {
+        return Err(bad(format!("invalid --gravity {gravity}: expected a finite number > 0")));
+    }
+    let rows = iziman::check::read_trajectory(dir).map_err(|e| Failure::Input(e.into()))?;
+    let text = std::fs::read_to_string(dir.join("summary.json"))
+        .map_err(|e| bad(format!("cannot read {}: {e}", dir.join("summary.json").display())))?;
+    let summary: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("summary.json: {e}")))?;
+    let num = |a: &str, b: &str| {
+        let v = if b.is_empty() { &summary[a] } else { &summary[a][b] };
+        v.as_f64().ok_or_else(|| bad(format!("summary.json: missing {a}.{b}")))
+    };
+    let (fb, min, dt) = (num("walker", "foot_breadth_m")?, num("gait", "min_margin_m")?, num("dt_s", "")?);
+    let table = iziman::zmp::acceptance(&rows, fb, min, dt, gravity, speeds);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&table).map_err(|e| Failure::Run(e.into()))?);
+    } else {
+        println!("{}: {} frames, dt {dt} s, min_margin {min} m", dir.display(), rows.len());
+        println!("  speed   dt (s)   min ZMP margin (m)   min stop margin (m)   vetoed frames   zmp accepts");
+        for a in &table {
+            println!(
+                "  {:>5}  {:>7.4}  {:>19.5}  {:>20.5}  {:>14}   {}",
+                a.speed,
+                a.dt_s,
+                a.min_zmp_margin_m,
+                a.min_stop_margin_m,
+                a.vetoed_frames,
+                if a.accepted { "yes" } else { "no" }
+            );
+        }
+    }
+    Ok(true)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Command::Agent(args) = cli.command {
@@ -300,6 +356,7 @@ fn main() -> ExitCode {
         }
         Command::Plot { dir, reference } => plot(dir, reference.as_deref()),
         Command::Check { dir, json } => check(dir, *json),
+        Command::Zmp { dir, speeds, gravity, json } => zmp(dir, speeds, *gravity, *json),
         Command::Inspect { dir, frame, json, chrome } => inspect(dir, *frame, *json, chrome.as_deref()),
         Command::Agent(_) => unreachable!("handled above"),
     };

@@ -9,7 +9,7 @@ use std::path::Path;
 use serde_json::json;
 
 use crate::agents::coordinator::{FrameRecord, Walk};
-use crate::config::RunConfig;
+use crate::config::{RunConfig, StabilityModel};
 use crate::kinematics::Vec3;
 use crate::protocol::VetoReason;
 
@@ -124,6 +124,12 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "processes": info.processes.iter().map(|(role, pid, rss)| json!({"role": role, "pid": pid, "peak_rss_kb": rss})).collect::<Vec<_>>(),
         "restarts": info.restarts,
         "prefix": info.prefix,
+        "stability": {
+            "model": match cfg.stability.model { StabilityModel::Static => "static", StabilityModel::Zmp => "zmp" },
+            "gravity_m_s2": cfg.stability.gravity_m_s2,
+        },
+        "arbitration": { "tolerance_deg": cfg.arbitration.tolerance.to_degrees(), "swarm_rank": cfg.arbitration.swarm_rank },
+        "controllers": cfg.controllers.iter().map(|c| json!({"name": c.name, "claims": c.claims.names(), "rank": c.rank, "command": c.command})).collect::<Vec<_>>(),
         "walker": {
             "height_m": w.height,
             "mass_kg": w.mass,

@@ -514,3 +514,47 @@ fn collect_prefixes(dir: &std::path::Path, out: &mut std::collections::BTreeSet<
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn coords() -> impl Strategy<Value = [[f64; 2]; 6]> {
+        proptest::array::uniform6(proptest::array::uniform2(-10.0f64..10.0))
+    }
+
+    proptest! {
+        /// A command and a command request come out of a wire sample, and out of the JSON the
+        /// harness records, as they went in.
+        #[test]
+        fn commands_round_trip(frame in any::<u32>(), attempt in any::<u32>(), mask in any::<u8>(),
+                               controller in any::<u8>(), c in coords(), ctx in coords()) {
+            let cmd = Msg::Command(Command { frame, attempt, controller, mask, reserved: [0; 6], coords: c });
+            prop_assert_eq!(Wire::new(9, 1, &cmd).decode(), Some(cmd));
+            let json = serde_json::to_string(&cmd).unwrap();
+            prop_assert_eq!(serde_json::from_str::<Msg>(&json).unwrap(), cmd);
+            let mut task = crate::gait::Task {
+                frame, step: 1, phase: crate::protocol::Phase::Single, goal: crate::protocol::Goal::Swing,
+                root: crate::kinematics::Side::Left, root_ankle: crate::kinematics::Vec3::new(0.1, 0.2, 0.3),
+                other_ankle: crate::kinematics::Vec3::zeros(), target: crate::kinematics::Vec3::new(1.0, 2.0, 3.0),
+                memory: crate::kinematics::Pose { q: ctx }, velocity_scale: c,
+                com_history: [crate::kinematics::Vec3::new(0.5, 0.0, 0.2); 2],
+            };
+            task.frame = frame;
+            let req = Msg::Request(CommandRequest {
+                task: task.message(attempt), controller, claims: mask, active: !mask, reserved: [0; 5], context: ctx,
+            });
+            prop_assert_eq!(Wire::new(7, 2, &req).decode(), Some(req));
+            let json = serde_json::to_string(&req).unwrap();
+            prop_assert_eq!(serde_json::from_str::<Msg>(&json).unwrap(), req);
+        }
+    }
+
+    #[test]
+    fn an_unknown_kind_decodes_to_nothing() {
+        let mut w = Wire::new(0, 0, &Msg::Control(Control::new(crate::protocol::ControlKind::Stop, 0, 0)));
+        w.kind = 0xDEAD;
+        assert_eq!(w.decode(), None);
+    }
+}

@@ -56,3 +56,70 @@ mod tests {
         }
     }
 }
+
+/// One speed of [`acceptance`]: the walk replayed with its frames `dt / speed` apart.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Acceptance {
+    /// Speed factor (1 = the walk's own timing).
+    pub speed: f64,
+    /// Frame period at that speed, s.
+    pub dt_s: f64,
+    /// Smallest margin of the ZMP in its frame's support polygon, m.
+    pub min_zmp_margin_m: f64,
+    /// Smallest margin of the stop ZMP (holding the frame's posture next), m.
+    pub min_stop_margin_m: f64,
+    /// Frames the `zmp` stability agent would veto.
+    pub vetoed_frames: usize,
+    /// True when it would accept every frame.
+    pub accepted: bool,
+}
+
+/// Which speeds of a written walk the `zmp` stability agent accepts: every frame's ZMP and stop
+/// ZMP within its support polygon by `min_margin`, with the frames `dt / speed` apart.
+pub fn acceptance(
+    rows: &[crate::check::Row],
+    foot_breadth: f64,
+    min_margin: f64,
+    dt: f64,
+    gravity: f64,
+    speeds: &[f64],
+) -> Vec<Acceptance> {
+    use crate::check::{HEEL, L, R, TOE};
+    use crate::polygon::{sole_corners, support_polygon};
+    let polys: Vec<_> = rows
+        .iter()
+        .map(|r| {
+            let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], foot_breadth);
+            match r.support.as_str() {
+                "left" => support_polygon(&[sole(L)]),
+                "right" => support_polygon(&[sole(R)]),
+                _ => support_polygon(&[sole(L), sole(R)]),
+            }
+        })
+        .collect();
+    let coms: Vec<Vec3> = rows.iter().map(|r| r.com).collect();
+    speeds
+        .iter()
+        .map(|&speed| {
+            let d = dt / speed;
+            let (mut zmin, mut smin, mut vetoed) = (f64::INFINITY, f64::INFINITY, 0);
+            for n in 0..coms.len() {
+                let p1 = coms[n.saturating_sub(1)];
+                let p2 = coms[n.saturating_sub(2)];
+                let z = polys[n].margin(zmp(&coms[n], &p1, &p2, d, gravity));
+                let s = polys[n].margin(zmp(&coms[n], &coms[n], &p1, d, gravity));
+                zmin = zmin.min(z);
+                smin = smin.min(s);
+                vetoed += (z.min(s) < min_margin) as usize;
+            }
+            Acceptance {
+                speed,
+                dt_s: d,
+                min_zmp_margin_m: zmin,
+                min_stop_margin_m: smin,
+                vetoed_frames: vetoed,
+                accepted: vetoed == 0,
+            }
+        })
+        .collect()
+}

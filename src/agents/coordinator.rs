@@ -222,6 +222,8 @@ pub struct Coordinator {
     stats: WalkStats,
     controllers: Vec<ControllerSpec>,
     arbitration: Arbitration,
+    /// (controller, reason) pairs already reported as warnings.
+    warned: std::collections::BTreeSet<(usize, &'static str)>,
 }
 
 /// Counters of one frame, journaled with it.
@@ -262,6 +264,7 @@ impl Coordinator {
             stats: WalkStats::default(),
             controllers: Vec::new(),
             arbitration: Arbitration { tolerance: 0.0, swarm_rank: 1 },
+            warned: Default::default(),
         }
     }
 
@@ -412,8 +415,15 @@ impl Coordinator {
                 reserved: [0; 5],
                 context: *swarm,
             };
-            let reject = |reason: &str, detail: String| {
-                warn!(target: "iziman::controller", controller = name.as_str(), frame, attempt, reason, detail, "command rejected");
+            let warned = &mut self.warned;
+            // Every rejection is traced; only the first of each kind per controller reaches the
+            // terminal as a warning, so a broken controller cannot drown the log.
+            let mut reject = |reason: &'static str, detail: String| {
+                if warned.insert((i, reason)) {
+                    warn!(target: "iziman::controller", controller = name.as_str(), frame, attempt, reason, detail, "command rejected");
+                } else {
+                    info!(target: "iziman::controller", controller = name.as_str(), frame, attempt, reason, detail, "command rejected");
+                }
             };
             let sent = bus.send(addr, &Msg::Request(req));
             let accept = move |m: &Msg| matches!(m, Msg::Command(c) if c.frame == frame && c.attempt == attempt);
@@ -722,6 +732,7 @@ impl Coordinator {
         };
         let _span = info_span!("phase", step = task.step, goal).entered();
         task.memory = self.memory;
+        task.com_history = self.com_history();
         let now = evaluate(&self.model, &task, &coords(&self.model.walker, &self.memory));
         if now.violation.is_none() && done(&self.model, &now) {
             return Ok((0, now));
@@ -729,6 +740,7 @@ impl Coordinator {
         for n in 1..=self.model.gait.max_phase_frames {
             task.frame = self.frames.len() as u32;
             task.memory = self.memory;
+            task.com_history = self.com_history();
             let e = self.frame(bus, &task, support)?;
             if done(&self.model, &e) {
                 return Ok((n, e));
@@ -824,8 +836,12 @@ impl Coordinator {
             info!(step, support = support.name(), "change of support");
             let shift =
                 task(step, Phase::Double, Goal::Shift, support, &feet, sole_centre(&m.walker, &feet[support.index()]));
-            let lift = m.liftoff_margin;
-            let (shift_frames, _) = self.phase(bus, shift, Support::Both, move |_, e| e.root_margin >= lift)?;
+            let (lift, min) = (m.liftoff_margin, g.min_margin);
+            // Under the ZMP rule the walker must also be slow enough to stop over that sole.
+            let ready = move |_: &Model, e: &Evaluation| {
+                e.root_margin >= lift && e.zmp.is_none_or(|z| z.stop_root_margin >= min)
+            };
+            let (shift_frames, _) = self.phase(bus, shift, Support::Both, ready)?;
             if step > 1 {
                 self.transfer_dynamics(support);
             }

@@ -4,7 +4,7 @@
 //! it vetoes is ever committed.
 
 use crate::agents::{Agent, AgentError};
-use crate::gait::{Evaluation, Model, Task, evaluate};
+use crate::gait::{ComRule, Evaluation, Model, Task, evaluate_with};
 use crate::protocol::{Msg, Proposal, Verdict};
 
 /// The stability agent.
@@ -60,7 +60,7 @@ impl StabilityAgent {
     /// Judges one proposal against the current task.
     pub fn judge(&self, p: &Proposal) -> Result<Verdict, AgentError> {
         let task = current_task(&self.task, p, "stability")?;
-        Ok(verdict(p, &evaluate(&self.model, &task, &p.coords)))
+        Ok(verdict(p, &evaluate_with(&self.model, &task, &p.coords, ComRule::Static)))
     }
 }
 

@@ -2,12 +2,13 @@
 //! when every constraint of the static agent but the COM projection holds, and the zero-moment
 //! point of the cart-table model ([`crate::zmp`]) at the walk's own timing — the candidate's COM
 //! after the two committed frames the task carries, `dt` apart — is inside the support polygon
-//! by at least `min_margin`. Selected by `[stability] model = "zmp"`.
+//! by at least `min_margin`. Selected by `[stability] model = "zmp"` (under which the swarms
+//! search for the same thing, [`crate::gait::ComRule::Zmp`]).
 
 use crate::agents::stability::{current_task, verdict};
 use crate::agents::{Agent, AgentError};
-use crate::gait::{ComRule, Evaluation, Model, Task, evaluate_with, support};
-use crate::protocol::{Msg, Proposal, Verdict, VetoReason};
+use crate::gait::{ComRule, Model, Task, evaluate_with};
+use crate::protocol::{Msg, Proposal, Verdict};
 
 /// The ZMP stability agent.
 #[derive(Debug, Clone)]
@@ -23,32 +24,11 @@ impl ZmpAgent {
         Self { model, gravity, task: None }
     }
 
-    /// The signed margin of an evaluated candidate's ZMP in its support polygon, and the ZMP.
-    pub fn zmp_margin(&self, task: &Task, e: &Evaluation) -> (f64, [f64; 2]) {
-        let [prev, prev2] = task.com_history;
-        // Frame 0 has no history: the walker stands still.
-        let z = if task.frame == 0 {
-            [e.com.x, e.com.y]
-        } else {
-            crate::zmp::zmp(&e.com, &prev, &prev2, self.model.gait.dt, self.gravity)
-        };
-        let (poly, _) = support(&self.model.walker, task, &e.body);
-        (poly.margin(z), z)
-    }
-
     /// Judges one proposal against the current task.
     pub fn judge(&self, p: &Proposal) -> Result<Verdict, AgentError> {
         let task = current_task(&self.task, p, "zmp")?;
-        let e = evaluate_with(&self.model, &task, &p.coords, ComRule::Dynamic);
-        let mut v = verdict(p, &e);
-        if v.accepted() {
-            let (margin, _) = self.zmp_margin(&task, &e);
-            if !(margin >= self.model.gait.min_margin) {
-                v.reason = VetoReason::ZmpOutside as u8;
-                v.value = margin;
-            }
-        }
-        Ok(v)
+        let e = evaluate_with(&self.model, &task, &p.coords, ComRule::Zmp { gravity: self.gravity });
+        Ok(verdict(p, &e))
     }
 }
 

@@ -76,3 +76,57 @@ fn an_unknown_joint_in_launch() {
 fn a_stance_too_crouched() {
     refused(&format!("{WALKER}[gait]\nstance_knee_deg = 60\n"), &["gait.stance_knee_deg", "60", "30 to 45"]);
 }
+
+fn controller(fields: &str) -> String {
+    format!("{WALKER}[[controller]]\n{fields}\n")
+}
+
+#[test]
+fn a_controller_claiming_no_joint() {
+    refused(
+        &controller("name = \"c\"\nclaims = \"l_elbow\"\ncommand = [\"iziman-classical\"]\nrank = 1"),
+        &["controller[0].claims", "l_elbow", "walker, left_leg, right_leg"],
+    );
+}
+
+#[test]
+fn two_controllers_of_one_rank() {
+    let one = "name = \"a\"\nclaims = \"walker\"\ncommand = [\"iziman-classical\"]\nrank = 1\n";
+    let two = "[[controller]]\nname = \"b\"\nclaims = \"l_knee\"\ncommand = [\"iziman-classical\"]\nrank = 1";
+    refused(&controller(&format!("{one}\n{two}")), &["controller[1].rank", "1", "\"a\""]);
+}
+
+#[test]
+fn a_controller_ranked_with_the_swarms() {
+    refused(
+        &controller("name = \"c\"\nclaims = \"walker\"\ncommand = [\"iziman-classical\"]\nrank = 10"),
+        &["controller[0].rank", "10", "arbitration.swarm_rank"],
+    );
+}
+
+#[test]
+fn a_controller_without_its_program() {
+    refused(
+        &controller("name = \"c\"\nclaims = \"r_knee\"\ncommand = [\"no-such-controller\"]\nrank = 1"),
+        &["controller[0].command", "no-such-controller", "no executable program"],
+    );
+}
+
+#[test]
+fn an_external_controller_in_one_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("ext.toml");
+    std::fs::write(&cfg, controller("name = \"c\"\nclaims = \"r_knee\"\ncommand = [\"/bin/true\"]\nrank = 1")).unwrap();
+    let out = dir.path().join("out");
+    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("controller[0].command") && err.contains("/bin/true") && err.contains("built-in"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_bad_stability_model_and_tolerance() {
+    refused(&format!("{WALKER}[stability]\nmodel = \"dynamic\"\n"), &["model", "dynamic"]);
+    refused(&format!("{WALKER}[arbitration]\ntolerance_deg = -1\n"), &["arbitration.tolerance_deg", "-1"]);
+}

@@ -112,3 +112,24 @@ fn every_committed_frame_was_accepted_and_none_is_a_hold() {
     assert_eq!(walk.stats.holds, 0);
     assert!(walk.stats.iterations > 0);
 }
+
+#[test]
+fn the_harness_replays_recorded_requests_into_the_classical_controller() {
+    use iziman::sdk::harness::{record_requests, replay};
+    use iziman::sdk::{JointMask, Msg};
+    let mut cfg = iziman::config::load(&crate::root().join("config/classical.toml")).unwrap();
+    cfg.gait.steps = 2;
+    let inputs = record_requests(&cfg, "classical").unwrap();
+    assert!(inputs.iter().all(|m| matches!(m, Msg::Request(_))));
+    let mut agent = iziman::runtime::builtin_controller(&cfg, 0).unwrap();
+    let outputs = replay(agent.as_mut(), &inputs);
+    for (i, o) in inputs.iter().zip(&outputs) {
+        let (Msg::Request(req), Ok(Some(Msg::Command(cmd)))) = (i, &o.result) else { panic!("{:?}", o.result) };
+        assert_eq!(cmd.mask, JointMask::ALL.0, "classical claims the walker");
+        assert_eq!((cmd.frame, cmd.attempt), (req.task.frame, req.task.attempt));
+        assert!(cmd.coords.iter().flatten().all(|v| v.is_finite()));
+    }
+    // Replaying the same inputs again gives the same outputs: the controller keeps no state.
+    assert_eq!(replay(agent.as_mut(), &inputs), outputs);
+    assert!(record_requests(&cfg, "nobody").is_err());
+}

@@ -2,6 +2,7 @@
 
 mod bad_input;
 mod check;
+mod controllers;
 mod gait;
 mod inspect;
 mod plots;

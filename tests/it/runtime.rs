@@ -42,7 +42,7 @@ pub fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
 }
 
 /// Live (not zombie) children of `pid`, with their command lines.
-fn children(pid: u32) -> Vec<(u32, String)> {
+pub fn children(pid: u32) -> Vec<(u32, String)> {
     let mut out = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
@@ -57,7 +57,7 @@ fn children(pid: u32) -> Vec<(u32, String)> {
     out
 }
 
-fn alive(pid: u32) -> bool {
+pub fn alive(pid: u32) -> bool {
     std::fs::read_to_string(format!("/proc/{pid}/stat"))
         .map(|s| !s[s.rfind(')').unwrap() + 2..].starts_with('Z'))
         .unwrap_or(false)
@@ -90,7 +90,7 @@ pub fn finish(child: Child) -> (i32, String) {
 }
 
 /// No process of the run alive, no file of its prefix left.
-fn assert_clean(agents: &[(u32, String)], prefix: &str) {
+pub fn assert_clean(agents: &[(u32, String)], prefix: &str) {
     let until = Instant::now() + Duration::from_secs(2);
     while agents.iter().any(|(p, _)| alive(*p)) && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));

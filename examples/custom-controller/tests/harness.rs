@@ -23,7 +23,7 @@ fn the_damper_commands_its_knee_part_of_the_way() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("requests.jsonl");
     save(&file, &inputs).unwrap();
-    assert_eq!(load(&file).unwrap(), inputs);
+    assert!(load(&file).unwrap() == inputs, "the recorded requests changed through the file");
     std::fs::remove_dir_all(&dir).unwrap();
 
     let model = Model::new(&cfg);

@@ -1,0 +1,226 @@
+//! Controller agents: the plug-in demo, the `classical` controller, the `zmp` stability agent and
+//! controllers that misbehave. Like `runtime`, these start real processes, one run at a time.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+use crate::runtime::{assert_clean, bin, children, config, launch, serial};
+use crate::{iziman, root, summary};
+
+fn inspect_json(dir: &Path) -> Value {
+    let o = iziman(&["inspect", dir.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn check_ok(dir: &Path) {
+    let o = iziman(&["check", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "check failed: {}", String::from_utf8_lossy(&o.stdout));
+}
+
+/// Runs `cfg` multi-process, waits at most `limit` (a run that hangs fails the test), and returns
+/// the exit code, stderr and every agent process seen.
+fn run_bounded(cfg: &Path, out: &Path, limit: Duration) -> (i32, String, Vec<(u32, String)>) {
+    let mut child = launch(cfg, out, &[]);
+    // Read stderr as it comes, or a chatty run blocks on a full pipe.
+    let mut stderr = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
+        s
+    });
+    let (pid, until) = (child.id(), Instant::now() + limit);
+    let mut seen: Vec<(u32, String)> = Vec::new();
+    loop {
+        for c in children(pid) {
+            if !seen.iter().any(|(p, _)| *p == c.0) {
+                seen.push(c);
+            }
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{}: the run did not finish within {limit:?}: {}", cfg.display(), reader.join().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let code = child.wait().unwrap().code().unwrap_or(-1);
+    (code, reader.join().unwrap(), seen)
+}
+
+fn count(v: &Value) -> u64 {
+    v.as_u64().unwrap_or(0)
+}
+
+#[test]
+fn the_plugin_demo_passes_check_and_inspect_shows_winners_and_losers() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let cfg = root().join("config/plugin-demo.toml");
+    assert!(
+        Path::new(&bin("custom-controller")).exists(),
+        "examples/custom-controller is not built: run the tests with `cargo test` at the workspace root"
+    );
+    let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(120));
+    assert_eq!(code, 0, "{err}");
+    check_ok(&out);
+    let s = summary(&out);
+    assert_eq!(s["processes"].as_array().unwrap().len(), 7 + 1 + 3, "seven agents, the coordinator, three controllers");
+    assert_eq!(s["controllers"].as_array().unwrap().len(), 3);
+    assert_clean(&seen, s["prefix"].as_str().unwrap());
+
+    let r = inspect_json(&out);
+    let joints = r["arbitration"]["joints"].as_object().expect("arbitration per joint");
+    assert_eq!(joints.len(), 6, "every joint is claimed by a controller: {joints:?}");
+    let won = |name: &str| joints.values().map(|j| count(&j["wins"][name])).sum::<u64>();
+    let lost = |name: &str| joints.values().map(|j| count(&j["losses"][name])).sum::<u64>();
+    for name in ["swarm", "classical-left", "classical-right", "knee-damper"] {
+        assert!(won(name) > 0, "{name} never won");
+        assert!(lost(name) > 0, "{name} never lost");
+    }
+    // Above the swarms on the left leg, below them on the right.
+    let l = &joints["l_knee"];
+    let rr = &joints["r_ankle"];
+    assert!(count(&l["wins"]["classical-left"]) > count(&l["wins"]["swarm"]), "{l}");
+    assert!(count(&rr["wins"]["swarm"]) > count(&rr["losses"]["swarm"]), "{rr}");
+    // The damper, ranked above the swarms, wins the right knee unless vetoed.
+    assert!(count(&joints["r_knee"]["wins"]["knee-damper"]) > count(&joints["r_knee"]["losses"]["knee-damper"]));
+    let decisions = r["arbitration"]["decisions"].as_array().unwrap();
+    let d = decisions.iter().find(|d| d["reason"] == "antagonist").expect("an antagonist decision");
+    for k in ["frame", "joint", "winner", "losers", "candidates"] {
+        assert!(!d[k].is_null() && d[k] != "", "decision without {k}: {d}");
+    }
+    // Vetoed winners give way to the next candidate; vetoes are never committed.
+    assert!(decisions.iter().any(|d| d["reason"] == "next_after_veto"));
+    assert_eq!(count(&r["vetoes"]), count(&s["vetoes"]));
+}
+
+#[test]
+fn the_classical_controller_runs_the_same_in_one_process_and_in_its_own() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = root().join("config/classical.toml");
+    let (one, many) = (dir.path().join("one"), dir.path().join("many"));
+    crate::run_walk(cfg.to_str().unwrap(), &one, &["--in-process", "-q", "--no-plots"]);
+    crate::run_walk(cfg.to_str().unwrap(), &many, &["-q", "--no-plots"]);
+    let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert!(bytes(&one) == bytes(&many), "the classical walk differs between one process and nine");
+    check_ok(&many);
+    let r = inspect_json(&many);
+    let decisions = r["arbitration"]["decisions"].as_array().unwrap();
+    let by =
+        |w: &str| decisions.iter().filter(|d| d["winner"].as_str().unwrap_or("").split('+').any(|x| x == w)).count();
+    let swarm_alone = decisions.iter().filter(|d| d["winner"] == "swarm").count();
+    assert!(
+        by("classical") > 3 * swarm_alone,
+        "classical at rank 1 wins most decisions: {} vs {swarm_alone}",
+        by("classical")
+    );
+    // The swarms win only where classical's posture was vetoed.
+    assert!(decisions.iter().filter(|d| d["winner"] == "swarm").all(|d| d["reason"] == "next_after_veto"));
+}
+
+#[test]
+fn swapping_in_the_zmp_stability_agent_is_one_line() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "zmp.toml", 20, "[stability]\nmodel = \"zmp\"\n");
+    let (one, many) = (dir.path().join("one"), dir.path().join("many"));
+    crate::run_walk(cfg.to_str().unwrap(), &one, &["--in-process", "-q", "--no-plots"]);
+    let (code, err, seen) = run_bounded(&cfg, &many, Duration::from_secs(120));
+    assert_eq!(code, 0, "{err}");
+    assert!(seen.iter().any(|(_, c)| c.contains("iziman-zmp") || c.contains("--kind zmp")), "{seen:?}");
+    let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert!(bytes(&one) == bytes(&many));
+    assert_eq!(summary(&many)["stability"]["model"], "zmp");
+    // `check` verifies the ZMP of every frame of a zmp run.
+    check_ok(&many);
+    let zmp = |d: &Path| -> Value {
+        let o = iziman(&["zmp", d.to_str().unwrap(), "--speeds", "0.05,1", "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let dynamic = zmp(&many);
+    assert_eq!(dynamic[1]["accepted"], true, "the zmp walk at its own speed: {dynamic}");
+    // The static walk of the same walker: accepted slowed down twentyfold, not at its own speed.
+    let stat = dir.path().join("static");
+    crate::run_walk("config/walk.toml", &stat, &["--in-process", "-q", "--no-plots"]);
+    let table = zmp(&stat);
+    assert_eq!(table[0]["accepted"], true, "{table}");
+    assert_eq!(table[1]["accepted"], false, "{table}");
+    // Tampering with a zmp run's COM path is caught by the ZMP check.
+    let csv = std::fs::read_to_string(many.join("trajectory.csv")).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    let com_x = lines[0].split(',').position(|c| c == "com_x").unwrap();
+    let mut f: Vec<String> = lines[40].split(',').map(String::from).collect();
+    let x: f64 = f[com_x].parse().unwrap();
+    f[com_x] = format!("{}", x + 0.004);
+    lines[40] = f.join(",");
+    std::fs::write(many.join("trajectory.csv"), lines.join("\n") + "\n").unwrap();
+    let o = iziman(&["check", many.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ZMP margin"), "{}", String::from_utf8_lossy(&o.stdout));
+}
+
+/// What `inspect` must show for each fault of `iziman-fault-controller`.
+fn expect_fault(fault: &str, r: &Value) {
+    let bad = &r["controllers"]["bad"];
+    let rejected = |reason: &str| count(&bad["rejected"][reason]);
+    let dropped = r["rejected_messages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m["agent"] == "controller-0" && m["what"] == "message outside the protocol dropped")
+        .count();
+    let restarted = r["restarts"].as_array().unwrap().iter().any(|x| x["agent"] == "controller-bad");
+    let disabled = bad["disabled"] == true;
+    let ok = match fault {
+        "nan" | "inf" => rejected("non_finite") > 0,
+        "foreign" => rejected("foreign_joint") > 0,
+        "malformed" => rejected("malformed") > 0 && dropped > 0,
+        "wrong-type" => dropped > 0,
+        "flood" => rejected("flooding") > 0 && restarted,
+        "silent" => rejected("timeout") > 0 && restarted && disabled,
+        "crash" => restarted && disabled,
+        "unstable" => {
+            count(&r["vetoes"]) > 0 && count(&r["arbitration"]["joints"]["l_knee"]["reasons"]["next_after_veto"]) > 0
+        }
+        _ => unreachable!(),
+    };
+    assert!(ok, "{fault}: inspect shows {} / {bad} / {dropped} dropped", r["restarts"]);
+}
+
+#[test]
+fn bad_controllers_never_commit_an_unstable_frame_nor_hang_the_run() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let faults = ["nan", "inf", "foreign", "malformed", "wrong-type", "flood", "silent", "crash", "unstable"];
+    for fault in faults {
+        let extra = format!(
+            "[launch]\nmax_restarts = 2\n\n[[controller]]\nname = \"bad\"\nclaims = \"l_knee\"\ncommand = [{:?}, \"--fault\", {fault:?}]\nrank = 1\ndeadline_ms = 200\n",
+            bin("iziman-fault-controller")
+        );
+        let cfg = config(dir.path(), &format!("{fault}.toml"), 20, &extra);
+        let t = std::fs::read_to_string(&cfg).unwrap().replace("steps = 10", "steps = 3");
+        std::fs::write(&cfg, t).unwrap();
+        let out = dir.path().join(fault);
+        let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(90));
+        assert_eq!(code, 0, "{fault}: {err}");
+        check_ok(&out);
+        let s = summary(&out);
+        assert_clean(&seen, s["prefix"].as_str().unwrap());
+        expect_fault(fault, &inspect_json(&out));
+        // The text report has a line for the controller.
+        let o = iziman(&["inspect", out.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&o.stdout);
+        if !matches!(fault, "wrong-type" | "unstable") {
+            assert!(text.contains("controller bad: commands rejected") || text.contains("disabled"), "{fault}: {text}");
+        }
+    }
+}
