@@ -71,3 +71,12 @@ for it in 20 40 80 160; do
   read -r f s e < <(median "$(with iterations "$it")")
   printf '| %s | %s | %.3f ms | %.0f | %.2f µs |\n' "$it" "$f" "$(python3 -c "print($s*1e3)")" "$e" "$(python3 -c "print($s*1e6/$e)")"
 done
+
+echo "## controllers: cost per frame with arbitration (median of $runs; processes on one core)"
+read -r fw sw _ < <(median config/walk.toml)
+read -r fc sc _ < <(median config/classical.toml)
+cargo build --release --quiet --workspace
+read -r fd sd _ < <(median config/plugin-demo.toml)
+python3 -c "
+for name, f, s in [('swarms alone (walk.toml, 8 processes)', $fw, $sw), ('+ classical on the walker (classical.toml, 9)', $fc, $sc), ('+ 2 classical + knee damper (plugin-demo.toml, 11)', $fd, $sd)]:
+    print(f'| {name} | {int(f)} | {s*1e3:.3f} ms | {s/$sw:.2f} |')"

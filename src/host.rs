@@ -352,7 +352,8 @@ pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
         }
         AgentKind::Stability if args.slot == STABILITY => Ok(Box::new(StabilityAgent::new(model))),
         AgentKind::Zmp if args.slot == STABILITY => {
-            Ok(Box::new(crate::agents::zmp::ZmpAgent::new(model, cfg.stability.gravity_m_s2)))
+            let rule = crate::gait::ComRule::Zmp { gravity: cfg.stability.gravity_m_s2 };
+            Ok(Box::new(StabilityAgent::with_rule(model, rule)))
         }
         AgentKind::Classical => {
             let i = controller_index(args.slot).filter(|i| *i < cfg.controllers.len()).ok_or(wrong("a controller"))?;

@@ -17,6 +17,7 @@
 //! - [`runtime`]: driving the agents in one process.
 //! - [`output`]: `trajectory.csv` and `summary.json`, written atomically.
 //! - [`check`]: an independent check of a run directory against GAIT.md's invariants.
+//! - [`compare`]: side-by-side figures of written walks (COM path, joints, margins, time).
 //!
 //! Everything below [`runtime`] is pure: no I/O, no clocks, no global state.
 
@@ -26,6 +27,7 @@
 pub mod agents;
 pub mod arbitration;
 pub mod check;
+pub mod compare;
 pub mod config;
 pub mod gait;
 pub mod host;

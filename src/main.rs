@@ -75,6 +75,17 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Compare written walks side by side: COM path, joint curves, margins, time.
+    ///
+    /// Example: iziman compare runs/walk runs/classical
+    Compare {
+        /// Two or more run directories.
+        #[arg(num_args = 1.., required = true)]
+        dirs: Vec<PathBuf>,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Which speeds of a written walk the `zmp` stability agent would accept: the walk's COM
     /// path replayed with its frames `dt / speed` apart, the cart-table ZMP (and the ZMP of a
     /// stop) checked against each frame's support polygon.
@@ -84,7 +95,7 @@ enum Command {
         /// The run directory.
         dir: PathBuf,
         /// Speed factors to try (1 = the walk's own timing).
-        #[arg(long, value_delimiter = ',', default_value = "0.5,1,1.5,2,3,4")]
+        #[arg(long, value_delimiter = ',', default_value = "0.05,0.1,0.2,0.5,1,2")]
         speeds: Vec<f64>,
         /// Gravity, m/s².
         #[arg(long, default_value_t = 9.81)]
@@ -357,6 +368,17 @@ fn main() -> ExitCode {
         Command::Plot { dir, reference } => plot(dir, reference.as_deref()),
         Command::Check { dir, json } => check(dir, *json),
         Command::Zmp { dir, speeds, gravity, json } => zmp(dir, speeds, *gravity, *json),
+        Command::Compare { dirs, json } => {
+            let dirs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+            iziman::compare::compare(&dirs).map_err(|e| Failure::Input(e.into())).and_then(|f| {
+                if *json {
+                    println!("{}", serde_json::to_string_pretty(&f).map_err(|e| Failure::Run(e.into()))?);
+                } else {
+                    print!("{}", iziman::compare::render(&f));
+                }
+                Ok(true)
+            })
+        }
         Command::Inspect { dir, frame, json, chrome } => inspect(dir, *frame, *json, chrome.as_deref()),
         Command::Agent(_) => unreachable!("handled above"),
     };

@@ -7,10 +7,9 @@ use std::collections::VecDeque;
 use crate::agents::coordinator::{Bus, BusError, Coordinator, Walk, WalkError};
 use crate::agents::stability::StabilityAgent;
 use crate::agents::swarm::JointSwarm;
-use crate::agents::zmp::ZmpAgent;
 use crate::agents::{Addr, Agent};
 use crate::config::{RunConfig, StabilityModel};
-use crate::gait::Model;
+use crate::gait::{ComRule, Model};
 use crate::kinematics::JointId;
 use crate::protocol::Msg;
 
@@ -22,7 +21,9 @@ pub fn stability_agent(cfg: &RunConfig) -> Box<dyn Agent> {
     let model = Model::new(cfg);
     match cfg.stability.model {
         StabilityModel::Static => Box::new(StabilityAgent::new(model)),
-        StabilityModel::Zmp => Box::new(ZmpAgent::new(model, cfg.stability.gravity_m_s2)),
+        StabilityModel::Zmp => {
+            Box::new(StabilityAgent::with_rule(model, ComRule::Zmp { gravity: cfg.stability.gravity_m_s2 }))
+        }
     }
 }
 

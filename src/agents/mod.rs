@@ -7,7 +7,6 @@ pub mod classical;
 pub mod coordinator;
 pub mod stability;
 pub mod swarm;
-pub mod zmp;
 
 use crate::kinematics::JointId;
 use crate::protocol::{Malformed, Msg};

@@ -1,7 +1,15 @@
 //! The stability agent: the COM particle P*.0 of the paper. It is the only agent that sees the
 //! whole candidate posture; it recomputes the closure, the COM and the support polygon and
-//! accepts the posture or vetoes it with a reason (GAIT.md section "static stability"). Nothing
-//! it vetoes is ever committed.
+//! accepts the posture or vetoes it with a reason. Nothing it vetoes is ever committed.
+//!
+//! It judges by one of two rules ([`ComRule`]):
+//! - static (GAIT.md section "static stability", the default): the COM projection stays inside
+//!   the support polygon by `min_margin`;
+//! - `zmp` (`[stability] model = "zmp"`): dynamic stability. Every constraint of the static rule
+//!   but the COM projection holds, and the zero-moment point of the cart-table model
+//!   ([`crate::zmp`]) at the walk's own timing — the candidate's COM after the two committed
+//!   frames the task carries, `dt` apart — is inside the support polygon by `min_margin`, and so
+//!   is the ZMP of stopping at once in the next frame (so that holding a posture stays possible).
 
 use crate::agents::{Agent, AgentError};
 use crate::gait::{ComRule, Evaluation, Model, Task, evaluate_with};
@@ -11,11 +19,13 @@ use crate::protocol::{Msg, Proposal, Verdict};
 #[derive(Debug, Clone)]
 pub struct StabilityAgent {
     model: Model,
+    rule: ComRule,
+    name: &'static str,
     task: Option<(Task, u32)>,
 }
 
 /// The task a proposal must belong to: the current one, this attempt or a later one.
-pub(crate) fn current_task(task: &Option<(Task, u32)>, p: &Proposal, agent: &str) -> Result<Task, AgentError> {
+fn current_task(task: &Option<(Task, u32)>, p: &Proposal, agent: &str) -> Result<Task, AgentError> {
     let Some((task, attempt)) = *task else {
         return Err(AgentError::Unexpected { agent: agent.into(), what: "a proposal before any frame task".into() });
     };
@@ -32,7 +42,7 @@ pub(crate) fn current_task(task: &Option<(Task, u32)>, p: &Proposal, agent: &str
 }
 
 /// The verdict on proposal `p` whose evaluation is `e`: accepted unless `e` breaks a constraint.
-pub(crate) fn verdict(p: &Proposal, e: &Evaluation) -> Verdict {
+fn verdict(p: &Proposal, e: &Evaluation) -> Verdict {
     let (reason, joint, value) = match e.violation {
         None => (0, u8::MAX, e.margin),
         Some(v) => (v.reason as u8, v.joint.map(|j| j.index() as u8).unwrap_or(u8::MAX), v.value),
@@ -52,15 +62,21 @@ pub(crate) fn verdict(p: &Proposal, e: &Evaluation) -> Verdict {
 }
 
 impl StabilityAgent {
-    /// A stability agent for this model.
+    /// The static stability agent for this model.
     pub fn new(model: Model) -> Self {
-        Self { model, task: None }
+        Self::with_rule(model, ComRule::Static)
+    }
+
+    /// The stability agent judging by `rule`.
+    pub fn with_rule(model: Model, rule: ComRule) -> Self {
+        let name = if rule == ComRule::Static { "stability" } else { "zmp" };
+        Self { model, rule, name, task: None }
     }
 
     /// Judges one proposal against the current task.
     pub fn judge(&self, p: &Proposal) -> Result<Verdict, AgentError> {
-        let task = current_task(&self.task, p, "stability")?;
-        Ok(verdict(p, &evaluate_with(&self.model, &task, &p.coords, ComRule::Static)))
+        let task = current_task(&self.task, p, self.name)?;
+        Ok(verdict(p, &evaluate_with(&self.model, &task, &p.coords, self.rule)))
     }
 }
 
@@ -73,7 +89,7 @@ impl Agent for StabilityAgent {
             }
             Msg::Proposal(p) => Ok(Some(Msg::Verdict(self.judge(p)?))),
             Msg::Commit(_) => Ok(None),
-            other => Err(AgentError::Unexpected { agent: "stability".into(), what: format!("{other:?}") }),
+            other => Err(AgentError::Unexpected { agent: self.name.into(), what: format!("{other:?}") }),
         }
     }
 }
