@@ -399,6 +399,8 @@ pub struct ProcessBus {
     disabled: Vec<bool>,
     /// Slots whose dropped messages were already reported as a warning.
     warned: std::collections::BTreeSet<usize>,
+    /// The role names of the controllers (`controller-<name>`), for traces.
+    names: Vec<String>,
     journal_len: u64,
     /// Time spent blocked waiting for agents' replies, and messages sent.
     waiting: Duration,
@@ -443,6 +445,7 @@ impl ProcessBus {
             down: vec![false; n],
             disabled: vec![false; n],
             warned: Default::default(),
+            names: (0..n).map(|i| role_name(cfg, CONTROLLERS + i)).collect(),
             journal_len: 0,
             waiting: Duration::ZERO,
             sent: 0,
@@ -450,6 +453,14 @@ impl ProcessBus {
         };
         bus.tell_launcher(&Msg::Control(Control::new(ControlKind::Hello, COORDINATOR as u8, 0)))?;
         Ok(bus)
+    }
+
+    /// The name of an agent in traces: its role name.
+    fn name(&self, a: Addr) -> String {
+        match a {
+            Addr::Controller(i) => self.names.get(i as usize).cloned().unwrap_or_else(|| a.name()),
+            _ => a.name(),
+        }
     }
 
     fn available(&self, a: Addr) -> bool {
@@ -590,20 +601,20 @@ impl Bus for ProcessBus {
                         if dropped == 1 && self.warned.insert(slot) {
                             warn!(
                                 target: "iziman::hierarchy",
-                                agent = from.name(),
+                                agent = self.name(from),
                                 kind = w.kind,
                                 "message outside the protocol dropped"
                             );
                         } else if dropped == 1 {
                             info!(
                                 target: "iziman::hierarchy",
-                                agent = from.name(),
+                                agent = self.name(from),
                                 kind = w.kind,
                                 "message outside the protocol dropped"
                             );
                         }
                         if controller.is_some() && dropped > FLOOD_LIMIT {
-                            warn!(agent = from.name(), dropped, "flooding; asking for a restart");
+                            warn!(agent = self.name(from), dropped, "flooding; asking for a restart");
                             self.ask_restart(slot)?;
                             return Err(BusError::Flooding(from));
                         }
@@ -613,7 +624,7 @@ impl Bus for ProcessBus {
             let now = Instant::now();
             if now >= until {
                 warn!(
-                    agent = from.name(),
+                    agent = self.name(from),
                     deadline_ms = deadline.as_millis() as u64,
                     "deadline missed; asking for a restart"
                 );

@@ -486,7 +486,9 @@ async fn drive(
             if let Some(until) = awaiting[slot]
                 && Instant::now() > until
             {
-                if !started {
+                // A controller that never says hello is restarted, then disabled, like one that
+                // falls silent later; a built-in agent that never does stops the run.
+                if !started && controller_index(slot).is_none() {
                     return Err(LaunchError::NotReady(role_name(cfg, slot)));
                 }
                 restart!(slot, "it did not say hello in time");

@@ -13,6 +13,9 @@
 //! - [`harness`] records the requests a controller receives in a walk and replays them into an
 //!   agent, recording its answers: a controller's behaviour is testable message by message.
 //!
+//! Agents other than controllers — a stability agent or a joint swarm of your own, named in
+//! `[launch]` — implement [`Agent`] directly and serve it with [`run_with`] and [`serve_slot`].
+//!
 //! `examples/custom-controller/` is a complete controller crate built on this module alone.
 
 use std::process::ExitCode;
@@ -20,7 +23,7 @@ use std::process::ExitCode;
 pub use crate::agents::{Agent, AgentError};
 pub use crate::config::{ControllerSpec, RunConfig};
 pub use crate::gait::{Coords, Evaluation, Model, Task, coords, coords_of, evaluate};
-pub use crate::host::AgentArgs;
+pub use crate::host::{AgentArgs, AgentPorts, HostError, run_with, serve, serve_slot};
 pub use crate::kinematics::{Joint, JointId, Pose, Side, Vec3};
 pub use crate::protocol::{Command, CommandRequest, Goal, JointMask, Msg, Phase};
 

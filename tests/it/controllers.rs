@@ -168,15 +168,16 @@ fn swapping_in_the_zmp_stability_agent_is_one_line() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("ZMP margin"), "{}", String::from_utf8_lossy(&o.stdout));
 }
 
-/// What `inspect` must show for each fault of `iziman-fault-controller`.
-fn expect_fault(fault: &str, r: &Value) {
+/// What `inspect` must show for each fault of `iziman-fault-controller`, run with
+/// `launch.max_restarts = restarts`.
+fn expect_fault(fault: &str, restarts: usize, r: &Value) {
     let bad = &r["controllers"]["bad"];
     let rejected = |reason: &str| count(&bad["rejected"][reason]);
     let dropped = r["rejected_messages"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|m| m["agent"] == "controller-0" && m["what"] == "message outside the protocol dropped")
+        .filter(|m| m["agent"] == "controller-bad" && m["what"] == "message outside the protocol dropped")
         .count();
     let restarted = r["restarts"].as_array().unwrap().iter().any(|x| x["agent"] == "controller-bad");
     let disabled = bad["disabled"] == true;
@@ -185,9 +186,13 @@ fn expect_fault(fault: &str, r: &Value) {
         "foreign" => rejected("foreign_joint") > 0,
         "malformed" => rejected("malformed") > 0 && dropped > 0,
         "wrong-type" => dropped > 0,
-        "flood" => rejected("flooding") > 0 && restarted,
-        "silent" => rejected("timeout") > 0 && restarted && disabled,
-        "crash" => restarted && disabled,
+        // With no restart allowed the first failure disables the controller; with some, the
+        // first failure restarts it (whether the walk lasts long enough to exhaust them depends
+        // on timing, so it is not asserted).
+        "flood" if restarts == 0 => rejected("flooding") > 0 && disabled && !restarted,
+        "silent" if restarts == 0 => rejected("timeout") > 0 && disabled && !restarted,
+        "crash" if restarts == 0 => disabled && !restarted,
+        "crash" => restarted,
         "unstable" => {
             count(&r["vetoes"]) > 0 && count(&r["arbitration"]["joints"]["l_knee"]["reasons"]["next_after_veto"]) > 0
         }
@@ -200,22 +205,33 @@ fn expect_fault(fault: &str, r: &Value) {
 fn bad_controllers_never_commit_an_unstable_frame_nor_hang_the_run() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let faults = ["nan", "inf", "foreign", "malformed", "wrong-type", "flood", "silent", "crash", "unstable"];
-    for fault in faults {
+    let faults = [
+        ("nan", 2),
+        ("inf", 2),
+        ("foreign", 2),
+        ("malformed", 2),
+        ("wrong-type", 2),
+        ("flood", 0),
+        ("silent", 0),
+        ("crash", 0),
+        ("crash", 2),
+        ("unstable", 2),
+    ];
+    for (fault, restarts) in faults {
         let extra = format!(
-            "[launch]\nmax_restarts = 2\n\n[[controller]]\nname = \"bad\"\nclaims = \"l_knee\"\ncommand = [{:?}, \"--fault\", {fault:?}]\nrank = 1\ndeadline_ms = 200\n",
+            "[launch]\nmax_restarts = {restarts}\n\n[[controller]]\nname = \"bad\"\nclaims = \"l_knee\"\ncommand = [{:?}, \"--fault\", {fault:?}]\nrank = 1\ndeadline_ms = 200\n",
             bin("iziman-fault-controller")
         );
-        let cfg = config(dir.path(), &format!("{fault}.toml"), 20, &extra);
+        let cfg = config(dir.path(), &format!("{fault}{restarts}.toml"), 20, &extra);
         let t = std::fs::read_to_string(&cfg).unwrap().replace("steps = 10", "steps = 3");
         std::fs::write(&cfg, t).unwrap();
-        let out = dir.path().join(fault);
+        let out = dir.path().join(format!("{fault}{restarts}"));
         let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(90));
         assert_eq!(code, 0, "{fault}: {err}");
         check_ok(&out);
         let s = summary(&out);
         assert_clean(&seen, s["prefix"].as_str().unwrap());
-        expect_fault(fault, &inspect_json(&out));
+        expect_fault(fault, restarts, &inspect_json(&out));
         // The text report has a line for the controller.
         let o = iziman(&["inspect", out.to_str().unwrap()]);
         let text = String::from_utf8_lossy(&o.stdout);
