@@ -1,7 +1,7 @@
 //! The launcher and supervisor of a multi-process run (tokio).
 //!
 //! It makes a fresh iceoryx2 prefix, opens its own ports, spawns the eight agent processes named
-//! by the `[launch]` section (each in its own process group, with the parent-death signal set to
+//! by the `[launch]` section and one per `[[controller]]` (each in its own process group, with the parent-death signal set to
 //! SIGKILL so that none outlives the launcher, even when the launcher is SIGKILLed), waits until
 //! each says hello, starts the coordinator, keeps the journal of committed frames it streams, and
 //! supervises:
@@ -10,6 +10,8 @@
 //!   `launch.restart_window_s`; the coordinator then searches the interrupted frame again, and a
 //!   restarted coordinator replays the journal first, so the walk is the one an undisturbed run
 //!   makes;
+//! - a controller is supervised alike, but with a restart window of its own: past it the
+//!   controller is disabled (stopped, never restarted) and the walk goes on without it;
 //! - Ctrl-C or SIGTERM stops the run.
 //!
 //! The stop ladder, here and at the end of every run: `Stop` to every agent, `launch.grace_ms`
