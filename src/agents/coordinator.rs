@@ -485,6 +485,9 @@ impl Coordinator {
 
     /// Settles every searched joint between the swarm and the controllers that commanded it.
     fn decisions(&self, task: &Task, swarm: &Coords, commands: &[Command]) -> Vec<Decision> {
+        if commands.iter().all(|c| c.mask == 0) {
+            return Vec::new();
+        }
         let memory = coords(&self.model.walker, &self.memory);
         let mut out = Vec::new();
         for j in task.active_joints() {
