@@ -240,3 +240,33 @@ fn bad_controllers_never_commit_an_unstable_frame_nor_hang_the_run() {
         }
     }
 }
+
+#[test]
+fn ctrl_c_stops_the_controllers_too() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let extra =
+        "[[controller]]\nname = \"classical\"\nclaims = \"walker\"\ncommand = [\"iziman-classical\"]\nrank = 1\n";
+    let cfg = config(dir.path(), "slow.toml", 400, extra);
+    let out = dir.path().join("interrupted");
+    let child = launch(&cfg, &out, &[]);
+    let until = Instant::now() + Duration::from_secs(20);
+    let agents = loop {
+        let c = children(child.id());
+        if c.len() == 9 && c.iter().all(|(_, cmd)| cmd.contains("--slot")) {
+            break c;
+        }
+        assert!(Instant::now() < until, "nine agents did not start: {c:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(agents.iter().any(|(_, c)| c.contains("--slot 9")), "the controller runs in slot 9");
+    std::thread::sleep(Duration::from_millis(500));
+    let t0 = Instant::now();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let out_ = child.wait_with_output().unwrap();
+    assert!(t0.elapsed() < Duration::from_secs(2), "took {:?}", t0.elapsed());
+    assert_eq!(out_.status.code(), Some(130), "{}", String::from_utf8_lossy(&out_.stderr));
+    let inc: Value = serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert_clean(&agents, inc["prefix"].as_str().unwrap());
+}
