@@ -34,9 +34,11 @@ fn run_bounded(cfg: &Path, out: &Path, limit: Duration) -> (i32, String, Vec<(u3
     let (pid, until) = (child.id(), Instant::now() + limit);
     let mut seen: Vec<(u32, String)> = Vec::new();
     loop {
+        // Between fork and exec a child still shows the launcher's command line: keep the last.
         for c in children(pid) {
-            if !seen.iter().any(|(p, _)| *p == c.0) {
-                seen.push(c);
+            match seen.iter_mut().find(|(p, _)| *p == c.0) {
+                Some(e) => e.1 = c.1,
+                None => seen.push(c),
             }
         }
         if child.try_wait().unwrap().is_some() {
