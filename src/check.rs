@@ -148,6 +148,19 @@ pub struct Row {
     pub margin: f64,
 }
 
+/// The support polygon of a written row, from its written sole points (`None` for a support
+/// that is not `left`, `right` or `both`).
+pub fn support_of(r: &Row, foot_breadth: f64) -> Option<crate::polygon::Polygon> {
+    let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], foot_breadth);
+    let soles: Vec<[P2; 4]> = match r.support.as_str() {
+        "left" => vec![sole(L)],
+        "right" => vec![sole(R)],
+        "both" => vec![sole(L), sole(R)],
+        _ => return None,
+    };
+    Some(support_polygon(&soles))
+}
+
 /// Reads a run's `trajectory.csv`.
 pub fn read_trajectory(dir: &Path) -> Result<Vec<Row>, CheckError> {
     let path = dir.join("trajectory.csv");
@@ -301,21 +314,14 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
         if dc > TOL {
             add(fr, 1, format!("written COM is {dc} m from the COM recomputed from the points"), dc);
         }
-        let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], s.foot_breadth);
-        let soles: Vec<[P2; 4]> = match r.support.as_str() {
-            "left" => vec![sole(L)],
-            "right" => vec![sole(R)],
-            "both" => vec![sole(L), sole(R)],
-            other => {
-                add(fr, 1, format!("support {other:?} is not left, right or both"), 0.0);
-                continue;
-            }
+        let Some(poly) = support_of(r, s.foot_breadth) else {
+            add(fr, 1, format!("support {:?} is not left, right or both", r.support), 0.0);
+            continue;
         };
         let expected_phase = if r.support == "both" { "double" } else { "single" };
         if r.phase != expected_phase {
             add(fr, 1, format!("phase {:?} with support {:?}", r.phase, r.support), 0.0);
         }
-        let poly = support_polygon(&soles);
         let margin = poly.margin([com.x, com.y]);
         match s.zmp_gravity {
             // Dynamic stability: the cart-table ZMP, from this frame's COM and the two before

@@ -385,7 +385,7 @@ fn run_agent(args: &AgentArgs) -> Result<(), HostError> {
 /// The coordinator's bus over the transport.
 pub struct ProcessBus {
     t: Transport,
-    /// Outlets and inlets by bus index: 0 to 6 the built-in agents, 7 and up the controllers.
+    /// Outlets and inlets by [`Addr::index`].
     to: Vec<Outlet>,
     from: Vec<Inlet>,
     control: Inlet,
@@ -416,14 +416,6 @@ fn slot_of(a: Addr) -> usize {
         Addr::Swarm(j) => j.index(),
         Addr::Stability => STABILITY,
         Addr::Controller(i) => CONTROLLERS + i as usize,
-    }
-}
-
-fn index_of(a: Addr) -> usize {
-    match a {
-        Addr::Swarm(j) => j.index(),
-        Addr::Stability => STABILITY,
-        Addr::Controller(i) => 7 + i as usize,
     }
 }
 
@@ -470,14 +462,17 @@ impl ProcessBus {
         }
     }
 
-    /// Keeps the controllers' state from a launcher message that nobody waits for.
+    /// Keeps the controllers' state (back from a restart, disabled) from a launcher message.
     fn note_controller(&mut self, m: &Msg) {
         if let Msg::Control(c) = m
             && let Some(i) = controller_index(c.agent as usize).filter(|i| *i < self.down.len())
         {
             match c.kind() {
                 Ok(ControlKind::Restarted) => self.down[i] = false,
-                Ok(ControlKind::Disabled) => self.disabled[i] = true,
+                Ok(ControlKind::Disabled) => {
+                    warn!(target: "iziman::controller", agent = self.names[i].as_str(), "controller disabled by the supervisor");
+                    self.disabled[i] = true;
+                }
                 _ => {}
             }
         }
@@ -540,7 +535,7 @@ impl Bus for ProcessBus {
         }
         self.sent += 1;
         let seq = self.t.next_seq();
-        self.to[index_of(to)].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+        self.to[to.index()].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
@@ -549,7 +544,7 @@ impl Bus for ProcessBus {
         }
         self.sent += 1;
         let seq = self.t.next_seq();
-        self.to[index_of(to)].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+        self.to[to.index()].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
     }
 
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
@@ -561,37 +556,30 @@ impl Bus for ProcessBus {
         let mut dropped = 0usize;
         loop {
             while let Some(w) = self.control.receive().map_err(t)? {
-                let Some(Msg::Control(c)) = w.decode() else { continue };
+                let Some(m @ Msg::Control(c)) = w.decode() else { continue };
                 let agent = c.agent as usize;
-                match c.kind() {
-                    Ok(ControlKind::Stop) => return Err(BusError::Aborted("stopped by the launcher".into())),
-                    // A controller back from a restart is asked again from the next request on.
-                    Ok(ControlKind::Restarted) if controller_index(agent).is_some_and(|i| i < self.down.len()) => {
-                        self.down[agent - CONTROLLERS] = false;
-                        if agent == slot {
-                            return Err(BusError::Restarted(from));
-                        }
-                    }
+                if c.kind() == Ok(ControlKind::Stop) {
+                    return Err(BusError::Aborted("stopped by the launcher".into()));
+                }
+                self.note_controller(&m);
+                if c.kind() == Ok(ControlKind::Restarted) {
                     // Any restarted built-in agent missed this frame's task: the frame is searched
-                    // again.
-                    Ok(ControlKind::Restarted) if agent < COORDINATOR => {
+                    // again. A controller back from a restart is asked again from the next request
+                    // on; the one being waited for gives no command this time.
+                    if agent < COORDINATOR {
                         let a = if agent < 6 { Addr::Swarm(JointId::ALL[agent]) } else { Addr::Stability };
                         return Err(BusError::Restarted(a));
                     }
-                    Ok(ControlKind::Disabled) if controller_index(agent).is_some_and(|i| i < self.down.len()) => {
-                        warn!(target: "iziman::controller", agent = slot_name(agent), "controller disabled by the supervisor");
-                        self.disabled[agent - CONTROLLERS] = true;
-                        if agent == slot {
-                            return Err(BusError::Unavailable(from));
-                        }
+                    if agent == slot {
+                        return Err(BusError::Restarted(from));
                     }
-                    _ => {}
                 }
             }
+            // A controller disabled meanwhile (or still being restarted) is not waited for.
             if !self.available(from) {
                 return Err(BusError::Unavailable(from));
             }
-            while let Some(w) = self.from[index_of(from)].receive().map_err(t)? {
+            while let Some(w) = self.from[from.index()].receive().map_err(t)? {
                 match w.decode() {
                     Some(m) if accept(&m) => return Ok(m),
                     Some(Msg::Control(_)) => {}

@@ -53,14 +53,6 @@ impl std::fmt::Debug for LocalBus {
     }
 }
 
-fn slot(a: Addr) -> usize {
-    match a {
-        Addr::Swarm(j) => j.index(),
-        Addr::Stability => 6,
-        Addr::Controller(i) => 7 + i as usize,
-    }
-}
-
 impl LocalBus {
     /// The built-in agents of a run, with these controller agents (one per `[[controller]]`).
     pub fn new(cfg: &RunConfig, controllers: Vec<Box<dyn Agent>>) -> Self {
@@ -88,7 +80,7 @@ impl Bus for LocalBus {
         };
         match agent.handle(msg) {
             Ok(Some(reply)) => {
-                self.inbox[slot(to)].push_back(reply);
+                self.inbox[to.index()].push_back(reply);
                 Ok(())
             }
             Ok(None) => Ok(()),
@@ -105,7 +97,7 @@ impl Bus for LocalBus {
     }
 
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
-        while let Some(m) = self.inbox[slot(from)].pop_front() {
+        while let Some(m) = self.inbox[from.index()].pop_front() {
             if accept(&m) {
                 return Ok(m);
             }

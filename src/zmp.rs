@@ -84,30 +84,18 @@ pub fn acceptance(
     gravity: f64,
     speeds: &[f64],
 ) -> Vec<Acceptance> {
-    use crate::check::{HEEL, L, R, TOE};
-    use crate::polygon::{sole_corners, support_polygon};
-    let polys: Vec<_> = rows
-        .iter()
-        .map(|r| {
-            let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], foot_breadth);
-            match r.support.as_str() {
-                "left" => support_polygon(&[sole(L)]),
-                "right" => support_polygon(&[sole(R)]),
-                _ => support_polygon(&[sole(L), sole(R)]),
-            }
-        })
-        .collect();
+    // A row whose support is not left, right or both has no polygon: every point is outside.
+    let polys: Vec<_> = rows.iter().map(|r| crate::check::support_of(r, foot_breadth)).collect();
+    let margin = |n: usize, p: [f64; 2]| polys[n].as_ref().map_or(f64::NEG_INFINITY, |poly| poly.margin(p));
     let coms: Vec<Vec3> = rows.iter().map(|r| r.com).collect();
     speeds
         .iter()
         .map(|&speed| {
             let d = dt / speed;
             let (mut zmin, mut smin, mut vetoed) = (f64::INFINITY, f64::INFINITY, 0);
-            for n in 0..coms.len() {
-                let p1 = coms[n.saturating_sub(1)];
-                let p2 = coms[n.saturating_sub(2)];
-                let z = polys[n].margin(zmp(&coms[n], &p1, &p2, d, gravity));
-                let s = polys[n].margin(zmp(&coms[n], &coms[n], &p1, d, gravity));
+            for (n, p) in trajectory(&coms, d, gravity).into_iter().enumerate() {
+                let z = margin(n, p);
+                let s = margin(n, zmp(&coms[n], &coms[n], &coms[n.saturating_sub(1)], d, gravity));
                 zmin = zmin.min(z);
                 smin = smin.min(s);
                 vetoed += (z.min(s) < min_margin) as usize;

@@ -37,6 +37,16 @@ impl Addr {
         ]
     }
 
+    /// The agent's index among those the coordinator talks to: 0 to 5 the swarms, 6 the
+    /// stability agent, 7 and up the controllers (what a bus indexes its ports or queues by).
+    pub fn index(self) -> usize {
+        match self {
+            Addr::Swarm(j) => j.index(),
+            Addr::Stability => 6,
+            Addr::Controller(i) => 7 + i as usize,
+        }
+    }
+
     /// Name of the agent, e.g. `swarm-l_knee` or `stability`.
     pub fn name(self) -> String {
         match self {

@@ -20,7 +20,6 @@ use crate::protocol::{Msg, Proposal, Verdict};
 pub struct StabilityAgent {
     model: Model,
     rule: ComRule,
-    name: &'static str,
     task: Option<(Task, u32)>,
 }
 
@@ -69,13 +68,17 @@ impl StabilityAgent {
 
     /// The stability agent judging by `rule`.
     pub fn with_rule(model: Model, rule: ComRule) -> Self {
-        let name = if rule == ComRule::Static { "stability" } else { "zmp" };
-        Self { model, rule, name, task: None }
+        Self { model, rule, task: None }
+    }
+
+    /// `stability` or `zmp`, by rule (in errors).
+    fn name(&self) -> &'static str {
+        if self.rule == ComRule::Static { "stability" } else { "zmp" }
     }
 
     /// Judges one proposal against the current task.
     pub fn judge(&self, p: &Proposal) -> Result<Verdict, AgentError> {
-        let task = current_task(&self.task, p, self.name)?;
+        let task = current_task(&self.task, p, self.name())?;
         Ok(verdict(p, &evaluate_with(&self.model, &task, &p.coords, self.rule)))
     }
 }
@@ -89,7 +92,7 @@ impl Agent for StabilityAgent {
             }
             Msg::Proposal(p) => Ok(Some(Msg::Verdict(self.judge(p)?))),
             Msg::Commit(_) => Ok(None),
-            other => Err(AgentError::Unexpected { agent: self.name.into(), what: format!("{other:?}") }),
+            other => Err(AgentError::Unexpected { agent: self.name().into(), what: format!("{other:?}") }),
         }
     }
 }
