@@ -2,5 +2,5 @@
 //! see `iziman::agents::classical`.
 
 fn main() -> std::process::ExitCode {
-    iziman::host::agent_main_as(iziman::host::AgentKind::Classical)
+    iziman::runtime::host::agent_main_as(iziman::agents::registry::AgentKind::Classical)
 }

@@ -13,8 +13,9 @@
 //!   vetoes.
 
 use clap::Parser;
-use iziman::host::{AgentArgs, AgentPorts};
-use iziman::protocol::{Command, Msg, Verdict};
+use iziman::protocol::{Command, Msg};
+use iziman::runtime::fault::forged_acceptance;
+use iziman::runtime::host::{AgentArgs, AgentPorts, init_agent_tracing, slot_name};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Fault {
@@ -40,7 +41,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let _trace = iziman::host::init_agent_tracing(&args.agent, &iziman::host::slot_name(args.agent.slot));
+    let _trace = init_agent_tracing(&args.agent, &slot_name(args.agent.slot));
     let mut ports = AgentPorts::open(&args.agent.prefix, args.agent.slot).expect("ports");
     let mut requests = 0u32;
     while let Ok(Some(batch)) = ports.next_batch() {
@@ -55,18 +56,7 @@ fn main() -> std::process::ExitCode {
                 reserved: [0; 6],
                 coords: r.context,
             };
-            let verdict = Verdict {
-                frame: r.task.frame,
-                attempt: r.task.attempt,
-                candidate: 0,
-                reason: 0,
-                joint: 255,
-                reserved: [0; 2],
-                value: 0.0,
-                margin: 1.0,
-                fitness: 0.0,
-                com: [0.0; 3],
-            };
+            let verdict = forged_acceptance(r.task.frame, r.task.attempt);
             let _ = match args.fault {
                 Fault::Nan => ports.reply(&Msg::Command(Command { coords: [[f64::NAN; 2]; 6], ..good })),
                 Fault::Inf => ports.reply(&Msg::Command(Command { coords: [[f64::INFINITY, 0.0]; 6], ..good })),

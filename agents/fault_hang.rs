@@ -3,7 +3,8 @@
 //! `tests/it/runtime.rs::a_silent_agent_is_treated_as_dead`.
 
 use clap::Parser;
-use iziman::host::{AgentArgs, AgentPorts, build_agent};
+use iziman::runtime::fault::serve_tampered;
+use iziman::runtime::host::AgentArgs;
 
 #[derive(Debug, Parser)]
 struct Args {
@@ -19,26 +20,20 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let _trace = iziman::host::init_agent_tracing(&args.agent, &iziman::host::slot_name(args.agent.slot));
     let armed = args.marker.as_ref().is_none_or(|m| !m.exists());
-    let mut agent = build_agent(&args.agent).expect("agent");
-    let mut ports = AgentPorts::open(&args.agent.prefix, args.agent.slot).expect("ports");
     let mut seen = 0;
-    while let Ok(Some(batch)) = ports.next_batch() {
-        for msg in batch {
-            seen += 1;
-            if armed && seen > args.after {
-                if let Some(m) = &args.marker {
-                    let _ = std::fs::write(m, b"silent\n");
-                }
-                loop {
-                    std::thread::sleep(std::time::Duration::from_secs(3600));
-                }
+    serve_tampered(&args.agent, false, |ports, _, reply| {
+        seen += 1;
+        if armed && seen > args.after {
+            if let Some(m) = &args.marker {
+                let _ = std::fs::write(m, b"silent\n");
             }
-            if let Ok(Some(reply)) = agent.handle(&msg) {
-                let _ = ports.reply(&reply);
+            loop {
+                std::thread::sleep(std::time::Duration::from_secs(3600));
             }
         }
-    }
-    std::process::ExitCode::SUCCESS
+        if let Some(r) = reply {
+            let _ = ports.reply(&r);
+        }
+    })
 }

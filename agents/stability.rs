@@ -1,5 +1,5 @@
-//! The static stability agent process: `iziman run` starts it; see `iziman::host`.
+//! The static stability agent process: `iziman run` starts it; see `iziman::runtime::host`.
 
 fn main() -> std::process::ExitCode {
-    iziman::host::agent_main_as(iziman::host::AgentKind::Stability)
+    iziman::runtime::host::agent_main_as(iziman::agents::registry::AgentKind::Stability)
 }

@@ -1,5 +1,5 @@
-//! The swarm agent process: `iziman run` starts it; see `iziman::host`.
+//! The swarm agent process: `iziman run` starts it; see `iziman::runtime::host`.
 
 fn main() -> std::process::ExitCode {
-    iziman::host::agent_main()
+    iziman::runtime::host::agent_main()
 }

@@ -1,5 +1,5 @@
 //! The ZMP stability agent process (`[stability] model = "zmp"`); see `iziman::agents::stability`.
 
 fn main() -> std::process::ExitCode {
-    iziman::host::agent_main_as(iziman::host::AgentKind::Zmp)
+    iziman::runtime::host::agent_main_as(iziman::agents::registry::AgentKind::Zmp)
 }

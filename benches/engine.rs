@@ -9,9 +9,10 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use iziman::config::{self, PsoVariant, Topology};
-use iziman::gait::{Model, Task, coords, evaluate};
-use iziman::pso::{PsoParams, Swarm, functions, minimise, stream};
+use iziman::config;
+use iziman::model::coords::{Coords, coords};
+use iziman::model::objective::{Model, Task, evaluate};
+use iziman::search::pso::{PsoParams, PsoVariant, Swarm, Topology, functions, minimise, stream};
 use rand::RngExt;
 
 fn default_config() -> config::RunConfig {
@@ -19,15 +20,15 @@ fn default_config() -> config::RunConfig {
 }
 
 /// A mid-swing frame of the default walk, as the swarms see it.
-fn mid_swing() -> (Model, Task, iziman::gait::Coords) {
+fn mid_swing() -> (Model, Task, Coords) {
     let cfg = default_config();
-    let walk = iziman::runtime::run_in_process(&cfg).expect("walk");
-    let model = Model::new(&cfg);
-    let i = walk.frames.iter().position(|f| f.step == 3 && f.phase == iziman::protocol::Phase::Single).unwrap() + 5;
+    let walk = iziman::runtime::local::run_in_process(&cfg).expect("walk");
+    let model = cfg.model();
+    let i = walk.frames.iter().position(|f| f.step == 3 && f.phase == iziman::model::gait::Phase::Single).unwrap() + 5;
     let prev = &walk.frames[i - 1];
     let f = &walk.frames[i];
     let support = match f.support {
-        iziman::agents::coordinator::Support::One(s) => s,
+        iziman::model::walk::Support::One(s) => s,
         _ => unreachable!("a single-support frame"),
     };
     let swing = support.other();
@@ -36,7 +37,7 @@ fn mid_swing() -> (Model, Task, iziman::gait::Coords) {
         frame: f.frame,
         step: f.step,
         phase: f.phase,
-        goal: iziman::protocol::Goal::Swing,
+        goal: iziman::model::gait::Goal::Swing,
         root: support,
         root_ankle: body.legs[support.index()].ankle,
         other_ankle: body.legs[swing.index()].ankle - nalgebra::Vector3::new(0.04, 0.0, 0.0),
@@ -55,7 +56,7 @@ fn posture(c: &mut Criterion) {
     c.bench_function("posture_evaluation", |b| {
         b.iter(|| evaluate(black_box(&model), black_box(&task), black_box(&context)))
     });
-    let joint = iziman::kinematics::JointId::new(task.root.other(), iziman::kinematics::Joint::Hip);
+    let joint = iziman::model::joint::JointId::new(task.root.other(), iziman::model::joint::Joint::Hip);
     let mut rng = stream(1, 1);
     let mut swarm = Swarm::<2>::new(20, PsoParams::default());
     let mut f = |x: &[f64; 2]| {
@@ -130,11 +131,11 @@ fn pso_core(c: &mut Criterion) {
 
 fn walk(c: &mut Criterion) {
     let cfg = default_config();
-    let frames = iziman::runtime::run_in_process(&cfg).unwrap().frames.len() as u64;
+    let frames = iziman::runtime::local::run_in_process(&cfg).unwrap().frames.len() as u64;
     let mut g = c.benchmark_group("default_walk");
     g.sample_size(10);
     g.throughput(Throughput::Elements(frames));
-    g.bench_function("in_process", |b| b.iter(|| iziman::runtime::run_in_process(black_box(&cfg)).unwrap()));
+    g.bench_function("in_process", |b| b.iter(|| iziman::runtime::local::run_in_process(black_box(&cfg)).unwrap()));
     g.finish();
 }
 

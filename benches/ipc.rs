@@ -9,9 +9,9 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group};
 use iceoryx2::prelude::*;
-use iziman::host::AgentPorts;
+use iziman::runtime::host::AgentPorts;
 use iziman::protocol::{Msg, SearchRequest};
-use iziman::transport::{COORDINATOR, Transport};
+use iziman::runtime::transport::{COORDINATOR, Transport};
 
 fn pin(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t with one bit set is a valid argument.
@@ -85,7 +85,7 @@ fn ipc(c: &mut Criterion) {
     for (placement, other) in [("same_core", 0usize), ("other_core", 1usize.min(cores - 1))] {
         pin(0);
         // iziman: a SearchRequest to slot 0, its echo back.
-        let prefix = iziman::transport::new_prefix();
+        let prefix = iziman::runtime::transport::new_prefix();
         let mut child = spawn_echo("iziman", &prefix, other);
         let mut t = Transport::new(&prefix, COORDINATOR, "bench").unwrap();
         let to = t.outlet(0).unwrap();
@@ -125,10 +125,10 @@ fn ipc(c: &mut Criterion) {
         .unwrap();
         let _ = child.wait();
         drop((to, from, wake, t));
-        iziman::transport::cleanup_prefix(&prefix);
+        iziman::runtime::transport::cleanup_prefix(&prefix);
 
         // iceoryx2 alone: a u64 over publish-subscribe, woken by an event, and back.
-        let prefix = iziman::transport::new_prefix();
+        let prefix = iziman::runtime::transport::new_prefix();
         let (node, ping, pong, ping_ev, pong_ev) = raw_services(&prefix);
         let publ = ping.publisher_builder().create().unwrap();
         let sub = pong.subscriber_builder().create().unwrap();
@@ -155,7 +155,7 @@ fn ipc(c: &mut Criterion) {
         notifier.notify().unwrap();
         let _ = child.wait();
         drop((publ, sub, notifier, listener, ping, pong, ping_ev, pong_ev, node));
-        iziman::transport::cleanup_prefix(&prefix);
+        iziman::runtime::transport::cleanup_prefix(&prefix);
     }
     g.finish();
 }

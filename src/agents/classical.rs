@@ -12,10 +12,12 @@
 //! from whatever pose was committed, its own or another controller's.
 
 use crate::agents::AgentError;
-use crate::gait::{Model, Task, coords, evaluate, sole_centre};
-use crate::kinematics::{Pose, Side, Vec3, hip_offset, leg_inverse};
-use crate::protocol::{Goal, Phase};
-use crate::sdk::{Commands, Controller, Request};
+use crate::agents::controller::{Commands, Controller, Request};
+use crate::model::coords::coords;
+use crate::model::gait::{Goal, Phase};
+use crate::model::joint::{Pose, Side, Vec3};
+use crate::model::kinematics::{hip_offset, leg_inverse};
+use crate::model::objective::{Model, Task, evaluate, sole_centre};
 
 /// Fraction of the joint speed limit a planned move may use.
 const SPEED_SHARE: f64 = 0.8;

@@ -4,11 +4,13 @@
 //! behind the transport.
 
 pub mod classical;
+pub mod controller;
 pub mod coordinator;
+pub mod registry;
 pub mod stability;
 pub mod swarm;
 
-use crate::kinematics::JointId;
+use crate::model::joint::JointId;
 use crate::protocol::{Malformed, Msg};
 
 /// Where a message goes (or comes from), seen from the coordinator that routes them all.

@@ -7,12 +7,12 @@
 //!   the support polygon by `min_margin`;
 //! - `zmp` (`[stability] model = "zmp"`): dynamic stability. Every constraint of the static rule
 //!   but the COM projection holds, and the zero-moment point of the cart-table model
-//!   ([`crate::zmp`]) at the walk's own timing — the candidate's COM after the two committed
+//!   ([`crate::model::zmp`]) at the walk's own timing — the candidate's COM after the two committed
 //!   frames the task carries, `dt` apart — is inside the support polygon by `min_margin`, and so
 //!   is the ZMP of stopping at once in the next frame (so that holding a posture stays possible).
 
 use crate::agents::{Agent, AgentError};
-use crate::gait::{ComRule, Evaluation, Model, Task, evaluate_with};
+use crate::model::objective::{ComRule, Evaluation, Model, Task, evaluate_with};
 use crate::protocol::{Msg, Proposal, Verdict};
 
 /// The stability agent.

@@ -9,10 +9,11 @@
 
 use crate::agents::{Agent, AgentError};
 use crate::config::SwarmParams;
-use crate::gait::{Coords, Model, Task, coords, coords_of, evaluate};
-use crate::kinematics::{Joint, JointId, Pose};
+use crate::model::coords::{Coords, coords, coords_of};
+use crate::model::joint::{Joint, JointId, Pose};
+use crate::model::objective::{Model, Task, evaluate};
 use crate::protocol::{Msg, SearchReply, SearchRequest};
-use crate::pso::{Rng, Swarm, stream};
+use crate::search::pso::{Rng, Swarm, stream};
 
 /// The swarm of one joint.
 #[derive(Debug, Clone)]
@@ -50,16 +51,6 @@ impl JointSwarm {
     /// The stream of one frame attempt of joint `id`: distinct for every (joint, frame, attempt).
     pub fn stream_id(id: JointId, frame: u32, attempt: u32) -> u64 {
         ((1 + id.index() as u64) << 56) | ((frame as u64) << 20) | (attempt as u64 & 0xF_FFFF)
-    }
-
-    /// The joint this swarm moves.
-    pub fn joint(&self) -> JointId {
-        self.id
-    }
-
-    /// The memory particle, in search coordinates.
-    pub fn memory(&self) -> [f64; 2] {
-        self.memory
     }
 
     fn objective<'a>(

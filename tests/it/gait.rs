@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use iziman::check::check_dir;
+use iziman::tools::check::check_dir;
 use iziman::config;
-use iziman::output::{RunInfo, write_run};
+use iziman::rundir::{RunInfo, write_run};
 
 use crate::{iziman, root, run_walk, summary};
 
@@ -95,7 +95,7 @@ fn twenty_consecutive_seeds_each_complete_the_walk() {
     for seed in 100..120 {
         let mut cfg = base.clone();
         cfg.seed = seed;
-        let walk = iziman::runtime::run_in_process(&cfg).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let walk = iziman::runtime::local::run_in_process(&cfg).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
         let out = dir.path().join(format!("s{seed}"));
         write_run(&out, &cfg, &walk, &RunInfo::in_process(0.0)).unwrap();
         let findings = check_dir(&out).unwrap();
@@ -107,7 +107,7 @@ fn twenty_consecutive_seeds_each_complete_the_walk() {
 #[test]
 fn every_committed_frame_was_accepted_and_none_is_a_hold() {
     let cfg = config::load(&root().join("config/walk.toml")).unwrap();
-    let walk = iziman::runtime::run_in_process(&cfg).unwrap();
+    let walk = iziman::runtime::local::run_in_process(&cfg).unwrap();
     assert!(walk.frames.iter().all(|f| f.eval.violation.is_none()));
     assert_eq!(walk.stats.holds, 0);
     assert!(walk.stats.iterations > 0);
@@ -121,7 +121,7 @@ fn the_harness_replays_recorded_requests_into_the_classical_controller() {
     cfg.gait.steps = 2;
     let inputs = record_requests(&cfg, "classical").unwrap();
     assert!(inputs.iter().all(|m| matches!(m, Msg::Request(_))));
-    let mut agent = iziman::runtime::builtin_controller(&cfg, 0).unwrap();
+    let mut agent = iziman::agents::registry::builtin(&cfg, iziman::agents::Addr::Controller(0)).unwrap();
     let outputs = replay(agent.as_mut(), &inputs);
     for (i, o) in inputs.iter().zip(&outputs) {
         let (Msg::Request(req), Ok(Some(Msg::Command(cmd)))) = (i, &o.result) else { panic!("{:?}", o.result) };

@@ -25,7 +25,7 @@ fn run_writes_four_plots_that_render_with_their_series() {
     let out = dir.path().join("run");
     let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for name in iziman::plot::PLOTS {
+    for name in iziman::tools::plot::PLOTS {
         let svg = read(&out, name);
         assert!(svg.starts_with("<svg") || svg.contains("<svg"), "{name} is not SVG");
         let ink = inked_fraction(svg.as_bytes());

@@ -98,7 +98,7 @@ pub fn assert_clean(agents: &[(u32, String)], prefix: &str) {
     let live: Vec<_> = agents.iter().filter(|(p, _)| alive(*p)).collect();
     assert!(live.is_empty(), "agents left running: {live:?}");
     assert!(!prefix.is_empty());
-    let left = iziman::transport::leftovers(prefix);
+    let left = iziman::runtime::transport::leftovers(prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
 
@@ -138,7 +138,7 @@ fn eight_processes_write_the_bytes_of_one() {
                 s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap()).collect();
             assert_eq!(pids.len(), 8, "eight agent processes");
             let prefix = s["prefix"].as_str().unwrap();
-            assert!(iziman::transport::leftovers(prefix).is_empty());
+            assert!(iziman::runtime::transport::leftovers(prefix).is_empty());
         }
     }
 }
@@ -216,7 +216,7 @@ fn agents_die_with_a_sigkilled_launcher_and_the_next_run_sweeps_its_files() {
     }
     assert!(agents.iter().all(|(p, _)| !alive(*p)), "agents outlived their launcher");
     let prefix = format!("iziman_{launcher:x}_");
-    let stale = |p: &str| iziman::transport::leftovers(p).len();
+    let stale = |p: &str| iziman::runtime::transport::leftovers(p).len();
     assert!(stale(&prefix) > 0, "a SIGKILLed launcher cannot clean up; the test expects its files");
     let o = iziman(&["run", "--out", dir.path().join("next").to_str().unwrap()]);
     assert!(o.status.success());
@@ -256,7 +256,7 @@ fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
     assert!(Path::new(&m).exists(), "the fault agent never crashed");
     let pids: Vec<u32> = s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap() as u32).collect();
     assert!(pids.iter().all(|p| !alive(*p)), "an agent outlived the run");
-    assert!(iziman::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty(), "the crash left files behind");
+    assert!(iziman::runtime::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty(), "the crash left files behind");
 }
 
 #[test]
@@ -283,7 +283,7 @@ fn an_agent_that_ignores_sigterm_is_killed() {
     let s = summary(&out);
     let pids: Vec<u32> = s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap() as u32).collect();
     assert!(pids.iter().all(|p| !alive(*p)), "an agent survived the stop ladder");
-    assert!(iziman::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty());
+    assert!(iziman::runtime::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty());
 }
 
 #[test]
@@ -313,7 +313,7 @@ fn when_restarts_run_out_the_run_fails_and_says_so() {
     let inc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
     assert_eq!(inc["complete"], false);
-    assert!(iziman::transport::leftovers(inc["prefix"].as_str().unwrap()).is_empty());
+    assert!(iziman::runtime::transport::leftovers(inc["prefix"].as_str().unwrap()).is_empty());
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use custom_controller::KneeDamper;
 use iziman::sdk::harness::{load, record_requests, replay, save};
-use iziman::sdk::{Agent, ControllerAgent, JointMask, Model, Msg, coords_of};
+use iziman::sdk::{Agent, ControllerAgent, JointMask, Msg, coords_of};
 
 fn demo() -> iziman::config::RunConfig {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/plugin-demo.toml");
@@ -26,7 +26,7 @@ fn the_damper_commands_its_knee_part_of_the_way() {
     assert!(load(&file).unwrap() == inputs, "the recorded requests changed through the file");
     std::fs::remove_dir_all(&dir).unwrap();
 
-    let model = Model::new(&cfg);
+    let model = cfg.model();
     let mut agent = ControllerAgent::new("knee-damper", KneeDamper::new(model.clone(), 0.5));
     let outputs = replay(&mut agent as &mut dyn Agent, &inputs);
     assert_eq!(outputs.len(), inputs.len());

@@ -1,0 +1,93 @@
+//! Committing a frame, journaling it, and replaying a journal: what lets a restarted coordinator
+//! resume a walk, and the launcher rebuild the walk it writes.
+
+use tracing::info;
+
+use crate::agents::coordinator::Coordinator;
+use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
+use crate::model::coords::Coords;
+use crate::model::objective::{Evaluation, Model, Task, evaluate};
+use crate::model::walk::{FrameRecord, FrameStats, Support, Walk, WalkStats, steps_of};
+use crate::protocol::{Commit, Malformed, Msg, Record, decode_support, support_byte};
+
+/// A posture about to be committed: its coordinates, its evaluation, who supports the walker,
+/// whether it holds the previous posture, and the frame's counters and swarm dynamics.
+pub(super) struct Committed {
+    pub coords: Coords,
+    pub eval: Evaluation,
+    pub support: Support,
+    pub held: bool,
+    pub stats: FrameStats,
+    pub rms: [[f64; 2]; 6],
+}
+
+impl Coordinator {
+    /// Commits a frame: the memory particles move, the swarms are told (top down), and the
+    /// launcher journals it.
+    pub(super) fn commit(&mut self, bus: &mut dyn Bus, task: &Task, attempt: u32, c: Committed) -> Result<(), WalkError> {
+        let record = Record {
+            task: self.task_message(task, attempt),
+            coords: c.coords,
+            rms: c.rms,
+            support: support_byte(c.support),
+            held: c.held as u8,
+            reserved: [0; 6],
+            vetoes: c.stats.vetoes,
+            iterations: c.stats.iterations,
+            evaluations: c.stats.evaluations,
+            rounds: c.stats.rounds,
+        };
+        self.apply(task, c.eval, c.support, c.held, &c.stats, c.rms);
+        // Commits flow back top down; a swarm that misses one loses nothing (the next task
+        // carries the memory), so a restart here is not an error.
+        let pose = c.eval.pose.q;
+        match self.broadcast(bus, &Msg::Commit(Commit { frame: task.frame, reserved: 0, pose })) {
+            Ok(()) | Err(WalkError::Bus(BusError::Restarted(_))) => {}
+            Err(e) => return Err(e),
+        }
+        bus.record(&record)?;
+        Ok(())
+    }
+
+    fn apply(&mut self, task: &Task, eval: Evaluation, support: Support, held: bool, fs: &FrameStats, rms: [[f64; 2]; 6]) {
+        self.memory = eval.pose;
+        self.rms = rms;
+        self.stats.add(fs, held);
+        info!(frame = task.frame, margin = eval.margin, com_x = eval.com.x, com_y = eval.com.y, held, "commit");
+        self.frames.push(FrameRecord { frame: task.frame, step: task.step, phase: task.phase, support, eval, held });
+    }
+
+    /// Replays frame `task.frame` from the journal of a previous coordinator process.
+    pub(super) fn replay(&mut self, task: &Task, r: &Record, support: Support) -> Result<Evaluation, WalkError> {
+        let mismatch = || WalkError::JournalMismatch { frame: task.frame };
+        let same = r.task.frame == task.frame
+            && r.task
+                .memory
+                .iter()
+                .flatten()
+                .zip(self.memory.q.iter().flatten())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            return Err(mismatch());
+        }
+        let eval = evaluate(&self.model, task, &r.coords);
+        self.apply(task, eval, support, r.held == 1, &r.stats(), r.rms);
+        Ok(eval)
+    }
+}
+
+/// Rebuilds a walk from its journal (what a multi-process run's launcher receives): every frame
+/// is evaluated again from its task and committed coordinates.
+pub fn walk_from_journal(model: &Model, records: &[Record]) -> Result<Walk, Malformed> {
+    let mut frames = Vec::with_capacity(records.len());
+    let mut stats = WalkStats::default();
+    for r in records {
+        let task = Task::try_from(&r.task)?;
+        let eval = evaluate(model, &task, &r.coords);
+        let support = decode_support(r.support)?;
+        let held = r.held == 1;
+        frames.push(FrameRecord { frame: task.frame, step: task.step, phase: task.phase, support, eval, held });
+        stats.add(&r.stats(), held);
+    }
+    Ok(Walk { steps: steps_of(&frames, model.gait.steps), frames, stats })
+}

@@ -1,0 +1,138 @@
+//! One frame's search: the rounds of the hierarchy, bottom to top, and the stability agent's
+//! verdict on what they assembled.
+
+use tracing::{debug, info, warn};
+
+use crate::agents::Addr;
+use crate::agents::coordinator::Coordinator;
+use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
+use crate::model::coords::{Coords, coords};
+use crate::model::objective::{Evaluation, Task, evaluate};
+use crate::model::walk::FrameStats;
+use crate::protocol::{Msg, Proposal, SearchRequest, Verdict, decode_reason};
+
+impl Coordinator {
+    /// Asks the stability agent to judge candidate `c` of this attempt.
+    pub(super) fn ask_verdict(
+        &mut self,
+        bus: &mut dyn Bus,
+        frame: u32,
+        (attempt, candidate): (u32, u32),
+        c: &Coords,
+    ) -> Result<Verdict, WalkError> {
+        let p = Proposal { frame, attempt, candidate, reserved: 0, coords: *c };
+        bus.send(Addr::Stability, &Msg::Proposal(p))?;
+        let accept = move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt && v.candidate == candidate);
+        match bus.recv(Addr::Stability, &accept)? {
+            Msg::Verdict(v) => Ok(v),
+            other => Err(WalkError::Protocol {
+                agent: "stability".into(),
+                message: format!("answered with {}", other.kind_name()),
+            }),
+        }
+    }
+
+    /// Has the stability agent judge `c` under this task and attempt (sending the task again
+    /// after any restart) and returns its evaluation: for the initial stance and for a hold,
+    /// where there is nothing else to fall back on, so a veto fails the walk.
+    pub(super) fn judge_or_fail(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+        c: &Coords,
+    ) -> Result<Evaluation, WalkError> {
+        let verdict = loop {
+            let r = self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task.frame, (attempt, 0), c));
+            match r {
+                Err(WalkError::Bus(BusError::Restarted(_))) => continue,
+                other => break other?,
+            }
+        };
+        if !verdict.accepted() {
+            let reason = decode_reason(verdict.reason).ok().flatten().map(|r| r.name()).unwrap_or("unknown");
+            return Err(WalkError::NoStablePosture { frame: task.frame, reason });
+        }
+        let eval = evaluate(&self.model, task, c);
+        check_agreement(&eval, &verdict)?;
+        Ok(eval)
+    }
+
+    /// Searches one frame: the rounds of the hierarchy, each active swarm in turn improving its
+    /// joint in the context of the bests so far. Returns the assembled candidate.
+    pub(super) fn search_frame(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+        fs: &mut FrameStats,
+        rms: &mut [[f64; 2]; 6],
+    ) -> Result<Coords, WalkError> {
+        let _span = tracing::debug_span!("search", frame = task.frame, attempt).entered();
+        self.send_task(bus, task, attempt)?;
+        let mut context = coords(&self.model.walker, &self.memory);
+        let active = task.active_joints();
+        let mut by_round = Vec::with_capacity(self.params.rounds);
+        // Where the search starts from: the memory particles in this frame's task.
+        let start_fitness = evaluate(&self.model, task, &context).fitness;
+        for round in 0..self.params.rounds as u32 {
+            let _r = tracing::debug_span!("round", round).entered();
+            fs.rounds += 1;
+            for &j in &active {
+                let (frame, joint) = (task.frame, j.index() as u8);
+                let req = SearchRequest { frame, attempt, round, joint, reserved: [0; 3], context };
+                bus.send(Addr::Swarm(j), &Msg::Search(req))?;
+                let accept = move |m: &Msg| matches!(m, Msg::Reply(r) if r.frame == frame && r.attempt == attempt && r.round == round && r.joint == joint);
+                let reply = match bus.recv(Addr::Swarm(j), &accept)? {
+                    Msg::Reply(r) => r,
+                    other => {
+                        return Err(WalkError::Protocol {
+                            agent: Addr::Swarm(j).name(),
+                            message: format!("answered with {}", other.kind_name()),
+                        });
+                    }
+                };
+                if !(reply.best.iter().all(|v| v.is_finite()) && reply.fitness.is_finite()) {
+                    // A broken best is not acted on: the joint keeps its context value, and the
+                    // stability agent judges the posture as usual.
+                    warn!(joint = j.name(), frame, round, "a non-finite best was dropped");
+                    continue;
+                }
+                fs.iterations += reply.iterations as u64;
+                fs.evaluations += reply.evaluations;
+                context[j.index()] = reply.best;
+                rms[j.index()] = reply.velocity_rms;
+                debug!(joint = j.name(), round, fitness = reply.fitness, "best moves up the hierarchy");
+                // The last swarm of a round scored the whole assembled candidate.
+                if by_round.len() == round as usize {
+                    by_round.push(reply.fitness);
+                } else if let Some(last) = by_round.last_mut() {
+                    *last = reply.fitness;
+                }
+            }
+        }
+        let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
+        info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, "search converged");
+        Ok(context)
+    }
+}
+
+/// The stability agent and the coordinator computed the same COM from the same posture; if not,
+/// an agent runs different code or a message was corrupted.
+pub(super) fn check_agreement(e: &Evaluation, v: &Verdict) -> Result<(), WalkError> {
+    let same = e.com.x.to_bits() == v.com[0].to_bits()
+        && e.com.y.to_bits() == v.com[1].to_bits()
+        && e.com.z.to_bits() == v.com[2].to_bits();
+    if same {
+        Ok(())
+    } else {
+        Err(WalkError::Protocol {
+            agent: "stability".into(),
+            message: format!(
+                "accepted a posture whose COM it computed as {:?}, not {:?}",
+                v.com,
+                [e.com.x, e.com.y, e.com.z]
+            ),
+        })
+    }
+}

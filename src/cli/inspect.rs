@@ -1,0 +1,50 @@
+//! `iziman inspect`.
+
+use std::path::Path;
+
+use crate::cli::Failure;
+use crate::rundir::write_atomic;
+use crate::tools::inspect::{self, InspectError};
+
+/// `iziman inspect DIR [--frame N] [--json] [--chrome FILE]`.
+pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option<&Path>) -> Result<bool, Failure> {
+    let input = |e: InspectError| Failure::Input(e.into());
+    if let Some(path) = chrome {
+        let doc = inspect::chrome(dir).map_err(input)?;
+        let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "trace.json".into());
+        write_atomic(parent, &name, doc.to_string().as_bytes())
+            .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
+        eprintln!("wrote {}", path.display());
+        return Ok(true);
+    }
+    if let Some(n) = frame {
+        let lines = inspect::frame_lines(dir, n).map_err(input)?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&lines).map_err(|e| Failure::Run(e.into()))?);
+        } else {
+            for l in &lines {
+                let what = if l.message == "close" {
+                    format!(
+                        "end of {} {}",
+                        l.span.get("name").and_then(|v| v.as_str()).unwrap_or("span"),
+                        serde_json::Value::Object(l.fields.clone())
+                    )
+                } else {
+                    format!("{} {}", l.message, serde_json::Value::Object(l.fields.clone()))
+                };
+                println!("{:.6}  {:<16} {}", l.t, l.role, what);
+            }
+            println!("{} lines for frame {n}", lines.len());
+        }
+        return Ok(true);
+    }
+    let r = inspect::report(dir).map_err(input)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
+    } else {
+        print!("{}", inspect::render(&r));
+    }
+    Ok(true)
+}
+

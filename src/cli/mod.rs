@@ -1,0 +1,193 @@
+//! The `iziman` command line: one file per group of subcommands. `src/main.rs` only calls
+//! [`main`].
+
+mod inspect;
+mod run;
+mod tools;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Statically stable biped gaits from cooperating particle swarms (IZIMAN).
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+    /// Log filter in `RUST_LOG` syntax (e.g. `iziman=debug`); overrides `RUST_LOG`.
+    #[arg(long, global = true)]
+    log: Option<String>,
+}
+
+#[derive(Debug, Subcommand)]
+/// The subcommands.
+pub enum Command {
+    /// Generate a walk and write `trajectory.csv` and `summary.json` into a run directory.
+    ///
+    /// Example: iziman run config/walk.toml --out runs/walk --seed 7
+    Run {
+        /// Configuration file (TOML).
+        #[arg(default_value = "config/walk.toml")]
+        config: PathBuf,
+        /// Output directory (created; existing files in it are replaced).
+        #[arg(long)]
+        out: PathBuf,
+        /// Override the configuration's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Run every agent in this process instead of one process per agent.
+        #[arg(long)]
+        in_process: bool,
+        /// Filter of the JSON traces in `DIR/trace` (`RUST_LOG` syntax; `off` writes none).
+        #[arg(long, default_value = crate::runtime::trace::DEFAULT_TRACE_FILTER)]
+        trace: String,
+        /// Do not write `DIR/plots/`.
+        #[arg(long)]
+        no_plots: bool,
+        /// No progress bar and no closing summary.
+        #[arg(long, short)]
+        quiet: bool,
+        /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
+        #[arg(long, value_name = "FILE")]
+        reference: Option<PathBuf>,
+    },
+    /// Draw the plots of a run into `DIR/plots/` (SVG): joint angles over the gait cycle, the COM
+    /// path over the footprints, side-view stick figures, the search's convergence.
+    ///
+    /// Example: iziman plot runs/walk --reference lab/normative.csv
+    Plot {
+        /// The run directory.
+        dir: PathBuf,
+        /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
+        #[arg(long, value_name = "FILE")]
+        reference: Option<PathBuf>,
+    },
+    /// Check a run directory against every invariant of GAIT.md; exit 0 only when all hold.
+    ///
+    /// Example: iziman check runs/walk
+    Check {
+        /// The run directory.
+        dir: PathBuf,
+        /// Print the findings as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare written walks side by side: COM path, joint curves, margins, time.
+    ///
+    /// Example: iziman compare runs/walk runs/classical
+    Compare {
+        /// Two or more run directories.
+        #[arg(num_args = 1.., required = true)]
+        dirs: Vec<PathBuf>,
+        /// Print the figures as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Which speeds of a written walk the `zmp` stability agent would accept: the walk's COM
+    /// path replayed with its frames `dt / speed` apart, the cart-table ZMP (and the ZMP of a
+    /// stop) checked against each frame's support polygon.
+    ///
+    /// Example: iziman zmp runs/walk --speeds 0.5,1,2,4
+    Zmp {
+        /// The run directory.
+        dir: PathBuf,
+        /// Speed factors to try (1 = the walk's own timing).
+        #[arg(long, value_delimiter = ',', default_value = "0.05,0.1,0.2,0.5,1,2")]
+        speeds: Vec<f64>,
+        /// Gravity, m/s².
+        #[arg(long, default_value_t = 9.81)]
+        gravity: f64,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Report what happened in a run: per-step timeline, vetoes by reason, time per agent,
+    /// restarts, rejected messages (from the traces in `DIR/trace`).
+    ///
+    /// Examples: iziman inspect runs/walk; iziman inspect runs/walk --frame 40;
+    /// iziman inspect runs/walk --json; iziman inspect runs/walk --chrome walk.trace.json
+    Inspect {
+        /// The run directory.
+        dir: PathBuf,
+        /// Show everything that happened for this frame, across all agents, in order.
+        #[arg(long)]
+        frame: Option<u64>,
+        /// Print the report as one JSON document.
+        #[arg(long)]
+        json: bool,
+        /// Write the timeline in the Chrome trace event format (Perfetto, chrome://tracing).
+        #[arg(long, value_name = "FILE")]
+        chrome: Option<PathBuf>,
+    },
+    /// Run one built-in agent (what `iziman run` starts when the agent binaries are not beside
+    /// this executable).
+    #[command(hide = true)]
+    Agent(crate::runtime::host::AgentArgs),
+}
+
+/// Errors that are the user's input (exit code 2) versus failures of the run (exit code 1).
+pub(crate) enum Failure {
+    /// Bad input: exit code 2.
+    Input(anyhow::Error),
+    /// The run failed: exit code 1.
+    Run(anyhow::Error),
+    /// Ctrl-C or SIGTERM: exit code 130.
+    Interrupted,
+}
+
+/// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the
+/// exit code (0 success, 1 failure or findings, 2 bad input, 130 interrupted).
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Command::Agent(args) = cli.command {
+        return crate::runtime::host::run_agent_args(args);
+    }
+    if !matches!(cli.command, Command::Run { .. }) {
+        // `run` sets up its own tracing once it knows the run directory.
+        let _ = tracing_subscriber::fmt()
+            .with_env_filter(cli.log.clone().map(tracing_subscriber::EnvFilter::new).unwrap_or_else(|| {
+                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into())
+            }))
+            .with_writer(std::io::stderr)
+            .try_init();
+    }
+    let result = match &cli.command {
+        Command::Run { config, out, seed, in_process, trace, no_plots, reference, quiet } => {
+            run::command(&run::RunArgs {
+                config,
+                out,
+                seed: *seed,
+                in_process: *in_process,
+                log: cli.log.as_deref(),
+                trace,
+                no_plots: *no_plots,
+                reference: reference.as_ref(),
+                quiet: *quiet,
+            })
+        }
+        Command::Plot { dir, reference } => tools::plot(dir, reference.as_deref()),
+        Command::Check { dir, json } => tools::check(dir, *json),
+        Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
+        Command::Compare { dirs, json } => tools::compare(dirs, *json),
+        Command::Inspect { dir, frame, json, chrome } => inspect::inspect(dir, *frame, *json, chrome.as_deref()),
+        Command::Agent(_) => unreachable!("handled above"),
+    };
+    match result {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(Failure::Input(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+        Err(Failure::Interrupted) => {
+            eprintln!("interrupted: every agent stopped; the run directory is marked incomplete");
+            ExitCode::from(130)
+        }
+    }
+}

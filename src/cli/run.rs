@@ -1,0 +1,138 @@
+//! `iziman run`: walk in one process or many, write the run directory, draw the plots, print the
+//! closing summary.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::agents::coordinator::walk_from_journal;
+use crate::agents::registry::builtin_controllers;
+use crate::cli::Failure;
+use crate::config::{self, RunConfig};
+use crate::model::walk::{FrameRecord, Walk};
+use crate::rundir::{RunInfo, trajectory_csv, write_incomplete, write_run};
+use crate::runtime::launcher::{self, LaunchError, LaunchOptions};
+use crate::runtime::local::run_in_process_with;
+use crate::runtime::progress::Progress;
+use crate::runtime::trace::{self, TraceGuard};
+use crate::runtime::transport::new_prefix;
+use crate::tools::plot::{plot_run, read_reference};
+
+/// What `iziman run` was asked.
+#[derive(Debug)]
+pub(super) struct RunArgs<'a> {
+    pub config: &'a Path,
+    pub out: &'a Path,
+    pub seed: Option<u64>,
+    pub in_process: bool,
+    pub log: Option<&'a str>,
+    pub trace: &'a str,
+    pub no_plots: bool,
+    pub reference: Option<&'a PathBuf>,
+    pub quiet: bool,
+}
+
+/// `iziman run`.
+pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
+    let reference =
+        a.reference.map(|p| read_reference(p)).transpose().map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    run(a)?;
+    if !a.no_plots {
+        plot_run(a.out, reference.as_ref())
+            .map_err(|e| Failure::Run(anyhow::Error::new(e).context("cannot draw the plots")))?;
+    }
+    if !a.quiet {
+        let plots = if a.no_plots { String::new() } else { format!(", {}/plots/", a.out.display()) };
+        eprintln!("files: {0}/trajectory.csv, {0}/summary.json, {0}/trace/{plots}", a.out.display());
+    }
+    Ok(true)
+}
+
+/// One process or many, then the run directory and the closing summary.
+fn run(a: &RunArgs) -> Result<(), Failure> {
+    let mut cfg = config::load(a.config).map_err(|e| Failure::Input(e.into()))?;
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    let start = Instant::now();
+    let (walk, info) = if a.in_process {
+        builtin_controllers(&cfg).map_err(|e| Failure::Input(e.into()))?;
+        let _trace = start_trace(a.out, "iziman", "in-process", a.log, a.trace);
+        let progress = Progress::new(cfg.gait.steps, !a.quiet);
+        let walk = run_in_process_with(&cfg, Some(progress))
+            .map_err(|e| Failure::Run(anyhow::Error::new(e).context("the walk failed")))?;
+        (walk, RunInfo::in_process(start.elapsed().as_secs_f64()))
+    } else {
+        run_processes(a, &cfg, start)?
+    };
+    write_run(a.out, &cfg, &walk, &info)
+        .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", a.out.display()))))?;
+    if !a.quiet {
+        closing_summary(&cfg, &walk, &info);
+    }
+    Ok(())
+}
+
+/// Every agent in its own process, under the launcher. A run that does not complete leaves
+/// `incomplete.json` (and the frames committed so far) instead of a run directory.
+fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, RunInfo), Failure> {
+    let opts = LaunchOptions {
+        config_path: a.config.to_path_buf(),
+        seed: a.seed,
+        log: a.log.map(String::from),
+        exe_dir: launcher::exe_dir(),
+        trace_dir: (a.trace != "off").then(|| a.out.join("trace")),
+        trace_filter: a.trace.to_string(),
+        prefix: new_prefix(),
+        progress: !a.quiet,
+    };
+    launcher::check_programs(cfg, &opts).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
+    let _trace = start_trace(a.out, "launcher", &opts.prefix, a.log, a.trace);
+    match launcher::run(cfg, &opts) {
+        Ok(o) => {
+            let info = RunInfo {
+                wall_s: start.elapsed().as_secs_f64(),
+                mode: "multi-process",
+                processes: o.processes,
+                restarts: o.restarts,
+                prefix: o.prefix,
+                walk_s: o.walk_s,
+            };
+            Ok((o.walk, info))
+        }
+        Err(f) => {
+            let partial = walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, cfg.gait.dt));
+            let _ = write_incomplete(a.out, &f.error.to_string(), f.journal.len(), &f.prefix, partial.as_deref());
+            Err(match f.error {
+                LaunchError::Interrupted => Failure::Interrupted,
+                e => Failure::Run(anyhow::Error::new(e).context("the walk failed")),
+            })
+        }
+    }
+}
+
+/// The one line a finished run prints on stderr.
+fn closing_summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) {
+    let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
+    let mid = |f: &FrameRecord| 0.5 * (f.eval.body.legs[0].ankle.x + f.eval.body.legs[1].ankle.x);
+    let distance = walk.frames.last().map(mid).unwrap_or(0.0) - walk.frames.first().map(mid).unwrap_or(0.0);
+    eprintln!(
+        "walked {} steps, {:.3} m, in {} frames ({:.2} s of gait); min margin {:.4} m (limit {:.4} m); {} vetoes; {} restarts; {:.2} s wall, {}",
+        walk.steps.len(),
+        distance,
+        walk.frames.len(),
+        (walk.frames.len() - 1) as f64 * cfg.gait.dt,
+        min_margin,
+        cfg.gait.min_margin,
+        walk.stats.total_vetoes(),
+        info.restarts,
+        info.wall_s,
+        info.mode,
+    );
+}
+
+/// Starts this process's tracing for a run into `out` (a fresh `out/trace/`).
+fn start_trace(out: &Path, role: &str, run: &str, log: Option<&str>, trace: &str) -> TraceGuard {
+    let dir = out.join("trace");
+    let _ = std::fs::remove_dir_all(&dir);
+    trace::init(role, run, log, (trace != "off").then_some(dir.as_path()), Some(trace))
+}

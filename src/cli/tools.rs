@@ -1,0 +1,61 @@
+//! `iziman plot`, `check` and `zmp`.
+
+use std::path::{Path, PathBuf};
+
+use crate::cli::Failure;
+use crate::tools::check::check_dir;
+use crate::tools::compare;
+use crate::tools::plot::{PlotError, plot_run, read_reference};
+use crate::tools::zmp_report;
+
+/// `iziman plot DIR [--reference FILE]`.
+pub(super) fn plot(dir: &Path, reference: Option<&Path>) -> Result<bool, Failure> {
+    let reference = reference.map(read_reference).transpose().map_err(|e| Failure::Input(e.into()))?;
+    let written = plot_run(dir, reference.as_ref()).map_err(|e| match e {
+        PlotError::Read(_) => Failure::Input(e.into()),
+        e => Failure::Run(e.into()),
+    })?;
+    for p in written {
+        println!("{}", p.display());
+    }
+    Ok(true)
+}
+
+/// `iziman check DIR [--json]`: `Ok(false)` when an invariant is broken.
+pub(super) fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
+    let findings = check_dir(dir).map_err(|e| Failure::Input(e.into()))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&findings).map_err(|e| Failure::Run(e.into()))?);
+    } else if findings.is_empty() {
+        println!("{}: every invariant holds", dir.display());
+    } else {
+        for f in &findings {
+            println!("frame {:>5}  invariant {}  {}  (value {})", f.frame, f.invariant, f.what, f.value);
+        }
+        println!("{} violations", findings.len());
+    }
+    Ok(findings.is_empty())
+}
+
+/// `iziman zmp DIR [--speeds …] [--gravity G] [--json]`.
+pub(super) fn zmp(dir: &Path, speeds: &[f64], gravity: f64, json: bool) -> Result<bool, Failure> {
+    let r = zmp_report::report(dir, speeds, gravity).map_err(|e| Failure::Input(e.into()))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r.table).map_err(|e| Failure::Run(e.into()))?);
+    } else {
+        print!("{}", zmp_report::render(dir, &r));
+    }
+    Ok(true)
+}
+
+/// `iziman compare DIR DIR… [--json]`.
+pub(super) fn compare(dirs: &[PathBuf], json: bool) -> Result<bool, Failure> {
+    let dirs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+    let f = compare::compare(&dirs).map_err(|e| Failure::Input(e.into()))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&f).map_err(|e| Failure::Run(e.into()))?);
+    } else {
+        print!("{}", compare::render(&f));
+    }
+    Ok(true)
+}

@@ -1,0 +1,397 @@
+//! Validation of the parsed file into a [`RunConfig`]: every field checked against its range,
+//! every error naming the field, the value and what was expected.
+
+use crate::config::error::{ConfigError, invalid};
+use crate::config::run::{Arbitration, ControllerSpec, MAX_CONTROLLERS, RunConfig, SwarmParams};
+use crate::config::schema::{
+    ConfigFile, GaitConfig, JointLimitsDeg, LaunchConfig, StabilityConfig, SwarmConfig, WalkerConfig,
+};
+use crate::model::gait::GaitParams;
+use crate::model::joint::{JointId, JointMask, Side};
+use crate::model::walker::{JointLimits, Walker};
+use crate::search::pso::{PsoParams, PsoVariant};
+
+fn claims_of(field: &str, claims: &str) -> Result<JointMask, ConfigError> {
+    let leg = |side: Side| JointId::ALL.into_iter().filter(|j| j.side == side).fold(JointMask::NONE, JointMask::with);
+    match claims {
+        "walker" => Ok(JointMask::ALL),
+        "left_leg" => Ok(leg(Side::Left)),
+        "right_leg" => Ok(leg(Side::Right)),
+        j => JointId::ALL.into_iter().find(|id| id.name() == j).map(JointMask::of).ok_or_else(|| {
+            invalid(
+                field,
+                format!("{j:?}"),
+                "must be walker, left_leg, right_leg or a joint: l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle",
+            )
+        }),
+    }
+}
+
+fn controllers(file: &ConfigFile, deadline_ms: u64) -> Result<(Vec<ControllerSpec>, Arbitration), ConfigError> {
+    let a = &file.arbitration;
+    if !(a.tolerance_deg.is_finite() && (0.0..=45.0).contains(&a.tolerance_deg)) {
+        return Err(invalid("arbitration.tolerance_deg", a.tolerance_deg, "must be from 0 to 45 degrees"));
+    }
+    if a.swarm_rank == 0 {
+        return Err(invalid("arbitration.swarm_rank", a.swarm_rank, "must be 1 or more (1 is the highest rank)"));
+    }
+    if file.controllers.len() > MAX_CONTROLLERS {
+        return Err(invalid(
+            "controller",
+            format!("{} entries", file.controllers.len()),
+            format!("at most {MAX_CONTROLLERS} controllers"),
+        ));
+    }
+    let mut out: Vec<ControllerSpec> = Vec::new();
+    for (i, c) in file.controllers.iter().enumerate() {
+        let f = |k: &str| format!("controller[{i}].{k}");
+        let ok_name = !c.name.is_empty()
+            && c.name.len() <= 32
+            && c.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
+        if !ok_name {
+            return Err(invalid(&f("name"), format!("{:?}", c.name), "must be 1 to 32 letters, digits, - or _"));
+        }
+        if c.name == "swarm" || out.iter().any(|o| o.name == c.name) {
+            return Err(invalid(&f("name"), format!("{:?}", c.name), "must be unique and not \"swarm\""));
+        }
+        let claims = claims_of(&f("claims"), &c.claims)?;
+        if c.command.is_empty() || c.command[0].is_empty() {
+            return Err(invalid(&f("command"), format!("{:?}", c.command), "must name a program, then its arguments"));
+        }
+        if c.rank == 0 {
+            return Err(invalid(&f("rank"), c.rank, "must be 1 or more (1 is the highest rank)"));
+        }
+        if c.rank == a.swarm_rank {
+            return Err(invalid(
+                &f("rank"),
+                c.rank,
+                format!("must differ from arbitration.swarm_rank ({}): ranks settle disagreements", a.swarm_rank),
+            ));
+        }
+        if let Some(o) = out.iter().find(|o| o.rank == c.rank) {
+            return Err(invalid(&f("rank"), c.rank, format!("must differ from controller {:?}'s rank", o.name)));
+        }
+        let deadline = c.deadline_ms.unwrap_or(deadline_ms);
+        if !(10..=600_000).contains(&deadline) {
+            return Err(invalid(&f("deadline_ms"), deadline, "must be from 10 to 600000 ms"));
+        }
+        out.push(ControllerSpec {
+            name: c.name.clone(),
+            claims,
+            command: c.command.clone(),
+            rank: c.rank,
+            deadline_ms: deadline,
+        });
+    }
+    Ok((out, Arbitration { tolerance: a.tolerance_deg.to_radians(), swarm_rank: a.swarm_rank }))
+}
+
+fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, v, "must be a finite number > 0")) }
+}
+
+fn fraction(field: &str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() && v > 0.0 && v < 1.0 { Ok(v) } else { Err(invalid(field, v, "must be a fraction in (0, 1)")) }
+}
+
+fn limit_pair(field: &str, v: [f64; 2]) -> Result<[f64; 2], ConfigError> {
+    let ok = v.iter().all(|x| x.is_finite() && x.abs() <= 180.0) && v[0] < v[1];
+    if ok {
+        Ok([v[0].to_radians(), v[1].to_radians()])
+    } else {
+        Err(invalid(
+            field,
+            format!("[{}, {}]", v[0], v[1]),
+            "must be [min, max] in degrees with -180 <= min < max <= 180",
+        ))
+    }
+}
+
+fn count(field: &str, v: usize, min: usize, max: usize) -> Result<usize, ConfigError> {
+    if (min..=max).contains(&v) {
+        Ok(v)
+    } else {
+        Err(invalid(field, v, format!("must be an integer from {min} to {max}")))
+    }
+}
+
+/// Validates a parsed file into a [`RunConfig`], section by section in the file's order.
+pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
+    let walker = walker(&file.walker)?;
+    let gait = gait(&file.gait, &file.walker.limits, &walker)?;
+    let swarm = swarm(&file.swarm, file.gait.max_joint_speed_deg_s, gait.dt)?;
+    launch(&file.launch)?;
+    stability(&file.stability)?;
+    let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
+    Ok(RunConfig {
+        seed: file.seed,
+        walker,
+        swarm,
+        gait,
+        launch: file.launch,
+        stability: file.stability,
+        arbitration,
+        controllers,
+    })
+}
+
+/// `[walker]`: the body, its fractions and its joint limits.
+fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
+    let height = positive("walker.height_m", w.height_m)?;
+    if height > 5.0 {
+        return Err(invalid("walker.height_m", height, "must be at most 5 m"));
+    }
+    let mass = positive("walker.mass_kg", w.mass_kg)?;
+    let l = &w.lengths;
+    for (name, v) in [
+        ("foot_length", l.foot_length),
+        ("foot_breadth", l.foot_breadth),
+        ("shank", l.shank),
+        ("thigh", l.thigh),
+        ("ankle_height", l.ankle_height),
+        ("inter_hip", l.inter_hip),
+        ("hat", l.hat),
+        ("ankle_from_heel", l.ankle_from_heel),
+    ] {
+        fraction(&format!("walker.lengths.{name}"), v)?;
+    }
+    if l.inter_hip <= l.foot_breadth {
+        return Err(invalid(
+            "walker.lengths.inter_hip",
+            l.inter_hip,
+            format!("must exceed walker.lengths.foot_breadth ({}) so the feet stand apart", l.foot_breadth),
+        ));
+    }
+    let m = &w.masses;
+    for (name, v) in [("hat", m.hat), ("thigh", m.thigh), ("shank", m.shank), ("foot", m.foot)] {
+        fraction(&format!("walker.masses.{name}"), v)?;
+    }
+    let total = m.hat + 2.0 * (m.thigh + m.shank + m.foot);
+    if (total - 1.0).abs() > 0.01 {
+        return Err(invalid(
+            "walker.masses",
+            format!("sum {total:.4}"),
+            "hat + 2·(thigh + shank + foot) must be 1 (within 0.01)",
+        ));
+    }
+    let c = &w.com;
+    for (name, v) in [("hat", c.hat), ("thigh", c.thigh), ("shank", c.shank)] {
+        fraction(&format!("walker.com.{name}"), v)?;
+    }
+    let lim = &w.limits;
+    let limits = JointLimits {
+        hip_pitch: limit_pair("walker.limits.hip_pitch", lim.hip_pitch)?,
+        hip_roll: limit_pair("walker.limits.hip_roll", lim.hip_roll)?,
+        knee_pitch: limit_pair("walker.limits.knee_pitch", lim.knee_pitch)?,
+        ankle_pitch: limit_pair("walker.limits.ankle_pitch", lim.ankle_pitch)?,
+        ankle_roll: limit_pair("walker.limits.ankle_roll", lim.ankle_roll)?,
+    };
+    Ok(Walker::new(height, mass, *l, *m, *c, limits))
+}
+
+/// `[gait]`, checked against the walker it moves (reach, stance within the limits, margins).
+fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<GaitParams, ConfigError> {
+    let height = walker.height;
+    let steps = count("gait.steps", g.steps, 1, 10_000)?;
+    let dt = positive("gait.dt_s", g.dt_s)?;
+    if dt > 1.0 {
+        return Err(invalid("gait.dt_s", dt, "must be at most 1 s"));
+    }
+    let max_joint_speed_deg = positive("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s)?;
+    let stance_knee_deg = g.stance_knee_deg;
+    // Straighter, and the swing leg cannot reach forward from the stance height; more crouched,
+    // and the ankles run into their dorsiflexion limit while the COM shifts (measured: 50° stalls).
+    if !(stance_knee_deg.is_finite() && (30.0..=45.0).contains(&stance_knee_deg)) {
+        return Err(invalid("gait.stance_knee_deg", stance_knee_deg, "must be from 30 to 45 degrees"));
+    }
+    let [klo, khi] = limits_deg.knee_pitch;
+    if stance_knee_deg <= klo || stance_knee_deg >= khi {
+        return Err(invalid(
+            "gait.stance_knee_deg",
+            stance_knee_deg,
+            format!("must lie strictly inside walker.limits.knee_pitch [{klo}, {khi}]"),
+        ));
+    }
+    // The standing posture (feet under the hips, knees at the stance flexion) must itself be
+    // within the joint limits, or not even frame 0 is valid.
+    {
+        let k = stance_knee_deg.to_radians();
+        let hip = (walker.shank * k.sin()).atan2(walker.thigh + walker.shank * k.cos());
+        for (field, value, range) in [
+            ("walker.limits.hip_pitch", hip, walker.limits.hip_pitch),
+            ("walker.limits.ankle_pitch", k - hip, walker.limits.ankle_pitch),
+            ("walker.limits.hip_roll", 0.0, walker.limits.hip_roll),
+            ("walker.limits.ankle_roll", 0.0, walker.limits.ankle_roll),
+        ] {
+            if value < range[0] || value > range[1] {
+                return Err(invalid(
+                    field,
+                    format!("[{:.1}, {:.1}]", range[0].to_degrees(), range[1].to_degrees()),
+                    format!(
+                        "must contain the standing posture's {:.1}° (gait.stance_knee_deg {stance_knee_deg})",
+                        value.to_degrees()
+                    ),
+                ));
+            }
+        }
+    }
+    let step_length = match g.step_length_m {
+        Some(v) => positive("gait.step_length_m", v)?,
+        None => 0.1 * height,
+    };
+    let stance_knee = stance_knee_deg.to_radians();
+    let reach = walker.max_step_length(stance_knee);
+    if step_length > reach {
+        return Err(invalid(
+            "gait.step_length_m",
+            step_length,
+            format!(
+                "must be at most {reach:.4} m: the swing leg cannot reach further from a pelvis held over the support foot at the stance height of walker.height_m {height}"
+            ),
+        ));
+    }
+    let clearance = match g.clearance_m {
+        Some(v) => positive("gait.clearance_m", v)?,
+        None => 0.04 * height,
+    };
+    if clearance > 0.5 * walker.shank {
+        return Err(invalid(
+            "gait.clearance_m",
+            clearance,
+            format!("must be at most half the shank ({:.4} m)", 0.5 * walker.shank),
+        ));
+    }
+    let min_margin = match g.min_margin_m {
+        Some(v) if v.is_finite() && v >= 0.0 => v,
+        Some(v) => {
+            return Err(invalid("gait.min_margin_m", v, "must be a finite number >= 0"));
+        }
+        None => 0.1 * walker.foot_breadth,
+    };
+    if min_margin >= 0.4 * walker.foot_breadth {
+        return Err(invalid(
+            "gait.min_margin_m",
+            min_margin,
+            format!(
+                "must be below 0.4 · foot breadth ({:.4} m), or no single-support posture is stable",
+                0.4 * walker.foot_breadth
+            ),
+        ));
+    }
+    let max_phase_frames = count("gait.max_phase_frames", g.max_phase_frames, 10, 1_000_000)?;
+    let max_retries = count("gait.max_retries", g.max_retries, 0, 1000)?;
+    Ok(GaitParams {
+        steps,
+        step_length,
+        clearance,
+        dt,
+        min_margin,
+        max_joint_speed: max_joint_speed_deg.to_radians(),
+        stance_knee,
+        first_swing: g.first_swing,
+        max_phase_frames,
+        max_retries,
+    })
+}
+
+/// `[swarm]`; the search speed is checked against the gait's joint speed limit (degrees per second).
+fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64) -> Result<SwarmParams, ConfigError> {
+    let particles = count("swarm.particles", s.particles, 1, 100_000)?;
+    let iterations = count("swarm.iterations", s.iterations, 1, 100_000)?;
+    let rounds = count("swarm.rounds", s.rounds, 1, iterations)?;
+    if iterations % rounds != 0 {
+        return Err(invalid("swarm.rounds", rounds, format!("must divide swarm.iterations ({iterations}) evenly")));
+    }
+    let coef = |name: &str, v: f64| -> Result<f64, ConfigError> {
+        if v.is_finite() && (0.0..=4.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err(invalid(name, v, "must be a number in [0, 4]"))
+        }
+    };
+    let c1 = coef("swarm.c1", s.c1)?;
+    let c2 = coef("swarm.c2", s.c2)?;
+    let inertia = coef("swarm.inertia", s.inertia)?;
+    let chi = coef("swarm.chi", s.chi)?;
+    if inertia >= 1.0 && s.variant == PsoVariant::Inertia {
+        return Err(invalid("swarm.inertia", inertia, "must be below 1, or the swarm diverges"));
+    }
+    if chi >= 1.0 && s.variant == PsoVariant::Constriction {
+        return Err(invalid("swarm.chi", chi, "must be below 1, or the swarm diverges"));
+    }
+    let search_speed = match s.search_speed_deg_s {
+        Some(v) => positive("swarm.search_speed_deg_s", v)?,
+        None => 0.4 * max_joint_speed_deg,
+    };
+    if search_speed > 0.5 * max_joint_speed_deg {
+        return Err(invalid(
+            "swarm.search_speed_deg_s",
+            search_speed,
+            format!(
+                "must be at most half gait.max_joint_speed_deg_s ({}): joints derived by closure move up to twice as fast",
+                0.5 * max_joint_speed_deg
+            ),
+        ));
+    }
+    Ok(SwarmParams {
+        particles,
+        iterations,
+        rounds,
+        pso: PsoParams { variant: s.variant, inertia, chi, c1, c2, topology: s.topology },
+        search_step_rad: (search_speed * dt).to_radians(),
+    })
+}
+
+/// `[launch]`: programs, deadlines, the restart policy.
+fn launch(l: &LaunchConfig) -> Result<(), ConfigError> {
+    if !(10..=600_000).contains(&l.deadline_ms) {
+        return Err(invalid("launch.deadline_ms", l.deadline_ms, "must be from 10 to 600000 ms"));
+    }
+    if !(l.restart_window_s.is_finite() && l.restart_window_s > 0.0) {
+        return Err(invalid("launch.restart_window_s", l.restart_window_s, "must be a finite number > 0"));
+    }
+    if l.grace_ms > 60_000 {
+        return Err(invalid("launch.grace_ms", l.grace_ms, "must be at most 60000 ms"));
+    }
+    if !(100..=600_000).contains(&l.ready_timeout_ms) {
+        return Err(invalid("launch.ready_timeout_ms", l.ready_timeout_ms, "must be from 100 to 600000 ms"));
+    }
+    for (name, cmd) in [("launch.swarm", &l.swarm), ("launch.coordinator", &l.coordinator)] {
+        if cmd.is_empty() || cmd[0].is_empty() {
+            return Err(invalid(name, format!("{cmd:?}"), "must name a program, then its arguments"));
+        }
+    }
+    for (joint, cmd) in &l.joints {
+        if !JointId::ALL.iter().any(|j| j.name() == joint) {
+            return Err(invalid(
+                "launch.joints",
+                joint,
+                "must be a joint name: l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle",
+            ));
+        }
+        if cmd.is_empty() || cmd[0].is_empty() {
+            return Err(invalid(
+                &format!("launch.joints.{joint}"),
+                format!("{cmd:?}"),
+                "must name a program, then its arguments",
+            ));
+        }
+    }
+
+    if !l.stability.is_empty() && l.stability[0].is_empty() {
+        return Err(invalid(
+            "launch.stability",
+            format!("{:?}", l.stability),
+            "must name a program, then its arguments",
+        ));
+    }
+    Ok(())
+}
+
+/// `[stability]`.
+fn stability(st: &StabilityConfig) -> Result<(), ConfigError> {
+    if !(st.gravity_m_s2.is_finite() && (0.1..=100.0).contains(&st.gravity_m_s2)) {
+        return Err(invalid("stability.gravity_m_s2", st.gravity_m_s2, "must be from 0.1 to 100 m/s²"));
+    }
+    Ok(())
+}

@@ -1,0 +1,106 @@
+//! The validated run configuration: SI units and radians, ready to drive a run.
+
+
+use crate::config::schema::{LaunchConfig, StabilityConfig, StabilityModel};
+use crate::model::gait::GaitParams;
+use crate::model::joint::JointMask;
+use crate::model::objective::{ComRule, Model};
+use crate::model::walker::Walker;
+use crate::search::pso::PsoParams;
+
+/// A validated controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerSpec {
+    /// Its name.
+    pub name: String,
+    /// The joints it claims.
+    pub claims: JointMask,
+    /// Program and arguments.
+    pub command: Vec<String>,
+    /// Rank (1 is the highest).
+    pub rank: u32,
+    /// Deadline of one command.
+    pub deadline_ms: u64,
+}
+
+/// Resolved arbitration parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arbitration {
+    /// Agreement tolerance, rad.
+    pub tolerance: f64,
+    /// Rank of the joint swarms.
+    pub swarm_rank: u32,
+}
+
+/// Resolved swarm parameters (angles in radians).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwarmParams {
+    /// Search particles per joint swarm.
+    pub particles: usize,
+    /// Iterations per frame.
+    pub iterations: usize,
+    /// Exchange rounds per frame.
+    pub rounds: usize,
+    /// The coefficients of eq. 6.
+    pub pso: PsoParams,
+    /// Search box half-width per frame, radians.
+    pub search_step_rad: f64,
+}
+
+impl SwarmParams {
+    /// Iterations each swarm runs per exchange round.
+    pub fn iterations_per_round(&self) -> usize {
+        self.iterations / self.rounds
+    }
+}
+
+/// A validated configuration, ready to drive a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    /// Run seed.
+    pub seed: u64,
+    /// The walker.
+    pub walker: Walker,
+    /// PSO parameters.
+    pub swarm: SwarmParams,
+    /// Gait parameters.
+    pub gait: GaitParams,
+    /// Launch and supervision.
+    pub launch: LaunchConfig,
+    /// The stability rule.
+    pub stability: StabilityConfig,
+    /// Arbitration between controllers.
+    pub arbitration: Arbitration,
+    /// The `[[controller]]` agents, in the file's order.
+    pub controllers: Vec<ControllerSpec>,
+}
+
+impl RunConfig {
+    /// The model every agent of this run builds: walker, gait and stability rule.
+    pub fn model(&self) -> Model {
+        Model::new(self.walker.clone(), self.gait, self.stability.rule())
+    }
+
+    /// Program and arguments of the stability agent.
+    pub fn stability_command(&self) -> Vec<String> {
+        if self.launch.stability.is_empty() {
+            vec![self.stability.model.program().to_string()]
+        } else {
+            self.launch.stability.clone()
+        }
+    }
+}
+
+/// At most this many `[[controller]]` entries.
+pub const MAX_CONTROLLERS: usize = 8;
+
+
+impl StabilityConfig {
+    /// The rule the swarms search under and the stability agent judges.
+    pub fn rule(&self) -> ComRule {
+        match self.model {
+            StabilityModel::Static => ComRule::Static,
+            StabilityModel::Zmp => ComRule::Zmp { gravity: self.gravity_m_s2 },
+        }
+    }
+}

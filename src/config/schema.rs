@@ -1,0 +1,326 @@
+//! The TOML schema: the file as the user writes it (serde, `deny_unknown_fields`), with every
+//! default. [`super::resolve`] validates it into a [`super::RunConfig`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::gait::FirstSwing;
+use crate::model::walker::{ComFractions, LengthFractions, MassFractions};
+use crate::search::pso::{PsoParams, PsoVariant, Topology};
+
+/// The TOML file as written by the user.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigFile {
+    /// Run seed: one seed gives one gait.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// The walker's body.
+    #[serde(default)]
+    pub walker: WalkerConfig,
+    /// The joint swarms' PSO.
+    #[serde(default)]
+    pub swarm: SwarmConfig,
+    /// The walking cycle.
+    #[serde(default)]
+    pub gait: GaitConfig,
+    /// Which programs run the agents, and how they are supervised.
+    #[serde(default)]
+    pub launch: LaunchConfig,
+    /// Which stability rule vetoes postures.
+    #[serde(default)]
+    pub stability: StabilityConfig,
+    /// How the coordinator settles the commands of several controllers on one joint.
+    #[serde(default)]
+    pub arbitration: ArbitrationConfig,
+    /// Controller agents besides the joint swarms (`[[controller]]`).
+    #[serde(default, rename = "controller")]
+    pub controllers: Vec<ControllerConfig>,
+}
+
+/// The `[stability]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StabilityConfig {
+    /// `"static"`: the COM projection stays inside the support polygon (GAIT.md); `"zmp"`: the
+    /// zero-moment point of the cart-table model at the walk's own timing does.
+    pub model: StabilityModel,
+    /// Gravity for the cart-table model, m/s².
+    pub gravity_m_s2: f64,
+}
+
+impl Default for StabilityConfig {
+    fn default() -> Self {
+        Self { model: StabilityModel::Static, gravity_m_s2: 9.81 }
+    }
+}
+
+/// Which stability agent judges the postures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StabilityModel {
+    /// Static stability: the COM particle (the paper's P*.0).
+    Static,
+    /// Dynamic stability: the cart-table zero-moment point.
+    Zmp,
+}
+
+impl StabilityModel {
+    /// The built-in program of this model.
+    pub fn program(self) -> &'static str {
+        match self {
+            StabilityModel::Static => "iziman-stability",
+            StabilityModel::Zmp => "iziman-zmp",
+        }
+    }
+}
+
+/// The `[arbitration]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArbitrationConfig {
+    /// Commands for one joint that differ by at most this much in every coordinate agree and
+    /// are merged (their mean), degrees.
+    pub tolerance_deg: f64,
+    /// The rank of the built-in joint swarms among the controllers (1 is the highest).
+    pub swarm_rank: u32,
+}
+
+impl Default for ArbitrationConfig {
+    fn default() -> Self {
+        Self { tolerance_deg: 0.5, swarm_rank: 10 }
+    }
+}
+
+/// One `[[controller]]` entry: a controller agent in its own process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// A name for traces and reports (letters, digits, `-`, `_`).
+    pub name: String,
+    /// What it commands: a joint (`l_knee`, …), a leg (`left_leg`, `right_leg`) or `walker`.
+    pub claims: String,
+    /// Program and arguments; a program without a `/` is looked up beside `iziman`.
+    pub command: Vec<String>,
+    /// Its rank: where commands disagree, the lower number wins (1 is the highest).
+    pub rank: u32,
+    /// A command later than this counts as missing, ms (default `launch.deadline_ms`).
+    #[serde(default)]
+    pub deadline_ms: Option<u64>,
+}
+
+/// The `[launch]` section: the program (and arguments) of each role, deadlines and the restart
+/// policy. A program without a `/` is looked up beside the `iziman` executable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LaunchConfig {
+    /// A reply later than this, in milliseconds, counts as a dead agent.
+    pub deadline_ms: u64,
+    /// At most this many restarts within `restart_window_s`; one more stops the run.
+    pub max_restarts: usize,
+    /// The window of the restart policy, seconds.
+    pub restart_window_s: f64,
+    /// After `Stop`, how long agents get to exit before SIGTERM, then again before SIGKILL, ms.
+    pub grace_ms: u64,
+    /// How long every agent gets to say hello at start (or after a restart), ms.
+    pub ready_timeout_ms: u64,
+    /// Where the agents run: `"one-core"` pins every agent to the core the launcher starts on
+    /// (the protocol asks one agent at a time, so nothing runs in parallel to lose, and a
+    /// same-core wake-up costs a few microseconds instead of about 70); `"none"` lets the kernel
+    /// place them.
+    pub pin: Pinning,
+    /// Program and arguments of the joint swarms.
+    pub swarm: Vec<String>,
+    /// Program and arguments of the stability agent; empty (the default) runs the built-in agent
+    /// of `[stability] model`.
+    pub stability: Vec<String>,
+    /// Program and arguments of the coordinator.
+    pub coordinator: Vec<String>,
+    /// Per-joint overrides of `swarm`, by joint name (`l_hip`, `l_knee`, … `r_ankle`).
+    pub joints: std::collections::BTreeMap<String, Vec<String>>,
+}
+
+impl Default for LaunchConfig {
+    fn default() -> Self {
+        Self {
+            deadline_ms: 2000,
+            max_restarts: 3,
+            restart_window_s: 60.0,
+            grace_ms: 500,
+            ready_timeout_ms: 10_000,
+            pin: Pinning::OneCore,
+            swarm: vec!["iziman-swarm".into()],
+            stability: Vec::new(),
+            coordinator: vec!["iziman-coordinator".into()],
+            joints: Default::default(),
+        }
+    }
+}
+
+/// CPU placement of the agent processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pinning {
+    /// Every agent on the core the launcher started on.
+    OneCore,
+    /// Wherever the kernel puts them.
+    None,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// Walker body: height, mass and Winter's fractions (GAIT.md tables).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WalkerConfig {
+    /// Body height in metres.
+    pub height_m: f64,
+    /// Body mass in kilograms.
+    pub mass_kg: f64,
+    /// Segment lengths as fractions of the height.
+    #[serde(default)]
+    pub lengths: LengthFractions,
+    /// Segment masses as fractions of the body mass.
+    #[serde(default)]
+    pub masses: MassFractions,
+    /// Where each segment's centre of mass sits along it.
+    #[serde(default)]
+    pub com: ComFractions,
+    /// Joint limits in degrees, `[min, max]`.
+    #[serde(default)]
+    pub limits: JointLimitsDeg,
+}
+
+impl Default for WalkerConfig {
+    fn default() -> Self {
+        Self {
+            height_m: 0.40,
+            mass_kg: 1.7,
+            lengths: LengthFractions::default(),
+            masses: MassFractions::default(),
+            com: ComFractions::default(),
+            limits: JointLimitsDeg::default(),
+        }
+    }
+}
+
+/// Joint limits in degrees (anatomical conventions of GAIT.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointLimitsDeg {
+    /// Hip flexion (+) / extension (−).
+    pub hip_pitch: [f64; 2],
+    /// Hip abduction (+) / adduction (−).
+    pub hip_roll: [f64; 2],
+    /// Knee flexion, 0 = straight.
+    pub knee_pitch: [f64; 2],
+    /// Ankle dorsiflexion (+) / plantarflexion (−).
+    pub ankle_pitch: [f64; 2],
+    /// Ankle eversion (+) / inversion (−).
+    pub ankle_roll: [f64; 2],
+}
+
+impl Default for JointLimitsDeg {
+    fn default() -> Self {
+        Self {
+            hip_pitch: [-30.0, 120.0],
+            hip_roll: [-30.0, 45.0],
+            knee_pitch: [0.0, 140.0],
+            ankle_pitch: [-50.0, 30.0],
+            ankle_roll: [-25.0, 25.0],
+        }
+    }
+}
+
+/// The joint swarms' PSO parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwarmConfig {
+    /// Search particles per joint swarm (the memory particle comes on top).
+    pub particles: usize,
+    /// PSO iterations per frame (`n1` of Fig. 4a).
+    pub iterations: usize,
+    /// Exchange rounds per frame: the iterations are split evenly between them, and after each
+    /// round every swarm's best travels up the hierarchy.
+    pub rounds: usize,
+    /// Velocity update variant.
+    pub variant: PsoVariant,
+    /// Inertia weight `w` (inertia variant).
+    pub inertia: f64,
+    /// Constriction factor `χ` (constriction variant).
+    pub chi: f64,
+    /// Personal coefficient `c1`.
+    pub c1: f64,
+    /// Social coefficient `c2`.
+    pub c2: f64,
+    /// Neighbourhood topology.
+    pub topology: Topology,
+    /// Joint speed the search may use, degrees per second: the half-width of a swarm's search box
+    /// is `search_speed_deg_s · dt`. Defaults to 0.4 · `gait.max_joint_speed_deg_s`, which keeps
+    /// the joints derived by closure within the speed limit too.
+    pub search_speed_deg_s: Option<f64>,
+}
+
+impl Default for SwarmConfig {
+    fn default() -> Self {
+        let p = PsoParams::default();
+        Self {
+            particles: 20,
+            iterations: 20,
+            rounds: 4,
+            variant: p.variant,
+            inertia: p.inertia,
+            chi: p.chi,
+            c1: p.c1,
+            c2: p.c2,
+            topology: p.topology,
+            search_speed_deg_s: None,
+        }
+    }
+}
+
+/// The walking cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GaitConfig {
+    /// Number of steps (swing phases), `n2` of Fig. 4a.
+    pub steps: usize,
+    /// Step length in metres: the forward distance between the two ankles at each footfall.
+    /// Defaults to 0.1 · height.
+    pub step_length_m: Option<f64>,
+    /// Swing foot clearance above the ground in metres. Defaults to 0.04 · height.
+    pub clearance_m: Option<f64>,
+    /// Time between frames, seconds.
+    pub dt_s: f64,
+    /// Minimum stability margin in metres. Defaults to 0.1 · foot breadth.
+    pub min_margin_m: Option<f64>,
+    /// Largest joint speed between frames, degrees per second.
+    pub max_joint_speed_deg_s: f64,
+    /// Knee flexion of the standing posture, degrees; sets the pelvis height the walk keeps.
+    pub stance_knee_deg: f64,
+    /// Which foot steps first.
+    pub first_swing: FirstSwing,
+    /// A phase that has not finished after this many committed frames stops the run (stall).
+    pub max_phase_frames: usize,
+    /// How many times a vetoed frame is searched again before the walker holds its posture.
+    pub max_retries: usize,
+}
+
+impl Default for GaitConfig {
+    fn default() -> Self {
+        Self {
+            steps: 10,
+            step_length_m: None,
+            clearance_m: None,
+            dt_s: 0.02,
+            min_margin_m: None,
+            max_joint_speed_deg_s: 300.0,
+            stance_knee_deg: 40.0,
+            first_swing: FirstSwing::Left,
+            max_phase_frames: 400,
+            max_retries: 3,
+        }
+    }
+}
+

@@ -1,0 +1,526 @@
+//! The gait model: what one frame's search is for, and how a candidate posture is completed,
+//! checked and scored. One pure function, [`evaluate`], serves the joint swarms (fitness), the
+//! stability agent (veto) and the recorder (the written frame), so all three always agree.
+//!
+//! A candidate carries the [`Coords`] the active swarms chose: each swarm searches its joint in
+//! leg-axis coordinates (see [`Coords`]), which decouple the joints of one leg. [`evaluate`] turns
+//! them into joint angles and closes the chain exactly (GAIT.md "exact closure", by construction
+//! and by projection):
+//! 1. root leg, bottom up from its planted flat foot: ankle and knee are searched, the hip
+//!    follows so that the pelvis is level; in double support a pelvis the other leg cannot reach
+//!    is lowered until it can (projection);
+//! 2. other leg, top down from the pelvis: in double support it reaches its planted foot by
+//!    inverse kinematics (the eq. 10 residual is the miss distance, zero when reachable); in
+//!    single support its hip and knee are searched and the ankle follows so the foot stays flat.
+//!    A swing foot that comes within the landing tolerance of its target is projected onto the
+//!    ground (touchdown).
+
+use crate::model::coords::{Coords, knee_offset};
+use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
+use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
+use crate::model::kinematics::{
+    Body, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, hip_to_ankle, leg_inverse,
+};
+use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
+use crate::model::walker::Walker;
+use crate::model::zmp;
+
+/// Weight of the pelvis-height term, per (deviation / 5 % of the height)².
+pub const W_HEIGHT: f64 = 1.0;
+/// Weight of the motion term, per radian moved in one frame.
+pub const W_MOTION: f64 = 0.002;
+/// Weight of the swing foot's lateral error relative to its forward error.
+pub const W_LATERAL: f64 = 2.0;
+/// Weight of the swing sole's clearance error (in clearances) relative to its forward and lateral
+/// error (in step lengths).
+pub const W_CLEARANCE: f64 = 0.3;
+/// Weight of eq. 14 during the swing, per (distance / half the foot breadth)².
+pub const W_COM: f64 = 1.0;
+/// Where on its sine arch the swing sole's reference clearance starts: lift-off asks for
+/// `sin(π · LIFT_PHASE)` of the clearance at once, so the foot rises before it moves forward.
+pub const LIFT_PHASE: f64 = 0.25;
+/// Fraction of the swing's forward travel at which the reference clearance is back to zero: the
+/// foot arrives low and touches down within the landing tolerance.
+pub const ARCH_END: f64 = 0.95;
+/// In double support the leg that reaches its planted foot by inverse kinematics keeps at least
+/// this knee flexion, degrees: the pelvis is lowered rather than the leg locked straight.
+pub const MIN_IK_KNEE: f64 = 8.0;
+/// Rounding of the task norms at zero (in units of their scale).
+pub const SMOOTHING: f64 = 0.01;
+/// Fitness added to any candidate that violates a constraint, plus its excess.
+pub const INFEASIBLE: f64 = 10.0;
+
+/// The walker and the gait with the tolerances derived from them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The body.
+    pub walker: Walker,
+    /// The gait parameters.
+    pub gait: GaitParams,
+    /// Pelvis height the walk keeps, m.
+    pub stance_height: f64,
+    /// Single-sole margin the COM must reach before the swing foot may lift, m.
+    pub liftoff_margin: f64,
+    /// Horizontal distance to the landing point within which the swing foot touches down, m.
+    pub landing_xy: f64,
+    /// Sole height below which a swing foot near its target touches down, m.
+    pub landing_z: f64,
+    /// Horizontal distance from the landing point over which the swing foot's reference clearance
+    /// falls to zero, m.
+    pub landing_span: f64,
+    /// Horizontal distance from lift-off over which the reference clearance rises, m.
+    pub lift_span: f64,
+    /// The final centring ends when the COM is this close to the polygon centre, m.
+    pub centre_tolerance: f64,
+    /// Hip-to-ankle distance with the knee at `MIN_IK_KNEE`: the farthest the leg that reaches
+    /// its planted foot by inverse kinematics may be stretched, m.
+    pub ik_reach: f64,
+    /// The stability rule the swarms search under and the stability agent judges.
+    pub rule: ComRule,
+}
+
+impl Model {
+    /// The model of a walker walking this gait under this stability rule.
+    pub fn new(walker: Walker, gait: GaitParams, rule: ComRule) -> Self {
+        let (w, g) = (&walker, gait);
+        Self {
+            stance_height: w.stance_height(g.stance_knee),
+            liftoff_margin: g.min_margin + 0.5 * (0.5 * w.foot_breadth - g.min_margin),
+            landing_xy: 0.025 * g.step_length,
+            landing_z: 0.002 * w.height,
+            landing_span: 0.5 * g.step_length,
+            lift_span: 0.25 * g.step_length,
+            centre_tolerance: 0.1 * w.foot_breadth,
+            ik_reach: w.hip_ankle_distance(MIN_IK_KNEE.to_radians()),
+            rule,
+            walker,
+            gait,
+        }
+    }
+}
+
+/// What one frame's search is for (carried to the agents as a `protocol::FrameTask`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Task {
+    /// Frame.
+    pub frame: u32,
+    /// Step (1-based; 0 outside steps).
+    pub step: u32,
+    /// Support phase.
+    pub phase: Phase,
+    /// Task term.
+    pub goal: Goal,
+    /// Root leg.
+    pub root: Side,
+    /// Root foot's ankle.
+    pub root_ankle: Vec3,
+    /// Other planted ankle (double support).
+    pub other_ankle: Vec3,
+    /// COM target or landing point.
+    pub target: Vec3,
+    /// Memory particles.
+    pub memory: Pose,
+    /// Initial velocity scale per swarm (the transferred particle dynamics).
+    pub velocity_scale: [[f64; 2]; 6],
+    /// COM of the last two committed frames, `[n-1, n-2]`.
+    pub com_history: [Vec3; 2],
+}
+
+impl Task {
+    /// The swarms that search in this task, in the order of the hierarchy (GAIT.md): along the
+    /// root leg ankle then knee, along the swinging leg knee then hip. The others are derived by
+    /// closure.
+    pub fn active_joints(&self) -> Vec<JointId> {
+        let mut v = vec![JointId::new(self.root, Joint::Ankle), JointId::new(self.root, Joint::Knee)];
+        if self.phase == Phase::Single {
+            let s = self.root.other();
+            v.push(JointId::new(s, Joint::Knee));
+            v.push(JointId::new(s, Joint::Hip));
+        }
+        v
+    }
+}
+
+/// A constraint a candidate breaks: what the stability agent vetoes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Violation {
+    /// The reason.
+    pub reason: VetoReason,
+    /// The joint concerned, for limit and speed violations.
+    pub joint: Option<JointId>,
+    /// The offending value (angle, depth, residual, margin).
+    pub value: f64,
+}
+
+/// The zero-moment point of a candidate under the ZMP rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZmpEval {
+    /// Signed margin of the ZMP in the support polygon, m.
+    pub margin: f64,
+    /// Signed margin, in the same polygon, of the ZMP the walker would have if it held this
+    /// posture in the next frame (stopped at once), m. Keeping it inside keeps a hold possible:
+    /// a one-frame search cannot plan a deceleration, so it must never need one.
+    pub stop_margin: f64,
+    /// The same stop ZMP's margin in the root sole alone, m: a shift ends only once the walker
+    /// could stop over the sole it is about to stand on.
+    pub stop_root_margin: f64,
+}
+
+/// A completed, checked and scored candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// The complete pose (derived joints filled in).
+    pub pose: Pose,
+    /// Every point.
+    pub body: Body,
+    /// Whole-body COM.
+    pub com: Vec3,
+    /// Signed margin of the COM projection in the support polygon, m.
+    pub margin: f64,
+    /// Signed margin of the COM projection in the root sole alone, m.
+    pub root_margin: f64,
+    /// Eq. 14: distance of the COM projection from the support polygon's centroid, m.
+    pub eq14: f64,
+    /// The task term (dimensionless).
+    pub task: f64,
+    /// The fitness the swarms minimise.
+    pub fitness: f64,
+    /// Under the ZMP rule, the zero-moment point's margins.
+    pub zmp: Option<ZmpEval>,
+    /// The first constraint broken, if any.
+    pub violation: Option<Violation>,
+    /// The swing foot touched down in this candidate.
+    pub touchdown: bool,
+}
+
+fn planted(w: &Walker, leg: &mut LegPoints, ankle: Vec3) {
+    let (heel, toe) = flat_foot(w, ankle);
+    leg.ankle = ankle;
+    leg.heel = heel;
+    leg.toe = toe;
+}
+
+fn xy(v: &Vec3) -> P2 {
+    [v.x, v.y]
+}
+
+fn horizontal(a: &Vec3, b: &Vec3) -> f64 {
+    ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt()
+}
+
+/// Which point must stay inside the support polygon (by `min_margin`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ComRule {
+    /// GAIT.md's static stability: the COM projection.
+    Static,
+    /// Dynamic stability: the zero-moment point of the cart-table model ([`crate::model::zmp`]) at the
+    /// walk's own timing, from the candidate's COM and the two committed before it.
+    Zmp {
+        /// Gravity, m/s².
+        gravity: f64,
+    },
+}
+
+/// Completes, checks and scores one candidate (see the module doc) under the model's stability
+/// rule, so the swarms search for what the stability agent accepts.
+pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
+    evaluate_with(m, t, candidate, m.rule)
+}
+
+/// [`evaluate`] under a COM rule.
+pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> Evaluation {
+    let Closed { pose, body, pelvis, residual, touchdown } = close_chain(m, t, candidate);
+    let com = centre_of_mass(&m.walker, &body);
+    let Judged { margin, root_margin, eq14, zmp } = judge(m, t, &body, &com, rule);
+    let judged = match zmp {
+        None => (margin, VetoReason::OutsidePolygon),
+        Some(z) => (z.margin.min(z.stop_margin), VetoReason::ZmpOutside),
+    };
+    let (violation, excess) = constraints(m, t, &pose, &body, judged, residual);
+
+    let mut motion = 0.0;
+    for j in 0..6 {
+        motion += (pose.q[j][0] - t.memory.q[j][0]).abs() + (pose.q[j][1] - t.memory.q[j][1]).abs();
+    }
+    let task = task_term(m, t, &body, &com, eq14, touchdown);
+    let h = m.walker.height;
+    let mut fitness = task + W_HEIGHT * ((pelvis.z - m.stance_height) / (0.05 * h)).powi(2) + W_MOTION * motion;
+    if violation.is_some() {
+        fitness += INFEASIBLE + excess;
+    }
+    if !fitness.is_finite() {
+        fitness = f64::MAX;
+    }
+    Evaluation { pose, body, com, margin, root_margin, eq14, task, fitness, zmp, violation, touchdown }
+}
+
+/// A candidate with its chain closed: both legs' angles and every point, the planted feet flat.
+struct Closed {
+    pose: Pose,
+    body: Body,
+    pelvis: Vec3,
+    /// Eq. 10's residual: how far a planted foot is missed, m.
+    residual: f64,
+    touchdown: bool,
+}
+
+/// Closes the chain of a candidate (steps 1 and 2 of the module doc).
+fn close_chain(m: &Model, t: &Task, candidate: &Coords) -> Closed {
+    let w = &m.walker;
+    let root = t.root;
+    let other = root.other();
+    let ra = candidate[JointId::new(root, Joint::Ankle).index()];
+    let rk = candidate[JointId::new(root, Joint::Knee).index()][0];
+    let mut root_leg = LegAngles::flat_from_hip(ra[0] + knee_offset(w, rk), -ra[1], rk);
+    let root_hip = t.root_ankle - hip_to_ankle(w, root, &root_leg);
+    let mut pelvis = root_hip - hip_offset(w, root);
+    let mut residual = 0.0;
+    if t.phase == Phase::Double {
+        // Projection: a pelvis the other leg cannot reach without straightening past
+        // `MIN_IK_KNEE` is lowered until it can, and the root leg solved again for it.
+        let r = t.other_ankle - (pelvis + hip_offset(w, other));
+        let reach = m.ik_reach;
+        let rxy2 = r.x * r.x + r.y * r.y;
+        if r.norm() > reach && rxy2 < reach * reach && r.z < 0.0 {
+            pelvis.z -= -(reach * reach - rxy2).sqrt() - r.z;
+            let (a, res) = leg_inverse(w, root, pelvis + hip_offset(w, root), t.root_ankle);
+            root_leg = a;
+            residual += res;
+        }
+    }
+    let other_hip = pelvis + hip_offset(w, other);
+
+    let mut touchdown = false;
+    let mut other_planted = None;
+    let other_leg = match t.phase {
+        Phase::Double => {
+            let (a, r) = leg_inverse(w, other, other_hip, t.other_ankle);
+            residual += r;
+            other_planted = Some(t.other_ankle);
+            a
+        }
+        Phase::Single => {
+            let h = candidate[JointId::new(other, Joint::Hip).index()];
+            let k = candidate[JointId::new(other, Joint::Knee).index()][0];
+            let a = LegAngles::flat_from_hip(h[0] + knee_offset(w, k), h[1], k);
+            let ankle = other_hip + hip_to_ankle(w, other, &a);
+            let near = horizontal(&ankle, &t.target) <= m.landing_xy;
+            if t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
+                let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
+                let (a2, r) = leg_inverse(w, other, other_hip, down);
+                residual += r;
+                touchdown = true;
+                other_planted = Some(down);
+                a2
+            } else {
+                a
+            }
+        }
+    };
+    let mut pose = Pose::default();
+    pose.set_leg(root, root_leg);
+    pose.set_leg(other, other_leg);
+    let mut body = body_from_pelvis(w, pelvis, &pose);
+    planted(w, &mut body.legs[root.index()], t.root_ankle);
+    if let Some(a) = other_planted {
+        planted(w, &mut body.legs[other.index()], a);
+    }
+    Closed { pose, body, pelvis, residual, touchdown }
+}
+
+/// Where a candidate's COM (and, under the ZMP rule, its ZMP) stands in the support polygon.
+struct Judged {
+    margin: f64,
+    root_margin: f64,
+    eq14: f64,
+    zmp: Option<ZmpEval>,
+}
+
+fn judge(m: &Model, t: &Task, body: &Body, com: &Vec3, rule: ComRule) -> Judged {
+    let (poly, root_poly) = support(&m.walker, t, body);
+    let c = xy(com);
+    let margin = poly.margin(c);
+    let root_margin = match t.phase {
+        Phase::Double => root_poly.margin(c),
+        Phase::Single => margin,
+    };
+    let centre = poly.centroid();
+    let eq14 = ((c[0] - centre[0]).powi(2) + (c[1] - centre[1]).powi(2)).sqrt();
+    let zmp = match rule {
+        ComRule::Static => None,
+        ComRule::Zmp { gravity } => {
+            // Frame 0 has no history: the walker stood still.
+            let [p1, p2] = if t.frame == 0 { [*com, *com] } else { t.com_history };
+            let dt = m.gait.dt;
+            let z = zmp::zmp(com, &p1, &p2, dt, gravity);
+            // Holding this posture in the next frame stops the COM at once: the ZMP of that stop.
+            let stop = zmp::zmp(com, com, &p1, dt, gravity);
+            Some(ZmpEval {
+                margin: poly.margin(z),
+                stop_margin: poly.margin(stop),
+                stop_root_margin: root_poly.margin(stop),
+            })
+        }
+    };
+    Judged { margin, root_margin, eq14, zmp }
+}
+
+/// The task term of the phase (dimensionless). Every term is smooth (a norm rounded at zero, or a
+/// square), so that the swarms, each moving one joint in the context of the others, never meet a
+/// kink that no single joint can get over; the task terms are norms, so their pull does not fade
+/// near the goal.
+fn task_term(m: &Model, t: &Task, body: &Body, com: &Vec3, eq14: f64, touchdown: bool) -> f64 {
+    let w = &m.walker;
+    let half_breadth = 0.5 * w.foot_breadth;
+    match t.goal {
+        Goal::Shift | Goal::Centre => {
+            ((horizontal(com, &t.target) / half_breadth).powi(2) + SMOOTHING * SMOOTHING).sqrt()
+        }
+        Goal::Swing => {
+            let ankle = body.legs[t.root.other().index()].ankle;
+            let span = (t.target.x - t.other_ankle.x).abs().max(0.25 * m.gait.step_length);
+            let progress = (1.0 - (t.target.x - ankle.x) / span).clamp(0.0, 1.0);
+            let z_ref = m.gait.clearance
+                * (std::f64::consts::PI * (LIFT_PHASE + (1.0 - LIFT_PHASE) * (progress / ARCH_END).min(1.0))).sin();
+            let z = if touchdown { z_ref } else { ankle.z - w.ankle_height };
+            let l2 = m.gait.step_length.powi(2);
+            let e2 = ((t.target.x - ankle.x).powi(2) + W_LATERAL * (t.target.y - ankle.y).powi(2)) / l2;
+            let c = m.gait.clearance;
+            (e2 + SMOOTHING * SMOOTHING).sqrt()
+                + W_CLEARANCE * (((z - z_ref) / c).powi(2) + SMOOTHING * SMOOTHING).sqrt()
+                + W_COM * (eq14 / half_breadth).powi(2)
+        }
+    }
+}
+
+/// The constraints a candidate breaks: the first (in the order checked) and the summed excess
+/// of all, normalised.
+#[derive(Default)]
+struct Tally {
+    first: Option<Violation>,
+    excess: f64,
+}
+
+impl Tally {
+    fn flag(&mut self, v: Violation, amount: f64) {
+        self.excess += amount;
+        if self.first.is_none() {
+            self.first = Some(v);
+        }
+    }
+}
+
+/// Checks every constraint of GAIT.md's invariants that a single frame can break. Returns the
+/// first violation (in the order of [`VetoReason`]'s severity used here) and the summed excess
+/// of all of them, normalised, which gives the swarms a slope back to feasibility.
+fn constraints(
+    m: &Model,
+    t: &Task,
+    pose: &Pose,
+    body: &Body,
+    (margin, outside): (f64, VetoReason),
+    residual: f64,
+) -> (Option<Violation>, f64) {
+    let w = &m.walker;
+    let finite3 = |p: &Vec3| p.iter().all(|c| c.is_finite());
+    let finite = pose.q.iter().flatten().all(|v| v.is_finite())
+        && finite3(&body.pelvis)
+        && finite3(&body.neck)
+        && body.legs.iter().all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3));
+    if !finite {
+        return (Some(Violation { reason: VetoReason::NonFinite, joint: None, value: f64::NAN }), 1e6);
+    }
+    let mut tally = Tally::default();
+    if residual > 1e-9 {
+        let v = Violation { reason: VetoReason::KinematicInconsistency, joint: None, value: residual };
+        tally.flag(v, residual / w.height);
+    }
+    joint_constraints(m, t, pose, &mut tally);
+    for leg in &body.legs {
+        let low = leg.heel.z.min(leg.toe.z);
+        if low < -1e-9 {
+            tally.flag(Violation { reason: VetoReason::GroundPenetration, joint: None, value: low }, -low / w.height);
+        }
+    }
+    let [l, r] = &body.legs;
+    let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth) - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
+    if gap <= 0.0 {
+        tally.flag(Violation { reason: VetoReason::FeetCrossing, joint: None, value: gap }, -gap / w.height + 1e-3);
+    }
+    if margin < m.gait.min_margin {
+        let v = Violation { reason: outside, joint: None, value: margin };
+        tally.flag(v, (m.gait.min_margin - margin) / w.height);
+    }
+    (tally.first, tally.excess)
+}
+
+/// Joint limits, then joint speeds against the memory particles.
+fn joint_constraints(m: &Model, t: &Task, pose: &Pose, tally: &mut Tally) {
+    for id in JointId::ALL {
+        let lim = m.walker.limits.of(id.joint);
+        let q = pose.joint(id);
+        for d in 0..2 {
+            let [lo, hi] = lim[d];
+            let out = (lo - q[d]).max(q[d] - hi);
+            if out > 1e-12 {
+                tally.flag(Violation { reason: VetoReason::JointLimit, joint: Some(id), value: q[d] }, out);
+            }
+        }
+    }
+    let step = m.gait.max_joint_step();
+    for id in JointId::ALL {
+        let (q, q0) = (pose.joint(id), t.memory.joint(id));
+        for d in 0..2 {
+            let out = (q[d] - q0[d]).abs() - step;
+            if out > 1e-12 {
+                tally.flag(Violation { reason: VetoReason::JointSpeed, joint: Some(id), value: q[d] - q0[d] }, out);
+            }
+        }
+    }
+}
+
+/// The support polygon of a completed body under a task, and the root sole's alone.
+pub fn support(w: &Walker, t: &Task, body: &Body) -> (Polygon, Polygon) {
+    let fb = w.foot_breadth;
+    let r = &body.legs[t.root.index()];
+    let root_sole = sole_corners(&r.heel, &r.toe, fb);
+    let root_poly = support_polygon(&[root_sole]);
+    let poly = match t.phase {
+        Phase::Double => {
+            let o = &body.legs[t.root.other().index()];
+            support_polygon(&[root_sole, sole_corners(&o.heel, &o.toe, fb)])
+        }
+        Phase::Single => root_poly,
+    };
+    (poly, root_poly)
+}
+
+/// The initial standing posture: feet side by side under the hips, ankles at `y = ±inter_hip/2`
+/// on the line `x = 0`, pelvis above their midpoint at the stance height.
+pub fn initial_pose(m: &Model) -> (Pose, [Vec3; 2]) {
+    let w = &m.walker;
+    let pelvis = Vec3::new(0.0, 0.0, m.stance_height);
+    let mut pose = Pose::default();
+    let mut ankles = [Vec3::zeros(); 2];
+    for side in Side::BOTH {
+        let ankle = Vec3::new(0.0, side.sign() * 0.5 * w.inter_hip, w.ankle_height);
+        let (a, _) = leg_inverse(w, side, pelvis + hip_offset(w, side), ankle);
+        pose.set_leg(side, a);
+        ankles[side.index()] = ankle;
+    }
+    (pose, ankles)
+}
+
+/// Centre of a planted sole whose ankle is at `ankle`.
+pub fn sole_centre(w: &Walker, ankle: &Vec3) -> Vec3 {
+    Vec3::new(ankle.x + w.ankle_to_sole_centre(), ankle.y, 0.0)
+}
+
+/// Centroid of the hull of two planted soles.
+pub fn double_centre(w: &Walker, a: &Vec3, b: &Vec3) -> Vec3 {
+    let (ha, ta) = flat_foot(w, *a);
+    let (hb, tb) = flat_foot(w, *b);
+    let p = support_polygon(&[sole_corners(&ha, &ta, w.foot_breadth), sole_corners(&hb, &tb, w.foot_breadth)]);
+    let c = p.centroid();
+    Vec3::new(c[0], c[1], 0.0)
+}

@@ -1,0 +1,161 @@
+//! Coordinator → agent: the messages the coordinator sends to the swarms, the stability agent and
+//! the controllers. Field order is part of the protocol.
+
+use serde::{Deserialize, Serialize};
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
+
+use crate::model::joint::{Pose, Vec3};
+use crate::model::objective::Task;
+use crate::protocol::decode::{Malformed, decode_goal, decode_phase, decode_side};
+
+/// Coordinator → every swarm and the stability agent: a new frame (or a new attempt at one).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
+#[repr(C)]
+pub struct FrameTask {
+    /// Frame number being searched.
+    pub frame: u32,
+    /// Step number, 1-based; 0 before the first step and after the last.
+    pub step: u32,
+    /// Attempt at this frame (0, then 1, 2, … after vetoes).
+    pub attempt: u32,
+    /// [`Phase`](crate::model::gait::Phase) as a byte.
+    pub phase: u8,
+    /// [`Goal`](crate::model::gait::Goal) as a byte.
+    pub goal: u8,
+    /// The leg whose planted foot roots the kinematic chain ([`Side`](crate::model::joint::Side) as a byte): the support leg
+    /// in single support, the leg the COM moves onto in double support.
+    pub root: u8,
+    /// Padding, zero.
+    pub reserved: u8,
+    /// Ankle of the root leg's planted foot, m.
+    pub root_ankle: [f64; 3],
+    /// Ankle of the other planted foot (double support); unused in single support.
+    pub other_ankle: [f64; 3],
+    /// COM target (shift, centre) or landing point of the swing ankle (swing), m.
+    pub target: [f64; 3],
+    /// The committed pose: every joint's memory particle.
+    pub memory: [[f64; 2]; 6],
+    /// Per swarm, the scale of its particles' initial velocities (rad per iteration): the
+    /// particle dynamics handed over from the mirrored swarm at a change of support.
+    pub velocity_scale: [[f64; 2]; 6],
+    /// The COM of the last two committed frames (`[n-1, n-2]`), m: the trajectory's own timing,
+    /// from which a dynamic stability agent takes the COM acceleration.
+    pub com_history: [[f64; 3]; 2],
+}
+
+impl FrameTask {
+    /// The message that carries `task` at this attempt.
+    pub fn new(task: &Task, attempt: u32) -> Self {
+        let a = |v: Vec3| [v.x, v.y, v.z];
+        FrameTask {
+            frame: task.frame,
+            step: task.step,
+            attempt,
+            phase: task.phase as u8,
+            goal: task.goal as u8,
+            root: task.root as u8,
+            reserved: 0,
+            root_ankle: a(task.root_ankle),
+            other_ankle: a(task.other_ankle),
+            target: a(task.target),
+            memory: task.memory.q,
+            velocity_scale: task.velocity_scale,
+            com_history: [a(task.com_history[0]), a(task.com_history[1])],
+        }
+    }
+
+    /// The memory particles as a pose.
+    pub fn memory_pose(&self) -> Pose {
+        Pose { q: self.memory }
+    }
+}
+
+impl TryFrom<&FrameTask> for Task {
+    type Error = Malformed;
+    fn try_from(t: &FrameTask) -> Result<Self, Malformed> {
+        let v = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
+        Ok(Self {
+            frame: t.frame,
+            step: t.step,
+            phase: decode_phase(t.phase)?,
+            goal: decode_goal(t.goal)?,
+            root: decode_side(t.root)?,
+            root_ankle: v(t.root_ankle),
+            other_ankle: v(t.other_ankle),
+            target: v(t.target),
+            memory: Pose { q: t.memory },
+            velocity_scale: t.velocity_scale,
+            com_history: [v(t.com_history[0]), v(t.com_history[1])],
+        })
+    }
+}
+
+/// Coordinator → one swarm: run one round of search in this context.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
+#[repr(C)]
+pub struct SearchRequest {
+    /// Frame.
+    pub frame: u32,
+    /// Attempt.
+    pub attempt: u32,
+    /// Round within the frame.
+    pub round: u32,
+    /// Which swarm ([`JointId::index`](crate::model::joint::JointId::index)).
+    pub joint: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 3],
+    /// The current candidate in search coordinates: the other swarms' bests so far (GAIT.md's
+    /// bottom-to-top flow).
+    pub context: [[f64; 2]; 6],
+}
+
+/// Coordinator → stability agent: the candidate posture of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
+#[repr(C)]
+pub struct Proposal {
+    /// Frame.
+    pub frame: u32,
+    /// Attempt.
+    pub attempt: u32,
+    /// Which of the attempt's arbitrated postures this is (0 the first choice, then the next
+    /// candidates after vetoes).
+    pub candidate: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// Candidate in search coordinates (only the searched joints matter; the rest follow by
+    /// closure).
+    pub coords: [[f64; 2]; 6],
+}
+
+/// Coordinator → every swarm: this pose is committed; move the memory particles.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
+#[repr(C)]
+pub struct Commit {
+    /// Frame committed.
+    pub frame: u32,
+    /// Padding, zero.
+    pub reserved: u32,
+    /// The complete pose, joints derived by closure included.
+    pub pose: [[f64; 2]; 6],
+}
+
+/// Coordinator → one controller: the frame being searched and the swarms' candidate for it; answer
+/// with a [`Command`]. The request carries the whole task, so a controller keeps no state between
+/// requests (a restarted controller answers as the one it replaces).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
+#[repr(C)]
+pub struct CommandRequest {
+    /// The frame's task, its memory particles being the committed pose.
+    pub task: FrameTask,
+    /// The controller's index in the configuration's `[[controller]]` list.
+    pub controller: u8,
+    /// The joints it claims ([`JointMask`](crate::model::joint::JointMask)).
+    pub claims: u8,
+    /// The joints searched in this frame ([`JointMask`](crate::model::joint::JointMask)); the others follow by closure.
+    pub active: u8,
+    /// Padding, zero.
+    pub reserved: [u8; 5],
+    /// The swarms' candidate for this frame, in search coordinates.
+    pub context: [[f64; 2]; 6],
+}
+

@@ -1,0 +1,138 @@
+//! Reading a run directory: `trajectory.csv` as rows of points and angles, `summary.json` as a
+//! JSON document. Used by every tool (`check`, `plot`, `compare`, `inspect`, `zmp`).
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use crate::model::joint::Vec3;
+use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
+use crate::rundir::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY};
+
+/// Why a run directory could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// A file is missing or unreadable.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A file does not have the expected form.
+    #[error("{path}: {message}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// The text of `dir/name`.
+pub fn read_text(dir: &Path, name: &str) -> Result<String, ReadError> {
+    let path = dir.join(name);
+    std::fs::read_to_string(&path).map_err(|source| ReadError::Io { path: path.display().to_string(), source })
+}
+
+/// A run's `summary.json`.
+pub fn read_summary(dir: &Path) -> Result<Value, ReadError> {
+    serde_json::from_str(&read_text(dir, SUMMARY)?)
+        .map_err(|e| ReadError::Format { path: SUMMARY.into(), message: e.to_string() })
+}
+
+/// The number at `path` in a JSON document read from `file`.
+pub fn summary_f64(v: &Value, path: &[&str], file: &str) -> Result<f64, ReadError> {
+    let mut cur = v;
+    for p in path {
+        cur = cur
+            .get(p)
+            .ok_or_else(|| ReadError::Format { path: file.into(), message: format!("missing {}", path.join(".")) })?;
+    }
+    cur.as_f64()
+        .ok_or_else(|| ReadError::Format { path: file.into(), message: format!("{} is not a number", path.join(".")) })
+}
+
+/// One row of `trajectory.csv`, as written.
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// Frame number.
+    pub frame: i64,
+    /// Time, s.
+    pub t: f64,
+    /// `double` or `single`.
+    pub phase: String,
+    /// `left`, `right` or `both`.
+    pub support: String,
+    /// Pelvis, neck, then left hip, knee, ankle, heel, toe, then the same on the right.
+    pub p: [Vec3; 12],
+    /// The ten joint angles in CSV order, degrees.
+    pub angles: [f64; 10],
+    /// COM.
+    pub com: Vec3,
+    /// Margin, m.
+    pub margin: f64,
+}
+
+/// The support polygon of a written row, from its written sole points (`None` for a support
+/// that is not `left`, `right` or `both`).
+pub fn support_of(r: &Row, foot_breadth: f64) -> Option<Polygon> {
+    let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], foot_breadth);
+    let soles: Vec<[P2; 4]> = match r.support.as_str() {
+        "left" => vec![sole(L)],
+        "right" => vec![sole(R)],
+        "both" => vec![sole(L), sole(R)],
+        _ => return None,
+    };
+    Some(support_polygon(&soles))
+}
+
+/// Reads a run's `trajectory.csv`.
+pub fn read_trajectory(dir: &Path) -> Result<Vec<Row>, ReadError> {
+    let text = read_text(dir, TRAJECTORY)?;
+    parse_trajectory(&text, TRAJECTORY)
+}
+
+/// Parses the text of a `trajectory.csv`; `file` names it in errors.
+pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
+    let mut lines = text.lines();
+    let header = lines.next().ok_or_else(|| ReadError::Format { path: file.into(), message: "empty file".into() })?;
+    if !header.starts_with(HEADER) {
+        return Err(ReadError::Format {
+            path: file.into(),
+            message: "the header does not start with GAIT.md's columns".into(),
+        });
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let c: Vec<&str> = line.split(',').collect();
+        let bad = |m: String| ReadError::Format { path: file.into(), message: format!("line {}: {m}", i + 2) };
+        if c.len() < 55 {
+            return Err(bad(format!("{} columns, expected at least 55", c.len())));
+        }
+        let f = |k: usize| -> Result<f64, ReadError> {
+            c[k].parse::<f64>().map_err(|_| bad(format!("column {} is {:?}, not a number", k + 1, c[k])))
+        };
+        let mut p = [Vec3::zeros(); 12];
+        for (k, pt) in p.iter_mut().enumerate() {
+            *pt = Vec3::new(f(4 + 3 * k)?, f(5 + 3 * k)?, f(6 + 3 * k)?);
+        }
+        let mut angles = [0.0; 10];
+        for (k, a) in angles.iter_mut().enumerate() {
+            *a = f(40 + k)?;
+        }
+        rows.push(Row {
+            frame: c[0].parse().map_err(|_| bad(format!("frame {:?} is not an integer", c[0])))?,
+            t: f(1)?,
+            phase: c[2].to_string(),
+            support: c[3].to_string(),
+            p,
+            angles,
+            com: Vec3::new(f(50)?, f(51)?, f(52)?),
+            margin: f(53)?,
+        });
+    }
+    Ok(rows)
+}
+

@@ -1,0 +1,225 @@
+//! Writing a run directory: `trajectory.csv`, `summary.json`, or `incomplete.json` for a run that
+//! did not finish. Every file goes through [`write_atomic`], so a reader never sees half a file.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde_json::{Value, json};
+
+use crate::config::{RunConfig, StabilityModel};
+use crate::model::gait::VetoReason;
+use crate::model::joint::Vec3;
+use crate::model::kinematics::Body;
+use crate::model::walk::{FrameRecord, Walk};
+use crate::model::walker::Walker;
+use crate::rundir::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, write_atomic};
+
+fn push3(s: &mut String, v: &Vec3) {
+    // `{}` prints the shortest text that reads back to the same f64.
+    let _ = write!(s, ",{},{},{}", v.x, v.y, v.z);
+}
+
+/// One CSV row (no newline).
+pub fn row(f: &FrameRecord, dt: f64) -> String {
+    let mut s = String::with_capacity(1024);
+    let _ = write!(s, "{},{},{},{}", f.frame, f.frame as f64 * dt, f.phase.name(), f.support.name());
+    let b = &f.eval.body;
+    push3(&mut s, &b.pelvis);
+    push3(&mut s, &b.neck);
+    for leg in &b.legs {
+        for p in [&leg.hip, &leg.knee, &leg.ankle, &leg.heel, &leg.toe] {
+            push3(&mut s, p);
+        }
+    }
+    for a in f.eval.pose.flat10() {
+        let _ = write!(s, ",{}", a.to_degrees());
+    }
+    push3(&mut s, &f.eval.com);
+    let _ = write!(s, ",{},{}", f.eval.margin, f.eval.eq14);
+    s
+}
+
+/// The whole `trajectory.csv`.
+pub fn trajectory_csv(walk: &Walk, dt: f64) -> String {
+    let mut s = String::with_capacity(64 + walk.frames.len() * 1100);
+    s.push_str(HEADER);
+    s.push('\n');
+    for f in &walk.frames {
+        s.push_str(&row(f, dt));
+        s.push('\n');
+    }
+    s
+}
+
+/// Where the run came from and what it cost, for `summary.json`.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    /// Wall-clock seconds of the walk.
+    pub wall_s: f64,
+    /// "in-process" or "multi-process".
+    pub mode: &'static str,
+    /// Role, pid and peak RSS in kB of every agent process (empty in one process).
+    pub processes: Vec<(String, u32, Option<u64>)>,
+    /// Agent restarts.
+    pub restarts: u64,
+    /// The run's iceoryx2 prefix (empty in one process).
+    pub prefix: String,
+    /// Seconds of the walk itself: `wall_s` less process start-up and stop.
+    pub walk_s: f64,
+}
+
+impl RunInfo {
+    /// A one-process run.
+    pub fn in_process(wall_s: f64) -> Self {
+        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0, prefix: String::new(), walk_s: wall_s }
+    }
+}
+
+/// The `summary.json` document.
+pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Value {
+    let w = &cfg.walker;
+    let g = &cfg.gait;
+    let first = &walk.frames[0].eval.body;
+    let last = &walk.frames[walk.frames.len() - 1].eval.body;
+    let mid = |b: &Body| 0.5 * (b.legs[0].ankle.x + b.legs[1].ankle.x);
+    let full: Vec<f64> = walk.steps.iter().filter(|s| s.full).map(|s| s.length).collect();
+    let all: Vec<f64> = walk.steps.iter().map(|s| s.length).collect();
+    let lengths = if full.is_empty() { &all } else { &full };
+    let mean = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
+    let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
+    let mut by_reason = serde_json::Map::new();
+    for (i, r) in VetoReason::ALL.iter().enumerate() {
+        by_reason.insert(r.name().to_string(), json!(walk.stats.vetoes[i]));
+    }
+    json!({
+        "seed": cfg.seed,
+        "steps": walk.steps.len(),
+        "frames": walk.frames.len(),
+        "dt_s": g.dt,
+        "duration_s": (walk.frames.len().saturating_sub(1)) as f64 * g.dt,
+        "distance_m": mid(last) - mid(first),
+        "mean_step_length_m": mean,
+        "min_margin_m": min_margin,
+        "vetoes": walk.stats.total_vetoes(),
+        "vetoes_by_reason": by_reason,
+        "holds": walk.stats.holds,
+        "iterations": walk.stats.iterations,
+        "evaluations": walk.stats.evaluations,
+        "rounds": walk.stats.rounds,
+        "wall_s": info.wall_s,
+        "walk_s": info.walk_s,
+        "frames_per_s": walk.frames.len() as f64 / info.walk_s.max(1e-9),
+        "mode": info.mode,
+        "processes": info.processes.iter().map(|(role, pid, rss)| json!({"role": role, "pid": pid, "peak_rss_kb": rss})).collect::<Vec<_>>(),
+        "restarts": info.restarts,
+        "prefix": info.prefix,
+        "stability": {
+            "model": match cfg.stability.model { StabilityModel::Static => "static", StabilityModel::Zmp => "zmp" },
+            "gravity_m_s2": cfg.stability.gravity_m_s2,
+        },
+        "arbitration": { "tolerance_deg": cfg.arbitration.tolerance.to_degrees(), "swarm_rank": cfg.arbitration.swarm_rank },
+        "controllers": cfg.controllers.iter().map(|c| json!({"name": c.name, "claims": c.claims.names(), "rank": c.rank, "command": c.command})).collect::<Vec<_>>(),
+        "walker": walker_json(w),
+        "gait": gait_json(cfg),
+        "swarm": swarm_json(cfg),
+        "step_records": walk.steps.iter().map(|s| json!({
+            "step": s.step,
+            "swing": s.swing.name(),
+            "length_m": s.length,
+            "travel_m": s.travel,
+            "swing_frames": s.swing_frames,
+            "shift_frames": s.shift_frames,
+            "full": s.full,
+        })).collect::<Vec<_>>(),
+    })
+}
+
+/// Marks a run directory as incomplete: `incomplete.json` says why and how far the walk got, and
+/// no `trajectory.csv` or `summary.json` that could pass for a whole run is left in it.
+pub fn write_incomplete(
+    dir: &Path,
+    reason: &str,
+    frames: usize,
+    prefix: &str,
+    partial: Option<&str>,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for stale in [TRAJECTORY, SUMMARY] {
+        let _ = std::fs::remove_file(dir.join(stale));
+    }
+    if let Some(csv) = partial {
+        write_atomic(dir, PARTIAL, csv.as_bytes())?;
+    }
+    let doc = json!({ "complete": false, "reason": reason, "frames_committed": frames, "prefix": prefix });
+    write_atomic(dir, INCOMPLETE, format!("{doc:#}\n").as_bytes())
+}
+
+/// Writes the run directory (created if missing).
+pub fn write_run(dir: &Path, cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let summary = serde_json::to_string_pretty(&summary(cfg, walk, info)).map_err(std::io::Error::other)?;
+    let _ = std::fs::remove_file(dir.join(INCOMPLETE));
+    let _ = std::fs::remove_file(dir.join(PARTIAL));
+    write_atomic(dir, TRAJECTORY, trajectory_csv(walk, cfg.gait.dt).as_bytes())?;
+    write_atomic(dir, SUMMARY, format!("{summary}\n").as_bytes())
+}
+
+/// The walker as `summary.json` records it: every length, fraction and limit actually used.
+fn walker_json(w: &Walker) -> Value {
+    let deg = |v: [f64; 2]| [v[0].to_degrees(), v[1].to_degrees()];
+    json!({
+        "height_m": w.height,
+        "mass_kg": w.mass,
+        "foot_length_m": w.foot_length,
+        "foot_breadth_m": w.foot_breadth,
+        "shank_m": w.shank,
+        "thigh_m": w.thigh,
+        "ankle_height_m": w.ankle_height,
+        "leg_length_m": w.leg_length,
+        "inter_hip_m": w.inter_hip,
+        "hat_m": w.hat,
+        "heel_to_ankle_m": w.heel_to_ankle,
+        "length_fractions": w.length_fractions,
+        "mass_fractions": w.mass_fractions,
+        "com_fractions": w.com_fractions,
+        "segment_mass_kg": w.segment_mass,
+        "joint_limits_deg": {
+            "hip_pitch": deg(w.limits.hip_pitch),
+            "hip_roll": deg(w.limits.hip_roll),
+            "knee_pitch": deg(w.limits.knee_pitch),
+            "ankle_pitch": deg(w.limits.ankle_pitch),
+            "ankle_roll": deg(w.limits.ankle_roll),
+        },
+    })
+}
+
+/// The resolved gait parameters, in the units of the configuration.
+fn gait_json(cfg: &RunConfig) -> Value {
+    let g = &cfg.gait;
+    json!({
+        "steps": g.steps,
+        "step_length_m": g.step_length,
+        "clearance_m": g.clearance,
+        "dt_s": g.dt,
+        "min_margin_m": g.min_margin,
+        "max_joint_speed_deg_s": g.max_joint_speed.to_degrees(),
+        "stance_knee_deg": g.stance_knee.to_degrees(),
+        "first_swing": g.first_swing,
+    })
+}
+
+/// The resolved swarm parameters.
+fn swarm_json(cfg: &RunConfig) -> Value {
+    json!({
+        "particles": cfg.swarm.particles,
+        "iterations": cfg.swarm.iterations,
+        "rounds": cfg.swarm.rounds,
+        "variant": cfg.swarm.pso.variant,
+        "inertia": cfg.swarm.pso.inertia,
+        "chi": cfg.swarm.pso.chi,
+        "c1": cfg.swarm.pso.c1,
+        "c2": cfg.swarm.pso.c2,
+        "topology": cfg.swarm.pso.topology,
+        "search_step_deg": cfg.swarm.search_step_rad.to_degrees(),
+    })
+}

@@ -1,0 +1,368 @@
+//! Agent processes: the host loop that runs one agent's state machine over the transport, and
+//! the coordinator's [`Bus`] over it ([`ProcessBus`]). The binaries under `agents/` only parse
+//! their arguments and call [`agent_main`].
+//!
+//! Every agent blocks on its wake-up listener between messages (no spinning). An agent exits on
+//! a `Stop` from the launcher; it dies with the launcher (the launcher sets the parent-death
+//! signal before exec), and it exits by itself when its parent is gone (re-parented to init).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use tracing::{info, warn};
+
+use crate::agents::coordinator::WalkError;
+use crate::agents::registry::{self, AgentKind};
+use crate::agents::{Addr, Agent, AgentError};
+use crate::config::{self, RunConfig};
+use crate::model::joint::JointId;
+use crate::protocol::{Control, ControlKind, Msg};
+use crate::runtime::process_bus::coordinator_process;
+use crate::runtime::trace::{self, TraceGuard};
+use crate::runtime::transport::{
+    CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, publish,
+    publish_unknown,
+};
+
+/// How long an agent waits on its listener before it checks that its parent is alive.
+const IDLE_CHECK: Duration = Duration::from_millis(500);
+
+/// The command line every agent binary takes.
+#[derive(Debug, Clone, Parser)]
+#[command(about = "An iziman agent process; started by `iziman run`, not by hand.")]
+pub struct AgentArgs {
+    /// The run's iceoryx2 prefix.
+    #[arg(long)]
+    pub prefix: String,
+    /// The run's configuration file.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The run seed (overrides the file's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The agent's slot: 0 to 5 a joint swarm, 6 the stability agent, 7 the coordinator.
+    #[arg(long)]
+    pub slot: usize,
+    /// Log filter (`RUST_LOG` syntax).
+    #[arg(long = "agent-log")]
+    pub log: Option<String>,
+    /// Where to write this agent's JSON trace (`DIR/trace`).
+    #[arg(long)]
+    pub trace_dir: Option<PathBuf>,
+    /// Filter of the JSON trace (default `info`).
+    #[arg(long)]
+    pub trace_log: Option<String>,
+    /// Which built-in agent to run (default: the one the slot and the configuration name).
+    #[arg(long, value_enum, hide = true)]
+    pub kind: Option<AgentKind>,
+}
+
+/// The index of the controller in `slot`, if it is a controller's slot.
+pub fn controller_index(slot: usize) -> Option<usize> {
+    slot.checked_sub(CONTROLLERS)
+}
+
+/// The name of the role in a slot, with the controllers' names from the configuration.
+pub fn role_name(cfg: &RunConfig, slot: usize) -> String {
+    match controller_index(slot).and_then(|i| cfg.controllers.get(i)) {
+        Some(c) => format!("controller-{}", c.name),
+        None => slot_name(slot),
+    }
+}
+
+impl AgentArgs {
+    /// The validated configuration, with the seed override applied.
+    pub fn run_config(&self) -> Result<RunConfig, config::ConfigError> {
+        let mut cfg = config::load(&self.config)?;
+        if let Some(s) = self.seed {
+            cfg.seed = s;
+        }
+        Ok(cfg)
+    }
+}
+
+/// The name of the agent in a slot.
+pub fn slot_name(slot: usize) -> String {
+    match slot {
+        s if s < 6 => Addr::Swarm(JointId::ALL[s]).name(),
+        STABILITY => "stability".into(),
+        COORDINATOR => "coordinator".into(),
+        LAUNCHER => "launcher".into(),
+        s => format!("controller-{}", s - CONTROLLERS),
+    }
+}
+
+/// Why an agent process stopped other than by a `Stop`.
+#[derive(Debug, thiserror::Error)]
+pub enum HostError {
+    /// Bad arguments or configuration.
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// The walk failed (coordinator only).
+    #[error(transparent)]
+    Walk(#[from] WalkError),
+    /// The launcher went away.
+    #[error("the launcher is gone")]
+    Orphaned,
+    /// Bad arguments.
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// True when this process's parent is gone (it was re-parented to init).
+pub(crate) fn orphaned() -> bool {
+    // SAFETY: getppid has no preconditions.
+    unsafe { libc::getppid() == 1 }
+}
+
+/// Sets up tracing for an agent process: stderr (shared with the launcher) and, when the
+/// launcher asks for it, the agent's JSON trace file named after `role`.
+pub fn init_agent_tracing(args: &AgentArgs, role: &str) -> TraceGuard {
+    trace::init(role, &args.prefix, args.log.as_deref(), args.trace_dir.as_deref(), args.trace_log.as_deref())
+}
+
+/// The ports of an agent: its inbox, its outbox, the coordinator's and the launcher's wake-ups.
+pub struct AgentPorts {
+    t: Transport,
+    inbox: Inlet,
+    out: Pub,
+    coordinator: Waker,
+    launcher: Waker,
+    wake: Wakeup,
+}
+
+impl AgentPorts {
+    /// Opens the ports of `slot` and says hello to the launcher.
+    pub fn open(prefix: &str, slot: usize) -> Result<Self, TransportError> {
+        let t = Transport::new(prefix, slot, &slot_name(slot))?;
+        // A dead predecessor in this slot leaves its ports behind; free them first.
+        t.cleanup_dead();
+        let mut p = Self {
+            inbox: t.own_inlet()?,
+            out: t.own_outlet()?,
+            coordinator: t.notifier(COORDINATOR)?,
+            launcher: t.notifier(LAUNCHER)?,
+            wake: t.wakeup()?,
+            t,
+        };
+        let seq = p.t.next_seq();
+        let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
+        publish(&p.out, &[&p.launcher], slot, seq, &hello)?;
+        Ok(p)
+    }
+
+    /// Sends to the coordinator.
+    pub fn reply(&mut self, msg: &Msg) -> Result<(), TransportError> {
+        let seq = self.t.next_seq();
+        publish(&self.out, &[&self.coordinator], self.t.slot(), seq, msg)
+    }
+
+    /// Sends a sample of an unknown kind to the coordinator (fault injection).
+    pub fn send_unknown_kind(&mut self) -> Result<(), TransportError> {
+        let seq = self.t.next_seq();
+        publish_unknown(&self.out, &[&self.coordinator], self.t.slot(), seq)
+    }
+
+    /// Waits for the next batch of messages; `Ok(None)` when a `Stop` came.
+    pub fn next_batch(&mut self) -> Result<Option<Vec<Msg>>, HostError> {
+        loop {
+            let mut batch = Vec::new();
+            while let Some(w) = self.inbox.receive()? {
+                match w.decode() {
+                    Some(Msg::Control(c)) if c.kind() == Ok(ControlKind::Stop) => return Ok(None),
+                    Some(m) => batch.push(m),
+                    None => warn!(kind = w.kind, from = w.from, "an unknown message kind was dropped"),
+                }
+            }
+            if !batch.is_empty() {
+                return Ok(Some(batch));
+            }
+            if !self.wake.wait(IDLE_CHECK)? && orphaned() {
+                return Err(HostError::Orphaned);
+            }
+        }
+    }
+}
+
+/// Where an agent's time goes: handling messages (working) or blocked on its listener
+/// (waiting). Reported once per phase of the walk (`phase work`) and at exit (`agent time`), so
+/// the trace stays small at the default level.
+#[derive(Debug)]
+pub struct WorkClock {
+    born: Instant,
+    busy: Duration,
+    messages: u64,
+    phase: Option<(u32, u8)>,
+    phase_start: Instant,
+    phase_busy: Duration,
+}
+
+impl Default for WorkClock {
+    fn default() -> Self {
+        let now = Instant::now();
+        Self { born: now, busy: Duration::ZERO, messages: 0, phase: None, phase_start: now, phase_busy: Duration::ZERO }
+    }
+}
+
+impl WorkClock {
+    fn close_phase(&mut self) {
+        if let Some((step, phase)) = self.phase.take() {
+            info!(
+                step,
+                phase = if phase == 0 { "double" } else { "single" },
+                busy_us = self.phase_busy.as_micros() as u64,
+                wall_us = self.phase_start.elapsed().as_micros() as u64,
+                "phase work"
+            );
+        }
+    }
+
+    /// Times one message.
+    pub fn handle(&mut self, agent: &mut dyn Agent, msg: &Msg) -> Result<Option<Msg>, AgentError> {
+        if let Msg::Task(t) = msg
+            && self.phase != Some((t.step, t.phase))
+        {
+            self.close_phase();
+            self.phase = Some((t.step, t.phase));
+            self.phase_start = Instant::now();
+            self.phase_busy = Duration::ZERO;
+        }
+        let start = Instant::now();
+        let r = agent.handle(msg);
+        let d = start.elapsed();
+        self.busy += d;
+        self.phase_busy += d;
+        self.messages += 1;
+        r
+    }
+
+    /// Reports the totals.
+    pub fn finish(&mut self) {
+        self.close_phase();
+        let wall = self.born.elapsed();
+        info!(
+            busy_s = self.busy.as_secs_f64(),
+            waiting_s = wall.saturating_sub(self.busy).as_secs_f64(),
+            messages = self.messages,
+            "agent time"
+        );
+    }
+}
+
+/// Serves one agent until `Stop`.
+pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostError> {
+    let mut clock = WorkClock::default();
+    let result = (|| {
+        while let Some(batch) = ports.next_batch()? {
+            for msg in batch {
+                match clock.handle(agent, &msg) {
+                    Ok(Some(reply)) => ports.reply(&reply)?,
+                    Ok(None) => {}
+                    // A message this agent cannot take is refused and traced; the coordinator's
+                    // deadline decides what happens next.
+                    Err(e) => warn!(error = %e, "message refused"),
+                }
+            }
+        }
+        Ok(())
+    })();
+    clock.finish();
+    result
+}
+
+/// `main` of the built-in agent binaries that the slot names (swarm, coordinator).
+pub fn agent_main() -> std::process::ExitCode {
+    run_agent_args(AgentArgs::parse())
+}
+
+/// `main` of the binary of one agent kind.
+pub fn agent_main_as(kind: AgentKind) -> std::process::ExitCode {
+    let mut args = AgentArgs::parse();
+    args.kind.get_or_insert(kind);
+    run_agent_args(args)
+}
+
+/// Runs the agent these arguments name (also `iziman agent …`).
+pub fn run_agent_args(args: AgentArgs) -> std::process::ExitCode {
+    run_with(&args, run_agent)
+}
+
+/// Runs `body` as an agent process: tracing named after the agent's role, errors on stderr, exit
+/// code 2 for bad arguments or configuration, 1 for any other failure.
+pub fn run_with(args: &AgentArgs, body: impl FnOnce(&AgentArgs) -> Result<(), HostError>) -> std::process::ExitCode {
+    let role = args.run_config().map(|c| role_name(&c, args.slot)).unwrap_or_else(|_| slot_name(args.slot));
+    let _trace = init_agent_tracing(args, &role);
+    match body(args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{role}: error: {e}");
+            std::process::ExitCode::from(match e {
+                HostError::Config(_) | HostError::Usage(_) => 2,
+                _ => 1,
+            })
+        }
+    }
+}
+
+/// The agent address of a slot the coordinator talks to (swarms, stability, controllers).
+pub fn addr_of_slot(slot: usize) -> Option<Addr> {
+    match slot {
+        s if s < 6 => Some(Addr::Swarm(JointId::ALL[s])),
+        STABILITY => Some(Addr::Stability),
+        s => controller_index(s).and_then(|i| u8::try_from(i).ok()).map(Addr::Controller),
+    }
+}
+
+/// The slot of an agent address.
+pub fn slot_of(a: Addr) -> usize {
+    match a {
+        Addr::Swarm(j) => j.index(),
+        Addr::Stability => STABILITY,
+        Addr::Controller(i) => CONTROLLERS + i as usize,
+    }
+}
+
+/// The kind of agent for these arguments: `--kind`, else what the slot and configuration name.
+pub fn kind_of(args: &AgentArgs, cfg: &RunConfig) -> Result<AgentKind, HostError> {
+    if let Some(k) = args.kind {
+        return Ok(k);
+    }
+    if args.slot == COORDINATOR {
+        return Ok(AgentKind::Coordinator);
+    }
+    addr_of_slot(args.slot)
+        .and_then(|a| AgentKind::at(cfg, a))
+        .ok_or_else(|| HostError::Usage(format!("invalid --slot {}: no built-in agent runs there", args.slot)))
+}
+
+/// The built-in agent these arguments name (not the coordinator).
+pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
+    let cfg = args.run_config()?;
+    let kind = kind_of(args, &cfg)?;
+    addr_of_slot(args.slot)
+        .and_then(|a| registry::build(kind, &cfg, a))
+        .ok_or_else(|| HostError::Usage(format!("invalid --slot {}: {kind:?} does not run there", args.slot)))
+}
+
+/// Opens the ports of the agent's slot and serves `agent` until `Stop`.
+pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostError> {
+    let mut ports = AgentPorts::open(&args.prefix, args.slot)?;
+    serve(agent, &mut ports)
+}
+
+fn run_agent(args: &AgentArgs) -> Result<(), HostError> {
+    let cfg = args.run_config()?;
+    if kind_of(args, &cfg)? == AgentKind::Coordinator {
+        if args.slot != COORDINATOR {
+            return Err(HostError::Usage(format!("invalid --slot {}: the coordinator runs in slot 7", args.slot)));
+        }
+        return coordinator_process(&args.prefix, &cfg);
+    }
+    let mut agent = build_agent(args)?;
+    serve_slot(args, agent.as_mut())
+}
+

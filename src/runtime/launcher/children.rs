@@ -1,0 +1,213 @@
+//! The agent processes: the command line of each slot, spawning (own process group, parent-death
+//! signal, pinning), reaping, and the checks made before anything starts.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use tokio::sync::mpsc;
+use tracing::info;
+
+use crate::agents::registry::CLASSICAL;
+use crate::config::{Pinning, RunConfig};
+use crate::model::joint::JointId;
+use crate::runtime::host::{controller_index, role_name};
+use crate::runtime::launcher::{LaunchError, LaunchOptions};
+use crate::runtime::transport::{CONTROLLERS, COORDINATOR, LAUNCHER};
+
+/// A child process exited: its slot and which start of that slot it was.
+pub(super) struct Exit {
+    pub slot: usize,
+    pub generation: u32,
+}
+
+/// The agent processes of a run, by slot.
+pub(super) struct Children {
+    /// The core every agent is pinned to, if any.
+    cpu: Option<usize>,
+    /// By slot (the launcher's own slot stays empty).
+    pub pids: Vec<Option<u32>>,
+    generation: Vec<u32>,
+    /// Controllers stopped for good after too many failures.
+    pub disabled: Vec<bool>,
+    exits: mpsc::UnboundedSender<Exit>,
+    /// Processes started and not yet reaped.
+    pub alive: usize,
+    /// Role and pid of every process started, in start order.
+    pub started: Vec<(String, u32)>,
+}
+
+/// Sends `sig` to `pid`.
+pub(super) fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) has no memory-safety preconditions; a stale pid is at worst ESRCH.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+/// Every agent slot of a run: the built-in agents, then the controllers.
+pub fn slots(cfg: &RunConfig) -> Vec<usize> {
+    (0..LAUNCHER).chain(CONTROLLERS..CONTROLLERS + cfg.controllers.len()).collect()
+}
+
+fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> (PathBuf, Vec<String>) {
+    let spec = match slot {
+        s if s < 6 => cfg.launch.joints.get(JointId::ALL[s].name()).unwrap_or(&cfg.launch.swarm).clone(),
+        6 => cfg.stability_command(),
+        COORDINATOR => cfg.launch.coordinator.clone(),
+        s => cfg.controllers[s - CONTROLLERS].command.clone(),
+    };
+    let mut program = if spec[0].contains('/') { PathBuf::from(&spec[0]) } else { opts.exe_dir.join(&spec[0]) };
+    let mut args: Vec<String> = spec[1..].to_vec();
+    // `cargo run` builds only the `iziman` binary: when a built-in agent binary is not beside it,
+    // the same agent runs as `iziman agent`.
+    let builtin = ["iziman-swarm", "iziman-stability", "iziman-zmp", "iziman-coordinator", CLASSICAL]
+        .contains(&spec[0].as_str());
+    if builtin
+        && !program.exists()
+        && let Ok(me) = std::env::current_exe()
+    {
+        program = me;
+        args.insert(0, "agent".into());
+    }
+    let config = std::fs::canonicalize(&opts.config_path).unwrap_or_else(|_| opts.config_path.clone());
+    args.extend([
+        "--prefix".into(),
+        prefix.into(),
+        "--config".into(),
+        config.display().to_string(),
+        "--slot".into(),
+        slot.to_string(),
+    ]);
+    if let Some(s) = opts.seed {
+        args.extend(["--seed".into(), s.to_string()]);
+    }
+    if let Some(l) = &opts.log {
+        args.extend(["--agent-log".into(), l.clone()]);
+    }
+    if let Some(d) = &opts.trace_dir {
+        args.extend(["--trace-dir".into(), d.display().to_string(), "--trace-log".into(), opts.trace_filter.clone()]);
+    }
+    (program, args)
+}
+
+impl Children {
+    /// No process yet; every agent will be pinned to the launcher's core under `Pinning::OneCore`.
+    pub fn new(cfg: &RunConfig, exits: mpsc::UnboundedSender<Exit>) -> Self {
+        let cpu = match cfg.launch.pin {
+            // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
+            Pinning::OneCore => usize::try_from(unsafe { libc::sched_getcpu() }).ok(),
+            Pinning::None => None,
+        };
+        let n = CONTROLLERS + cfg.controllers.len();
+        Self {
+            cpu,
+            pids: vec![None; n],
+            generation: vec![0; n],
+            disabled: vec![false; n],
+            exits,
+            alive: 0,
+            started: Vec::new(),
+        }
+    }
+
+    /// Counts an exit; true when it was the slot's current process (not one already replaced).
+    pub fn reaped(&mut self, e: &Exit) -> bool {
+        self.alive -= 1;
+        let current = self.generation[e.slot] == e.generation;
+        if current {
+            self.pids[e.slot] = None;
+        }
+        current
+    }
+
+    /// Peak resident memory (kB) of every agent still alive, read before it goes.
+    pub fn peak_rss(&self) -> BTreeMap<u32, u64> {
+        self.pids.iter().flatten().filter_map(|&pid| Some((pid, peak_rss(pid)?))).collect()
+    }
+
+    /// Starts the agent of `slot`.
+    pub fn spawn(&mut self, cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> Result<(), LaunchError> {
+        let (program, args) = command(cfg, opts, prefix, slot);
+        let mut cmd = tokio::process::Command::new(&program);
+        cmd.args(&args).stdin(std::process::Stdio::null()).kill_on_drop(true);
+        let cpu = self.cpu;
+        // SAFETY: only async-signal-safe calls between fork and exec.
+        unsafe {
+            cmd.pre_exec(move || {
+                if let Some(cpu) = cpu {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(cpu, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
+                // Its own process group: a Ctrl-C at the terminal reaches the launcher only, which
+                // then stops the agents in order. The parent-death signal kills the agent if the
+                // launcher dies, however it dies.
+                libc::setpgid(0, 0);
+                // Variadic: the signal must travel as an unsigned long.
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
+                Ok(())
+            });
+        }
+        let mut child =
+            cmd.spawn().map_err(|error| LaunchError::Spawn { program: program.display().to_string(), error })?;
+        let pid = child.id().unwrap_or(0);
+        self.generation[slot] += 1;
+        self.pids[slot] = Some(pid);
+        self.alive += 1;
+        self.started.push((role_name(cfg, slot), pid));
+        let (tx, generation) = (self.exits.clone(), self.generation[slot]);
+        tokio::spawn(async move {
+            let _ = child.wait().await;
+            let _ = tx.send(Exit { slot, generation });
+        });
+        info!(agent = role_name(cfg, slot), pid, "agent started");
+        Ok(())
+    }
+}
+
+/// Checks, before anything is started or written, that every program of the `[launch]` section
+/// can be run; the error names the field and the program.
+pub fn check_programs(cfg: &RunConfig, opts: &LaunchOptions) -> Result<(), String> {
+    for slot in slots(cfg) {
+        let (program, _) = command(cfg, opts, "check", slot);
+        let runnable = std::fs::metadata(&program)
+            .map(|m| {
+                use std::os::unix::fs::PermissionsExt;
+                m.is_file() && m.permissions().mode() & 0o111 != 0
+            })
+            .unwrap_or(false);
+        if !runnable {
+            let field = match slot {
+                s if s < 6 && cfg.launch.joints.contains_key(JointId::ALL[s].name()) => {
+                    format!("launch.joints.{}", JointId::ALL[s].name())
+                }
+                s if s < 6 => "launch.swarm".to_string(),
+                6 => "launch.stability".to_string(),
+                COORDINATOR => "launch.coordinator".to_string(),
+                s => format!("controller[{}].command", s - CONTROLLERS),
+            };
+            let hint = if controller_index(slot).is_some() {
+                " (a controller of your own must be built first, e.g. `cargo build --release --workspace`)"
+            } else {
+                ""
+            };
+            return Err(format!(
+                "invalid {field} {:?}: no executable program there{hint}",
+                program.display().to_string()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Peak resident set size of a live process, kB (`VmHWM`).
+fn peak_rss(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// The directory of the running executable (where the agent binaries are).
+pub fn exe_dir() -> PathBuf {
+    std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."))
+}

@@ -1,0 +1,262 @@
+//! The launcher and supervisor of a multi-process run (tokio).
+//!
+//! It makes a fresh iceoryx2 prefix, opens its own ports, spawns the eight agent processes named
+//! by the `[launch]` section and one per `[[controller]]` (each in its own process group, with the parent-death signal set to
+//! SIGKILL so that none outlives the launcher, even when the launcher is SIGKILLed), waits until
+//! each says hello, starts the coordinator, keeps the journal of committed frames it streams, and
+//! supervises:
+//! - an agent that exits, or that the coordinator reports silent past `launch.deadline_ms`, is
+//!   killed if need be and started again, at most `launch.max_restarts` times within
+//!   `launch.restart_window_s`; the coordinator then searches the interrupted frame again, and a
+//!   restarted coordinator replays the journal first, so the walk is the one an undisturbed run
+//!   makes;
+//! - a controller is supervised alike, but with a restart window of its own: past it the
+//!   controller is disabled (stopped, never restarted) and the walk goes on without it;
+//! - Ctrl-C or SIGTERM stops the run.
+//!
+//! The stop ladder, here and at the end of every run: `Stop` to every agent, `launch.grace_ms`
+//! to exit, SIGTERM, the same grace again, SIGKILL, and a wait for every child (no zombies).
+//! Then the run's files are removed from `/dev/shm` and iceoryx2's root.
+
+mod children;
+mod supervisor;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tracing::info;
+
+use crate::agents::coordinator::walk_from_journal;
+use crate::config::RunConfig;
+use crate::model::walk::Walk;
+use crate::protocol::{Control, ControlKind, Msg, Record};
+use crate::runtime::transport::{self, LAUNCHER, Transport, TransportError};
+
+pub use children::{check_programs, exe_dir, slots};
+use children::{Children, Exit, signal};
+use supervisor::{Ports, Supervisor};
+
+/// What a user controls from the command line.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// The configuration file (passed on to every agent).
+    pub config_path: PathBuf,
+    /// Seed override.
+    pub seed: Option<u64>,
+    /// Log filter for the agents.
+    pub log: Option<String>,
+    /// Where programs named without a `/` are found (the `iziman` executable's directory).
+    pub exe_dir: PathBuf,
+    /// Where every agent writes its JSON trace (`DIR/trace`), if anywhere.
+    pub trace_dir: Option<PathBuf>,
+    /// The filter of those traces.
+    pub trace_filter: String,
+    /// The run's iceoryx2 prefix, which is also its run id in the traces.
+    pub prefix: String,
+    /// Show a progress bar (on a terminal, after a second).
+    pub progress: bool,
+}
+
+/// A completed multi-process walk.
+#[derive(Debug)]
+pub struct LaunchOutcome {
+    /// The walk, rebuilt from the journal.
+    pub walk: Walk,
+    /// Role, pid and peak resident memory (kB, when it was alive at the end) of every agent
+    /// process, restarted ones included, in start order.
+    pub processes: Vec<(String, u32, Option<u64>)>,
+    /// Restarts made.
+    pub restarts: u64,
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// Seconds from the coordinator's start to its last frame (no process start-up or stop).
+    pub walk_s: f64,
+}
+
+/// Why a multi-process run did not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A program could not be started.
+    #[error("cannot start {program}: {error}")]
+    Spawn {
+        /// The program.
+        program: String,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// An agent did not say hello in time.
+    #[error("agent {0} did not become ready within launch.ready_timeout_ms")]
+    NotReady(String),
+    /// The restart policy ran out.
+    #[error("agent {agent} failed again after {restarts} restarts within launch.restart_window_s; giving up")]
+    RestartsExhausted {
+        /// The agent.
+        agent: String,
+        /// Restarts in the window.
+        restarts: usize,
+    },
+    /// The coordinator reported a failed walk.
+    #[error("the walk failed in the coordinator (error code {code}) after {frames} frames; see its log above")]
+    WalkFailed {
+        /// `agents::coordinator::WalkError::code`.
+        code: u64,
+        /// Frames committed.
+        frames: u64,
+    },
+    /// The journal is inconsistent.
+    #[error("journal: {0}")]
+    Journal(String),
+    /// Ctrl-C or SIGTERM.
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// A failed run: the error, and the frames committed before it.
+#[derive(Debug)]
+pub struct LaunchFailure {
+    /// Why.
+    pub error: LaunchError,
+    /// The journal so far.
+    pub journal: Vec<Record>,
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+}
+
+/// Runs a walk with every agent in its own process.
+pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            return Err(LaunchFailure {
+                error: LaunchError::Spawn { program: "tokio runtime".into(), error: e },
+                journal: Vec::new(),
+                prefix: String::new(),
+            });
+        }
+    };
+    let stale = transport::cleanup_stale_runs();
+    if stale > 0 {
+        info!(files = stale, "removed the files of earlier runs whose launcher died");
+    }
+    let prefix = opts.prefix.clone();
+    let result = rt.block_on(supervise(cfg, opts, &prefix)).map_err(|mut f| {
+        f.prefix = prefix.clone();
+        f
+    });
+    drop(rt);
+    let removed = transport::cleanup_prefix(&prefix);
+    info!(prefix, removed, "run files removed");
+    result
+}
+
+async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Result<LaunchOutcome, LaunchFailure> {
+    let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
+    let mut children = Children::new(cfg, exit_tx);
+    let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| Ports::open(&t, cfg).map(|p| (t, p)));
+    let (t, ports) = match opened {
+        Ok(tp) => tp,
+        Err(e) => return Err(LaunchFailure { error: e.into(), journal: Vec::new(), prefix: prefix.into() }),
+    };
+    let mut bridge = WakeBridge::start(prefix);
+    let mut sup = Supervisor::new(cfg, opts, prefix, &t, ports);
+    let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes).await;
+    let peak_rss_kb = children.peak_rss();
+    stop_ladder(cfg, &mut sup.ports, &mut children, &mut exit_rx).await;
+    bridge.stop();
+    let (journal, walk_s) = (std::mem::take(&mut sup.journal), sup.walk_s);
+    drop(sup);
+    drop(t);
+    match outcome {
+        Ok(restarts) => {
+            let walk = walk_from_journal(&cfg.model(), &journal).map_err(|e| LaunchFailure {
+                error: LaunchError::Journal(e.to_string()),
+                journal: journal.clone(),
+                prefix: prefix.into(),
+            })?;
+            let processes = children
+                .started
+                .iter()
+                .map(|(role, pid)| (role.clone(), *pid, peak_rss_kb.get(pid).copied()))
+                .collect();
+            Ok(LaunchOutcome { walk, processes, restarts, prefix: prefix.into(), walk_s })
+        }
+        Err(error) => Err(LaunchFailure { error, journal, prefix: prefix.into() }),
+    }
+}
+
+/// The stop ladder, whatever happened: `Stop` to every agent, the grace to exit, SIGTERM, the
+/// grace again, SIGKILL; every exit is reaped.
+async fn stop_ladder(
+    cfg: &RunConfig,
+    ports: &mut Ports,
+    children: &mut Children,
+    exit_rx: &mut mpsc::UnboundedReceiver<Exit>,
+) {
+    let grace = Duration::from_millis(cfg.launch.grace_ms);
+    for slot in slots(cfg) {
+        let _ = ports.send(slot, &Msg::Control(Control::new(ControlKind::Stop, slot as u8, 0)));
+    }
+    for sig in [None, Some(libc::SIGTERM), Some(libc::SIGKILL)] {
+        if let Some(sig) = sig {
+            for pid in children.pids.iter().flatten() {
+                signal(*pid, sig);
+            }
+        }
+        let until = tokio::time::Instant::now() + grace;
+        while children.alive > 0 {
+            match tokio::time::timeout_at(until, exit_rx.recv()).await {
+                Ok(Some(e)) => {
+                    children.reaped(&e);
+                }
+                _ => break,
+            }
+        }
+        if children.alive == 0 {
+            break;
+        }
+    }
+}
+
+/// The wake-up bridge: iceoryx2 listeners block, so one lives on its own thread and turns the
+/// launcher's wake-ups into channel messages for the supervisor's task.
+struct WakeBridge {
+    wakes: mpsc::UnboundedReceiver<()>,
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl WakeBridge {
+    fn start(prefix: &str) -> Self {
+        let (wake_tx, wakes) = mpsc::unbounded_channel::<()>();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (prefix, flag) = (prefix.to_string(), stop.clone());
+        let thread = std::thread::spawn(move || {
+            let Ok(t) = Transport::new(&prefix, LAUNCHER, "launcher-wake") else { return };
+            let Ok(w) = t.wakeup() else { return };
+            let _ = wake_tx.send(());
+            while !flag.load(Ordering::Relaxed) {
+                match w.wait(Duration::from_millis(100)) {
+                    Ok(true) => {
+                        if wake_tx.send(()).is_err() {
+                            return;
+                        }
+                    }
+                    Ok(false) => {}
+                    Err(_) => return,
+                }
+            }
+        });
+        Self { wakes, stop, thread }
+    }
+
+    fn stop(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = self.thread.join();
+    }
+}

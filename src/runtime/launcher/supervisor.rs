@@ -1,0 +1,283 @@
+//! The supervisor's loop: start every agent, wait for their hellos, start the walk, keep the
+//! journal, serve the coordinator's requests (restart an agent, send a journal record), restart
+//! what exits or falls silent within the restart policy, and stop on Ctrl-C or SIGTERM.
+
+use std::time::{Duration, Instant};
+
+use tokio::sync::mpsc;
+use tracing::{info, warn};
+
+use crate::config::RunConfig;
+use crate::protocol::{Control, ControlKind, Msg, Record};
+use crate::runtime::host::{controller_index, role_name};
+use crate::runtime::launcher::children::{Children, Exit, signal, slots};
+use crate::runtime::launcher::{LaunchError, LaunchOptions};
+use crate::runtime::progress::Progress;
+use crate::runtime::transport::{CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Transport, TransportError};
+
+/// The launcher's ports, by slot; the launcher's own slot has none.
+pub(super) struct Ports {
+    to: Vec<Option<Outlet>>,
+    from: Vec<Option<Inlet>>,
+    seq: u64,
+}
+
+impl Ports {
+    /// An outlet to and an inlet from every agent slot of the run.
+    pub fn open(t: &Transport, cfg: &RunConfig) -> Result<Self, TransportError> {
+        let mut ports = Ports { to: Vec::new(), from: Vec::new(), seq: 0 };
+        for slot in 0..CONTROLLERS + cfg.controllers.len() {
+            let live = slot != LAUNCHER;
+            ports.to.push(if live { Some(t.outlet(slot)?) } else { None });
+            ports.from.push(if live { Some(t.inlet(slot)?) } else { None });
+        }
+        Ok(ports)
+    }
+
+    /// Sends `msg` to `slot` and wakes it.
+    pub fn send(&mut self, slot: usize, msg: &Msg) -> Result<(), TransportError> {
+        self.seq += 1;
+        match &self.to[slot] {
+            Some(o) => o.send(LAUNCHER, self.seq, msg),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The state of a supervised run.
+pub(super) struct Supervisor<'a> {
+    cfg: &'a RunConfig,
+    opts: &'a LaunchOptions,
+    prefix: &'a str,
+    t: &'a Transport,
+    pub ports: Ports,
+    /// Every committed frame, in order.
+    pub journal: Vec<Record>,
+    /// Seconds from the walk's start to its last frame.
+    pub walk_s: f64,
+    all: Vec<usize>,
+    ready_timeout: Duration,
+    /// Per slot: until when its hello is awaited.
+    awaiting: Vec<Option<Instant>>,
+    /// Restart times of the built-in agents (one window for all), and per controller.
+    restarts: Vec<Instant>,
+    controller_restarts: Vec<Vec<Instant>>,
+    total_restarts: u64,
+    window: Duration,
+    started: bool,
+    walk_start: Instant,
+    progress: Progress,
+}
+
+impl<'a> Supervisor<'a> {
+    pub fn new(cfg: &'a RunConfig, opts: &'a LaunchOptions, prefix: &'a str, t: &'a Transport, ports: Ports) -> Self {
+        Self {
+            cfg,
+            opts,
+            prefix,
+            t,
+            ports,
+            journal: Vec::new(),
+            walk_s: 0.0,
+            all: slots(cfg),
+            ready_timeout: Duration::from_millis(cfg.launch.ready_timeout_ms),
+            awaiting: Vec::new(),
+            restarts: Vec::new(),
+            controller_restarts: vec![Vec::new(); cfg.controllers.len()],
+            total_restarts: 0,
+            window: Duration::from_secs_f64(cfg.launch.restart_window_s),
+            started: false,
+            walk_start: Instant::now(),
+            progress: Progress::new(cfg.gait.steps, opts.progress),
+        }
+    }
+
+    /// Supervises the run until the walk completes (the restarts made) or fails.
+    pub async fn drive(
+        &mut self,
+        children: &mut Children,
+        exit_rx: &mut mpsc::UnboundedReceiver<Exit>,
+        wake_rx: &mut mpsc::UnboundedReceiver<()>,
+    ) -> Result<u64, LaunchError> {
+        for i in 0..self.all.len() {
+            children.spawn(self.cfg, self.opts, self.prefix, self.all[i])?;
+        }
+        self.awaiting = (0..children.pids.len())
+            .map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout))
+            .collect();
+        let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .map_err(|error| LaunchError::Spawn { program: "SIGTERM handler".into(), error })?;
+        let mut tick = tokio::time::interval(Duration::from_millis(250));
+        loop {
+            tokio::select! {
+                _ = wake_rx.recv() => {}
+                Some(e) = exit_rx.recv() => {
+                    if children.reaped(&e) && !children.disabled[e.slot] {
+                        self.restart(children, e.slot, "the process exited")?;
+                    }
+                }
+                _ = tokio::signal::ctrl_c() => return Err(LaunchError::Interrupted),
+                _ = sigterm.recv() => return Err(LaunchError::Interrupted),
+                _ = tick.tick() => {}
+            }
+            self.check_hellos(children)?;
+            for i in 0..self.all.len() {
+                if let Some(restarts) = self.drain(children, self.all[i])? {
+                    return Ok(restarts);
+                }
+            }
+        }
+    }
+
+    /// Restarts (or, past its window, disables) every agent whose hello is overdue.
+    fn check_hellos(&mut self, children: &mut Children) -> Result<(), LaunchError> {
+        for i in 0..self.all.len() {
+            let slot = self.all[i];
+            if let Some(until) = self.awaiting[slot]
+                && Instant::now() > until
+            {
+                // A controller that never says hello is restarted, then disabled, like one that
+                // falls silent later; a built-in agent that never does stops the run.
+                if !self.started && controller_index(slot).is_none() {
+                    return Err(LaunchError::NotReady(role_name(self.cfg, slot)));
+                }
+                self.restart(children, slot, "it did not say hello in time")?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Restarts the agent of `slot` within the restart policy. A built-in agent past it stops
+    /// the run; a controller past its own window is disabled (killed, never restarted) and the
+    /// walk goes on without it.
+    fn restart(&mut self, children: &mut Children, slot: usize, why: &str) -> Result<(), LaunchError> {
+        let cfg = self.cfg;
+        let now = Instant::now();
+        let history = match controller_index(slot) {
+            Some(i) => &mut self.controller_restarts[i],
+            None => &mut self.restarts,
+        };
+        history.retain(|t| now.duration_since(*t) < self.window);
+        let exhausted = history.len() >= cfg.launch.max_restarts;
+        if !exhausted {
+            history.push(now);
+        }
+        if exhausted && controller_index(slot).is_none() {
+            return Err(LaunchError::RestartsExhausted { agent: role_name(cfg, slot), restarts: self.restarts.len() });
+        }
+        if let Some(pid) = children.pids[slot].take() {
+            signal(pid, libc::SIGKILL);
+        }
+        if exhausted {
+            let (agent, restarts) = (role_name(cfg, slot), cfg.launch.max_restarts);
+            warn!(target: "iziman::controller", agent, why, restarts, "controller disabled");
+            children.disabled[slot] = true;
+            self.awaiting[slot] = None;
+            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Disabled, slot as u8, 0)))?;
+            return Ok(());
+        }
+        self.total_restarts += 1;
+        warn!(agent = role_name(cfg, slot), why, "restarting agent");
+        self.t.cleanup_dead();
+        children.spawn(cfg, self.opts, self.prefix, slot)?;
+        self.awaiting[slot] = Some(Instant::now() + self.ready_timeout);
+        Ok(())
+    }
+
+    /// Handles everything `slot` sent; `Some(restarts)` when the coordinator reported the walk
+    /// complete.
+    fn drain(&mut self, children: &mut Children, slot: usize) -> Result<Option<u64>, LaunchError> {
+        while let Some(w) = match &self.ports.from[slot] {
+            Some(i) => i.receive()?,
+            None => None,
+        } {
+            let Some(msg) = w.decode() else {
+                warn!(agent = role_name(self.cfg, slot), kind = w.kind, "an unknown message kind was dropped");
+                continue;
+            };
+            match msg {
+                Msg::Control(c) => {
+                    if let Some(done) = self.control(children, slot, &c)? {
+                        return Ok(Some(done));
+                    }
+                }
+                Msg::Record(r) if slot == COORDINATOR => self.record(r)?,
+                // Replies meant for the coordinator: not the launcher's business.
+                _ => {}
+            }
+        }
+        Ok(None)
+    }
+
+    /// A control message from `slot`; `Some(restarts)` on the coordinator's `Done`.
+    fn control(&mut self, children: &mut Children, slot: usize, c: &Control) -> Result<Option<u64>, LaunchError> {
+        match c.kind() {
+            Ok(ControlKind::Hello) => self.hello(slot)?,
+            Ok(ControlKind::Restart) if slot == COORDINATOR => {
+                let agent = c.agent as usize;
+                let known = agent < COORDINATOR || self.all.contains(&agent);
+                if known && agent != COORDINATOR && !children.disabled[agent] {
+                    self.restart(children, agent, "it missed the coordinator's deadline")?;
+                }
+            }
+            Ok(ControlKind::Journal) if slot == COORDINATOR => {
+                let i = c.value as usize;
+                let r = self.journal.get(i).copied().ok_or_else(|| LaunchError::Journal(format!("no record {i}")))?;
+                self.ports.send(COORDINATOR, &Msg::Record(r))?;
+            }
+            Ok(ControlKind::Done) if slot == COORDINATOR => {
+                if c.value as usize != self.journal.len() {
+                    return Err(LaunchError::Journal(format!(
+                        "the coordinator committed {} frames, the journal holds {}",
+                        c.value,
+                        self.journal.len()
+                    )));
+                }
+                self.walk_s = self.walk_start.elapsed().as_secs_f64();
+                self.progress.finish();
+                let (frames, restarts, walk_s) = (self.journal.len(), self.total_restarts, self.walk_s);
+                info!(frames, restarts, walk_s, "walk complete");
+                return Ok(Some(self.total_restarts));
+            }
+            Ok(ControlKind::Failed) if slot == COORDINATOR => {
+                return Err(LaunchError::WalkFailed { code: c.code, frames: c.value });
+            }
+            _ => {}
+        }
+        Ok(None)
+    }
+
+    /// An agent's hello: when the last one arrives the walk starts; a restarted coordinator is
+    /// started with the journal to replay; any other restarted agent is announced to the
+    /// coordinator.
+    fn hello(&mut self, slot: usize) -> Result<(), LaunchError> {
+        self.awaiting[slot] = None;
+        if !self.started && self.awaiting.iter().all(Option::is_none) {
+            self.started = true;
+            info!("every agent is ready; starting the walk");
+            self.walk_start = Instant::now();
+            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
+        } else if self.started && slot == COORDINATOR {
+            let n = self.journal.len() as u64;
+            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, n)))?;
+        } else if self.started {
+            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Restarted, slot as u8, 0)))?;
+        }
+        Ok(())
+    }
+
+    /// A committed frame from the coordinator, appended to the journal in order.
+    fn record(&mut self, r: Record) -> Result<(), LaunchError> {
+        let n = self.journal.len() as u32;
+        if r.task.frame < n {
+            // A restarted coordinator committing again what the journal holds.
+            return Ok(());
+        }
+        if r.task.frame != n {
+            return Err(LaunchError::Journal(format!("record of frame {} after frame {}", r.task.frame, n)));
+        }
+        self.journal.push(r);
+        self.progress.frame(r.task.step, self.journal.len());
+        Ok(())
+    }
+}

@@ -1,0 +1,14 @@
+//! Running the agents: in this process ([`local`]) or each in its own process over iceoryx2
+//! shared memory ([`transport`], the only module that names iceoryx2), with the agent host loop
+//! ([`host`]), the coordinator's bus over the transport ([`process_bus`]), the launcher and
+//! supervisor ([`launcher`]), fault-injection support for the test agents ([`fault`]), traces
+//! ([`trace`]) and the progress bar ([`progress`]).
+
+pub mod fault;
+pub mod host;
+pub mod launcher;
+pub mod local;
+pub mod process_bus;
+pub mod progress;
+pub mod trace;
+pub mod transport;

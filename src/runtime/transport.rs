@@ -1,0 +1,563 @@
+//! The one module that names iceoryx2: nodes, services, ports, the wire format, the wake-ups.
+//!
+//! # Topology
+//! Every process has a *slot*: 0 to 5 the joint swarms ([`crate::model::joint::JointId::index`]),
+//! 6 the stability agent, 7 the coordinator, 8 the launcher, 9 and up the `[[controller]]`s in
+//! the configuration's order. Every slot but the launcher's has two publish-subscribe services, `in/s` (to it, written by the coordinator and the launcher) and
+//! `out/s` (from it, read by the coordinator and the launcher), and every slot has an event
+//! service `ev/s` that wakes it. After publishing, a sender notifies the receiver's `ev`; a
+//! receiver blocks on its own `ev` listener (no spinning) and then drains its subscribers.
+//!
+//! An agent therefore can only write `out/<its slot>` and read `in/<its slot>`: the coordinator
+//! is the only process that reads every agent and writes every agent, so it routes every message.
+//!
+//! # Isolation
+//! Every run has its own prefix (`config.global.prefix`): two runs, or two tests, never see each
+//! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` and under
+//! iceoryx2's root once every process of the run is gone.
+//!
+//! # Wire format
+//! [`Wire`] is `#[repr(C)]`: a kind, the sender's slot, a sequence number and the bytes of one of
+//! the protocol's message structs, copied into the loaned sample as they are (never serialised).
+//! Every field of every message is a plain number, so any bytes at all decode to *some* message of
+//! the kind's type (`zerocopy` proves it): a garbled sample is caught by [`Wire::decode`] and the
+//! receivers' checks, never undefined behaviour. There is no `unsafe` in this format.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2_bb_system_types::file_name::FileName;
+
+use zerocopy::{FromBytes, IntoBytes};
+
+use crate::protocol::{
+    Command, CommandRequest, Commit, Control, ControlKind, FrameTask, Msg, Proposal, Record, SearchReply,
+    SearchRequest, Verdict,
+};
+
+/// The iceoryx2 service flavour: inter-process, ports stay on the thread that made them.
+pub type Ipc = ipc::Service;
+
+/// Slots of the swarms are 0 to 5; then these.
+pub const STABILITY: usize = 6;
+/// The coordinator's slot.
+pub const COORDINATOR: usize = 7;
+/// The launcher's slot.
+pub const LAUNCHER: usize = 8;
+/// The first controller's slot.
+pub const CONTROLLERS: usize = 9;
+
+/// Limits, the same in every process (a process that asks for more than the creator allowed
+/// cannot open the service). Restarts leave dead ports behind until the next clean-up, hence the
+/// headroom.
+const MAX_PUBLISHERS: usize = 4;
+const MAX_SUBSCRIBERS: usize = 4;
+const MAX_NODES: usize = 40;
+const MAX_NOTIFIERS: usize = 64;
+const MAX_LISTENERS: usize = 4;
+const BUFFER: usize = 1024;
+
+/// A transport failure.
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2 {what}: {detail}")]
+pub struct TransportError {
+    /// What was being done.
+    pub what: String,
+    /// iceoryx2's error.
+    pub detail: String,
+}
+
+fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> TransportError {
+    let what = what.into();
+    move |e| TransportError { what, detail: format!("{e:?}") }
+}
+
+macro_rules! tr {
+    ($e:expr, $what:expr) => {
+        $e.map_err(|e| err($what)(&e))
+    };
+}
+
+/// Bytes in a [`Wire`] body: room for the largest message.
+const BODY_WORDS: usize = 96;
+
+/// One sample on any service: a kind, the sender's slot, a sequence number and the message's
+/// bytes. The body is plain words, so the sample is `ZeroCopySend` by derive; messages go in and
+/// out of it through `zerocopy`, which proves at compile time that every message has no padding
+/// and that any bytes are a valid value of it.
+#[derive(Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("iziman::Wire")]
+pub struct Wire {
+    /// Which message type the body holds (see [`wire_kinds!`]).
+    pub kind: u32,
+    /// The sender's slot.
+    pub from: u32,
+    /// The sender's sequence number.
+    pub seq: u64,
+    /// The message's bytes, zero past its end.
+    pub body: [u64; BODY_WORDS],
+}
+
+impl std::fmt::Debug for Wire {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Wire {{ kind: {}, from: {}, seq: {} }}", self.kind, self.from, self.seq)
+    }
+}
+
+/// The one table of wire kinds: each message variant, its number and its type. It generates
+/// [`Wire::new`] and [`Wire::decode`], so the two can never disagree.
+macro_rules! wire_kinds {
+    ($($kind:literal => $variant:ident($ty:ty)),* $(,)?) => {
+        $(const _: () = assert!(std::mem::size_of::<$ty>() <= BODY_WORDS * 8);)*
+
+        impl Wire {
+            /// Wraps a message.
+            pub fn new(from: usize, seq: u64, msg: &Msg) -> Self {
+                let mut w = Self { kind: 0, from: from as u32, seq, body: [0; BODY_WORDS] };
+                let bytes = w.body.as_mut_bytes();
+                w.kind = match msg {
+                    $(Msg::$variant(m) => {
+                        bytes[..std::mem::size_of::<$ty>()].copy_from_slice(m.as_bytes());
+                        $kind
+                    })*
+                };
+                w
+            }
+
+            /// The message, or `None` for an unknown kind.
+            pub fn decode(&self) -> Option<Msg> {
+                let bytes = self.body.as_bytes();
+                match self.kind {
+                    $($kind => <$ty>::read_from_prefix(bytes).ok().map(|(m, _)| Msg::$variant(m)),)*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+wire_kinds! {
+    1 => Task(FrameTask),
+    2 => Search(SearchRequest),
+    3 => Reply(SearchReply),
+    4 => Proposal(Proposal),
+    5 => Verdict(Verdict),
+    6 => Commit(Commit),
+    7 => Control(Control),
+    8 => Record(Record),
+    9 => Request(CommandRequest),
+    10 => Command(Command),
+}
+
+/// A fresh prefix for one run: process id and time, so concurrent runs never collide.
+pub fn new_prefix() -> String {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    format!("iziman_{:x}_{:x}_", std::process::id(), nanos & 0xFFFF_FFFF_FFFF)
+}
+
+fn config(prefix: &str) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    config.global.prefix = tr!(FileName::new(prefix.as_bytes()), format!("prefix {prefix:?}"))?;
+    Ok(config)
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    tr!(ServiceName::new(name), format!("service name {name}"))
+}
+
+/// A node of one run.
+pub struct Transport {
+    node: Node<Ipc>,
+    slot: usize,
+    seq: u64,
+}
+
+impl std::fmt::Debug for Transport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Transport {{ slot: {} }}", self.slot)
+    }
+}
+
+/// A publisher of [`Wire`] samples (a process's own `out` service).
+pub type Pub = Publisher<Ipc, Wire, ()>;
+type Sub = Subscriber<Ipc, Wire, ()>;
+/// A notifier of one slot's wake-up.
+pub type Waker = Notifier<Ipc>;
+
+/// Sends to one slot: its `in` publisher (or, for the launcher's slot, nothing) and its wake-up.
+pub struct Outlet {
+    publisher: Option<Pub>,
+    notifier: Notifier<Ipc>,
+}
+
+/// Receives from one slot's `out` service.
+pub struct Inlet {
+    subscriber: Sub,
+}
+
+/// Wakes this process.
+pub struct Wakeup {
+    listener: Listener<Ipc>,
+}
+
+impl Transport {
+    /// Opens a node for `slot` in the run with this prefix. Signals are left to the process.
+    pub fn new(prefix: &str, slot: usize, name: &str) -> Result<Self, TransportError> {
+        let config = config(prefix)?;
+        let node_name = tr!(NodeName::new(name), format!("node name {name}"))?;
+        let node = tr!(
+            NodeBuilder::new()
+                .config(&config)
+                .name(&node_name)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<Ipc>(),
+            "node creation"
+        )?;
+        Ok(Self { node, slot, seq: 0 })
+    }
+
+    /// This process's slot.
+    pub fn slot(&self) -> usize {
+        self.slot
+    }
+
+    fn pubsub(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Wire, ()>, TransportError> {
+        tr!(
+            self.node
+                .service_builder(&service_name(name)?)
+                .publish_subscribe::<Wire>()
+                .max_publishers(MAX_PUBLISHERS)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_nodes(MAX_NODES)
+                .subscriber_max_buffer_size(BUFFER)
+                .history_size(0)
+                .open_or_create(),
+            format!("service {name}")
+        )
+    }
+
+    fn event(&self, slot: usize) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+        let name = format!("iziman/ev/{slot}");
+        tr!(
+            self.node
+                .service_builder(&service_name(&name)?)
+                .event()
+                .max_notifiers(MAX_NOTIFIERS)
+                .max_listeners(MAX_LISTENERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create(),
+            format!("service {name}")
+        )
+    }
+
+    /// A sender to `slot`: its `in` service (for agent slots) and its wake-up.
+    pub fn outlet(&self, slot: usize) -> Result<Outlet, TransportError> {
+        let publisher = if slot != LAUNCHER {
+            Some(tr!(self.pubsub(&format!("iziman/in/{slot}"))?.publisher_builder().create(), "publisher")?)
+        } else {
+            None
+        };
+        let notifier = tr!(self.event(slot)?.notifier_builder().create(), "notifier")?;
+        Ok(Outlet { publisher, notifier })
+    }
+
+    /// This process's own `out` publisher; `wake` are the slots to notify after each send.
+    pub fn own_outlet(&self) -> Result<Pub, TransportError> {
+        tr!(self.pubsub(&format!("iziman/out/{}", self.slot))?.publisher_builder().create(), "publisher")
+    }
+
+    /// A notifier of `slot`'s wake-up.
+    pub fn notifier(&self, slot: usize) -> Result<Notifier<Ipc>, TransportError> {
+        tr!(self.event(slot)?.notifier_builder().create(), "notifier")
+    }
+
+    /// A receiver of `slot`'s `out` service.
+    pub fn inlet(&self, slot: usize) -> Result<Inlet, TransportError> {
+        let s = tr!(
+            self.pubsub(&format!("iziman/out/{slot}"))?.subscriber_builder().buffer_size(BUFFER).create(),
+            "subscriber"
+        )?;
+        Ok(Inlet { subscriber: s })
+    }
+
+    /// A receiver of this process's own `in` service.
+    pub fn own_inlet(&self) -> Result<Inlet, TransportError> {
+        let s = tr!(
+            self.pubsub(&format!("iziman/in/{}", self.slot))?.subscriber_builder().buffer_size(BUFFER).create(),
+            "subscriber"
+        )?;
+        Ok(Inlet { subscriber: s })
+    }
+
+    /// This process's wake-up listener.
+    pub fn wakeup(&self) -> Result<Wakeup, TransportError> {
+        Ok(Wakeup { listener: tr!(self.event(self.slot)?.listener_builder().create(), "listener")? })
+    }
+
+    /// The next sequence number of this process.
+    pub fn next_seq(&mut self) -> u64 {
+        self.seq += 1;
+        self.seq
+    }
+
+    /// Removes what dead processes of this run left behind (their ports and node files).
+    pub fn cleanup_dead(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+    }
+}
+
+/// Publishes a sample of an unknown kind (fault injection: receivers must drop it).
+pub fn publish_unknown(publisher: &Pub, wake: &[&Notifier<Ipc>], from: usize, seq: u64) -> Result<(), TransportError> {
+    let mut w = Wire::new(from, seq, &Msg::Control(Control::new(ControlKind::Stop, 0, 0)));
+    w.kind = 0xDEAD;
+    let sample = tr!(publisher.loan_uninit(), "loan")?;
+    tr!(sample.write_payload(w).send(), "send")?;
+    for n in wake {
+        tr!(n.notify(), "notify")?;
+    }
+    Ok(())
+}
+
+/// Publishes `msg` with `publisher` as `from`, then wakes every notifier.
+pub fn publish(
+    publisher: &Pub,
+    wake: &[&Notifier<Ipc>],
+    from: usize,
+    seq: u64,
+    msg: &Msg,
+) -> Result<(), TransportError> {
+    let sample = tr!(publisher.loan_uninit(), "loan")?;
+    tr!(sample.write_payload(Wire::new(from, seq, msg)).send(), "send")?;
+    for n in wake {
+        tr!(n.notify(), "notify")?;
+    }
+    Ok(())
+}
+
+impl Outlet {
+    /// Sends `msg` to this outlet's slot and wakes it.
+    pub fn send(&self, from: usize, seq: u64, msg: &Msg) -> Result<(), TransportError> {
+        match &self.publisher {
+            Some(p) => publish(p, &[&self.notifier], from, seq, msg),
+            None => self.wake(),
+        }
+    }
+
+    /// Sends `msg` without waking the slot: it reads it with the next message that does (the
+    /// order of one sender's messages is kept).
+    pub fn post(&self, from: usize, seq: u64, msg: &Msg) -> Result<(), TransportError> {
+        match &self.publisher {
+            Some(p) => publish(p, &[], from, seq, msg),
+            None => Ok(()),
+        }
+    }
+
+    /// Only wakes this outlet's slot.
+    pub fn wake(&self) -> Result<(), TransportError> {
+        tr!(self.notifier.notify(), "notify").map(|_| ())
+    }
+}
+
+impl Inlet {
+    /// The next sample, if any.
+    pub fn receive(&self) -> Result<Option<Wire>, TransportError> {
+        Ok(tr!(self.subscriber.receive(), "receive")?.map(|s| *s))
+    }
+}
+
+impl Wakeup {
+    /// Blocks until woken or `timeout`, then drains every pending wake-up (so the next wait does
+    /// not return at once). Returns whether anything woke it.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, TransportError> {
+        let n = tr!(self.listener.timed_wait(|_| {}, timeout), "wait")?;
+        let more = tr!(self.listener.try_wait(|_| {}), "drain")?;
+        Ok(n + more > 0)
+    }
+}
+
+/// Removes every file of the run with this prefix from `/dev/shm` and iceoryx2's root
+/// (`/tmp/iceoryx2`). Call it only when no process of the run is alive.
+pub fn cleanup_prefix(prefix: &str) -> usize {
+    fn walk(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let path = e.path();
+            let name = e.file_name().to_string_lossy().to_string();
+            let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
+            if name.starts_with(prefix) {
+                let ok =
+                    if is_dir { std::fs::remove_dir_all(&path).is_ok() } else { std::fs::remove_file(&path).is_ok() };
+                *removed += ok as usize;
+            } else if is_dir {
+                walk(&path, prefix, removed);
+            }
+        }
+    }
+    let mut removed = 0;
+    walk(std::path::Path::new("/dev/shm"), prefix, &mut removed);
+    walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut removed);
+    removed
+}
+
+/// Files of this run still present (for tests and the launcher's final check).
+pub fn leftovers(prefix: &str) -> Vec<std::path::PathBuf> {
+    fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(path);
+            } else if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                walk(&path, prefix, out);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(std::path::Path::new("/dev/shm"), prefix, &mut out);
+    walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut out);
+    out
+}
+
+/// Removes the files of earlier runs whose launcher is dead (a launcher killed with SIGKILL
+/// cannot clean up after itself; its agents die with it, and the next run sweeps up). A prefix
+/// is `iziman_<launcher pid in hex>_<time>_`; a run whose pid is alive is left alone.
+pub fn cleanup_stale_runs() -> usize {
+    let mut prefixes = std::collections::BTreeSet::new();
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        collect_prefixes(std::path::Path::new(root), &mut prefixes);
+    }
+    let mut removed = 0;
+    for (prefix, pid) in prefixes {
+        // SAFETY: kill with signal 0 only checks that the process exists.
+        let alive = unsafe { libc::kill(pid as i32, 0) == 0 || *libc::__errno_location() != libc::ESRCH };
+        if !alive {
+            removed += cleanup_prefix(&prefix);
+        }
+    }
+    removed
+}
+
+fn collect_prefixes(dir: &std::path::Path, out: &mut std::collections::BTreeSet<(String, u32)>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if let Some(rest) = name.strip_prefix("iziman_") {
+            let mut parts = rest.splitn(3, '_');
+            if let (Some(pid), Some(time), Some(_)) = (parts.next(), parts.next(), parts.next())
+                && let Ok(n) = u32::from_str_radix(pid, 16)
+            {
+                out.insert((format!("iziman_{pid}_{time}_"), n));
+            }
+        } else if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            collect_prefixes(&e.path(), out);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::gait::{Goal, Phase};
+    use crate::model::joint::{Pose, Side, Vec3};
+    use crate::model::objective::Task;
+    use proptest::prelude::*;
+
+    fn coords() -> impl Strategy<Value = [[f64; 2]; 6]> {
+        proptest::array::uniform6(proptest::array::uniform2(-10.0f64..10.0))
+    }
+
+    fn task(frame: u32, ctx: [[f64; 2]; 6], c: [[f64; 2]; 6]) -> Task {
+        Task {
+            frame,
+            step: 1,
+            phase: Phase::Single,
+            goal: Goal::Swing,
+            root: Side::Left,
+            root_ankle: Vec3::new(0.1, 0.2, 0.3),
+            other_ankle: Vec3::zeros(),
+            target: Vec3::new(1.0, 2.0, 3.0),
+            memory: Pose { q: ctx },
+            velocity_scale: c,
+            com_history: [Vec3::new(0.5, 0.0, 0.2); 2],
+        }
+    }
+
+    proptest! {
+        /// A command and a command request come out of a wire sample, and out of the JSON the
+        /// harness records, as they went in.
+        #[test]
+        fn commands_round_trip(frame in any::<u32>(), attempt in any::<u32>(), mask in any::<u8>(),
+                               controller in any::<u8>(), c in coords(), ctx in coords()) {
+            let cmd = Msg::Command(Command { frame, attempt, controller, mask, reserved: [0; 6], coords: c });
+            prop_assert_eq!(Wire::new(9, 1, &cmd).decode(), Some(cmd));
+            let json = serde_json::to_string(&cmd).unwrap();
+            prop_assert_eq!(serde_json::from_str::<Msg>(&json).unwrap(), cmd);
+            let req = Msg::Request(CommandRequest {
+                task: FrameTask::new(&task(frame, ctx, c), attempt), controller, claims: mask, active: !mask,
+                reserved: [0; 5], context: ctx,
+            });
+            prop_assert_eq!(Wire::new(7, 2, &req).decode(), Some(req));
+            let json = serde_json::to_string(&req).unwrap();
+            prop_assert_eq!(serde_json::from_str::<Msg>(&json).unwrap(), req);
+        }
+
+        /// Every message type of the table comes back as it went in, with the sender and the
+        /// sequence number, and with a kind of its own.
+        #[test]
+        fn every_variant_round_trips(frame in any::<u32>(), attempt in any::<u32>(), c in coords(), x in -1e3f64..1e3) {
+            let ft = FrameTask::new(&task(frame, c, c), attempt);
+            let all = [
+                Msg::Task(ft),
+                Msg::Search(SearchRequest { frame, attempt, round: 2, joint: 3, reserved: [0; 3], context: c }),
+                Msg::Reply(SearchReply {
+                    frame, attempt, round: 1, joint: 4, reserved: [0; 3], best: [x, -x], fitness: x, evaluations: 7,
+                    iterations: 5, reserved2: 0, velocity_rms: [x, x],
+                }),
+                Msg::Proposal(Proposal { frame, attempt, candidate: 1, reserved: 0, coords: c }),
+                Msg::Verdict(Verdict {
+                    frame, attempt, candidate: 2, reason: 3, joint: 1, reserved: [0; 2], value: x, margin: -x,
+                    fitness: x, com: [x, 0.0, 1.0],
+                }),
+                Msg::Commit(Commit { frame, reserved: 0, pose: c }),
+                Msg::Control(Control::new(ControlKind::Journal, 7, frame as u64)),
+                Msg::Record(Record {
+                    task: ft, coords: c, rms: c, support: 2, held: 1, reserved: [0; 6], vetoes: [frame; 8],
+                    iterations: 3, evaluations: 4, rounds: 5,
+                }),
+                Msg::Request(CommandRequest { task: ft, controller: 1, claims: 3, active: 7, reserved: [0; 5], context: c }),
+                Msg::Command(Command { frame, attempt, controller: 0, mask: 5, reserved: [0; 6], coords: c }),
+            ];
+            let mut kinds = std::collections::BTreeSet::new();
+            for (seq, m) in all.iter().enumerate() {
+                let w = Wire::new(seq, seq as u64, m);
+                prop_assert!(kinds.insert(w.kind));
+                prop_assert_eq!((w.from, w.seq), (seq as u32, seq as u64));
+                prop_assert_eq!(w.decode(), Some(*m));
+            }
+        }
+
+        /// Any bytes at all decode, for every kind, to some message or to nothing: never a panic.
+        #[test]
+        fn any_bytes_decode(kind in 0u32..12, words in proptest::collection::vec(any::<u64>(), BODY_WORDS)) {
+            let mut w = Wire::new(0, 0, &Msg::Control(Control::new(ControlKind::Stop, 0, 0)));
+            w.kind = kind;
+            w.body.copy_from_slice(&words);
+            prop_assert_eq!(w.decode().is_some(), (1..=10).contains(&kind));
+        }
+    }
+
+    #[test]
+    fn an_unknown_kind_decodes_to_nothing() {
+        let mut w = Wire::new(0, 0, &Msg::Control(Control::new(ControlKind::Stop, 0, 0)));
+        w.kind = 0xDEAD;
+        assert_eq!(w.decode(), None);
+    }
+}

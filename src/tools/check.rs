@@ -1,0 +1,331 @@
+//! `iziman check DIR`: validates a run directory against every per-frame invariant of GAIT.md.
+//!
+//! It trusts nothing the generator computed: it reads the written points and angles, and the
+//! walker's lengths, masses and limits from `summary.json`, then recomputes the segment lengths,
+//! the COM (its own mass-weighted sum, not [`crate::model::kinematics`]), the support polygon and the
+//! margin. Only the polygon geometry is shared with the generator; it is checked against a brute
+//! force reference by property tests.
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use crate::model::joint::Vec3;
+use crate::rundir::{
+    ANKLE, HEEL, HIP, KNEE, L, R, ReadError, Row, SUMMARY, TOE, read_summary, read_trajectory, summary_f64, support_of,
+};
+
+/// Tolerance of GAIT.md for lengths and positions, m.
+pub const TOL: f64 = 1e-6;
+
+/// One broken invariant.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Finding {
+    /// Frame (or -1 for the whole run).
+    pub frame: i64,
+    /// GAIT.md invariant number, 1 to 7.
+    pub invariant: u8,
+    /// What is wrong.
+    pub what: String,
+    /// The offending value.
+    pub value: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Spec {
+    thigh: f64,
+    shank: f64,
+    foot_length: f64,
+    foot_breadth: f64,
+    ankle_height: f64,
+    heel_to_ankle: f64,
+    inter_hip: f64,
+    hat: f64,
+    masses: [f64; 4],
+    com: [f64; 3],
+    limits: [[f64; 2]; 5],
+    dt: f64,
+    min_margin: f64,
+    max_step_deg: f64,
+    step_length: f64,
+    steps: usize,
+    /// Gravity when the run was judged by the ZMP rule (`stability.model = "zmp"`).
+    zmp_gravity: Option<f64>,
+}
+
+fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
+    let n = |p: &[&str]| summary_f64(v, p, file);
+    let lim = |name: &str| -> Result<[f64; 2], ReadError> {
+        let a = v["walker"]["joint_limits_deg"][name].as_array().filter(|a| a.len() == 2).ok_or_else(|| {
+            ReadError::Format { path: file.into(), message: format!("missing walker.joint_limits_deg.{name}") }
+        })?;
+        Ok([a[0].as_f64().unwrap_or(f64::NAN), a[1].as_f64().unwrap_or(f64::NAN)])
+    };
+    let max_speed = n(&["gait", "max_joint_speed_deg_s"])?;
+    let dt = n(&["dt_s"])?;
+    Ok(Spec {
+        thigh: n(&["walker", "thigh_m"])?,
+        shank: n(&["walker", "shank_m"])?,
+        foot_length: n(&["walker", "foot_length_m"])?,
+        foot_breadth: n(&["walker", "foot_breadth_m"])?,
+        ankle_height: n(&["walker", "ankle_height_m"])?,
+        heel_to_ankle: n(&["walker", "heel_to_ankle_m"])?,
+        inter_hip: n(&["walker", "inter_hip_m"])?,
+        hat: n(&["walker", "hat_m"])?,
+        masses: [
+            n(&["walker", "mass_fractions", "hat"])?,
+            n(&["walker", "mass_fractions", "thigh"])?,
+            n(&["walker", "mass_fractions", "shank"])?,
+            n(&["walker", "mass_fractions", "foot"])?,
+        ],
+        com: [
+            n(&["walker", "com_fractions", "hat"])?,
+            n(&["walker", "com_fractions", "thigh"])?,
+            n(&["walker", "com_fractions", "shank"])?,
+        ],
+        limits: [lim("hip_pitch")?, lim("hip_roll")?, lim("knee_pitch")?, lim("ankle_pitch")?, lim("ankle_roll")?],
+        dt,
+        min_margin: n(&["gait", "min_margin_m"])?,
+        max_step_deg: max_speed * dt,
+        step_length: n(&["gait", "step_length_m"])?,
+        steps: n(&["gait", "steps"])? as usize,
+        zmp_gravity: match v["stability"]["model"].as_str() {
+            Some("zmp") => Some(n(&["stability", "gravity_m_s2"])?),
+            _ => None,
+        },
+    })
+}
+
+fn com_of(s: &Spec, r: &Row) -> Vec3 {
+    let [mh, mt, ms, mf] = s.masses;
+    let p = &r.p;
+    let mut sum = (p[0] + (p[1] - p[0]) * s.com[0]) * mh;
+    for b in [L, R] {
+        sum += (p[b + HIP] + (p[b + KNEE] - p[b + HIP]) * s.com[1]) * mt;
+        sum += (p[b + KNEE] + (p[b + ANKLE] - p[b + KNEE]) * s.com[2]) * ms;
+        sum += (p[b + ANKLE] + p[b + HEEL] + p[b + TOE]) / 3.0 * mf;
+    }
+    sum / (mh + 2.0 * (mt + ms + mf))
+}
+
+/// Checks a run directory; returns every finding (empty when every invariant holds).
+pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, ReadError> {
+    let summary = read_summary(dir)?;
+    let s = spec(&summary, SUMMARY)?;
+    let rows = read_trajectory(dir)?;
+    Ok(check_rows(&s, &rows))
+}
+
+/// The findings of a run, as they are found.
+#[derive(Default)]
+struct Findings(Vec<Finding>);
+
+impl Findings {
+    fn add(&mut self, frame: i64, invariant: u8, what: String, value: f64) {
+        self.0.push(Finding { frame, invariant, what, value });
+    }
+}
+
+/// The joints' names in CSV order within one leg.
+const ANGLE_NAMES: [&str; 5] = ["hip_pitch", "hip_roll", "knee_pitch", "ankle_pitch", "ankle_roll"];
+
+/// The name of angle column `k` (0 to 9), e.g. `l_knee_pitch`.
+fn angle_name(k: usize) -> String {
+    format!("{}_{}", if k < 5 { "l" } else { "r" }, ANGLE_NAMES[k % 5])
+}
+
+/// True when the leg starting at `b` ([`L`] or [`R`]) supports in a row.
+fn supports(r: &Row, b: usize) -> bool {
+    match r.support.as_str() {
+        "both" => true,
+        "left" => b == L,
+        _ => b == R,
+    }
+}
+
+fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
+    let mut out = Findings::default();
+    if rows.is_empty() {
+        out.add(-1, 6, "no frames".into(), 0.0);
+        return out.0;
+    }
+    for i in 0..rows.len() {
+        check_frame(s, rows, i, &mut out);
+    }
+    check_steps(s, rows, &mut out);
+    out.0
+}
+
+/// Every per-frame invariant of row `i`.
+fn check_frame(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) {
+    let r = &rows[i];
+    let fr = r.frame;
+    // 3: finite values and limits.
+    let finite = r.p.iter().all(|v| v.iter().all(|c| c.is_finite()))
+        && r.angles.iter().all(|a| a.is_finite())
+        && r.com.iter().all(|c| c.is_finite())
+        && r.margin.is_finite()
+        && r.t.is_finite();
+    if !finite {
+        out.add(fr, 3, "a non-finite value".into(), f64::NAN);
+        return;
+    }
+    if r.frame != i as i64 {
+        out.add(fr, 6, format!("frame number out of sequence at row {i}"), r.frame as f64);
+    }
+    if (r.t - r.frame as f64 * s.dt).abs() > 1e-9 {
+        out.add(fr, 6, "t is not frame · dt".into(), r.t);
+    }
+    for (k, a) in r.angles.iter().enumerate() {
+        let [lo, hi] = s.limits[k % 5];
+        if *a < lo - 1e-9 || *a > hi + 1e-9 {
+            out.add(fr, 3, format!("{} = {a}° outside [{lo}, {hi}]", angle_name(k)), *a);
+        }
+    }
+    check_lengths(s, r, out);
+    if !check_stability(s, rows, i, out) {
+        return;
+    }
+    // 4: ground.
+    for (b, side) in [(L, "l"), (R, "r")] {
+        for (k, name) in [(HEEL, "heel"), (TOE, "toe")] {
+            let z = r.p[b + k].z;
+            if z < -TOL {
+                out.add(fr, 4, format!("{side}_{name} below the ground"), z);
+            }
+            if supports(r, b) && z.abs() > TOL {
+                out.add(fr, 4, format!("supporting {side}_{name} not on the ground"), z);
+            }
+        }
+    }
+    // 6: feet never cross.
+    let lmin = r.p[L + HEEL].y.min(r.p[L + TOE].y);
+    let rmax = r.p[R + HEEL].y.max(r.p[R + TOE].y);
+    if lmin <= rmax {
+        out.add(fr, 6, "the feet cross".into(), lmin - rmax);
+    }
+    if i > 0 {
+        check_motion(s, &rows[i - 1], r, out);
+    }
+}
+
+/// 2: every segment length.
+fn check_lengths(s: &Spec, r: &Row, out: &mut Findings) {
+    let heel_ankle = (s.heel_to_ankle.powi(2) + s.ankle_height.powi(2)).sqrt();
+    let toe_ankle = ((s.foot_length - s.heel_to_ankle).powi(2) + s.ankle_height.powi(2)).sqrt();
+    let mut seg = |name: &str, a: Vec3, b: Vec3, len: f64| {
+        let d = (a - b).norm();
+        if (d - len).abs() > TOL {
+            out.add(r.frame, 2, format!("{name} is {d} m, expected {len} m"), d);
+        }
+    };
+    seg("pelvis-neck", r.p[0], r.p[1], s.hat);
+    seg("hip-hip", r.p[L + HIP], r.p[R + HIP], s.inter_hip);
+    seg("pelvis-l_hip", r.p[0], r.p[L + HIP], 0.5 * s.inter_hip);
+    seg("pelvis-r_hip", r.p[0], r.p[R + HIP], 0.5 * s.inter_hip);
+    for (b, side) in [(L, "l"), (R, "r")] {
+        seg(&format!("{side} thigh"), r.p[b + HIP], r.p[b + KNEE], s.thigh);
+        seg(&format!("{side} shank"), r.p[b + KNEE], r.p[b + ANKLE], s.shank);
+        seg(&format!("{side} heel-toe"), r.p[b + HEEL], r.p[b + TOE], s.foot_length);
+        seg(&format!("{side} ankle-heel"), r.p[b + ANKLE], r.p[b + HEEL], heel_ankle);
+        seg(&format!("{side} ankle-toe"), r.p[b + ANKLE], r.p[b + TOE], toe_ankle);
+    }
+}
+
+/// 1: the COM recomputed from the points, and the stability rule of the run (the COM's margin,
+/// or the ZMP's). False when the row has no support polygon to judge it by.
+fn check_stability(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) -> bool {
+    let r = &rows[i];
+    let fr = r.frame;
+    let com = com_of(s, r);
+    let dc = (com - r.com).norm();
+    if dc > TOL {
+        out.add(fr, 1, format!("written COM is {dc} m from the COM recomputed from the points"), dc);
+    }
+    let Some(poly) = support_of(r, s.foot_breadth) else {
+        out.add(fr, 1, format!("support {:?} is not left, right or both", r.support), 0.0);
+        return false;
+    };
+    let expected_phase = if r.support == "both" { "double" } else { "single" };
+    if r.phase != expected_phase {
+        out.add(fr, 1, format!("phase {:?} with support {:?}", r.phase, r.support), 0.0);
+    }
+    let margin = poly.margin([com.x, com.y]);
+    match s.zmp_gravity {
+        // Dynamic stability: the cart-table ZMP, from this frame's COM and the two before it
+        // (the walker stood still before frame 0). The checker's own formula, on purpose.
+        Some(g) => {
+            let c = |k: usize| rows[k].com;
+            let (c1, c2) = (c(i.saturating_sub(1)), c(i.saturating_sub(2)));
+            let a = (r.com - 2.0 * c1 + c2) / (s.dt * s.dt);
+            let zmp = [r.com.x - r.com.z / g * a.x, r.com.y - r.com.z / g * a.y];
+            let zm = poly.margin(zmp);
+            if zm < s.min_margin - 1e-9 {
+                out.add(fr, 1, format!("ZMP margin {zm} m below min_margin {} m", s.min_margin), zm);
+            }
+        }
+        None if margin < s.min_margin - 1e-9 => {
+            out.add(fr, 1, format!("margin {margin} m below min_margin {} m", s.min_margin), margin);
+        }
+        None => {}
+    }
+    if (margin - r.margin).abs() > TOL {
+        out.add(fr, 1, format!("written margin {} m, recomputed {margin} m", r.margin), r.margin);
+    }
+    true
+}
+
+/// Between row `q` and the next, `r`: 5, joint speeds; 4, a foot that supports in both frames
+/// does not slide.
+fn check_motion(s: &Spec, q: &Row, r: &Row, out: &mut Findings) {
+    for k in 0..10 {
+        let d = (r.angles[k] - q.angles[k]).abs();
+        if d > s.max_step_deg + 1e-9 {
+            let what = format!("{} moved {d}° in one frame (limit {}°)", angle_name(k), s.max_step_deg);
+            out.add(r.frame, 5, what, d);
+        }
+    }
+    for (b, side) in [(L, "l"), (R, "r")] {
+        if supports(r, b) && supports(q, b) {
+            for (k, name) in [(HEEL, "heel"), (TOE, "toe")] {
+                let d = (r.p[b + k] - q.p[b + k]).norm();
+                if d > TOL {
+                    out.add(r.frame, 4, format!("supporting {side}_{name} slid {d} m"), d);
+                }
+            }
+        }
+    }
+}
+
+/// 6: steps. A step is a run of single-support frames; its length is the forward distance
+/// between the ankles at the footfall that ends it.
+fn check_steps(s: &Spec, rows: &[Row], out: &mut Findings) {
+    let mut lengths = Vec::new();
+    for i in 1..rows.len() {
+        if rows[i - 1].support != "both" && rows[i].support == "both" {
+            let swing = if rows[i - 1].support == "left" { R } else { L };
+            let stance = if swing == L { R } else { L };
+            lengths.push((rows[i].frame, rows[i].p[swing + ANKLE].x - rows[i].p[stance + ANKLE].x));
+        }
+    }
+    if lengths.len() != s.steps {
+        out.add(-1, 6, format!("{} steps completed, {} requested", lengths.len(), s.steps), lengths.len() as f64);
+    }
+    let n = lengths.len();
+    for (k, (frame, len)) in lengths.iter().enumerate() {
+        let half = k == 0 || k + 1 == n;
+        if !half && (len - s.step_length).abs() > 0.1 * s.step_length {
+            out.add(*frame, 6, format!("step {} is {len} m long, configured {} m ± 10 %", k + 1, s.step_length), *len);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_directory_is_an_error() {
+        assert!(check_dir(Path::new("/nonexistent/iziman")).is_err());
+    }
+}
