@@ -2,5 +2,5 @@
 //! see `iziman::agents::classical`.
 
 fn main() -> std::process::ExitCode {
-    iziman::runtime::host::agent_main_as(iziman::agents::registry::AgentKind::Classical)
+    iziman::runtime::entry::agent_main_as(iziman::agents::registry::AgentKind::Classical)
 }

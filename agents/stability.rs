@@ -1,5 +1,5 @@
-//! The static stability agent process: `iziman run` starts it; see `iziman::runtime::host`.
+//! The static stability agent process: `iziman run` starts it; see `iziman::runtime::entry`.
 
 fn main() -> std::process::ExitCode {
-    iziman::runtime::host::agent_main_as(iziman::agents::registry::AgentKind::Stability)
+    iziman::runtime::entry::agent_main_as(iziman::agents::registry::AgentKind::Stability)
 }

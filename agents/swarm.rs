@@ -1,5 +1,5 @@
-//! The swarm agent process: `iziman run` starts it; see `iziman::runtime::host`.
+//! The swarm agent process: `iziman run` starts it; see `iziman::runtime::entry`.
 
 fn main() -> std::process::ExitCode {
-    iziman::runtime::host::agent_main()
+    iziman::runtime::entry::agent_main()
 }

@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group};
 use iceoryx2::prelude::*;
-use iziman::runtime::host::AgentPorts;
 use iziman::protocol::{Msg, SearchRequest};
+use iziman::runtime::host::AgentPorts;
 use iziman::runtime::transport::{COORDINATOR, Transport};
 
 fn pin(cpu: usize) {

@@ -106,4 +106,3 @@ impl<C: Controller> Agent for ControllerAgent<C> {
         }
     }
 }
-

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::cli::Failure;
+use crate::cli::failure::Failure;
 use crate::rundir::write_atomic;
 use crate::tools::inspect::{self, InspectError};
 
@@ -47,4 +47,3 @@ pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option
     }
     Ok(true)
 }
-

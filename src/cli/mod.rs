@@ -1,6 +1,7 @@
 //! The `iziman` command line: one file per group of subcommands. `src/main.rs` only calls
 //! [`main`].
 
+mod failure;
 mod inspect;
 mod run;
 mod tools;
@@ -9,6 +10,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+
+use failure::Failure;
 
 /// Statically stable biped gaits from cooperating particle swarms (IZIMAN).
 #[derive(Debug, Parser)]
@@ -127,22 +130,12 @@ pub enum Command {
     Agent(crate::runtime::host::AgentArgs),
 }
 
-/// Errors that are the user's input (exit code 2) versus failures of the run (exit code 1).
-pub(crate) enum Failure {
-    /// Bad input: exit code 2.
-    Input(anyhow::Error),
-    /// The run failed: exit code 1.
-    Run(anyhow::Error),
-    /// Ctrl-C or SIGTERM: exit code 130.
-    Interrupted,
-}
-
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the
 /// exit code (0 success, 1 failure or findings, 2 bad input, 130 interrupted).
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Command::Agent(args) = cli.command {
-        return crate::runtime::host::run_agent_args(args);
+        return crate::runtime::entry::run_agent_args(args);
     }
     if !matches!(cli.command, Command::Run { .. }) {
         // `run` sets up its own tracing once it knows the run directory.

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::agents::coordinator::walk_from_journal;
 use crate::agents::registry::builtin_controllers;
-use crate::cli::Failure;
+use crate::cli::failure::Failure;
 use crate::config::{self, RunConfig};
 use crate::model::walk::{FrameRecord, Walk};
 use crate::rundir::{RunInfo, trajectory_csv, write_incomplete, write_run};

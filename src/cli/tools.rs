@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::cli::Failure;
+use crate::cli::failure::Failure;
 use crate::tools::check::check_dir;
 use crate::tools::compare;
 use crate::tools::plot::{PlotError, plot_run, read_reference};

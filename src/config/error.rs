@@ -35,4 +35,3 @@ pub enum ConfigError {
 pub(crate) fn invalid(field: &str, value: impl std::fmt::Display, expected: impl Into<String>) -> ConfigError {
     ConfigError::Invalid { field: field.to_string(), value: value.to_string(), expected: expected.into() }
 }
-

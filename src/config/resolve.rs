@@ -199,42 +199,7 @@ fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<
     }
     let max_joint_speed_deg = positive("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s)?;
     let stance_knee_deg = g.stance_knee_deg;
-    // Straighter, and the swing leg cannot reach forward from the stance height; more crouched,
-    // and the ankles run into their dorsiflexion limit while the COM shifts (measured: 50° stalls).
-    if !(stance_knee_deg.is_finite() && (30.0..=45.0).contains(&stance_knee_deg)) {
-        return Err(invalid("gait.stance_knee_deg", stance_knee_deg, "must be from 30 to 45 degrees"));
-    }
-    let [klo, khi] = limits_deg.knee_pitch;
-    if stance_knee_deg <= klo || stance_knee_deg >= khi {
-        return Err(invalid(
-            "gait.stance_knee_deg",
-            stance_knee_deg,
-            format!("must lie strictly inside walker.limits.knee_pitch [{klo}, {khi}]"),
-        ));
-    }
-    // The standing posture (feet under the hips, knees at the stance flexion) must itself be
-    // within the joint limits, or not even frame 0 is valid.
-    {
-        let k = stance_knee_deg.to_radians();
-        let hip = (walker.shank * k.sin()).atan2(walker.thigh + walker.shank * k.cos());
-        for (field, value, range) in [
-            ("walker.limits.hip_pitch", hip, walker.limits.hip_pitch),
-            ("walker.limits.ankle_pitch", k - hip, walker.limits.ankle_pitch),
-            ("walker.limits.hip_roll", 0.0, walker.limits.hip_roll),
-            ("walker.limits.ankle_roll", 0.0, walker.limits.ankle_roll),
-        ] {
-            if value < range[0] || value > range[1] {
-                return Err(invalid(
-                    field,
-                    format!("[{:.1}, {:.1}]", range[0].to_degrees(), range[1].to_degrees()),
-                    format!(
-                        "must contain the standing posture's {:.1}° (gait.stance_knee_deg {stance_knee_deg})",
-                        value.to_degrees()
-                    ),
-                ));
-            }
-        }
-    }
+    stance(stance_knee_deg, limits_deg, walker)?;
     let step_length = match g.step_length_m {
         Some(v) => positive("gait.step_length_m", v)?,
         None => 0.1 * height,
@@ -250,6 +215,66 @@ fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<
             ),
         ));
     }
+    let (clearance, min_margin) = clearance_and_margin(g, walker)?;
+    let max_phase_frames = count("gait.max_phase_frames", g.max_phase_frames, 10, 1_000_000)?;
+    let max_retries = count("gait.max_retries", g.max_retries, 0, 1000)?;
+    Ok(GaitParams {
+        steps,
+        step_length,
+        clearance,
+        dt,
+        min_margin,
+        max_joint_speed: max_joint_speed_deg.to_radians(),
+        stance_knee,
+        first_swing: g.first_swing,
+        max_phase_frames,
+        max_retries,
+    })
+}
+
+/// The stance knee flexion: within its range and the knee's limits, and the standing posture
+/// within every joint's limits.
+fn stance(stance_knee_deg: f64, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<(), ConfigError> {
+    // Straighter, and the swing leg cannot reach forward from the stance height; more crouched,
+    // and the ankles run into their dorsiflexion limit while the COM shifts (measured: 50° stalls).
+    if !(stance_knee_deg.is_finite() && (30.0..=45.0).contains(&stance_knee_deg)) {
+        return Err(invalid("gait.stance_knee_deg", stance_knee_deg, "must be from 30 to 45 degrees"));
+    }
+    let [klo, khi] = limits_deg.knee_pitch;
+    if stance_knee_deg <= klo || stance_knee_deg >= khi {
+        return Err(invalid(
+            "gait.stance_knee_deg",
+            stance_knee_deg,
+            format!("must lie strictly inside walker.limits.knee_pitch [{klo}, {khi}]"),
+        ));
+    }
+    // The standing posture (feet under the hips, knees at the stance flexion) must itself be
+    // within the joint limits, or not even frame 0 is valid.
+    let k = stance_knee_deg.to_radians();
+    let hip = (walker.shank * k.sin()).atan2(walker.thigh + walker.shank * k.cos());
+    for (field, value, range) in [
+        ("walker.limits.hip_pitch", hip, walker.limits.hip_pitch),
+        ("walker.limits.ankle_pitch", k - hip, walker.limits.ankle_pitch),
+        ("walker.limits.hip_roll", 0.0, walker.limits.hip_roll),
+        ("walker.limits.ankle_roll", 0.0, walker.limits.ankle_roll),
+    ] {
+        if value < range[0] || value > range[1] {
+            return Err(invalid(
+                field,
+                format!("[{:.1}, {:.1}]", range[0].to_degrees(), range[1].to_degrees()),
+                format!(
+                    "must contain the standing posture's {:.1}° (gait.stance_knee_deg {stance_knee_deg})",
+                    value.to_degrees()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The swing clearance and the stability margin, checked against the body they apply to.
+fn clearance_and_margin(g: &GaitConfig, walker: &Walker) -> Result<(f64, f64), ConfigError> {
+    let height = walker.height;
     let clearance = match g.clearance_m {
         Some(v) => positive("gait.clearance_m", v)?,
         None => 0.04 * height,
@@ -278,20 +303,7 @@ fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<
             ),
         ));
     }
-    let max_phase_frames = count("gait.max_phase_frames", g.max_phase_frames, 10, 1_000_000)?;
-    let max_retries = count("gait.max_retries", g.max_retries, 0, 1000)?;
-    Ok(GaitParams {
-        steps,
-        step_length,
-        clearance,
-        dt,
-        min_margin,
-        max_joint_speed: max_joint_speed_deg.to_radians(),
-        stance_knee,
-        first_swing: g.first_swing,
-        max_phase_frames,
-        max_retries,
-    })
+    Ok((clearance, min_margin))
 }
 
 /// `[swarm]`; the search speed is checked against the gait's joint speed limit (degrees per second).

@@ -1,6 +1,5 @@
 //! The validated run configuration: SI units and radians, ready to drive a run.
 
-
 use crate::config::schema::{LaunchConfig, StabilityConfig, StabilityModel};
 use crate::model::gait::GaitParams;
 use crate::model::joint::JointMask;
@@ -93,7 +92,6 @@ impl RunConfig {
 
 /// At most this many `[[controller]]` entries.
 pub const MAX_CONTROLLERS: usize = 8;
-
 
 impl StabilityConfig {
     /// The rule the swarms search under and the stability agent judges.

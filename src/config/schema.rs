@@ -323,4 +323,3 @@ impl Default for GaitConfig {
         }
     }
 }
-

@@ -32,4 +32,3 @@ pub fn coords_of(w: &Walker, pose: &Pose, id: JointId) -> [f64; 2] {
 pub fn coords(w: &Walker, pose: &Pose) -> Coords {
     JointId::ALL.map(|id| coords_of(w, pose, id))
 }
-

@@ -127,4 +127,3 @@ impl GaitParams {
         self.max_joint_speed * self.dt
     }
 }
-

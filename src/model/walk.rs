@@ -155,4 +155,3 @@ pub fn steps_of(frames: &[FrameRecord], requested: usize) -> Vec<StepRecord> {
     }
     steps
 }
-

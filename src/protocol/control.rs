@@ -98,6 +98,11 @@ pub struct Record {
 impl Record {
     /// The frame's counters.
     pub fn stats(&self) -> FrameStats {
-        FrameStats { vetoes: self.vetoes, iterations: self.iterations, evaluations: self.evaluations, rounds: self.rounds }
+        FrameStats {
+            vetoes: self.vetoes,
+            iterations: self.iterations,
+            evaluations: self.evaluations,
+            rounds: self.rounds,
+        }
     }
 }

@@ -82,4 +82,3 @@ pub struct Command {
     /// Commanded search coordinates per joint ([`crate::model::coords::Coords`]), rad.
     pub coords: [[f64; 2]; 6],
 }
-

@@ -158,4 +158,3 @@ pub struct CommandRequest {
     /// The swarms' candidate for this frame, in search coordinates.
     pub context: [[f64; 2]; 6],
 }
-

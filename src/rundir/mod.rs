@@ -7,62 +7,10 @@
 //!
 //! `docs/RUNDIR.md`'s column and field reference is this module's contract.
 
-use std::io::Write as _;
-use std::path::Path;
-
+mod layout;
 mod read;
 mod write;
 
+pub use layout::{ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, SUMMARY, TOE, TRAJECTORY, write_atomic};
 pub use read::{ReadError, Row, parse_trajectory, read_summary, read_text, read_trajectory, summary_f64, support_of};
 pub use write::{RunInfo, row, summary, trajectory_csv, write_incomplete, write_run};
-
-/// The trajectory's file name.
-pub const TRAJECTORY: &str = "trajectory.csv";
-/// The summary's file name.
-pub const SUMMARY: &str = "summary.json";
-/// The marker of a run that did not finish.
-pub const INCOMPLETE: &str = "incomplete.json";
-/// The frames an unfinished run committed.
-pub const PARTIAL: &str = "trajectory.partial.csv";
-
-/// The CSV header: the contract's column order (further columns may only follow these).
-pub const HEADER: &str = "frame,t,phase,support,\
-pelvis_x,pelvis_y,pelvis_z,neck_x,neck_y,neck_z,\
-l_hip_x,l_hip_y,l_hip_z,l_knee_x,l_knee_y,l_knee_z,l_ankle_x,l_ankle_y,l_ankle_z,\
-l_heel_x,l_heel_y,l_heel_z,l_toe_x,l_toe_y,l_toe_z,\
-r_hip_x,r_hip_y,r_hip_z,r_knee_x,r_knee_y,r_knee_z,r_ankle_x,r_ankle_y,r_ankle_z,\
-r_heel_x,r_heel_y,r_heel_z,r_toe_x,r_toe_y,r_toe_z,\
-l_hip_pitch,l_hip_roll,l_knee_pitch,l_ankle_pitch,l_ankle_roll,\
-r_hip_pitch,r_hip_roll,r_knee_pitch,r_ankle_pitch,r_ankle_roll,\
-com_x,com_y,com_z,margin,fitness";
-
-/// Index of the left hip in [`Row::p`]; the right leg starts at [`R`].
-pub const L: usize = 2;
-/// Index of the right hip in [`Row::p`].
-pub const R: usize = 7;
-/// Offsets within a leg.
-pub const HIP: usize = 0;
-/// Knee offset.
-pub const KNEE: usize = 1;
-/// Ankle offset.
-pub const ANKLE: usize = 2;
-/// Heel offset.
-pub const HEEL: usize = 3;
-/// Toe offset.
-pub const TOE: usize = 4;
-
-/// Writes `bytes` to `dir/name` through a temporary file and a rename.
-pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, dir.join(name))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-

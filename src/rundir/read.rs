@@ -7,7 +7,7 @@ use serde_json::Value;
 
 use crate::model::joint::Vec3;
 use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
-use crate::rundir::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY};
+use crate::rundir::layout::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY};
 
 /// Why a run directory could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -135,4 +135,3 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
     }
     Ok(rows)
 }
-

@@ -12,7 +12,7 @@ use crate::model::joint::Vec3;
 use crate::model::kinematics::Body;
 use crate::model::walk::{FrameRecord, Walk};
 use crate::model::walker::Walker;
-use crate::rundir::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, write_atomic};
+use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, write_atomic};
 
 fn push3(s: &mut String, v: &Vec3) {
     // `{}` prints the shortest text that reads back to the same f64.

@@ -1,6 +1,7 @@
-//! Agent processes: the host loop that runs one agent's state machine over the transport, and
-//! the coordinator's [`Bus`] over it ([`ProcessBus`]). The binaries under `agents/` only parse
-//! their arguments and call [`agent_main`].
+//! Agent processes: the arguments every agent takes ([`AgentArgs`]), the names of the slots, the
+//! ports of an agent ([`AgentPorts`]) and the host loop that runs one agent's state machine over
+//! the transport ([`serve`]). The coordinator's side is `runtime::process_bus`; the binaries
+//! under `agents/` only call `runtime::entry::agent_main`.
 //!
 //! Every agent blocks on its wake-up listener between messages (no spinning). An agent exits on
 //! a `Stop` from the launcher; it dies with the launcher (the launcher sets the parent-death
@@ -18,7 +19,6 @@ use crate::agents::{Addr, Agent, AgentError};
 use crate::config::{self, RunConfig};
 use crate::model::joint::JointId;
 use crate::protocol::{Control, ControlKind, Msg};
-use crate::runtime::process_bus::coordinator_process;
 use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, publish,
@@ -274,23 +274,6 @@ pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostEr
     result
 }
 
-/// `main` of the built-in agent binaries that the slot names (swarm, coordinator).
-pub fn agent_main() -> std::process::ExitCode {
-    run_agent_args(AgentArgs::parse())
-}
-
-/// `main` of the binary of one agent kind.
-pub fn agent_main_as(kind: AgentKind) -> std::process::ExitCode {
-    let mut args = AgentArgs::parse();
-    args.kind.get_or_insert(kind);
-    run_agent_args(args)
-}
-
-/// Runs the agent these arguments name (also `iziman agent …`).
-pub fn run_agent_args(args: AgentArgs) -> std::process::ExitCode {
-    run_with(&args, run_agent)
-}
-
 /// Runs `body` as an agent process: tracing named after the agent's role, errors on stderr, exit
 /// code 2 for bad arguments or configuration, 1 for any other failure.
 pub fn run_with(args: &AgentArgs, body: impl FnOnce(&AgentArgs) -> Result<(), HostError>) -> std::process::ExitCode {
@@ -353,16 +336,3 @@ pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostErr
     let mut ports = AgentPorts::open(&args.prefix, args.slot)?;
     serve(agent, &mut ports)
 }
-
-fn run_agent(args: &AgentArgs) -> Result<(), HostError> {
-    let cfg = args.run_config()?;
-    if kind_of(args, &cfg)? == AgentKind::Coordinator {
-        if args.slot != COORDINATOR {
-            return Err(HostError::Usage(format!("invalid --slot {}: the coordinator runs in slot 7", args.slot)));
-        }
-        return coordinator_process(&args.prefix, &cfg);
-    }
-    let mut agent = build_agent(args)?;
-    serve_slot(args, agent.as_mut())
-}
-

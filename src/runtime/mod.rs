@@ -1,9 +1,10 @@
 //! Running the agents: in this process ([`local`]) or each in its own process over iceoryx2
 //! shared memory ([`transport`], the only module that names iceoryx2), with the agent host loop
-//! ([`host`]), the coordinator's bus over the transport ([`process_bus`]), the launcher and
+//! ([`host`]), the agent binaries' `main` ([`entry`]), the coordinator's bus over the transport ([`process_bus`]), the launcher and
 //! supervisor ([`launcher`]), fault-injection support for the test agents ([`fault`]), traces
 //! ([`trace`]) and the progress bar ([`progress`]).
 
+pub mod entry;
 pub mod fault;
 pub mod host;
 pub mod launcher;

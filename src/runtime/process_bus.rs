@@ -40,6 +40,11 @@ pub struct ProcessBus {
     sent: u64,
 }
 
+/// A transport error as the coordinator sees it.
+fn transport(e: TransportError) -> BusError {
+    BusError::Transport(e.to_string())
+}
+
 /// A controller that sends more than this many messages outside the protocol while one request is
 /// pending floods the coordinator.
 pub const FLOOD_LIMIT: usize = 256;
@@ -108,8 +113,7 @@ impl ProcessBus {
         if let Some(i) = controller_index(slot) {
             self.down[i] = true;
         }
-        self.tell_launcher(&Msg::Control(Control::new(ControlKind::Restart, slot as u8, 0)))
-            .map_err(|e| BusError::Transport(e.to_string()))
+        self.tell_launcher(&Msg::Control(Control::new(ControlKind::Restart, slot as u8, 0))).map_err(transport)
     }
 
     fn tell_launcher(&mut self, msg: &Msg) -> Result<(), TransportError> {
@@ -121,7 +125,7 @@ impl ProcessBus {
     fn await_launcher<T>(&mut self, within: Duration, mut pick: impl FnMut(&Msg) -> Option<T>) -> Result<T, BusError> {
         let until = Instant::now() + within;
         loop {
-            while let Some(w) = self.control.receive().map_err(|e| BusError::Transport(e.to_string()))? {
+            while let Some(w) = self.control.receive().map_err(transport)? {
                 match w.decode() {
                     Some(Msg::Control(c)) if c.kind() == Ok(ControlKind::Stop) => {
                         return Err(BusError::Aborted("stopped by the launcher".into()));
@@ -139,9 +143,94 @@ impl ProcessBus {
             if now >= until {
                 return Err(BusError::Aborted("the launcher did not answer".into()));
             }
-            if !self.wake.wait(until - now).map_err(|e| BusError::Transport(e.to_string()))? && orphaned() {
+            if !self.wake.wait(until - now).map_err(transport)? && orphaned() {
                 return Err(BusError::Aborted("the launcher is gone".into()));
             }
+        }
+    }
+
+    /// Handles what the launcher sent while the coordinator waits for `from`: a `Stop` aborts;
+    /// a restarted built-in agent (it missed this frame's task, so the frame is searched again)
+    /// or a restarted `from` ends the wait.
+    fn read_control(&mut self, from: Addr) -> Result<(), BusError> {
+        let slot = slot_of(from);
+        while let Some(w) = self.control.receive().map_err(transport)? {
+            let Some(m @ Msg::Control(c)) = w.decode() else { continue };
+            let agent = c.agent as usize;
+            if c.kind() == Ok(ControlKind::Stop) {
+                return Err(BusError::Aborted("stopped by the launcher".into()));
+            }
+            self.note_controller(&m);
+            if c.kind() == Ok(ControlKind::Restarted) {
+                // A controller back from a restart is asked again from the next request on; the
+                // one being waited for gives no command this time.
+                if agent < COORDINATOR
+                    && let Some(a) = addr_of_slot(agent)
+                {
+                    return Err(BusError::Restarted(a));
+                }
+                if agent == slot {
+                    return Err(BusError::Restarted(from));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The first message from `from` that `accept` takes; anything else it sent is outside the
+    /// protocol: dropped, traced once per request, and counted (a controller past
+    /// [`FLOOD_LIMIT`] is restarted).
+    fn read_from(
+        &mut self,
+        from: Addr,
+        accept: &dyn Fn(&Msg) -> bool,
+        dropped: &mut usize,
+    ) -> Result<Option<Msg>, BusError> {
+        let slot = slot_of(from);
+        while let Some(w) = self.from[from.index()].receive().map_err(transport)? {
+            match w.decode() {
+                Some(m) if accept(&m) => return Ok(Some(m)),
+                Some(Msg::Control(_)) => {}
+                _ => {
+                    *dropped += 1;
+                    if *dropped == 1 {
+                        let (agent, kind) = (self.name(from), w.kind);
+                        if self.warned.insert(slot) {
+                            warn!(target: "iziman::hierarchy", agent, kind, "message outside the protocol dropped");
+                        } else {
+                            info!(target: "iziman::hierarchy", agent, kind, "message outside the protocol dropped");
+                        }
+                    }
+                    if controller_index(slot).is_some() && *dropped > FLOOD_LIMIT {
+                        warn!(agent = self.name(from), dropped = *dropped, "flooding; asking for a restart");
+                        self.ask_restart(slot)?;
+                        return Err(BusError::Flooding(from));
+                    }
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// `from` missed its deadline: a restart is asked. A controller is optional, so the walk goes
+    /// on without its command; a built-in agent is waited for until the launcher restarted it.
+    fn missed_deadline(&mut self, from: Addr, deadline: Duration) -> BusError {
+        let slot = slot_of(from);
+        let ms = deadline.as_millis() as u64;
+        warn!(agent = self.name(from), deadline_ms = ms, "deadline missed; asking for a restart");
+        if let Err(e) = self.ask_restart(slot) {
+            return e;
+        }
+        if controller_index(slot).is_some() {
+            return BusError::Silent(from);
+        }
+        let restarted = self.await_launcher(Duration::from_secs(60), |m| match m {
+            Msg::Control(c) if c.kind() == Ok(ControlKind::Restarted) && c.agent as usize == slot => Some(()),
+            _ => None,
+        });
+        match restarted {
+            Ok(()) => BusError::Restarted(from),
+            Err(e) => e,
         }
     }
 
@@ -160,7 +249,7 @@ impl Bus for ProcessBus {
         }
         self.sent += 1;
         let seq = self.t.next_seq();
-        self.to[to.index()].send(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+        self.to[to.index()].send(COORDINATOR, seq, msg).map_err(transport)
     }
 
     fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
@@ -169,7 +258,7 @@ impl Bus for ProcessBus {
         }
         self.sent += 1;
         let seq = self.t.next_seq();
-        self.to[to.index()].post(COORDINATOR, seq, msg).map_err(|e| BusError::Transport(e.to_string()))
+        self.to[to.index()].post(COORDINATOR, seq, msg).map_err(transport)
     }
 
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
@@ -177,84 +266,22 @@ impl Bus for ProcessBus {
         let controller = controller_index(slot);
         let deadline = controller.map(|i| self.controller_deadline[i]).unwrap_or(self.deadline);
         let until = Instant::now() + deadline;
-        let t = |e: TransportError| BusError::Transport(e.to_string());
         let mut dropped = 0usize;
         loop {
-            while let Some(w) = self.control.receive().map_err(t)? {
-                let Some(m @ Msg::Control(c)) = w.decode() else { continue };
-                let agent = c.agent as usize;
-                if c.kind() == Ok(ControlKind::Stop) {
-                    return Err(BusError::Aborted("stopped by the launcher".into()));
-                }
-                self.note_controller(&m);
-                if c.kind() == Ok(ControlKind::Restarted) {
-                    // Any restarted built-in agent missed this frame's task: the frame is searched
-                    // again. A controller back from a restart is asked again from the next request
-                    // on; the one being waited for gives no command this time.
-                    if agent < COORDINATOR
-                        && let Some(a) = addr_of_slot(agent)
-                    {
-                        return Err(BusError::Restarted(a));
-                    }
-                    if agent == slot {
-                        return Err(BusError::Restarted(from));
-                    }
-                }
-            }
+            self.read_control(from)?;
             // A controller disabled meanwhile (or still being restarted) is not waited for.
             if !self.available(from) {
                 return Err(BusError::Unavailable(from));
             }
-            while let Some(w) = self.from[from.index()].receive().map_err(t)? {
-                match w.decode() {
-                    Some(m) if accept(&m) => return Ok(m),
-                    Some(Msg::Control(_)) => {}
-                    _ => {
-                        dropped += 1;
-                        // One line per request is enough to see it in the trace.
-                        if dropped == 1 && self.warned.insert(slot) {
-                            warn!(
-                                target: "iziman::hierarchy",
-                                agent = self.name(from),
-                                kind = w.kind,
-                                "message outside the protocol dropped"
-                            );
-                        } else if dropped == 1 {
-                            info!(
-                                target: "iziman::hierarchy",
-                                agent = self.name(from),
-                                kind = w.kind,
-                                "message outside the protocol dropped"
-                            );
-                        }
-                        if controller.is_some() && dropped > FLOOD_LIMIT {
-                            warn!(agent = self.name(from), dropped, "flooding; asking for a restart");
-                            self.ask_restart(slot)?;
-                            return Err(BusError::Flooding(from));
-                        }
-                    }
-                }
+            if let Some(m) = self.read_from(from, accept, &mut dropped)? {
+                return Ok(m);
             }
             let now = Instant::now();
             if now >= until {
-                warn!(
-                    agent = self.name(from),
-                    deadline_ms = deadline.as_millis() as u64,
-                    "deadline missed; asking for a restart"
-                );
-                self.ask_restart(slot)?;
-                if controller.is_some() {
-                    // A controller is optional: go on without its command.
-                    return Err(BusError::Silent(from));
-                }
-                self.await_launcher(Duration::from_secs(60), |m| match m {
-                    Msg::Control(c) if c.kind() == Ok(ControlKind::Restarted) && c.agent as usize == slot => Some(()),
-                    _ => None,
-                })?;
-                return Err(BusError::Restarted(from));
+                return Err(self.missed_deadline(from, deadline));
             }
             let blocked = Instant::now();
-            self.wake.wait(until - now).map_err(t)?;
+            self.wake.wait(until - now).map_err(transport)?;
             self.waiting += blocked.elapsed();
         }
     }
@@ -262,7 +289,7 @@ impl Bus for ProcessBus {
     fn record(&mut self, record: &Record) -> Result<(), BusError> {
         // Quiet: the launcher drains records on its own tick and on every other wake-up.
         let seq = self.t.next_seq();
-        publish(&self.out, &[], COORDINATOR, seq, &Msg::Record(*record)).map_err(|e| BusError::Transport(e.to_string()))
+        publish(&self.out, &[], COORDINATOR, seq, &Msg::Record(*record)).map_err(transport)
     }
 
     fn journal(&mut self, frame: u32) -> Result<Option<Record>, BusError> {
@@ -270,7 +297,7 @@ impl Bus for ProcessBus {
             return Ok(None);
         }
         self.tell_launcher(&Msg::Control(Control::new(ControlKind::Journal, COORDINATOR as u8, frame as u64)))
-            .map_err(|e| BusError::Transport(e.to_string()))?;
+            .map_err(transport)?;
         let r = self.await_launcher(Duration::from_secs(10), |m| match m {
             Msg::Record(r) if r.task.frame == frame => Some(*r),
             _ => None,

@@ -75,4 +75,3 @@ pub fn run_controller<C: Controller>(args: &AgentArgs, make: impl FnOnce(&Setup)
         serve_slot(args, &mut agent)
     })
 }
-

@@ -5,6 +5,7 @@
 //! trace event format (one track per agent process) for Perfetto or chrome://tracing.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::path::Path;
 
 use serde::Serialize;
@@ -217,9 +218,11 @@ impl Report {
                 self.deadlines.push(json!({"t": l.t, "agent": l.fields.get("agent")}))
             }
             "arbitration" => self.arbitration(l),
-            "command rejected" => {
-                bump(self.controllers.entry(str_field(l, "controller")).or_default(), "rejected", &str_field(l, "reason"))
-            }
+            "command rejected" => bump(
+                self.controllers.entry(str_field(l, "controller")).or_default(),
+                "rejected",
+                &str_field(l, "reason"),
+            ),
             "controller disabled" => {
                 let agent = str_field(l, "agent");
                 let name = agent.strip_prefix("controller-").unwrap_or(&agent).to_string();
@@ -338,7 +341,6 @@ pub fn chrome(dir: &Path) -> Result<Value, InspectError> {
 
 /// The report as text.
 pub fn render(r: &Value) -> String {
-    use std::fmt::Write as _;
     let mut s = String::new();
     let _ = writeln!(s, "run {}  ({} trace lines)", r["run"].as_str().unwrap_or("?"), r["lines"]);
     let _ = writeln!(s, "\nsteps");
@@ -361,38 +363,7 @@ pub fn render(r: &Value) -> String {
     for v in r["veto_reasons"].as_array().into_iter().flatten() {
         let _ = writeln!(s, "  {:<24} {}", v["reason"].as_str().unwrap_or("?"), v["count"]);
     }
-    let joints = r["arbitration"]["joints"].as_object().filter(|m| !m.is_empty());
-    match joints {
-        None => {
-            let _ = writeln!(s, "\narbitration: the joint swarms alone command every joint (no controllers)");
-        }
-        Some(joints) => {
-            let counts = |v: &Value| {
-                let mut kv: Vec<(String, u64)> = v
-                    .as_object()
-                    .map(|m| m.iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap_or(0))).collect())
-                    .unwrap_or_default();
-                kv.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-                let t = kv.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ");
-                if t.is_empty() { "-".to_string() } else { t }
-            };
-            let _ = writeln!(s, "\narbitration per joint (decisions with more than one candidate)");
-            for (joint, j) in joints {
-                let _ = writeln!(s, "  {joint:<8} {:>5} decisions", j["decisions"]);
-                let _ = writeln!(s, "           won by:  {}", counts(&j["wins"]));
-                let _ = writeln!(s, "           lost by: {}", counts(&j["losses"]));
-                let _ = writeln!(s, "           how:     {}", counts(&j["reasons"]));
-            }
-        }
-    }
-    for (name, c) in r["controllers"].as_object().into_iter().flatten() {
-        let rejected = c["rejected"]
-            .as_object()
-            .map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "))
-            .unwrap_or_else(|| "none".into());
-        let disabled = if c["disabled"].as_bool() == Some(true) { "; disabled after repeated failures" } else { "" };
-        let _ = writeln!(s, "controller {name}: commands rejected: {rejected}{disabled}");
-    }
+    render_arbitration(r, &mut s);
     let _ = writeln!(s, "\ntime per agent                 working (s)  waiting (s)  messages  pids");
     for (role, a) in r["agents"].as_object().into_iter().flatten() {
         let _ = writeln!(
@@ -422,4 +393,40 @@ pub fn render(r: &Value) -> String {
         );
     }
     s
+}
+
+/// The report's arbitration per joint and the controllers' rejected commands.
+fn render_arbitration(r: &Value, s: &mut String) {
+    let joints = r["arbitration"]["joints"].as_object().filter(|m| !m.is_empty());
+    match joints {
+        None => {
+            let _ = writeln!(*s, "\narbitration: the joint swarms alone command every joint (no controllers)");
+        }
+        Some(joints) => {
+            let counts = |v: &Value| {
+                let mut kv: Vec<(String, u64)> = v
+                    .as_object()
+                    .map(|m| m.iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap_or(0))).collect())
+                    .unwrap_or_default();
+                kv.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+                let t = kv.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ");
+                if t.is_empty() { "-".to_string() } else { t }
+            };
+            let _ = writeln!(*s, "\narbitration per joint (decisions with more than one candidate)");
+            for (joint, j) in joints {
+                let _ = writeln!(*s, "  {joint:<8} {:>5} decisions", j["decisions"]);
+                let _ = writeln!(*s, "           won by:  {}", counts(&j["wins"]));
+                let _ = writeln!(*s, "           lost by: {}", counts(&j["losses"]));
+                let _ = writeln!(*s, "           how:     {}", counts(&j["reasons"]));
+            }
+        }
+    }
+    for (name, c) in r["controllers"].as_object().into_iter().flatten() {
+        let rejected = c["rejected"]
+            .as_object()
+            .map(|m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "))
+            .unwrap_or_else(|| "none".into());
+        let disabled = if c["disabled"].as_bool() == Some(true) { "; disabled after repeated failures" } else { "" };
+        let _ = writeln!(*s, "controller {name}: commands rejected: {rejected}{disabled}");
+    }
 }

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use iziman::tools::check::check_dir;
 use iziman::config;
 use iziman::rundir::{RunInfo, write_run};
+use iziman::tools::check::check_dir;
 
 use crate::{iziman, root, run_walk, summary};
 

@@ -5,6 +5,7 @@ mod check;
 mod controllers;
 mod gait;
 mod inspect;
+mod layers;
 mod plots;
 mod runtime;
 

@@ -256,7 +256,10 @@ fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
     assert!(Path::new(&m).exists(), "the fault agent never crashed");
     let pids: Vec<u32> = s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap() as u32).collect();
     assert!(pids.iter().all(|p| !alive(*p)), "an agent outlived the run");
-    assert!(iziman::runtime::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty(), "the crash left files behind");
+    assert!(
+        iziman::runtime::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty(),
+        "the crash left files behind"
+    );
 }
 
 #[test]

@@ -5,8 +5,8 @@
 use tracing::{debug, info, warn};
 
 use crate::agents::Addr;
-use crate::agents::coordinator::Coordinator;
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
+use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::{Coords, coords};
 use crate::model::joint::JointMask;
 use crate::model::objective::Task;

@@ -3,8 +3,8 @@
 
 use tracing::info;
 
-use crate::agents::coordinator::Coordinator;
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
+use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::Coords;
 use crate::model::objective::{Evaluation, Model, Task, evaluate};
 use crate::model::walk::{FrameRecord, FrameStats, Support, Walk, WalkStats, steps_of};
@@ -24,7 +24,13 @@ pub(super) struct Committed {
 impl Coordinator {
     /// Commits a frame: the memory particles move, the swarms are told (top down), and the
     /// launcher journals it.
-    pub(super) fn commit(&mut self, bus: &mut dyn Bus, task: &Task, attempt: u32, c: Committed) -> Result<(), WalkError> {
+    pub(super) fn commit(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+        c: Committed,
+    ) -> Result<(), WalkError> {
         let record = Record {
             task: self.task_message(task, attempt),
             coords: c.coords,
@@ -49,7 +55,15 @@ impl Coordinator {
         Ok(())
     }
 
-    fn apply(&mut self, task: &Task, eval: Evaluation, support: Support, held: bool, fs: &FrameStats, rms: [[f64; 2]; 6]) {
+    fn apply(
+        &mut self,
+        task: &Task,
+        eval: Evaluation,
+        support: Support,
+        held: bool,
+        fs: &FrameStats,
+        rms: [[f64; 2]; 6],
+    ) {
         self.memory = eval.pose;
         self.rms = rms;
         self.stats.add(fs, held);

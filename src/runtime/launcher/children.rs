@@ -11,7 +11,7 @@ use crate::agents::registry::CLASSICAL;
 use crate::config::{Pinning, RunConfig};
 use crate::model::joint::JointId;
 use crate::runtime::host::{controller_index, role_name};
-use crate::runtime::launcher::{LaunchError, LaunchOptions};
+use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::transport::{CONTROLLERS, COORDINATOR, LAUNCHER};
 
 /// A child process exited: its slot and which start of that slot it was.
@@ -60,8 +60,8 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
     let mut args: Vec<String> = spec[1..].to_vec();
     // `cargo run` builds only the `iziman` binary: when a built-in agent binary is not beside it,
     // the same agent runs as `iziman agent`.
-    let builtin = ["iziman-swarm", "iziman-stability", "iziman-zmp", "iziman-coordinator", CLASSICAL]
-        .contains(&spec[0].as_str());
+    let builtin =
+        ["iziman-swarm", "iziman-stability", "iziman-zmp", "iziman-coordinator", CLASSICAL].contains(&spec[0].as_str());
     if builtin
         && !program.exists()
         && let Ok(me) = std::env::current_exe()
@@ -126,7 +126,13 @@ impl Children {
     }
 
     /// Starts the agent of `slot`.
-    pub fn spawn(&mut self, cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> Result<(), LaunchError> {
+    pub fn spawn(
+        &mut self,
+        cfg: &RunConfig,
+        opts: &LaunchOptions,
+        prefix: &str,
+        slot: usize,
+    ) -> Result<(), LaunchError> {
         let (program, args) = command(cfg, opts, prefix, slot);
         let mut cmd = tokio::process::Command::new(&program);
         cmd.args(&args).stdin(std::process::Stdio::null()).kill_on_drop(true);

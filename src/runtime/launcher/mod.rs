@@ -19,9 +19,9 @@
 //! Then the run's files are removed from `/dev/shm` and iceoryx2's root.
 
 mod children;
+mod options;
 mod supervisor;
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -31,102 +31,13 @@ use tracing::info;
 
 use crate::agents::coordinator::walk_from_journal;
 use crate::config::RunConfig;
-use crate::model::walk::Walk;
-use crate::protocol::{Control, ControlKind, Msg, Record};
-use crate::runtime::transport::{self, LAUNCHER, Transport, TransportError};
+use crate::protocol::{Control, ControlKind, Msg};
+use crate::runtime::transport::{self, LAUNCHER, Transport};
 
-pub use children::{check_programs, exe_dir, slots};
 use children::{Children, Exit, signal};
+pub use children::{check_programs, exe_dir, slots};
+pub use options::{LaunchError, LaunchFailure, LaunchOptions, LaunchOutcome};
 use supervisor::{Ports, Supervisor};
-
-/// What a user controls from the command line.
-#[derive(Debug, Clone)]
-pub struct LaunchOptions {
-    /// The configuration file (passed on to every agent).
-    pub config_path: PathBuf,
-    /// Seed override.
-    pub seed: Option<u64>,
-    /// Log filter for the agents.
-    pub log: Option<String>,
-    /// Where programs named without a `/` are found (the `iziman` executable's directory).
-    pub exe_dir: PathBuf,
-    /// Where every agent writes its JSON trace (`DIR/trace`), if anywhere.
-    pub trace_dir: Option<PathBuf>,
-    /// The filter of those traces.
-    pub trace_filter: String,
-    /// The run's iceoryx2 prefix, which is also its run id in the traces.
-    pub prefix: String,
-    /// Show a progress bar (on a terminal, after a second).
-    pub progress: bool,
-}
-
-/// A completed multi-process walk.
-#[derive(Debug)]
-pub struct LaunchOutcome {
-    /// The walk, rebuilt from the journal.
-    pub walk: Walk,
-    /// Role, pid and peak resident memory (kB, when it was alive at the end) of every agent
-    /// process, restarted ones included, in start order.
-    pub processes: Vec<(String, u32, Option<u64>)>,
-    /// Restarts made.
-    pub restarts: u64,
-    /// The run's iceoryx2 prefix.
-    pub prefix: String,
-    /// Seconds from the coordinator's start to its last frame (no process start-up or stop).
-    pub walk_s: f64,
-}
-
-/// Why a multi-process run did not complete.
-#[derive(Debug, thiserror::Error)]
-pub enum LaunchError {
-    /// The transport failed.
-    #[error(transparent)]
-    Transport(#[from] TransportError),
-    /// A program could not be started.
-    #[error("cannot start {program}: {error}")]
-    Spawn {
-        /// The program.
-        program: String,
-        /// Why.
-        error: std::io::Error,
-    },
-    /// An agent did not say hello in time.
-    #[error("agent {0} did not become ready within launch.ready_timeout_ms")]
-    NotReady(String),
-    /// The restart policy ran out.
-    #[error("agent {agent} failed again after {restarts} restarts within launch.restart_window_s; giving up")]
-    RestartsExhausted {
-        /// The agent.
-        agent: String,
-        /// Restarts in the window.
-        restarts: usize,
-    },
-    /// The coordinator reported a failed walk.
-    #[error("the walk failed in the coordinator (error code {code}) after {frames} frames; see its log above")]
-    WalkFailed {
-        /// `agents::coordinator::WalkError::code`.
-        code: u64,
-        /// Frames committed.
-        frames: u64,
-    },
-    /// The journal is inconsistent.
-    #[error("journal: {0}")]
-    Journal(String),
-    /// Ctrl-C or SIGTERM.
-    #[error("interrupted")]
-    Interrupted,
-}
-
-/// A failed run: the error, and the frames committed before it.
-#[derive(Debug)]
-pub struct LaunchFailure {
-    /// Why.
-    pub error: LaunchError,
-    /// The journal so far.
-    pub journal: Vec<Record>,
-    /// The run's iceoryx2 prefix.
-    pub prefix: String,
-}
 
 /// Runs a walk with every agent in its own process.
 pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {

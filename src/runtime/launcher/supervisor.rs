@@ -11,7 +11,7 @@ use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg, Record};
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::children::{Children, Exit, signal, slots};
-use crate::runtime::launcher::{LaunchError, LaunchOptions};
+use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::progress::Progress;
 use crate::runtime::transport::{CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Transport, TransportError};
 
@@ -102,9 +102,8 @@ impl<'a> Supervisor<'a> {
         for i in 0..self.all.len() {
             children.spawn(self.cfg, self.opts, self.prefix, self.all[i])?;
         }
-        self.awaiting = (0..children.pids.len())
-            .map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout))
-            .collect();
+        self.awaiting =
+            (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout)).collect();
         let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
             .map_err(|error| LaunchError::Spawn { program: "SIGTERM handler".into(), error })?;
         let mut tick = tokio::time::interval(Duration::from_millis(250));

@@ -1,0 +1,247 @@
+//! The walking cycle of Fig. 4(a): the initial stance, then per step a COM shift and a swing,
+//! then the final centring; each phase frame by frame, each frame attempt by attempt.
+
+use tracing::{debug, info, info_span, warn};
+
+use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
+use crate::agents::coordinator::journal::Committed;
+use crate::agents::coordinator::search::check_agreement;
+use crate::agents::coordinator::state::Coordinator;
+use crate::model::coords::coords;
+use crate::model::gait::{FirstSwing, Goal, Phase, VetoReason};
+use crate::model::joint::{Joint, JointId, Pose, Side, Vec3};
+use crate::model::objective::{Evaluation, Model, Task, double_centre, evaluate, initial_pose, sole_centre};
+use crate::model::walk::{FrameStats, Support, Walk, WalkStats, steps_of};
+use crate::protocol::decode_reason;
+use crate::search::arbitration::postures;
+
+impl Coordinator {
+    /// Runs one frame to a committed posture: up to `max_retries + 1` attempts, then a hold.
+    fn frame(&mut self, bus: &mut dyn Bus, task: &Task, support: Support) -> Result<Evaluation, WalkError> {
+        let _span = info_span!("frame", frame = task.frame, step = task.step, phase = task.phase.name()).entered();
+        if let Some(r) = bus.journal(task.frame)? {
+            return self.replay(task, &r, support);
+        }
+        let retries = self.model.gait.max_retries as u32;
+        let mut fs = FrameStats::default();
+        let mut attempt = 0;
+        while attempt <= retries {
+            match self.attempt(bus, task, support, attempt, &mut fs) {
+                Ok(Some(eval)) => return Ok(eval),
+                Ok(None) => attempt += 1,
+                // A restarted agent missed this attempt's task: search it again.
+                Err(WalkError::Bus(BusError::Restarted(a))) => {
+                    info!(agent = a.name(), frame = task.frame, attempt, "agent restarted; searching the frame again");
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        // Hold: the committed posture, judged again under this frame's task.
+        let attempt = retries + 1;
+        let held = coords(&self.model.walker, &self.memory);
+        let eval = self.judge_or_fail(bus, task, attempt, &held)?;
+        warn!(frame = task.frame, "holding the committed posture after repeated vetoes");
+        let c = Committed { coords: held, eval, support, held: true, stats: fs, rms: self.rms };
+        self.commit(bus, task, attempt, c)?;
+        Ok(eval)
+    }
+
+    /// One attempt at a frame: the swarms' search, the controllers' commands, arbitration, then
+    /// the arbitrated postures in order until the stability agent accepts one (`Some`, committed)
+    /// or has vetoed them all (`None`).
+    fn attempt(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        support: Support,
+        attempt: u32,
+        fs: &mut FrameStats,
+    ) -> Result<Option<Evaluation>, WalkError> {
+        let mut rms = self.rms;
+        let swarm = self.search_frame(bus, task, attempt, fs, &mut rms)?;
+        let commands = if self.controllers.is_empty() { Vec::new() } else { self.gather(bus, task, attempt, &swarm)? };
+        let decisions = self.decisions(task, &swarm, &commands);
+        for (k, (c, choices)) in postures(&swarm, &decisions).iter().enumerate() {
+            let verdict = self.ask_verdict(bus, task.frame, (attempt, k as u32), c)?;
+            let eval = evaluate(&self.model, task, c);
+            if verdict.accepted() {
+                check_agreement(&eval, &verdict)?;
+                self.trace_decisions(task, attempt, &decisions, Some(choices));
+                let c = Committed { coords: *c, eval, support, held: false, stats: *fs, rms };
+                self.commit(bus, task, attempt, c)?;
+                return Ok(Some(eval));
+            }
+            let reason = decode_reason(verdict.reason)
+                .map_err(|e| WalkError::Protocol { agent: "stability".into(), message: e.to_string() })?
+                .unwrap_or(VetoReason::OutsidePolygon);
+            fs.vetoes[VetoReason::ALL.iter().position(|r| *r == reason).unwrap_or(0)] += 1;
+            info!(
+                frame = task.frame,
+                attempt,
+                candidate = k,
+                reason = reason.name(),
+                joint = verdict.joint,
+                value = verdict.value,
+                margin = verdict.margin,
+                "veto"
+            );
+        }
+        self.trace_decisions(task, attempt, &decisions, None);
+        Ok(None)
+    }
+
+    /// Runs frames of one phase until `done` holds for a committed frame. Returns the frames spent.
+    fn phase(
+        &mut self,
+        bus: &mut dyn Bus,
+        mut task: Task,
+        support: Support,
+        done: impl Fn(&Model, &Evaluation) -> bool,
+    ) -> Result<(usize, Evaluation), WalkError> {
+        let goal = match task.goal {
+            Goal::Shift => "shift",
+            Goal::Swing => "swing",
+            Goal::Centre => "centre",
+        };
+        let _span = info_span!("phase", step = task.step, goal).entered();
+        task.memory = self.memory;
+        task.com_history = self.com_history();
+        let now = evaluate(&self.model, &task, &coords(&self.model.walker, &self.memory));
+        if now.violation.is_none() && done(&self.model, &now) {
+            return Ok((0, now));
+        }
+        for n in 1..=self.model.gait.max_phase_frames {
+            task.frame = self.frames.len() as u32;
+            task.memory = self.memory;
+            task.com_history = self.com_history();
+            let e = self.frame(bus, &task, support)?;
+            if done(&self.model, &e) {
+                return Ok((n, e));
+            }
+        }
+        Err(WalkError::Stalled { step: task.step, phase: goal, frames: self.model.gait.max_phase_frames })
+    }
+
+    /// At a change of support the swing swarms of the leg that just landed hand their particle
+    /// dynamics (RMS velocities of their last search) to the same joints of the other leg.
+    fn transfer_dynamics(&mut self, from: Side) {
+        for joint in [Joint::Hip, Joint::Knee] {
+            let (src, dst) = (JointId::new(from, joint), JointId::new(from.other(), joint));
+            self.scales[dst.index()] = self.rms[src.index()];
+            debug!(
+                from = src.name(),
+                to = dst.name(),
+                rms_pitch = self.rms[src.index()][0],
+                "particle dynamics transferred"
+            );
+        }
+    }
+    /// Runs the whole walk: the initial stance, `steps` steps (shift, then swing), and the final
+    /// centring.
+    pub fn run(&mut self, bus: &mut dyn Bus) -> Result<Walk, WalkError> {
+        let m = self.model.clone();
+        let g = m.gait;
+        let _span = info_span!("walk", steps = g.steps).entered();
+        let (pose0, mut feet) = initial_pose(&m);
+        let first = match g.first_swing {
+            FirstSwing::Left => Side::Left,
+            FirstSwing::Right => Side::Right,
+        };
+        self.memory = pose0;
+        self.frames.clear();
+        self.stats = WalkStats::default();
+        let r = 0.25 * self.params.search_step_rad;
+        self.scales = [[r, r]; 6];
+        self.rms = self.scales;
+
+        self.stance(bus, pose0, &feet, first)?;
+        let lanes = [feet[0].y, feet[1].y];
+        let mut swing = first;
+        let mut last_support = first.other();
+        for step in 1..=g.steps as u32 {
+            self.step(bus, step, swing, &mut feet, lanes)?;
+            last_support = swing.other();
+            swing = last_support;
+        }
+        let centre =
+            plan(0, Phase::Double, Goal::Centre, last_support, &feet, double_centre(&m.walker, &feet[0], &feet[1]));
+        self.phase(bus, centre, Support::Both, |m, e| e.eq14 <= m.centre_tolerance)?;
+        let frames = std::mem::take(&mut self.frames);
+        Ok(Walk { steps: steps_of(&frames, g.steps), frames, stats: self.stats.clone() })
+    }
+
+    /// Frame 0: the initial stance, judged like any other posture.
+    fn stance(&mut self, bus: &mut dyn Bus, pose0: Pose, feet: &[Vec3; 2], first: Side) -> Result<(), WalkError> {
+        let w = &self.model.walker;
+        let centre = double_centre(w, &feet[0], &feet[1]);
+        let stance = Task { memory: pose0, ..plan(0, Phase::Double, Goal::Centre, first.other(), feet, centre) };
+        if let Some(r) = bus.journal(0)? {
+            self.replay(&stance, &r, Support::Both)?;
+            return Ok(());
+        }
+        let c0 = coords(w, &pose0);
+        let eval = self.judge_or_fail(bus, &stance, 0, &c0)?;
+        let c = Committed {
+            coords: c0,
+            eval,
+            support: Support::Both,
+            held: false,
+            stats: FrameStats::default(),
+            rms: self.rms,
+        };
+        self.commit(bus, &stance, 0, c)
+    }
+
+    /// One step: shift the COM over the support sole, then swing the other foot to its landing
+    /// point (the last step closes the feet).
+    fn step(
+        &mut self,
+        bus: &mut dyn Bus,
+        step: u32,
+        swing: Side,
+        feet: &mut [Vec3; 2],
+        lanes: [f64; 2],
+    ) -> Result<(), WalkError> {
+        let m = self.model.clone();
+        let g = m.gait;
+        let support = swing.other();
+        let _s = info_span!("step", step, swing = swing.name()).entered();
+        info!(step, support = support.name(), "change of support");
+        let shift =
+            plan(step, Phase::Double, Goal::Shift, support, feet, sole_centre(&m.walker, &feet[support.index()]));
+        let (lift, min) = (m.liftoff_margin, g.min_margin);
+        // Under the ZMP rule the walker must also be slow enough to stop over that sole.
+        let ready =
+            move |_: &Model, e: &Evaluation| e.root_margin >= lift && e.zmp.is_none_or(|z| z.stop_root_margin >= min);
+        let (shift_frames, _) = self.phase(bus, shift, Support::Both, ready)?;
+        if step > 1 {
+            self.transfer_dynamics(support);
+        }
+        let closing = step == g.steps as u32 && g.steps >= 2;
+        let ahead = if closing { 0.0 } else { g.step_length };
+        let landing = Vec3::new(feet[support.index()].x + ahead, lanes[swing.index()], m.walker.ankle_height);
+        let swing_task = plan(step, Phase::Single, Goal::Swing, support, feet, landing);
+        let (swing_frames, e) = self.phase(bus, swing_task, Support::One(support), |_, e| e.touchdown)?;
+        let landed = e.body.legs[swing.index()].ankle;
+        info!(step, length = landed.x - feet[support.index()].x, swing_frames, shift_frames, "footfall");
+        feet[swing.index()] = landed;
+        Ok(())
+    }
+}
+
+/// The task of a phase, before the committed state (memory, dynamics, COM history) fills it in.
+fn plan(step: u32, phase: Phase, goal: Goal, root: Side, feet: &[Vec3; 2], target: Vec3) -> Task {
+    Task {
+        frame: 0,
+        step,
+        phase,
+        goal,
+        root,
+        root_ankle: feet[root.index()],
+        other_ankle: feet[root.other().index()],
+        target,
+        memory: Pose::default(),
+        velocity_scale: [[0.0; 2]; 6],
+        com_history: [Vec3::zeros(); 2],
+    }
+}
