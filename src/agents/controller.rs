@@ -66,7 +66,7 @@ pub trait Controller {
     fn command(&mut self, req: &Request) -> Result<Commands, AgentError>;
 }
 
-/// A [`Controller`] as an [`Agent`]: it answers each [`CommandRequest`] with a [`Command`].
+/// A [`Controller`] as an [`Agent`]: it answers each [`CommandRequest`](crate::protocol::CommandRequest) with a [`Command`].
 #[derive(Debug, Clone)]
 pub struct ControllerAgent<C> {
     name: String,

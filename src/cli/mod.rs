@@ -67,7 +67,7 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
     },
-    /// Check a run directory against every invariant of GAIT.md; exit 0 only when all hold.
+    /// Check a run directory against every invariant of a valid gait; exit 0 only when all hold.
     ///
     /// Example: iziman check runs/walk
     Check {

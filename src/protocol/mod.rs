@@ -7,7 +7,7 @@
 //! ([`SearchReply`], [`Verdict`]). [`Control`] and [`Record`] run between the launcher, the
 //! coordinator and the agents: lifecycle, supervision and the journal of committed frames.
 //!
-//! One file per direction: [`to_agent`](self) (coordinator → agent), `from_agent` (agent →
+//! One file per direction: `to_agent` (coordinator → agent), `from_agent` (agent →
 //! coordinator), `control` (launcher ↔ coordinator ↔ agents); `decode` turns the bytes that carry
 //! enumerations back into them. Field order is part of the protocol. Every message derives
 //! `zerocopy`'s `IntoBytes` and `FromBytes`, which prove at compile time that it has no padding

@@ -140,7 +140,7 @@ pub struct Commit {
 }
 
 /// Coordinator → one controller: the frame being searched and the swarms' candidate for it; answer
-/// with a [`Command`]. The request carries the whole task, so a controller keeps no state between
+/// with a [`Command`](crate::protocol::Command). The request carries the whole task, so a controller keeps no state between
 /// requests (a restarted controller answers as the one it replaces).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
 #[repr(C)]

@@ -24,9 +24,9 @@ l_hip_pitch,l_hip_roll,l_knee_pitch,l_ankle_pitch,l_ankle_roll,\
 r_hip_pitch,r_hip_roll,r_knee_pitch,r_ankle_pitch,r_ankle_roll,\
 com_x,com_y,com_z,margin,fitness";
 
-/// Index of the left hip in [`Row::p`]; the right leg starts at [`R`].
+/// Index of the left hip in [`Row::p`](crate::rundir::Row::p); the right leg starts at [`R`].
 pub const L: usize = 2;
-/// Index of the right hip in [`Row::p`].
+/// Index of the right hip in [`Row::p`](crate::rundir::Row::p).
 pub const R: usize = 7;
 /// Offsets within a leg.
 pub const HIP: usize = 0;

@@ -101,7 +101,7 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
     if !header.starts_with(HEADER) {
         return Err(ReadError::Format {
             path: file.into(),
-            message: "the header does not start with GAIT.md's columns".into(),
+            message: "the header does not start with the trajectory's columns (docs/RUNDIR.md)".into(),
         });
     }
     let mut rows = Vec::new();

@@ -93,7 +93,7 @@ const BODY_WORDS: usize = 96;
 #[repr(C)]
 #[type_name("iziman::Wire")]
 pub struct Wire {
-    /// Which message type the body holds (see [`wire_kinds!`]).
+    /// Which message type the body holds (the `wire_kinds!` table).
     pub kind: u32,
     /// The sender's slot.
     pub from: u32,
