@@ -12,6 +12,7 @@
 //! - [`agents`]: the joint swarms, the stability agent, the coordinator, the controllers, and the
 //!   registry of built-in agents, as state machines over messages (no processes, no transport).
 //! - [`rundir`]: the run directory, written and read in one place.
+//! - [`export`]: the walker as a MuJoCo model (MJCF) and the plan in its joint coordinates.
 //! - [`runtime`]: the agents in one process, or each in its own over iceoryx2 (the only module
 //!   that names it: `runtime::transport`), the launcher and supervisor, traces, progress.
 //! - [`tools`]: `check`, `inspect`, `plot`, `compare`, the ZMP speed report.
@@ -24,6 +25,7 @@
 pub mod agents;
 pub mod cli;
 pub mod config;
+pub mod export;
 pub mod model;
 pub mod protocol;
 pub mod rundir;

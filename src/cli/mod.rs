@@ -106,6 +106,31 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Play a written walk in the MuJoCo physics engine, at its own timing, on a model generated
+    /// from the walker's anthropometry: joints servoed to the plan with its inverse-dynamics
+    /// torques fed forward, no balance feedback. Exit 0 when the walker stays upright, 1 when it
+    /// falls. MuJoCo is installed from PyPI on first use.
+    ///
+    /// Examples: iziman sim runs/walk; iziman sim runs/walk --speed 0.1 --friction 0.6
+    Sim {
+        /// The run directory.
+        dir: PathBuf,
+        /// Speed factor (1 = the walk's own timing; 0.5 = twice as slowly).
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        speed: f64,
+        /// Sole-floor friction coefficient.
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        friction: f64,
+        /// Multiply every simulated segment mass (the servos keep the planner's).
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        mass_scale: f64,
+        /// Multiply the servos' stiffness and damping.
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+        stiffness: f64,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Report what happened in a run: per-step timeline, vetoes by reason, time per agent,
     /// restarts, rejected messages (from the traces in `DIR/trace`).
     ///
@@ -164,6 +189,15 @@ pub fn main() -> ExitCode {
         Command::Check { dir, json } => tools::check(dir, *json),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
         Command::Compare { dirs, json } => tools::compare(dirs, *json),
+        Command::Sim { dir, speed, friction, mass_scale, stiffness, json } => {
+            let o = crate::tools::sim::SimOptions {
+                speed: *speed,
+                friction: *friction,
+                mass_scale: *mass_scale,
+                stiffness: *stiffness,
+            };
+            tools::sim(dir, &o, *json)
+        }
         Command::Inspect { dir, frame, json, chrome } => inspect::inspect(dir, *frame, *json, chrome.as_deref()),
         Command::Agent(_) => unreachable!("handled above"),
     };

@@ -1,4 +1,4 @@
-//! `iziman plot`, `check` and `zmp`.
+//! `iziman plot`, `check`, `zmp`, `compare` and `sim`.
 
 use std::path::{Path, PathBuf};
 
@@ -6,6 +6,7 @@ use crate::cli::failure::Failure;
 use crate::tools::check::check_dir;
 use crate::tools::compare;
 use crate::tools::plot::{PlotError, plot_run, read_reference};
+use crate::tools::sim::{self, SimError, SimOptions};
 use crate::tools::zmp_report;
 
 /// `iziman plot DIR [--reference FILE]`.
@@ -58,4 +59,19 @@ pub(super) fn compare(dirs: &[PathBuf], json: bool) -> Result<bool, Failure> {
         print!("{}", compare::render(&f));
     }
     Ok(true)
+}
+
+/// `iziman sim DIR [--speed S] [--friction F] [--mass-scale K] [--stiffness K] [--json]`:
+/// `Ok(false)` when the walker falls.
+pub(super) fn sim(dir: &Path, o: &SimOptions, json: bool) -> Result<bool, Failure> {
+    let r = sim::simulate(dir, o).map_err(|e| match e {
+        SimError::Engine(_) => Failure::Run(e.into()),
+        e => Failure::Input(e.into()),
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
+    } else {
+        print!("{}", sim::render(dir, &r));
+    }
+    Ok(r["upright"].as_bool() == Some(true))
 }

@@ -12,5 +12,7 @@ mod read;
 mod write;
 
 pub use layout::{ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, SUMMARY, TOE, TRAJECTORY, write_atomic};
-pub use read::{ReadError, Row, parse_trajectory, read_summary, read_text, read_trajectory, summary_f64, support_of};
+pub use read::{
+    ReadError, Row, parse_trajectory, read_summary, read_text, read_trajectory, summary_f64, support_of, walker_of,
+};
 pub use write::{RunInfo, row, summary, trajectory_csv, write_incomplete, write_run};

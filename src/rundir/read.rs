@@ -7,6 +7,7 @@ use serde_json::Value;
 
 use crate::model::joint::Vec3;
 use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
+use crate::model::walker::{ComFractions, JointLimits, LengthFractions, MassFractions, Walker};
 use crate::rundir::layout::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY};
 
 /// Why a run directory could not be read.
@@ -134,4 +135,41 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
         });
     }
     Ok(rows)
+}
+
+/// The walker a run was made with, rebuilt from its `summary.json` (height, mass, every fraction
+/// and the joint limits it records), so that a tool sizes it exactly as the run did.
+pub fn walker_of(summary: &Value) -> Result<Walker, ReadError> {
+    let bad = |what: &str, e: &dyn std::fmt::Display| ReadError::Format {
+        path: SUMMARY.into(),
+        message: format!("walker.{what}: {e}"),
+    };
+    let w = &summary["walker"];
+    let part = |key: &str| w.get(key).cloned().ok_or_else(|| bad(key, &"missing"));
+    let lengths: LengthFractions =
+        serde_json::from_value(part("length_fractions")?).map_err(|e| bad("length_fractions", &e))?;
+    let masses: MassFractions =
+        serde_json::from_value(part("mass_fractions")?).map_err(|e| bad("mass_fractions", &e))?;
+    let com: ComFractions = serde_json::from_value(part("com_fractions")?).map_err(|e| bad("com_fractions", &e))?;
+    let limit = |name: &str| -> Result<[f64; 2], ReadError> {
+        let path = ["walker", "joint_limits_deg", name];
+        let a = summary["walker"]["joint_limits_deg"][name]
+            .as_array()
+            .filter(|a| a.len() == 2 && a.iter().all(Value::is_number))
+            .ok_or_else(|| ReadError::Format {
+                path: SUMMARY.into(),
+                message: format!("missing {}", path.join(".")),
+            })?;
+        Ok([a[0].as_f64().unwrap_or(f64::NAN).to_radians(), a[1].as_f64().unwrap_or(f64::NAN).to_radians()])
+    };
+    let limits = JointLimits {
+        hip_pitch: limit("hip_pitch")?,
+        hip_roll: limit("hip_roll")?,
+        knee_pitch: limit("knee_pitch")?,
+        ankle_pitch: limit("ankle_pitch")?,
+        ankle_roll: limit("ankle_roll")?,
+    };
+    let height = summary_f64(summary, &["walker", "height_m"], SUMMARY)?;
+    let mass = summary_f64(summary, &["walker", "mass_kg"], SUMMARY)?;
+    Ok(Walker::new(height, mass, lengths, masses, com, limits))
 }

@@ -10,8 +10,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The folders of `src/`, bottom first: each may import only from folders before it.
-const LAYERS: [&str; 10] =
-    ["model", "search", "protocol", "config", "agents", "rundir", "runtime", "tools", "sdk", "cli"];
+const LAYERS: [&str; 11] =
+    ["model", "search", "protocol", "config", "agents", "rundir", "export", "runtime", "tools", "sdk", "cli"];
 
 type Module = Vec<String>;
 
@@ -323,7 +323,8 @@ fn only_the_transport_names_iceoryx2() {
 fn the_pure_folders_do_no_io() {
     let io = ["std::fs", "std::io", "std::net", "std::thread", "std::env", "tokio", "iceoryx2", "libc", "println!"];
     let clocks = ["std::time", "Instant", "SystemTime", "std::process", "tracing"];
-    let rules: [(&str, Vec<&str>); 4] = [
+    let rules: [(&str, Vec<&str>); 5] = [
+        ("export", io.iter().chain(&clocks).copied().collect()),
         ("model", io.iter().chain(&clocks).copied().collect()),
         ("search", io.iter().chain(&clocks).copied().collect()),
         // `Control::new` stamps the sender's pid (std::process::id); nothing else of the OS.

@@ -8,6 +8,7 @@ mod inspect;
 mod layers;
 mod plots;
 mod runtime;
+mod sim;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

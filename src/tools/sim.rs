@@ -1,0 +1,263 @@
+//! `iziman sim DIR`: plays a written walk in MuJoCo, on a model generated from the walker's
+//! anthropometry (`export::mjcf`), at the walk's own timing (or `--speed` times it), with every
+//! joint position-servoed to the plan and the plan's inverse-dynamics torques fed forward — no
+//! balance feedback beyond the servos — and reports whether the walker stays upright.
+//!
+//! MuJoCo comes from PyPI (the `mujoco` package ships the C library); on first use it is
+//! installed into a virtual environment under the cache directory (`IZIMAN_CACHE_DIR`, else
+//! `$XDG_CACHE_HOME/iziman`, else `~/.cache/iziman`). The replay itself is `sim_replay.py`, shipped
+//! inside the binary.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+
+use crate::export::mjcf::{MjcfOptions, mjcf};
+use crate::export::motion::{qpos, sole_points, supports};
+use crate::model::joint::Vec3;
+use crate::model::zmp;
+use crate::rundir::{ReadError, SUMMARY, read_summary, read_trajectory, summary_f64, walker_of};
+
+/// The MuJoCo release the replay is made with (the PyPI package's version).
+pub const MUJOCO_VERSION: &str = "3.17.0";
+
+const REPLAY: &str = include_str!("sim_replay.py");
+
+/// How the walk is played.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Speed factor: 1 plays the walk at its own timing, 0.5 twice as slowly.
+    pub speed: f64,
+    /// Sole–floor friction coefficient.
+    pub friction: f64,
+    /// Every simulated segment mass is multiplied by this; the servos and the feed-forward keep
+    /// the planner's masses.
+    pub mass_scale: f64,
+    /// Servo stiffness and damping are multiplied by this.
+    pub stiffness: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self { speed: 1.0, friction: 1.0, mass_scale: 1.0, stiffness: 1.0 }
+    }
+}
+
+/// Why a replay could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// An option is out of range.
+    #[error("invalid --{option} {value}: {expected}")]
+    Invalid {
+        /// The option.
+        option: &'static str,
+        /// The value given.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// The run directory could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// MuJoCo could not be installed or run.
+    #[error("{0}")]
+    Engine(String),
+}
+
+impl SimOptions {
+    fn validate(&self) -> Result<(), SimError> {
+        for (option, value, lo, hi, expected) in [
+            ("speed", self.speed, 1e-3, 100.0, "must be from 0.001 to 100"),
+            ("friction", self.friction, 1e-3, 10.0, "must be from 0.001 to 10"),
+            ("mass-scale", self.mass_scale, 0.1, 10.0, "must be from 0.1 to 10"),
+            ("stiffness", self.stiffness, 1e-3, 100.0, "must be from 0.001 to 100"),
+        ] {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                return Err(SimError::Invalid { option, value, expected });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Plays the walk in `dir` and returns the replay's report (`upright`, `fall_time_s`, COM
+/// tracking, slip, ZMP, …).
+pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
+    o.validate()?;
+    let rows = read_trajectory(dir)?;
+    let summary = read_summary(dir)?;
+    let walker = walker_of(&summary)?;
+    let dt = summary_f64(&summary, &["dt_s"], SUMMARY)? / o.speed;
+    if rows.len() < 2 {
+        return Err(SimError::Read(ReadError::Format {
+            path: "trajectory.csv".into(),
+            message: "fewer than 2 frames".into(),
+        }));
+    }
+    let coms: Vec<Vec3> = rows.iter().map(|r| r.com).collect();
+    let plan = json!({
+        "dt": dt,
+        "qpos": rows.iter().map(|r| qpos(r).to_vec()).collect::<Vec<_>>(),
+        "support": rows.iter().map(|r| supports(r).to_vec()).collect::<Vec<_>>(),
+        "com": coms.iter().map(|c| [c.x, c.y, c.z]).collect::<Vec<_>>(),
+        "zmp": zmp::trajectory(&coms, dt, 9.81),
+        "soles": rows.iter().map(|r| sole_points(r).to_vec()).collect::<Vec<_>>(),
+        "height": walker.height,
+        "mass": walker.mass,
+        "leg_length": walker.leg_length,
+        "foot_length": walker.foot_length,
+    });
+    let base = MjcfOptions::for_walker(&walker);
+    let servo = MjcfOptions { kp: base.kp * o.stiffness, kd: base.kd * o.stiffness, ..base };
+    let model = mjcf(&walker, &MjcfOptions { friction: o.friction, mass_scale: o.mass_scale, ..servo });
+    let python = engine()?;
+    let work = WorkDir::new()?;
+    let write = |name: &str, text: &str| {
+        std::fs::write(work.0.join(name), text).map_err(|e| SimError::Engine(format!("cannot write {name}: {e}")))
+    };
+    write("model.xml", &model)?;
+    write("plan.json", &plan.to_string())?;
+    write("replay.py", REPLAY)?;
+    let out = Command::new(&python)
+        .arg(work.0.join("replay.py"))
+        .arg(work.0.join("model.xml"))
+        .arg(work.0.join("plan.json"))
+        .output()
+        .map_err(|e| SimError::Engine(format!("cannot run {}: {e}", python.display())))?;
+    if !out.status.success() {
+        return Err(SimError::Engine(format!(
+            "the MuJoCo replay failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        )));
+    }
+    let mut report: Value = serde_json::from_slice(&out.stdout)
+        .map_err(|e| SimError::Engine(format!("the MuJoCo replay printed no report ({e})")))?;
+    report["speed"] = json!(o.speed);
+    report["friction"] = json!(o.friction);
+    report["mass_scale"] = json!(o.mass_scale);
+    report["stiffness"] = json!(o.stiffness);
+    Ok(report)
+}
+
+/// The report for the terminal.
+pub fn render(dir: &Path, r: &Value) -> String {
+    let f = |k: &str| r[k].as_f64().map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into());
+    let verdict = match r["fall_time_s"].as_f64() {
+        None => "upright".to_string(),
+        Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
+    };
+    format!(
+        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths); ZMP rms {} m from the plan\n",
+        dir.display(),
+        r["speed"],
+        r["friction"],
+        r["mass_scale"],
+        r["stiffness"],
+        r["mujoco"].as_str().unwrap_or("?"),
+        f("com_rms_error_m"),
+        f("com_max_error_m"),
+        f("final_pelvis_error_m"),
+        f("final_pelvis_error_h"),
+        f("max_slip_m"),
+        f("max_slip_foot_lengths"),
+        f("zmp_rms_error_m"),
+    )
+}
+
+/// A scratch directory for one replay, removed when dropped.
+struct WorkDir(PathBuf);
+
+impl WorkDir {
+    fn new() -> Result<Self, SimError> {
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        let dir = std::env::temp_dir().join(format!("iziman-sim-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir).map_err(|e| SimError::Engine(format!("cannot create {}: {e}", dir.display())))?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for WorkDir {
+    fn drop(&mut self) {
+        // `IZIMAN_SIM_KEEP=1` keeps the model, the plan and the script, to replay them by hand.
+        if std::env::var_os("IZIMAN_SIM_KEEP").is_some() {
+            eprintln!("kept {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// Where MuJoCo's virtual environment lives.
+pub fn engine_dir() -> PathBuf {
+    let base = std::env::var_os("IZIMAN_CACHE_DIR")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("XDG_CACHE_HOME").map(|d| PathBuf::from(d).join("iziman")))
+        .or_else(|| std::env::var_os("HOME").map(|d| PathBuf::from(d).join(".cache/iziman")))
+        .unwrap_or_else(|| std::env::temp_dir().join("iziman-cache"));
+    base.join(format!("mujoco-{MUJOCO_VERSION}"))
+}
+
+/// The Python of MuJoCo's virtual environment, installed from PyPI on first use. Concurrent
+/// callers wait for one installation (a lock directory beside it).
+pub fn engine() -> Result<PathBuf, SimError> {
+    let venv = engine_dir();
+    let python = venv.join("bin/python");
+    let ready = venv.join(".ready");
+    if ready.exists() {
+        return Ok(python);
+    }
+    let parent = venv.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent)
+        .map_err(|e| SimError::Engine(format!("cannot create {}: {e}", parent.display())))?;
+    let lock = venv.with_extension("lock");
+    let start = Instant::now();
+    loop {
+        match std::fs::create_dir(&lock) {
+            Ok(()) => break,
+            Err(_) if ready.exists() => return Ok(python),
+            Err(_) => {
+                // Another process is installing; a lock older than 15 minutes is stale.
+                let stale = std::fs::metadata(&lock)
+                    .and_then(|m| m.modified())
+                    .map(|t| t.elapsed().unwrap_or_default() > Duration::from_secs(900))
+                    .unwrap_or(false);
+                if stale || start.elapsed() > Duration::from_secs(900) {
+                    let _ = std::fs::remove_dir(&lock);
+                }
+                std::thread::sleep(Duration::from_millis(200));
+            }
+        }
+    }
+    let result = install(&venv, &ready);
+    let _ = std::fs::remove_dir(&lock);
+    result.map(|_| python)
+}
+
+fn install(venv: &Path, ready: &Path) -> Result<(), SimError> {
+    if ready.exists() {
+        return Ok(());
+    }
+    eprintln!("installing MuJoCo {MUJOCO_VERSION} from PyPI into {} (first use)", venv.display());
+    let python = std::env::var_os("IZIMAN_PYTHON").unwrap_or_else(|| "python3".into());
+    let run = |cmd: &mut Command, what: &str| -> Result<(), SimError> {
+        let out = cmd.output().map_err(|e| SimError::Engine(format!("cannot run {what}: {e}")))?;
+        if out.status.success() {
+            Ok(())
+        } else {
+            Err(SimError::Engine(format!("{what} failed: {}", String::from_utf8_lossy(&out.stderr).trim())))
+        }
+    };
+    run(Command::new(&python).args(["-m", "venv", "--clear"]).arg(venv), "python3 -m venv")?;
+    let pip = venv.join("bin/pip");
+    let package = format!("mujoco=={MUJOCO_VERSION}");
+    run(
+        Command::new(&pip).args(["install", "--disable-pip-version-check", "-q", &package, "numpy"]),
+        "pip install mujoco",
+    )?;
+    run(Command::new(venv.join("bin/python")).args(["-c", "import mujoco, numpy"]), "import mujoco")?;
+    std::fs::write(ready, format!("mujoco {MUJOCO_VERSION}\n"))
+        .map_err(|e| SimError::Engine(format!("cannot write {}: {e}", ready.display())))
+}

@@ -1,0 +1,210 @@
+"""Plays a planned walk in MuJoCo and reports whether the walker stays upright.
+
+Run by `iziman sim` (which writes the model and the plan and installs MuJoCo on first use):
+
+    python sim_replay.py MODEL.xml PLAN.json
+
+The joints are servoed to the plan (PD) with the plan's own inverse-dynamics torques fed forward;
+nothing else balances the walker. The feed-forward is `mj_inverse` along the planned motion with
+the contacts off; the wrench the floating base would need is shared among the soles that the plan
+says support (least squares), and the joint torques are what remains once those ground wrenches
+act. Prints one JSON document.
+"""
+
+import json
+import math
+import sys
+
+import mujoco
+import numpy as np
+
+G = 9.81
+
+
+def hermite(q, dt):
+    """Per-frame tangents of a C1 cubic through the frames (zero at both ends: the walker stands)."""
+    m = np.zeros_like(q)
+    m[1:-1] = (q[2:] - q[:-2]) / (2.0 * dt)
+    return m
+
+
+def sample(q, m, dt, t):
+    """Position, velocity and acceleration of the cubic Hermite curve at time t."""
+    n = len(q)
+    if t >= (n - 1) * dt:
+        return q[-1], np.zeros_like(q[-1]), np.zeros_like(q[-1])
+    i = int(t / dt)
+    s = t / dt - i
+    p0, p1, m0, m1 = q[i], q[i + 1], m[i] * dt, m[i + 1] * dt
+    s2, s3 = s * s, s * s * s
+    pos = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1
+    vel = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / dt
+    acc = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / (dt * dt)
+    return pos, vel, acc
+
+
+def ground_torques(model, d, f, support, feet, sites, zmp, jacp, jacr):
+    """The joint torques of the ground wrenches that carry the floating base's share `f[:6]` of the
+    inverse dynamics. One supporting sole takes the whole wrench. Two share the force by where the
+    planned ZMP lies between them (as their pressure would), and the moments that remain go to
+    the ankles (least squares)."""
+    js, centres = [], []
+    for leg in range(2):
+        if support[leg]:
+            point = 0.5 * (d.site_xpos[sites[leg][0]] + d.site_xpos[sites[leg][1]])
+            mujoco.mj_jac(model, d, jacp, jacr, point, feet[leg])
+            js.append(np.vstack([jacp, jacr]).copy())
+            centres.append(point[:2].copy())
+    if not js:
+        return np.zeros(model.nv - 6)
+    if len(js) == 1:
+        w = [np.linalg.solve(js[0][:, :6].T, f[:6])]
+    else:
+        axis = centres[1] - centres[0]
+        alpha = float(np.clip(np.dot(np.asarray(zmp) - centres[0], axis) / max(np.dot(axis, axis), 1e-12), 0.0, 1.0))
+        force = f[:3]
+        forces = [(1.0 - alpha) * force, alpha * force]
+        rest = f[:6] - sum(j[:, :6].T[:, :3] @ fo for j, fo in zip(js, forces))
+        a = np.hstack([j[:, :6].T[:, 3:] for j in js])
+        moments = np.linalg.lstsq(a, rest, rcond=None)[0]
+        w = [np.concatenate([forces[i], moments[3 * i : 3 * i + 3]]) for i in range(2)]
+    out = np.zeros(model.nv - 6)
+    for j, wi in zip(js, w):
+        out += j[:, 6:].T @ wi
+    return out
+
+
+def to_qvel(model, v):
+    """A qpos-shaped rate (base position, constant quaternion, joints) as a qvel (nv)."""
+    out = np.zeros(model.nv)
+    out[0:3] = v[0:3]
+    out[6:] = v[7:]
+    return out
+
+
+def main():
+    model = mujoco.MjModel.from_xml_path(sys.argv[1])
+    plan = json.load(open(sys.argv[2]))
+    dt = plan["dt"]
+    q = np.array(plan["qpos"], dtype=float)
+    support = plan["support"]
+    com_plan = np.array(plan["com"], dtype=float)
+    zmp_plan = plan["zmp"]
+    h, mass, leg, fl = plan["height"], plan["mass"], plan["leg_length"], plan["foot_length"]
+    n = len(q)
+    tangents = hermite(q, dt)
+
+    data = mujoco.MjData(model)
+    inv_model = mujoco.MjModel.from_xml_path(sys.argv[1])
+    inv_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    inv = mujoco.MjData(inv_model)
+    feet = [model.body("l_foot").id, model.body("r_foot").id]
+    soles = [model.geom("l_sole").id, model.geom("r_sole").id]
+    sites = [(model.site("l_heel").id, model.site("l_toe").id), (model.site("r_heel").id, model.site("r_toe").id)]
+    pelvis = model.body("pelvis").id
+    floor = model.geom("floor").id
+
+    # The model's servos: position actuators (kp) on every joint, joint damping (kd, integrated
+    # implicitly). The damping acts against the joint velocity; the planned velocity's share is fed
+    # forward with the torques.
+    kp = float(model.actuator_gainprm[0][0])
+    kd = float(model.dof_damping[6])
+
+    data.qpos[:] = q[0]
+    mujoco.mj_forward(model, data)
+    # The model reproduces the plan's points: the largest distance between a sole site and the
+    # planned heel or toe, over every frame.
+    model_error = 0.0
+    check = mujoco.MjData(model)
+    for k in range(n):
+        check.qpos[:] = q[k]
+        mujoco.mj_kinematics(model, check)
+        planned = plan["soles"][k]
+        for leg_i in range(2):
+            for end in range(2):
+                d = np.linalg.norm(check.site_xpos[sites[leg_i][end]] - np.array(planned[2 * leg_i + end]))
+                model_error = max(model_error, d)
+
+    step = model.opt.timestep
+    hold = 1.0 * math.sqrt(h / 1.75)
+    t_end = (n - 1) * dt + hold
+    steps = int(round(t_end / step))
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    fallen_at = None
+    com_err, zmp_err, energy = [], [], 0.0
+    slip_start = [None, None]
+    max_slip = 0.0
+    next_frame = 0
+    force = np.zeros(6)
+    for s in range(steps + 1):
+        t = s * step
+        k = min(int(round(t / dt)), n - 1)
+        ref, vref, aref = sample(q, tangents, dt, t)
+        # Feed-forward: inverse dynamics without contacts, the base's wrench taken by the soles.
+        inv.qpos[:] = ref
+        inv.qvel[:] = to_qvel(model, vref)
+        inv.qacc[:] = to_qvel(model, aref)
+        mujoco.mj_inverse(inv_model, inv)
+        f = inv.qfrc_inverse.copy()
+        tau_ff = f[6:] - ground_torques(inv_model, inv, f, support[k], feet, sites, zmp_plan[k], jacp, jacr)
+        data.ctrl[:] = ref[7:]
+        data.qfrc_applied[6:] = tau_ff + kd * vref[7:]
+        tau = tau_ff + kp * (ref[7:] - data.qpos[7:]) + kd * (vref[7:] - data.qvel[6:])
+        energy += float(tau @ tau) * step
+
+        # Observations at each planned frame.
+        if k >= next_frame and t <= (n - 1) * dt + 1e-12:
+            next_frame = k + 1
+            com = data.subtree_com[pelvis]
+            com_err.append(float(np.linalg.norm(com - com_plan[k])))
+            fz, cop = 0.0, np.zeros(2)
+            for c in range(data.ncon):
+                con = data.contact[c]
+                if floor not in (con.geom1, con.geom2):
+                    continue
+                mujoco.mj_contactForce(model, data, c, force)
+                fz += force[0]
+                cop += force[0] * con.pos[:2]
+            if fz > 1e-9 * mass * G and "zmp" in plan:
+                zmp_err.append(float(np.linalg.norm(cop / fz - np.array(plan["zmp"][k]))))
+            for leg_i in range(2):
+                here = 0.5 * (data.site_xpos[sites[leg_i][0]] + data.site_xpos[sites[leg_i][1]])
+                if support[k][leg_i]:
+                    if slip_start[leg_i] is None:
+                        slip_start[leg_i] = here[:2].copy()
+                    max_slip = max(max_slip, float(np.linalg.norm(here[:2] - slip_start[leg_i])))
+                else:
+                    slip_start[leg_i] = None
+
+        # Upright: trunk within 30° of upright (the plan's), pelvis above 60 % of its planned height.
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, data.xmat[pelvis][8]))))
+        if tilt > 30.0 or data.qpos[2] < 0.6 * ref[2] or not np.all(np.isfinite(data.qpos)):
+            fallen_at = t
+            break
+        mujoco.mj_step(model, data)
+
+    final = np.linalg.norm(data.qpos[:2] - q[-1][:2])
+    report = {
+        "upright": fallen_at is None,
+        "fall_time_s": fallen_at,
+        "planned_s": (n - 1) * dt,
+        "simulated_s": (min(steps, s) * step),
+        "model_error_m": model_error,
+        "com_rms_error_m": float(np.sqrt(np.mean(np.square(com_err)))) if com_err else None,
+        "com_max_error_m": max(com_err) if com_err else None,
+        "final_pelvis_error_m": float(final),
+        "final_pelvis_error_h": float(final / h),
+        "max_slip_m": max_slip,
+        "max_slip_foot_lengths": max_slip / fl,
+        "zmp_rms_error_m": float(np.sqrt(np.mean(np.square(zmp_err)))) if zmp_err else None,
+        "torque_energy": energy,
+        "timestep_s": step,
+        "kp": kp,
+        "kd": kd,
+        "mujoco": mujoco.__version__,
+    }
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()
