@@ -100,7 +100,8 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
             Ok((o.walk, info))
         }
         Err(f) => {
-            let partial = walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, cfg.gait.dt));
+            let partial =
+                walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, &cfg.walker, cfg.gait.dt));
             let _ = write_incomplete(a.out, &f.error.to_string(), f.journal.len(), &f.prefix, partial.as_deref());
             Err(match f.error {
                 LaunchError::Interrupted => Failure::Interrupted,

@@ -26,6 +26,26 @@ pub fn trajectory(coms: &[Vec3], dt: f64, g: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// The ZMP of every frame of a written walk, as the gait contract defines it: the COM
+/// acceleration by the central difference of the COM over `dt`, and the standing walker at rest in
+/// the first and the last frame (their ZMP is their COM projection).
+pub fn central(coms: &[Vec3], dt: f64, g: f64) -> Vec<[f64; 2]> {
+    let n = coms.len();
+    (0..n)
+        .map(|k| {
+            let c = &coms[k];
+            if k == 0 || k + 1 == n {
+                return [c.x, c.y];
+            }
+            let a = (coms[k + 1] - 2.0 * c + coms[k - 1]) / (dt * dt);
+            [c.x - c.z / g * a.x, c.y - c.z / g * a.y]
+        })
+        .collect()
+}
+
+/// Standard gravity, m/s²: the contract's `g` for the ZMP columns.
+pub const G: f64 = 9.81;
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -24,6 +24,11 @@ l_hip_pitch,l_hip_roll,l_knee_pitch,l_ankle_pitch,l_ankle_roll,\
 r_hip_pitch,r_hip_roll,r_knee_pitch,r_ankle_pitch,r_ankle_roll,\
 com_x,com_y,com_z,margin,fitness";
 
+/// The columns that follow [`HEADER`]: the cart-table ZMP of the written COM path (`zmp_x`,
+/// `zmp_y`, m) and its signed distance to the frame's support polygon (`zmp_margin`, m, positive
+/// inside).
+pub const ZMP_COLUMNS: &str = "zmp_x,zmp_y,zmp_margin";
+
 /// Index of the left hip in [`Row::p`](crate::rundir::Row::p); the right leg starts at [`R`].
 pub const L: usize = 2;
 /// Index of the right hip in [`Row::p`](crate::rundir::Row::p).

@@ -11,7 +11,9 @@ mod layout;
 mod read;
 mod write;
 
-pub use layout::{ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, SUMMARY, TOE, TRAJECTORY, write_atomic};
+pub use layout::{
+    ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, SUMMARY, TOE, TRAJECTORY, ZMP_COLUMNS, write_atomic,
+};
 pub use read::{
     ReadError, Row, parse_trajectory, read_summary, read_text, read_trajectory, summary_f64, support_of, walker_of,
 };

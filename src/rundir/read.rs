@@ -74,6 +74,8 @@ pub struct Row {
     pub com: Vec3,
     /// Margin, m.
     pub margin: f64,
+    /// `zmp_x`, `zmp_y`, `zmp_margin`, when the file has those columns.
+    pub zmp: Option<[f64; 3]>,
 }
 
 /// The support polygon of a written row, from its written sole points (`None` for a support
@@ -105,12 +107,15 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
             message: "the header does not start with the trajectory's columns (docs/RUNDIR.md)".into(),
         });
     }
+    let names: Vec<&str> = header.split(',').collect();
+    let zmp_at =
+        names.iter().position(|n| *n == "zmp_x").filter(|&k| names[k..].starts_with(&["zmp_x", "zmp_y", "zmp_margin"]));
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         let c: Vec<&str> = line.split(',').collect();
         let bad = |m: String| ReadError::Format { path: file.into(), message: format!("line {}: {m}", i + 2) };
-        if c.len() < 55 {
-            return Err(bad(format!("{} columns, expected at least 55", c.len())));
+        if c.len() != names.len() {
+            return Err(bad(format!("{} columns, the header has {}", c.len(), names.len())));
         }
         let f = |k: usize| -> Result<f64, ReadError> {
             c[k].parse::<f64>().map_err(|_| bad(format!("column {} is {:?}, not a number", k + 1, c[k])))
@@ -132,6 +137,7 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
             angles,
             com: Vec3::new(f(50)?, f(51)?, f(52)?),
             margin: f(53)?,
+            zmp: zmp_at.map(|k| Ok::<_, ReadError>([f(k)?, f(k + 1)?, f(k + 2)?])).transpose()?,
         });
     }
     Ok(rows)

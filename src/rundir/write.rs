@@ -8,19 +8,22 @@ use serde_json::{Value, json};
 
 use crate::config::{RunConfig, StabilityModel};
 use crate::model::gait::VetoReason;
-use crate::model::joint::Vec3;
-use crate::model::kinematics::Body;
-use crate::model::walk::{FrameRecord, Walk};
+use crate::model::joint::{Side, Vec3};
+use crate::model::kinematics::{Body, LegPoints};
+use crate::model::polygon::{Polygon, sole_corners, support_polygon};
+use crate::model::walk::{FrameRecord, Support, Walk};
 use crate::model::walker::Walker;
-use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, write_atomic};
+use crate::model::zmp;
+use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, ZMP_COLUMNS, write_atomic};
 
 fn push3(s: &mut String, v: &Vec3) {
     // `{}` prints the shortest text that reads back to the same f64.
     let _ = write!(s, ",{},{},{}", v.x, v.y, v.z);
 }
 
-/// One CSV row (no newline).
-pub fn row(f: &FrameRecord, dt: f64) -> String {
+/// One CSV row (no newline): the contract's columns, then the ZMP columns (`zmp` and the sole
+/// breadth of the walker, for its margin).
+pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64) -> String {
     let mut s = String::with_capacity(1024);
     let _ = write!(s, "{},{},{},{}", f.frame, f.frame as f64 * dt, f.phase.name(), f.support.name());
     let b = &f.eval.body;
@@ -36,16 +39,32 @@ pub fn row(f: &FrameRecord, dt: f64) -> String {
     }
     push3(&mut s, &f.eval.com);
     let _ = write!(s, ",{},{}", f.eval.margin, f.eval.eq14);
+    let margin = support_polygon_of(f, foot_breadth).margin(zmp);
+    let _ = write!(s, ",{},{},{}", zmp[0], zmp[1], margin);
     s
 }
 
-/// The whole `trajectory.csv`.
-pub fn trajectory_csv(walk: &Walk, dt: f64) -> String {
-    let mut s = String::with_capacity(64 + walk.frames.len() * 1100);
+/// The support polygon of a committed frame, from its soles as written.
+fn support_polygon_of(f: &FrameRecord, foot_breadth: f64) -> Polygon {
+    let sole = |leg: &LegPoints| sole_corners(&leg.heel, &leg.toe, foot_breadth);
+    let [l, r] = &f.eval.body.legs;
+    match f.support {
+        Support::Both => support_polygon(&[sole(l), sole(r)]),
+        Support::One(Side::Left) => support_polygon(&[sole(l)]),
+        Support::One(Side::Right) => support_polygon(&[sole(r)]),
+    }
+}
+
+/// The whole `trajectory.csv` of a walk by this walker with frames `dt` apart.
+pub fn trajectory_csv(walk: &Walk, walker: &Walker, dt: f64) -> String {
+    let mut s = String::with_capacity(64 + walk.frames.len() * 1200);
     s.push_str(HEADER);
+    s.push(',');
+    s.push_str(ZMP_COLUMNS);
     s.push('\n');
-    for f in &walk.frames {
-        s.push_str(&row(f, dt));
+    let coms: Vec<Vec3> = walk.frames.iter().map(|f| f.eval.com).collect();
+    for (f, zmp) in walk.frames.iter().zip(zmp::central(&coms, dt, zmp::G)) {
+        s.push_str(&row(f, dt, zmp, walker.foot_breadth));
         s.push('\n');
     }
     s
@@ -160,7 +179,7 @@ pub fn write_run(dir: &Path, cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> st
     let summary = serde_json::to_string_pretty(&summary(cfg, walk, info)).map_err(std::io::Error::other)?;
     let _ = std::fs::remove_file(dir.join(INCOMPLETE));
     let _ = std::fs::remove_file(dir.join(PARTIAL));
-    write_atomic(dir, TRAJECTORY, trajectory_csv(walk, cfg.gait.dt).as_bytes())?;
+    write_atomic(dir, TRAJECTORY, trajectory_csv(walk, &cfg.walker, cfg.gait.dt).as_bytes())?;
     write_atomic(dir, SUMMARY, format!("{summary}\n").as_bytes())
 }
 

@@ -153,7 +153,41 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
         check_frame(s, rows, i, &mut out);
     }
     check_steps(s, rows, &mut out);
+    check_zmp_columns(s, rows, &mut out);
     out.0
+}
+
+/// 9 (the columns): `zmp_x`, `zmp_y` are the cart-table ZMP of the written COM path — its
+/// acceleration by the central difference over `dt`, the walker at rest in the first and last
+/// frame, g = 9.81 m/s² — and `zmp_margin` its signed distance to the frame's support polygon.
+/// Recomputed here with the checker's own formula.
+fn check_zmp_columns(s: &Spec, rows: &[Row], out: &mut Findings) {
+    const G: f64 = 9.81;
+    if rows.iter().any(|r| r.zmp.is_none()) {
+        out.add(-1, 9, "no zmp_x, zmp_y, zmp_margin columns".into(), 0.0);
+        return;
+    }
+    let n = rows.len();
+    for (i, r) in rows.iter().enumerate() {
+        let Some([zx, zy, zm]) = r.zmp else { continue };
+        let (ax, ay) = if i == 0 || i + 1 == n {
+            (0.0, 0.0)
+        } else {
+            let (a, b) = (rows[i - 1].com, rows[i + 1].com);
+            ((b.x - 2.0 * r.com.x + a.x) / (s.dt * s.dt), (b.y - 2.0 * r.com.y + a.y) / (s.dt * s.dt))
+        };
+        let zmp = [r.com.x - r.com.z / G * ax, r.com.y - r.com.z / G * ay];
+        let d = ((zmp[0] - zx).powi(2) + (zmp[1] - zy).powi(2)).sqrt();
+        if d.is_nan() || d > TOL {
+            out.add(r.frame, 9, format!("written ZMP is {d} m from the ZMP of the written COM path"), d);
+        }
+        if let Some(poly) = support_of(r, s.foot_breadth) {
+            let m = poly.margin(zmp);
+            if (m - zm).is_nan() || (m - zm).abs() > TOL {
+                out.add(r.frame, 9, format!("written zmp_margin {zm} m, recomputed {m} m"), zm);
+            }
+        }
+    }
 }
 
 /// Every per-frame invariant of row `i`.

@@ -30,14 +30,16 @@ fn tampering_is_caught_invariant_by_invariant() {
     run_walk("config/walk.toml", &clean, &[]);
     assert_eq!(findings(&clean), (0, vec![]));
     type Edit = fn(f64) -> f64;
-    let cases: [(&str, usize, Edit, u64); 7] = [
-        ("l_knee_x", 50, |v| v + 0.001, 2),  // a segment length
-        ("com_x", 60, |v| v + 0.001, 1),     // the written COM
-        ("r_knee_pitch", 70, |_| 150.0, 3),  // a joint limit
-        ("l_toe_z", 80, |v| v - 0.01, 4),    // below the ground
-        ("margin", 90, |v| v + 0.001, 1),    // the written margin
-        ("l_hip_roll", 100, |v| v + 7.0, 5), // a jump faster than max_joint_speed
-        ("t", 10, |v| v + 1.0, 6),           // time is frame · dt
+    let cases: [(&str, usize, Edit, u64); 9] = [
+        ("l_knee_x", 50, |v| v + 0.001, 2),   // a segment length
+        ("com_x", 60, |v| v + 0.001, 1),      // the written COM
+        ("r_knee_pitch", 70, |_| 150.0, 3),   // a joint limit
+        ("l_toe_z", 80, |v| v - 0.01, 4),     // below the ground
+        ("margin", 90, |v| v + 0.001, 1),     // the written margin
+        ("l_hip_roll", 100, |v| v + 7.0, 5),  // a jump faster than max_joint_speed
+        ("t", 10, |v| v + 1.0, 6),            // time is frame · dt
+        ("zmp_y", 40, |v| v + 0.001, 9),      // the written ZMP
+        ("zmp_margin", 45, |v| v + 0.001, 9), // the written ZMP margin
     ];
     for (i, (column, row, f, invariant)) in cases.iter().enumerate() {
         let dir = base.path().join(format!("t{i}"));
