@@ -8,11 +8,12 @@ use crate::agents::coordinator::walk_from_journal;
 use crate::agents::registry::builtin_controllers;
 use crate::cli::failure::Failure;
 use crate::config::{self, RunConfig};
-use crate::model::walk::{FrameRecord, Walk};
+use crate::model::walk::{FrameRecord, Walk, steps_of};
 use crate::rundir::{RunInfo, trajectory_csv, write_incomplete, write_run};
 use crate::runtime::launcher::{self, LaunchError, LaunchOptions};
 use crate::runtime::local::run_in_process_with;
 use crate::runtime::progress::Progress;
+use crate::runtime::signals;
 use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::new_prefix;
 use crate::tools::plot::{plot_run, read_reference};
@@ -33,6 +34,9 @@ pub(super) struct RunArgs<'a> {
 
 /// `iziman run`.
 pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
+    // From here on a Ctrl-C or SIGTERM is counted, never the end of the process: the run stops
+    // in order and leaves `incomplete.json`.
+    signals::install();
     let reference =
         a.reference.map(|p| read_reference(p)).transpose().map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
     run(a)?;
@@ -58,8 +62,18 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
         builtin_controllers(&cfg).map_err(|e| Failure::Input(e.into()))?;
         let _trace = start_trace(a.out, "iziman", "in-process", a.log, a.trace);
         let progress = Progress::new(cfg.gait.steps, !a.quiet);
-        let walk = run_in_process_with(&cfg, Some(progress))
-            .map_err(|e| Failure::Run(anyhow::Error::new(e).context("the walk failed")))?;
+        let walk = run_in_process_with(&cfg, Some(progress)).map_err(|u| {
+            let partial =
+                Walk { steps: steps_of(&u.frames, cfg.gait.steps), frames: u.frames, stats: Default::default() };
+            let csv = (!partial.frames.is_empty()).then(|| trajectory_csv(&partial, &cfg.walker, cfg.gait.dt));
+            let reason = if signals::interrupted() { "interrupted".to_string() } else { u.error.to_string() };
+            let _ = write_incomplete(a.out, &reason, partial.frames.len(), "", csv.as_deref());
+            if signals::interrupted() {
+                Failure::Interrupted
+            } else {
+                Failure::Run(anyhow::Error::new(u.error).context("the walk failed"))
+            }
+        })?;
         (walk, RunInfo::in_process(start.elapsed().as_secs_f64()))
     } else {
         run_processes(a, &cfg, start)?

@@ -10,9 +10,10 @@ use crate::agents::swarm::JointSwarm;
 use crate::agents::{Addr, Agent};
 use crate::config::RunConfig;
 use crate::model::joint::JointId;
-use crate::model::walk::Walk;
+use crate::model::walk::{FrameRecord, Walk};
 use crate::protocol::{Msg, Record};
 use crate::runtime::progress::Progress;
+use crate::runtime::signals;
 
 /// The six swarms, the stability agent and the controllers, called directly.
 pub struct LocalBus {
@@ -66,6 +67,9 @@ impl Bus for LocalBus {
     }
 
     fn record(&mut self, record: &Record) -> Result<(), BusError> {
+        if signals::interrupted() {
+            return Err(BusError::Aborted("interrupted".into()));
+        }
         self.frames += 1;
         if let Some(p) = &mut self.progress {
             p.frame(record.task.step, self.frames);
@@ -89,15 +93,28 @@ impl Bus for LocalBus {
 }
 
 /// Runs a whole walk with every agent in this process (built-in controllers only).
-pub fn run_in_process(cfg: &RunConfig) -> Result<Walk, WalkError> {
+pub fn run_in_process(cfg: &RunConfig) -> Result<Walk, Unfinished> {
     run_in_process_with(cfg, None)
 }
 
-/// Runs a whole walk in this process, reporting every committed frame to `progress`.
-pub fn run_in_process_with(cfg: &RunConfig, progress: Option<Progress>) -> Result<Walk, WalkError> {
-    let controllers = builtin_controllers(cfg)
-        .map_err(|e| WalkError::Bus(BusError::Agent { agent: "launcher".into(), message: e.to_string() }))?;
-    run_with_controllers(cfg, controllers, progress)
+/// A walk in this process that did not complete: why, and the frames committed before.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct Unfinished {
+    /// Why.
+    pub error: WalkError,
+    /// Every frame committed before.
+    pub frames: Vec<FrameRecord>,
+}
+
+/// Runs a whole walk in this process, reporting every committed frame to `progress`. A SIGINT or
+/// SIGTERM counted by `runtime::signals` stops it after the frame being committed.
+pub fn run_in_process_with(cfg: &RunConfig, progress: Option<Progress>) -> Result<Walk, Unfinished> {
+    let controllers = builtin_controllers(cfg).map_err(|e| Unfinished {
+        error: WalkError::Bus(BusError::Agent { agent: "launcher".into(), message: e.to_string() }),
+        frames: Vec::new(),
+    })?;
+    drive(cfg, controllers, progress)
 }
 
 /// Runs a whole walk in this process with these controller agents, one per `[[controller]]`.
@@ -106,6 +123,10 @@ pub fn run_with_controllers(
     controllers: Vec<Box<dyn Agent>>,
     progress: Option<Progress>,
 ) -> Result<Walk, WalkError> {
+    drive(cfg, controllers, progress).map_err(|u| u.error)
+}
+
+fn drive(cfg: &RunConfig, controllers: Vec<Box<dyn Agent>>, progress: Option<Progress>) -> Result<Walk, Unfinished> {
     let mut bus = LocalBus::new(cfg, controllers);
     bus.progress = progress;
     let mut coordinator =
@@ -114,5 +135,5 @@ pub fn run_with_controllers(
     if let Some(p) = &bus.progress {
         p.finish();
     }
-    walk
+    walk.map_err(|error| Unfinished { error, frames: coordinator.frames().to_vec() })
 }

@@ -2,7 +2,7 @@
 //! shared memory ([`transport`], the only module that names iceoryx2), with the agent host loop
 //! ([`host`]), the agent binaries' `main` ([`entry`]), the coordinator's bus over the transport ([`process_bus`]), the launcher and
 //! supervisor ([`launcher`]), fault-injection support for the test agents ([`fault`]), traces
-//! ([`trace`]) and the progress bar ([`progress`]).
+//! ([`trace`]), the progress bar ([`progress`]) and Ctrl-C ([`signals`]).
 
 pub mod entry;
 pub mod fault;
@@ -11,5 +11,6 @@ pub mod launcher;
 pub mod local;
 pub mod process_bus;
 pub mod progress;
+pub mod signals;
 pub mod trace;
 pub mod transport;

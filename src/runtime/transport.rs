@@ -25,7 +25,7 @@
 
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -376,9 +376,21 @@ impl Inlet {
 impl Wakeup {
     /// Blocks until woken or `timeout`, then drains every pending wake-up (so the next wait does
     /// not return at once). Returns whether anything woke it.
+    ///
+    /// A signal that interrupts the wait (SIGSTOP and SIGCONT from a debugger, a shell's job
+    /// control or a busy host) is a spurious wake-up, not an error: it returns `true`, and the
+    /// caller drains its inbox and waits again.
     pub fn wait(&self, timeout: Duration) -> Result<bool, TransportError> {
-        let n = tr!(self.listener.timed_wait(|_| {}, timeout), "wait")?;
-        let more = tr!(self.listener.try_wait(|_| {}), "drain")?;
+        let n = match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(n) => n,
+            Err(ListenerWaitError::InterruptSignal) => return Ok(true),
+            Err(e) => return Err(err("wait")(&e)),
+        };
+        let more = match self.listener.try_wait(|_| {}) {
+            Ok(n) => n,
+            Err(ListenerWaitError::InterruptSignal) => 0,
+            Err(e) => return Err(err("drain")(&e)),
+        };
         Ok(n + more > 0)
     }
 }

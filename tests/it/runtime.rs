@@ -356,3 +356,121 @@ fn a_lone_iziman_binary_runs_its_agents_as_iziman_agent() {
     assert!(o.status.success());
     assert!(trajectory(&out) == trajectory(&solo));
 }
+
+#[test]
+fn pausing_agents_changes_nothing() {
+    // SIGSTOP and SIGCONT (a debugger, a shell's job control, a busy host) interrupt the agents'
+    // waits; an interrupted wait is a spurious wake-up, so the walk goes on and comes out the same.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 300, "");
+    let reference = in_process_reference(&cfg, dir.path());
+    let out = dir.path().join("paused");
+    let child = launch(&cfg, &out, &[]);
+    let agents = wait_for_agents(child.id());
+    std::thread::sleep(Duration::from_millis(500));
+    for slot in [7usize, 1, 6] {
+        let pid = slot_pid(&agents, slot) as i32;
+        // SAFETY: kill(2) on pids of our own run's agents.
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(300));
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    assert!(trajectory(&out) == reference, "the walk after the pauses differs");
+    assert_clean(&agents, summary(&out)["prefix"].as_str().unwrap());
+}
+
+/// Live processes whose command line names `needle`.
+fn processes_naming(needle: &str) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let cmd = String::from_utf8_lossy(&std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default())
+            .replace('\0', " ");
+        if cmd.contains(needle) && alive(p) {
+            out.push((p, cmd));
+        }
+    }
+    out
+}
+
+/// Waits until process `pid` catches SIGINT (its `SigCgt` mask in `/proc`).
+fn wait_for_handler(pid: u32) {
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let caught = status
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            .unwrap_or(0);
+        if caught & (1 << (libc::SIGINT - 1)) != 0 {
+            return;
+        }
+        assert!(Instant::now() < until, "iziman run never caught SIGINT");
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+#[test]
+fn a_signal_at_any_moment_of_the_start_stops_the_run_cleanly() {
+    // Before this fix the handlers were installed once every agent was spawned: a SIGINT or
+    // SIGTERM in the first ~55 ms killed the launcher by its default action.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 300, "");
+    for (i, (delay_ms, sig)) in
+        [(0u64, libc::SIGINT), (5, libc::SIGTERM), (20, libc::SIGINT), (50, libc::SIGTERM), (120, libc::SIGINT)]
+            .into_iter()
+            .enumerate()
+    {
+        let out = dir.path().join(format!("early{i}"));
+        let child = launch(&cfg, &out, &[]);
+        // From the moment `iziman run` catches SIGINT (a few instructions after exec; before that
+        // no program can), any signal must give a clean interrupted run.
+        wait_for_handler(child.id());
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(child.id() as i32, sig) };
+        let (code, err) = finish(child);
+        assert_eq!(code, 130, "signal {sig} after {delay_ms} ms: {err}");
+        assert!(!out.join("trajectory.csv").exists());
+        let inc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+        let prefix = inc["prefix"].as_str().unwrap().to_string();
+        assert!(!prefix.is_empty());
+        let until = Instant::now() + Duration::from_secs(2);
+        while !processes_naming(&prefix).is_empty() && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(processes_naming(&prefix).is_empty(), "after {delay_ms} ms: agents left running");
+        let left = iziman::runtime::transport::leftovers(&prefix);
+        assert!(left.is_empty(), "after {delay_ms} ms: files left behind: {left:?}");
+    }
+}
+
+#[test]
+fn ctrl_c_in_one_process_leaves_an_incomplete_run() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 300, "");
+    let out = dir.path().join("one");
+    let child = launch(&cfg, &out, &["--in-process"]);
+    std::thread::sleep(Duration::from_millis(600));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (code, err) = finish(child);
+    assert_eq!(code, 130, "{err}");
+    assert!(!out.join("trajectory.csv").exists());
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert_eq!(inc["reason"], "interrupted");
+    let frames = inc["frames_committed"].as_u64().unwrap();
+    assert!(frames > 0, "{inc}");
+    let partial = std::fs::read_to_string(out.join("trajectory.partial.csv")).unwrap();
+    assert_eq!(partial.lines().count() as u64, frames + 1, "the partial trajectory has every committed frame");
+    assert!(iziman(&["check", out.to_str().unwrap()]).status.code() == Some(2), "check refuses an incomplete run");
+}

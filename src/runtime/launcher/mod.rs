@@ -12,7 +12,8 @@
 //!   makes;
 //! - a controller is supervised alike, but with a restart window of its own: past it the
 //!   controller is disabled (stopped, never restarted) and the walk goes on without it;
-//! - Ctrl-C or SIGTERM stops the run.
+//! - Ctrl-C or SIGTERM (counted by `runtime::signals` from the start of `iziman run`) stops the
+//!   run; a second one during the stop skips the rest of the grace periods.
 //!
 //! The stop ladder, here and at the end of every run: `Stop` to every agent, `launch.grace_ms`
 //! to exit, SIGTERM, the same grace again, SIGKILL, and a wait for every child (no zombies).
@@ -32,15 +33,17 @@ use tracing::info;
 use crate::agents::coordinator::walk_from_journal;
 use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg};
+use crate::runtime::signals;
 use crate::runtime::transport::{self, LAUNCHER, Transport};
 
 use children::{Children, Exit, signal};
 pub use children::{check_programs, exe_dir, slots};
 pub use options::{LaunchError, LaunchFailure, LaunchOptions, LaunchOutcome};
-use supervisor::{Ports, Supervisor};
+use supervisor::{Ports, SIGNAL_TICK, Supervisor};
 
 /// Runs a walk with every agent in its own process.
 pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
+    signals::install();
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
@@ -119,13 +122,17 @@ async fn stop_ladder(
                 signal(*pid, sig);
             }
         }
+        // A second Ctrl-C (or SIGTERM) during the stop skips what is left of each grace.
         let until = tokio::time::Instant::now() + grace;
-        while children.alive > 0 {
-            match tokio::time::timeout_at(until, exit_rx.recv()).await {
+        while children.alive > 0 && signals::count() < 2 {
+            let slice = (tokio::time::Instant::now() + SIGNAL_TICK).min(until);
+            match tokio::time::timeout_at(slice, exit_rx.recv()).await {
                 Ok(Some(e)) => {
                     children.reaped(&e);
                 }
-                _ => break,
+                Ok(None) => break,
+                Err(_) if slice >= until => break,
+                Err(_) => {}
             }
         }
         if children.alive == 0 {

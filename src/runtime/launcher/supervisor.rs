@@ -13,7 +13,11 @@ use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::children::{Children, Exit, signal, slots};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::progress::Progress;
+use crate::runtime::signals;
 use crate::runtime::transport::{CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Transport, TransportError};
+
+/// How often the supervisor looks at the signal count and the hello deadlines.
+pub(super) const SIGNAL_TICK: Duration = Duration::from_millis(25);
 
 /// The launcher's ports, by slot; the launcher's own slot has none.
 pub(super) struct Ports {
@@ -100,13 +104,16 @@ impl<'a> Supervisor<'a> {
         wake_rx: &mut mpsc::UnboundedReceiver<()>,
     ) -> Result<u64, LaunchError> {
         for i in 0..self.all.len() {
+            if signals::interrupted() {
+                return Err(LaunchError::Interrupted);
+            }
             children.spawn(self.cfg, self.opts, self.prefix, self.all[i])?;
         }
         self.awaiting =
             (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout)).collect();
-        let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .map_err(|error| LaunchError::Spawn { program: "SIGTERM handler".into(), error })?;
-        let mut tick = tokio::time::interval(Duration::from_millis(250));
+        // SIGINT and SIGTERM are counted by `signals` from the start of the run (none can be lost
+        // or kill the launcher by default action); this tick bounds how late one is seen.
+        let mut tick = tokio::time::interval(SIGNAL_TICK);
         loop {
             tokio::select! {
                 _ = wake_rx.recv() => {}
@@ -115,9 +122,10 @@ impl<'a> Supervisor<'a> {
                         self.restart(children, e.slot, "the process exited")?;
                     }
                 }
-                _ = tokio::signal::ctrl_c() => return Err(LaunchError::Interrupted),
-                _ = sigterm.recv() => return Err(LaunchError::Interrupted),
                 _ = tick.tick() => {}
+            }
+            if signals::interrupted() {
+                return Err(LaunchError::Interrupted);
             }
             self.check_hellos(children)?;
             for i in 0..self.all.len() {
