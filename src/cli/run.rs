@@ -54,6 +54,7 @@ pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
 /// One process or many, then the run directory and the closing summary.
 fn run(a: &RunArgs) -> Result<(), Failure> {
     let mut cfg = config::load(a.config).map_err(|e| Failure::Input(e.into()))?;
+    check_out(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -150,4 +151,49 @@ fn start_trace(out: &Path, role: &str, run: &str, log: Option<&str>, trace: &str
     let dir = out.join("trace");
     let _ = std::fs::remove_dir_all(&dir);
     trace::init(role, run, log, (trace != "off").then_some(dir.as_path()), Some(trace))
+}
+
+/// `--out` must be a directory this process can write, and either new, empty or a previous run
+/// (which the new one replaces): checked before anything starts, and nothing is created here.
+fn check_out(out: &Path) -> Result<(), String> {
+    let shown = out.display();
+    let existing = if out.exists() {
+        if !out.is_dir() {
+            return Err(format!("invalid --out {shown}: a file, expected a directory"));
+        }
+        let entries: Vec<String> = std::fs::read_dir(out)
+            .map_err(|e| format!("invalid --out {shown}: cannot read it ({e})"))?
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .collect();
+        let run = ["summary.json", "incomplete.json", "trajectory.csv", "trajectory.partial.csv"];
+        if !entries.is_empty() && !entries.iter().any(|e| run.contains(&e.as_str())) {
+            return Err(format!(
+                "invalid --out {shown}: a directory that holds no run ({} entries), expected a new, empty or previous run directory",
+                entries.len()
+            ));
+        }
+        out.to_path_buf()
+    } else {
+        // The nearest ancestor that exists is where the directory will be created.
+        let mut p = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
+        while !p.exists() {
+            match p.parent() {
+                Some(q) if !q.as_os_str().is_empty() => p = q.to_path_buf(),
+                _ => p = PathBuf::from("."),
+            }
+        }
+        if !p.is_dir() {
+            return Err(format!("invalid --out {shown}: {} is a file, expected a directory", p.display()));
+        }
+        p
+    };
+    let probe = existing.join(format!(".iziman-probe-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(format!("invalid --out {shown}: cannot write in {} ({e})", existing.display())),
+    }
 }

@@ -60,4 +60,79 @@ mod tests {
             .to_string();
         assert!(e.contains("gait.step_length_m") && e.contains("0.5"), "{e}");
     }
+
+    /// Any value of any numeric field is either refused naming that field, or gives a
+    /// configuration every later stage can use without panicking (durations, the model): every
+    /// field against every edge value.
+    #[test]
+    fn any_value_of_any_field_is_refused_or_usable() {
+        for (table, key) in FIELDS {
+            for value in VALUES {
+                let text = if table == "walker" {
+                    let other = if key == "height_m" { "mass_kg = 1.7" } else { "height_m = 0.4" };
+                    format!("[walker]\n{other}\n{key} = {value}\n")
+                } else {
+                    format!("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[{table}]\n{key} = {value}\n")
+                };
+                match parse(&text, "t") {
+                    Ok(c) => {
+                        assert!(std::time::Duration::try_from_secs_f64(c.launch.restart_window_s).is_ok(), "{text}");
+                        let m = c.model();
+                        assert!(m.stance_height.is_finite() && m.ik_reach > 0.0, "{text}");
+                        assert!(c.gait.dt >= 1e-3 && c.walker.height >= 0.05 && c.walker.mass >= 0.01, "{text}");
+                    }
+                    // The field itself, or the one its value makes impossible (`swarm.rounds`
+                    // past `swarm.iterations`); a value TOML cannot hold is a parse error naming
+                    // the line.
+                    Err(ConfigError::Invalid { field, .. }) => {
+                        assert!(field.contains('.') || field == "controller", "{table}.{key} = {value}: {field}")
+                    }
+                    Err(ConfigError::Parse { message, .. }) => assert!(!message.is_empty()),
+                    Err(e) => panic!("{table}.{key} = {value}: {e}"),
+                }
+            }
+        }
+    }
+
+    /// The numeric fields of the schema, by table.
+    const FIELDS: [(&str, &str); 20] = [
+        ("walker", "height_m"),
+        ("walker", "mass_kg"),
+        ("gait", "steps"),
+        ("gait", "step_length_m"),
+        ("gait", "clearance_m"),
+        ("gait", "dt_s"),
+        ("gait", "min_margin_m"),
+        ("gait", "max_joint_speed_deg_s"),
+        ("gait", "stance_knee_deg"),
+        ("gait", "max_phase_frames"),
+        ("gait", "max_retries"),
+        ("swarm", "particles"),
+        ("swarm", "iterations"),
+        ("swarm", "rounds"),
+        ("swarm", "c1"),
+        ("swarm", "chi"),
+        ("launch", "restart_window_s"),
+        ("launch", "deadline_ms"),
+        ("launch", "grace_ms"),
+        ("stability", "gravity_m_s2"),
+    ];
+
+    /// Values at and beyond every edge: zero, negative, subnormal, huge, infinite, not a number.
+    const VALUES: [&str; 14] = [
+        "0",
+        "-1",
+        "1",
+        "0.5",
+        "40",
+        "5e-324",
+        "1e-300",
+        "1e-9",
+        "1e20",
+        "1.7976931348623157e308",
+        "inf",
+        "-inf",
+        "nan",
+        "18446744073709551615",
+    ];
 }

@@ -90,6 +90,18 @@ fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, v, "must be a finite number > 0")) }
 }
 
+/// `v` in `[lo, hi]` (and finite); the error names the range in `unit`.
+fn within(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(v)
+    } else if hi == f64::MAX {
+        // `{:?}` writes tiny and huge values as 1e-300, not as three hundred zeros.
+        Err(invalid(field, format!("{v:?}"), format!("must be a finite number of at least {lo} {unit}")))
+    } else {
+        Err(invalid(field, format!("{v:?}"), format!("must be from {lo} to {hi} {unit}")))
+    }
+}
+
 fn fraction(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() && v > 0.0 && v < 1.0 { Ok(v) } else { Err(invalid(field, v, "must be a fraction in (0, 1)")) }
 }
@@ -137,11 +149,8 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
 
 /// `[walker]`: the body, its fractions and its joint limits.
 fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
-    let height = positive("walker.height_m", w.height_m)?;
-    if height > 5.0 {
-        return Err(invalid("walker.height_m", height, "must be at most 5 m"));
-    }
-    let mass = positive("walker.mass_kg", w.mass_kg)?;
+    let height = within("walker.height_m", w.height_m, 0.05, 5.0, "m")?;
+    let mass = within("walker.mass_kg", w.mass_kg, 0.01, 1000.0, "kg")?;
     let l = &w.lengths;
     for (name, v) in [
         ("foot_length", l.foot_length),
@@ -193,15 +202,16 @@ fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
 fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<GaitParams, ConfigError> {
     let height = walker.height;
     let steps = count("gait.steps", g.steps, 1, 10_000)?;
-    let dt = positive("gait.dt_s", g.dt_s)?;
-    if dt > 1.0 {
-        return Err(invalid("gait.dt_s", dt, "must be at most 1 s"));
-    }
-    let max_joint_speed_deg = positive("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s)?;
+    // Below a millisecond a phase cannot finish within `max_phase_frames` at the joint speed limit.
+    let dt = within("gait.dt_s", g.dt_s, 1e-3, 1.0, "s")?;
+    let max_joint_speed_deg =
+        within("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s, 1.0, 100_000.0, "degrees per second")?;
     let stance_knee_deg = g.stance_knee_deg;
     stance(stance_knee_deg, limits_deg, walker)?;
     let step_length = match g.step_length_m {
-        Some(v) => positive("gait.step_length_m", v)?,
+        // Shorter than 1 % of the height, and the landing tolerance (2.5 % of a step) is below
+        // what the search can resolve: the swing never touches down.
+        Some(v) => within("gait.step_length_m", v, 0.01 * height, f64::MAX, "m (at least 1 % of walker.height_m)")?,
         None => 0.1 * height,
     };
     let stance_knee = stance_knee_deg.to_radians();
@@ -276,7 +286,7 @@ fn stance(stance_knee_deg: f64, limits_deg: &JointLimitsDeg, walker: &Walker) ->
 fn clearance_and_margin(g: &GaitConfig, walker: &Walker) -> Result<(f64, f64), ConfigError> {
     let height = walker.height;
     let clearance = match g.clearance_m {
-        Some(v) => positive("gait.clearance_m", v)?,
+        Some(v) => within("gait.clearance_m", v, 0.001 * height, f64::MAX, "m (at least 0.1 % of walker.height_m)")?,
         None => 0.04 * height,
     };
     if clearance > 0.5 * walker.shank {
@@ -359,8 +369,8 @@ fn launch(l: &LaunchConfig) -> Result<(), ConfigError> {
     if !(10..=600_000).contains(&l.deadline_ms) {
         return Err(invalid("launch.deadline_ms", l.deadline_ms, "must be from 10 to 600000 ms"));
     }
-    if !(l.restart_window_s.is_finite() && l.restart_window_s > 0.0) {
-        return Err(invalid("launch.restart_window_s", l.restart_window_s, "must be a finite number > 0"));
+    if !(l.restart_window_s.is_finite() && l.restart_window_s > 0.0 && l.restart_window_s <= 86_400.0) {
+        return Err(invalid("launch.restart_window_s", l.restart_window_s, "must be a number > 0 and at most 86400 s"));
     }
     if l.grace_ms > 60_000 {
         return Err(invalid("launch.grace_ms", l.grace_ms, "must be at most 60000 ms"));

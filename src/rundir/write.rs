@@ -70,6 +70,19 @@ pub fn trajectory_csv(walk: &Walk, walker: &Walker, dt: f64) -> String {
     s
 }
 
+/// One agent process of a multi-process run, as `summary.json` lists it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentProcess {
+    /// Its role, e.g. `swarm-l_knee`, `stability`, `controller-classical`.
+    pub role: String,
+    /// Its process id.
+    pub pid: u32,
+    /// Peak resident memory, kB, when it was alive at the end of the run.
+    pub peak_rss_kb: Option<u64>,
+    /// The program and the arguments it was started with.
+    pub command: String,
+}
+
 /// Where the run came from and what it cost, for `summary.json`.
 #[derive(Debug, Clone)]
 pub struct RunInfo {
@@ -77,8 +90,8 @@ pub struct RunInfo {
     pub wall_s: f64,
     /// "in-process" or "multi-process".
     pub mode: &'static str,
-    /// Role, pid and peak RSS in kB of every agent process (empty in one process).
-    pub processes: Vec<(String, u32, Option<u64>)>,
+    /// Every agent process (empty in one process).
+    pub processes: Vec<AgentProcess>,
     /// Agent restarts.
     pub restarts: u64,
     /// The run's iceoryx2 prefix (empty in one process).
@@ -129,7 +142,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "walk_s": info.walk_s,
         "frames_per_s": walk.frames.len() as f64 / info.walk_s.max(1e-9),
         "mode": info.mode,
-        "processes": info.processes.iter().map(|(role, pid, rss)| json!({"role": role, "pid": pid, "peak_rss_kb": rss})).collect::<Vec<_>>(),
+        "processes": info.processes.iter().map(|p| json!({"role": p.role, "pid": p.pid, "peak_rss_kb": p.peak_rss_kb, "command": p.command})).collect::<Vec<_>>(),
         "restarts": info.restarts,
         "prefix": info.prefix,
         "stability": {

@@ -20,7 +20,7 @@ const WALKER: &str = "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n";
 
 #[test]
 fn negative_height() {
-    refused("[walker]\nheight_m = -0.4\nmass_kg = 1.7\n", &["walker.height_m", "-0.4", "> 0"]);
+    refused("[walker]\nheight_m = -0.4\nmass_kg = 1.7\n", &["walker.height_m", "-0.4", "from 0.05 to 5 m"]);
 }
 
 #[test]
@@ -129,4 +129,55 @@ fn an_external_controller_in_one_process() {
 fn a_bad_stability_model_and_tolerance() {
     refused(&format!("{WALKER}[stability]\nmodel = \"dynamic\"\n"), &["model", "dynamic"]);
     refused(&format!("{WALKER}[arbitration]\ntolerance_deg = -1\n"), &["arbitration.tolerance_deg", "-1"]);
+}
+
+#[test]
+fn values_outside_their_physical_range_are_refused_before_anything_runs() {
+    // Each of these once passed validation and then panicked, or stalled after 400 frames, or was
+    // refused naming a field that was not set.
+    refused(&format!("{WALKER}[launch]\nrestart_window_s = 1e20\n"), &["launch.restart_window_s", "at most 86400"]);
+    refused("[walker]\nheight_m = 0.4\nmass_kg = 5e-324\n", &["walker.mass_kg", "from 0.01 to 1000 kg"]);
+    refused("[walker]\nheight_m = 5e-324\nmass_kg = 1.7\n", &["walker.height_m", "from 0.05 to 5 m"]);
+    refused(&format!("{WALKER}[gait]\ndt_s = 1e-9\n"), &["gait.dt_s", "1e-9", "from 0.001 to 1 s"]);
+    refused(&format!("{WALKER}[gait]\nstep_length_m = 1e-300\n"), &["gait.step_length_m", "1e-300", "at least"]);
+    refused(&format!("{WALKER}[gait]\nclearance_m = 1e-300\n"), &["gait.clearance_m", "1e-300", "at least"]);
+}
+
+#[test]
+fn an_out_that_cannot_hold_a_run_is_refused_before_the_walk() {
+    let dir = tempfile::tempdir().unwrap();
+    let run =
+        |out: &std::path::Path| iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process"]);
+    // A file.
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "mine").unwrap();
+    let o = run(&file);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--out"));
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    // Under a file.
+    let o = run(&file.join("sub"));
+    assert_eq!(o.status.code(), Some(2));
+    // A directory of someone's files: nothing in it is touched.
+    let theirs = dir.path().join("theirs");
+    std::fs::create_dir_all(theirs.join("trace")).unwrap();
+    std::fs::write(theirs.join("notes.txt"), "keep").unwrap();
+    std::fs::write(theirs.join("trace/keep.txt"), "keep").unwrap();
+    let o = run(&theirs);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(theirs.join("trace/keep.txt").exists() && theirs.join("notes.txt").exists());
+    // A read-only directory (root writes anywhere, so only where permissions bind).
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        let ro = dir.path().join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        let mut p = std::fs::metadata(&ro).unwrap().permissions();
+        p.set_readonly(true);
+        std::fs::set_permissions(&ro, p).unwrap();
+        assert_eq!(run(&ro.join("out")).status.code(), Some(2));
+    }
+    // A previous run is replaced.
+    let prev = dir.path().join("prev");
+    assert!(run(&prev).status.success());
+    assert!(run(&prev).status.success());
 }

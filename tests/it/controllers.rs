@@ -135,9 +135,20 @@ fn swapping_in_the_zmp_stability_agent_is_one_line() {
     let cfg = config(dir.path(), "zmp.toml", 20, "[stability]\nmodel = \"zmp\"\n");
     let (one, many) = (dir.path().join("one"), dir.path().join("many"));
     crate::run_walk(cfg.to_str().unwrap(), &one, &["--in-process", "-q", "--no-plots"]);
-    let (code, err, seen) = run_bounded(&cfg, &many, Duration::from_secs(120));
+    let (code, err, _) = run_bounded(&cfg, &many, Duration::from_secs(120));
     assert_eq!(code, 0, "{err}");
-    assert!(seen.iter().any(|(_, c)| c.contains("iziman-zmp") || c.contains("--kind zmp")), "{seen:?}");
+    // The stability slot ran the zmp agent (the summary keeps every process's command line; a
+    // look at the process list may miss a short run on a busy machine).
+    let processes = summary(&many)["processes"].as_array().unwrap().clone();
+    let stability: Vec<_> = processes.iter().filter(|p| p["role"] == "stability").collect();
+    assert!(!stability.is_empty(), "{processes:?}");
+    assert!(
+        stability.iter().all(|p| {
+            let c = p["command"].as_str().unwrap_or("");
+            c.contains("iziman-zmp") || (c.contains(" agent ") && c.contains("--slot 6"))
+        }),
+        "{stability:?}"
+    );
     let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
     assert!(bytes(&one) == bytes(&many));
     assert_eq!(summary(&many)["stability"]["model"], "zmp");

@@ -10,6 +10,7 @@ use tracing::info;
 use crate::agents::registry::CLASSICAL;
 use crate::config::{Pinning, RunConfig};
 use crate::model::joint::JointId;
+use crate::rundir::AgentProcess;
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::transport::{CONTROLLERS, COORDINATOR, LAUNCHER};
@@ -32,8 +33,8 @@ pub(super) struct Children {
     exits: mpsc::UnboundedSender<Exit>,
     /// Processes started and not yet reaped.
     pub alive: usize,
-    /// Role and pid of every process started, in start order.
-    pub started: Vec<(String, u32)>,
+    /// Every process started, in start order (peak memory read at the end of the run).
+    pub started: Vec<AgentProcess>,
 }
 
 /// Sends `sig` to `pid`.
@@ -160,7 +161,9 @@ impl Children {
         self.generation[slot] += 1;
         self.pids[slot] = Some(pid);
         self.alive += 1;
-        self.started.push((role_name(cfg, slot), pid));
+        let command =
+            std::iter::once(program.display().to_string()).chain(args.iter().cloned()).collect::<Vec<_>>().join(" ");
+        self.started.push(AgentProcess { role: role_name(cfg, slot), pid, peak_rss_kb: None, command });
         let (tx, generation) = (self.exits.clone(), self.generation[slot]);
         tokio::spawn(async move {
             let _ = child.wait().await;

@@ -33,6 +33,7 @@ use tracing::info;
 use crate::agents::coordinator::walk_from_journal;
 use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg};
+use crate::rundir::AgentProcess;
 use crate::runtime::signals;
 use crate::runtime::transport::{self, LAUNCHER, Transport};
 
@@ -96,7 +97,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
             let processes = children
                 .started
                 .iter()
-                .map(|(role, pid)| (role.clone(), *pid, peak_rss_kb.get(pid).copied()))
+                .map(|p| AgentProcess { peak_rss_kb: peak_rss_kb.get(&p.pid).copied(), ..p.clone() })
                 .collect();
             Ok(LaunchOutcome { walk, processes, restarts, prefix: prefix.into(), walk_s })
         }

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use crate::model::walk::Walk;
 use crate::protocol::Record;
+use crate::rundir::AgentProcess;
 use crate::runtime::transport::TransportError;
 
 /// What a user controls from the command line.
@@ -34,7 +35,7 @@ pub struct LaunchOutcome {
     pub walk: Walk,
     /// Role, pid and peak resident memory (kB, when it was alive at the end) of every agent
     /// process, restarted ones included, in start order.
-    pub processes: Vec<(String, u32, Option<u64>)>,
+    pub processes: Vec<AgentProcess>,
     /// Restarts made.
     pub restarts: u64,
     /// The run's iceoryx2 prefix.
