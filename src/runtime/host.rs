@@ -113,10 +113,16 @@ pub enum HostError {
     Usage(String),
 }
 
-/// True when this process's parent is gone (it was re-parented to init).
+/// True when this process's parent is gone.
+///
+/// The parent is the one this process had when it first asked (the launcher that started it):
+/// under a subreaper (systemd user sessions, tini, CI runners) an orphan is not re-parented to
+/// pid 1, so comparing with 1 would never see it.
 pub(crate) fn orphaned() -> bool {
+    static PARENT: std::sync::OnceLock<i32> = std::sync::OnceLock::new();
     // SAFETY: getppid has no preconditions.
-    unsafe { libc::getppid() == 1 }
+    let now = unsafe { libc::getppid() };
+    *PARENT.get_or_init(|| now) != now
 }
 
 /// Sets up tracing for an agent process: stderr (shared with the launcher) and, when the
@@ -138,6 +144,7 @@ pub struct AgentPorts {
 impl AgentPorts {
     /// Opens the ports of `slot` and says hello to the launcher.
     pub fn open(prefix: &str, slot: usize) -> Result<Self, TransportError> {
+        let _ = orphaned();
         let t = Transport::new(prefix, slot, &slot_name(slot))?;
         // A dead predecessor in this slot leaves its ports behind; free them first.
         t.cleanup_dead();
@@ -277,6 +284,8 @@ pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostEr
 /// Runs `body` as an agent process: tracing named after the agent's role, errors on stderr, exit
 /// code 2 for bad arguments or configuration, 1 for any other failure.
 pub fn run_with(args: &AgentArgs, body: impl FnOnce(&AgentArgs) -> Result<(), HostError>) -> std::process::ExitCode {
+    // Remember the parent now, before it can die.
+    let _ = orphaned();
     let role = args.run_config().map(|c| role_name(&c, args.slot)).unwrap_or_else(|_| slot_name(args.slot));
     let _trace = init_agent_tracing(args, &role);
     match body(args) {

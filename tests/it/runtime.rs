@@ -474,3 +474,32 @@ fn ctrl_c_in_one_process_leaves_an_incomplete_run() {
     assert_eq!(partial.lines().count() as u64, frames + 1, "the partial trajectory has every committed frame");
     assert!(iziman(&["check", out.to_str().unwrap()]).status.code() == Some(2), "check refuses an incomplete run");
 }
+
+#[test]
+fn what_an_agent_program_leaves_behind_is_ended_with_the_run() {
+    // A launch program that is a script with a background child: before the launcher became the
+    // run's subreaper, the child outlived the run, holding the launcher's stderr open.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("swarm.sh");
+    let marker = "987654.5";
+    std::fs::write(&script, format!("#!/bin/sh\nsleep {marker} &\nexec {} \"$@\"\n", bin("iziman-swarm"))).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let cfg = config(dir.path(), "script.toml", 20, &format!("[launch]\nswarm = [\"{}\"]\n", script.display()));
+    let out = dir.path().join("out");
+    // No pipes: without the fix a pipe would stay open as long as the orphans live.
+    let status = Command::new(env!("CARGO_BIN_EXE_iziman"))
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet", "--no-plots"])
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let until = Instant::now() + Duration::from_secs(2);
+    while !processes_naming(marker).is_empty() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(processes_naming(marker).is_empty(), "the scripts' children outlived the run");
+}

@@ -137,7 +137,7 @@ impl Children {
         let (program, args) = command(cfg, opts, prefix, slot);
         let mut cmd = tokio::process::Command::new(&program);
         cmd.args(&args).stdin(std::process::Stdio::null()).kill_on_drop(true);
-        let cpu = self.cpu;
+        let (cpu, launcher) = (self.cpu, std::process::id());
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
@@ -152,6 +152,11 @@ impl Children {
                 libc::setpgid(0, 0);
                 // Variadic: the signal must travel as an unsigned long.
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
+                // The launcher may have died between the fork and the prctl: then the signal
+                // will never come (the parent is already someone else), so go now.
+                if libc::getppid() as u32 != launcher {
+                    libc::_exit(1);
+                }
                 Ok(())
             });
         }

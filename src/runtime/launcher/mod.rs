@@ -45,6 +45,12 @@ use supervisor::{Ports, SIGNAL_TICK, Supervisor};
 /// Runs a walk with every agent in its own process.
 pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
     signals::install();
+    // Whatever an agent program leaves behind (a script's background children) is re-parented to
+    // the launcher rather than to init, so the sweep at the end finds and ends it.
+    // SAFETY: prctl(PR_SET_CHILD_SUBREAPER) takes a plain integer.
+    unsafe {
+        libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1 as libc::c_ulong);
+    }
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
@@ -83,6 +89,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes).await;
     let peak_rss_kb = children.peak_rss();
     stop_ladder(cfg, &mut sup.ports, &mut children, &mut exit_rx).await;
+    sweep_orphans();
     bridge.stop();
     let (journal, walk_s) = (std::mem::take(&mut sup.journal), sup.walk_s);
     drop(sup);
@@ -138,6 +145,36 @@ async fn stop_ladder(
         }
         if children.alive == 0 {
             break;
+        }
+    }
+}
+
+/// Kills and reaps every process still parented to the launcher once the agents are gone: the
+/// descendants that agent programs left behind (re-parented here as their subreaper). They are
+/// our own children, unreaped, so their pids cannot have been reused.
+fn sweep_orphans() {
+    let me = std::process::id();
+    for _ in 0..10 {
+        let orphans: Vec<i32> = std::fs::read_dir("/proc")
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
+            .filter(|pid| {
+                let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+                let after = stat.rfind(')').map(|i| &stat[i + 2..]).unwrap_or("");
+                after.split(' ').nth(1).and_then(|p| p.parse::<u32>().ok()) == Some(me)
+            })
+            .collect();
+        if orphans.is_empty() {
+            return;
+        }
+        for pid in orphans {
+            // SAFETY: kill and waitpid on a child of this process that is not yet reaped.
+            unsafe {
+                libc::kill(pid, libc::SIGKILL);
+                libc::waitpid(pid, std::ptr::null_mut(), 0);
+            }
         }
     }
 }
