@@ -74,6 +74,8 @@ pub struct Row {
     pub com: Vec3,
     /// Margin, m.
     pub margin: f64,
+    /// Eq. 14, m.
+    pub fitness: f64,
     /// `zmp_x`, `zmp_y`, `zmp_margin`, when the file has those columns.
     pub zmp: Option<[f64; 3]>,
 }
@@ -137,6 +139,7 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
             angles,
             com: Vec3::new(f(50)?, f(51)?, f(52)?),
             margin: f(53)?,
+            fitness: f(54)?,
             zmp: zmp_at.map(|k| Ok::<_, ReadError>([f(k)?, f(k + 1)?, f(k + 2)?])).transpose()?,
         });
     }

@@ -12,7 +12,8 @@ use serde_json::Value;
 
 use crate::model::joint::Vec3;
 use crate::rundir::{
-    ANKLE, HEEL, HIP, KNEE, L, R, ReadError, Row, SUMMARY, TOE, read_summary, read_trajectory, summary_f64, support_of,
+    ANKLE, HEEL, HIP, INCOMPLETE, KNEE, L, R, ReadError, Row, SUMMARY, TOE, read_summary, read_trajectory, summary_f64,
+    support_of,
 };
 
 /// Tolerance of GAIT.md for lengths and positions, m.
@@ -113,7 +114,24 @@ pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, ReadError> {
     let summary = read_summary(dir)?;
     let s = spec(&summary, SUMMARY)?;
     let rows = read_trajectory(dir)?;
-    Ok(check_rows(&s, &rows))
+    let mut out = check_rows(&s, &rows);
+    // The run directory as a whole: complete, and its summary describing these rows.
+    let mut whole = Findings::default();
+    if dir.join(INCOMPLETE).exists() {
+        whole.add(-1, 6, format!("{INCOMPLETE} is present: the run did not complete"), 0.0);
+    }
+    let frames = summary["frames"].as_u64();
+    if frames != Some(rows.len() as u64) {
+        let what = format!("summary.json says {} frames, trajectory.csv has {}", summary["frames"], rows.len());
+        whole.add(-1, 6, what, frames.map_or(f64::NAN, |f| f as f64));
+    }
+    if let Some(last) = rows.last()
+        && (last.support != "both" || last.phase != "double")
+    {
+        whole.add(last.frame, 6, "the walk does not end standing on both feet (a truncated trajectory)".into(), 0.0);
+    }
+    out.extend(whole.0);
+    Ok(out)
 }
 
 /// The findings of a run, as they are found.
@@ -199,6 +217,7 @@ fn check_frame(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) {
         && r.angles.iter().all(|a| a.is_finite())
         && r.com.iter().all(|c| c.is_finite())
         && r.margin.is_finite()
+        && r.fitness.is_finite()
         && r.t.is_finite();
     if !finite {
         out.add(fr, 3, "a non-finite value".into(), f64::NAN);
@@ -217,6 +236,7 @@ fn check_frame(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) {
         }
     }
     check_lengths(s, r, out);
+    check_angles_against_points(s, r, out);
     if !check_stability(s, rows, i, out) {
         return;
     }
@@ -306,7 +326,41 @@ fn check_stability(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) -> bool
     if (margin - r.margin).abs() > TOL {
         out.add(fr, 1, format!("written margin {} m, recomputed {margin} m", r.margin), r.margin);
     }
+    let c = poly.centroid();
+    let eq14 = ((com.x - c[0]).powi(2) + (com.y - c[1]).powi(2)).sqrt();
+    if (eq14 - r.fitness).abs() > TOL {
+        out.add(fr, 1, format!("written fitness {} m, recomputed eq. 14 {eq14} m", r.fitness), r.fitness);
+    }
     true
+}
+
+/// 2: the angle columns put the points where they are written. The checker's own forward
+/// kinematics (a level pelvis, the chain hip roll → hip pitch → knee → ankle pitch → ankle roll,
+/// anatomical signs mirrored between the legs), from the written pelvis and angles.
+fn check_angles_against_points(s: &Spec, r: &Row, out: &mut Findings) {
+    use nalgebra::{Rotation3, Vector3};
+    let rx = |a: f64| Rotation3::from_axis_angle(&Vector3::x_axis(), a);
+    let ry = |a: f64| Rotation3::from_axis_angle(&Vector3::y_axis(), a);
+    let names = ["hip", "knee", "ankle", "heel", "toe"];
+    for (b, side, sg, k) in [(L, "l", 1.0, 0usize), (R, "r", -1.0, 5)] {
+        let a = |j: usize| r.angles[k + j].to_radians();
+        let (hip_pitch, hip_roll, knee, ankle_pitch, ankle_roll) = (a(0), a(1), a(2), a(3), a(4));
+        let hip = r.p[0] + Vector3::new(0.0, sg * 0.5 * s.inter_hip, 0.0);
+        let thigh = rx(sg * hip_roll) * ry(-hip_pitch);
+        let knee_p = hip + thigh * Vector3::new(0.0, 0.0, -s.thigh);
+        let shank = thigh * ry(knee);
+        let ankle = knee_p + shank * Vector3::new(0.0, 0.0, -s.shank);
+        let foot = shank * ry(-ankle_pitch) * rx(sg * ankle_roll);
+        let heel = ankle + foot * Vector3::new(-s.heel_to_ankle, 0.0, -s.ankle_height);
+        let toe = ankle + foot * Vector3::new(s.foot_length - s.heel_to_ankle, 0.0, -s.ankle_height);
+        for (j, p) in [hip, knee_p, ankle, heel, toe].iter().enumerate() {
+            let d = (p - r.p[b + j]).norm();
+            if d.is_nan() || d > TOL {
+                let what = format!("{side}_{}: the angle columns put it {d} m from where it is written", names[j]);
+                out.add(r.frame, 2, what, d);
+            }
+        }
+    }
 }
 
 /// Between row `q` and the next, `r`: 5, joint speeds; 4, a foot that supports in both frames

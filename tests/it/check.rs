@@ -30,7 +30,7 @@ fn tampering_is_caught_invariant_by_invariant() {
     run_walk("config/walk.toml", &clean, &[]);
     assert_eq!(findings(&clean), (0, vec![]));
     type Edit = fn(f64) -> f64;
-    let cases: [(&str, usize, Edit, u64); 9] = [
+    let cases: [(&str, usize, Edit, u64); 11] = [
         ("l_knee_x", 50, |v| v + 0.001, 2),   // a segment length
         ("com_x", 60, |v| v + 0.001, 1),      // the written COM
         ("r_knee_pitch", 70, |_| 150.0, 3),   // a joint limit
@@ -40,6 +40,8 @@ fn tampering_is_caught_invariant_by_invariant() {
         ("t", 10, |v| v + 1.0, 6),            // time is frame · dt
         ("zmp_y", 40, |v| v + 0.001, 9),      // the written ZMP
         ("zmp_margin", 45, |v| v + 0.001, 9), // the written ZMP margin
+        ("l_knee_pitch", 30, |v| v + 5.0, 2), // an angle that disagrees with the points
+        ("fitness", 35, |_| f64::NAN, 3),     // NaN where eq. 14 is written
     ];
     for (i, (column, row, f, invariant)) in cases.iter().enumerate() {
         let dir = base.path().join(format!("t{i}"));
@@ -52,6 +54,111 @@ fn tampering_is_caught_invariant_by_invariant() {
         assert_eq!(code, 1, "{column}: check passed a tampered run");
         assert!(inv.contains(invariant), "{column}: expected invariant {invariant}, got {inv:?}");
     }
+}
+
+/// A copy of `clean` in `base/name`, changed by `edit`.
+fn variant(base: &Path, clean: &Path, name: &str, edit: impl Fn(&Path)) -> std::path::PathBuf {
+    let dir = base.join(name);
+    std::fs::create_dir(&dir).unwrap();
+    for f in ["trajectory.csv", "summary.json"] {
+        std::fs::copy(clean.join(f), dir.join(f)).unwrap();
+    }
+    edit(&dir);
+    dir
+}
+
+#[test]
+fn the_run_directory_as_a_whole_is_checked() {
+    let base = tempfile::tempdir().unwrap();
+    let clean = base.path().join("clean");
+    run_walk("config/walk.toml", &clean, &["--in-process", "--no-plots", "--trace", "off"]);
+    let edit_csv = |d: &Path, f: &dyn Fn(Vec<String>) -> Vec<String>| {
+        let text = std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
+        let lines = f(text.lines().map(String::from).collect());
+        std::fs::write(d.join("trajectory.csv"), lines.join("\n") + "\n").unwrap();
+    };
+    let cases: Vec<(&str, Box<dyn Fn(&Path)>, u64)> = vec![
+        (
+            "dropped last row",
+            Box::new(|d: &Path| {
+                edit_csv(d, &|mut l| {
+                    l.pop();
+                    l
+                })
+            }),
+            6,
+        ),
+        (
+            "hip pitch columns swapped",
+            Box::new(|d: &Path| {
+                edit_csv(d, &|l| {
+                    let head: Vec<String> = l[0].split(',').map(String::from).collect();
+                    let (a, b) = (
+                        head.iter().position(|c| c == "l_hip_pitch").unwrap(),
+                        head.iter().position(|c| c == "r_hip_pitch").unwrap(),
+                    );
+                    l.iter()
+                        .enumerate()
+                        .map(|(i, line)| {
+                            if i == 0 {
+                                return line.clone();
+                            }
+                            let mut c: Vec<String> = line.split(',').map(String::from).collect();
+                            c.swap(a, b);
+                            c.join(",")
+                        })
+                        .collect()
+                })
+            }),
+            2,
+        ),
+        (
+            "every angle set to 0",
+            Box::new(|d: &Path| {
+                edit_csv(d, &|l| {
+                    l.iter()
+                        .enumerate()
+                        .map(|(i, line)| {
+                            if i == 0 {
+                                return line.clone();
+                            }
+                            let mut c: Vec<String> = line.split(',').map(String::from).collect();
+                            for k in 40..50 {
+                                c[k] = "0".into();
+                            }
+                            c.join(",")
+                        })
+                        .collect()
+                })
+            }),
+            2,
+        ),
+        (
+            "frames edited in the summary",
+            Box::new(|d: &Path| {
+                let s = std::fs::read_to_string(d.join("summary.json")).unwrap();
+                let frames = crate::summary(d)["frames"].as_u64().unwrap();
+                std::fs::write(d.join("summary.json"), s.replace(&format!("\"frames\": {frames},"), "\"frames\": 5,"))
+                    .unwrap();
+            }),
+            6,
+        ),
+        ("incomplete.json present", Box::new(|d: &Path| std::fs::write(d.join("incomplete.json"), "{}").unwrap()), 6),
+    ];
+    for (i, (what, edit, invariant)) in cases.iter().enumerate() {
+        let dir = variant(base.path(), &clean, &format!("v{i}"), edit);
+        let (code, inv) = findings(&dir);
+        assert_eq!(code, 1, "{what}: check passed it");
+        assert!(inv.contains(invariant), "{what}: expected invariant {invariant}, got {inv:?}");
+    }
+    // A row with one field more than the header is not a trajectory at all.
+    let dir = variant(base.path(), &clean, "extra", &|d: &Path| {
+        edit_csv(d, &|mut l| {
+            l[3].push_str(",1");
+            l
+        })
+    });
+    assert_eq!(iziman(&["check", dir.to_str().unwrap()]).status.code(), Some(2));
 }
 
 #[test]
