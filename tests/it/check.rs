@@ -77,7 +77,8 @@ fn the_run_directory_as_a_whole_is_checked() {
         let lines = f(text.lines().map(String::from).collect());
         std::fs::write(d.join("trajectory.csv"), lines.join("\n") + "\n").unwrap();
     };
-    let cases: Vec<(&str, Box<dyn Fn(&Path)>, u64)> = vec![
+    type Case<'a> = (&'a str, Box<dyn Fn(&Path) + 'a>, u64);
+    let cases: Vec<Case> = vec![
         (
             "dropped last row",
             Box::new(|d: &Path| {
@@ -123,8 +124,8 @@ fn the_run_directory_as_a_whole_is_checked() {
                                 return line.clone();
                             }
                             let mut c: Vec<String> = line.split(',').map(String::from).collect();
-                            for k in 40..50 {
-                                c[k] = "0".into();
+                            for a in &mut c[40..50] {
+                                *a = "0".into();
                             }
                             c.join(",")
                         })
@@ -152,7 +153,7 @@ fn the_run_directory_as_a_whole_is_checked() {
         assert!(inv.contains(invariant), "{what}: expected invariant {invariant}, got {inv:?}");
     }
     // A row with one field more than the header is not a trajectory at all.
-    let dir = variant(base.path(), &clean, "extra", &|d: &Path| {
+    let dir = variant(base.path(), &clean, "extra", |d: &Path| {
         edit_csv(d, &|mut l| {
             l[3].push_str(",1");
             l
