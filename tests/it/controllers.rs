@@ -283,3 +283,25 @@ fn ctrl_c_stops_the_controllers_too() {
     let inc: Value = serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
     assert_clean(&agents, inc["prefix"].as_str().unwrap());
 }
+
+#[test]
+fn an_agent_that_accepts_everything_commits_nothing_unsafe() {
+    // A controller commands moves far beyond the joint speed limit, and the stability agent
+    // accepts every posture: the coordinator's own evaluation refuses what breaks a constraint.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let extra = format!(
+        "[launch]\nstability = [{:?}, \"--accept-all\"]\n\n[[controller]]\nname = \"bad\"\nclaims = \"l_knee\"\ncommand = [{:?}, \"--fault\", \"unstable\"]\nrank = 1\n",
+        bin("iziman-fault-veto"),
+        bin("iziman-fault-controller")
+    );
+    let cfg = config(dir.path(), "accept.toml", 20, &extra);
+    let t = std::fs::read_to_string(&cfg).unwrap().replace("steps = 10", "steps = 3");
+    std::fs::write(&cfg, t).unwrap();
+    let out = dir.path().join("out");
+    let (code, err, _) = run_bounded(&cfg, &out, Duration::from_secs(90));
+    assert_eq!(code, 0, "{err}");
+    check_ok(&out);
+    let trace = std::fs::read_to_string(out.join("trace/coordinator.jsonl")).unwrap();
+    assert!(trace.contains("accepted a posture that breaks a constraint"), "no refusal traced");
+}

@@ -64,16 +64,30 @@ impl Coordinator {
         for (k, (c, choices)) in postures(&swarm, &decisions).iter().enumerate() {
             let verdict = self.ask_verdict(bus, task.frame, (attempt, k as u32), c)?;
             let eval = evaluate(&self.model, task, c);
-            if verdict.accepted() {
+            let reason = if verdict.accepted() {
                 check_agreement(&eval, &verdict)?;
-                self.trace_decisions(task, attempt, &decisions, Some(choices));
-                let c = Committed { coords: *c, eval, support, held: false, stats: *fs, rms };
-                self.commit(bus, task, attempt, c)?;
-                return Ok(Some(eval));
-            }
-            let reason = decode_reason(verdict.reason)
-                .map_err(|e| WalkError::Protocol { agent: "stability".into(), message: e.to_string() })?
-                .unwrap_or(VetoReason::OutsidePolygon);
+                // The coordinator's own evaluation has the last word: an acceptance of a posture
+                // that breaks a constraint (a broken or rogue stability agent) is refused.
+                let Some(v) = eval.violation else {
+                    self.trace_decisions(task, attempt, &decisions, Some(choices));
+                    let c = Committed { coords: *c, eval, support, held: false, stats: *fs, rms };
+                    self.commit(bus, task, attempt, c)?;
+                    return Ok(Some(eval));
+                };
+                warn!(
+                    target: "iziman::hierarchy",
+                    frame = task.frame,
+                    attempt,
+                    candidate = k,
+                    reason = v.reason.name(),
+                    "the stability agent accepted a posture that breaks a constraint; refused"
+                );
+                v.reason
+            } else {
+                decode_reason(verdict.reason)
+                    .map_err(|e| WalkError::Protocol { agent: "stability".into(), message: e.to_string() })?
+                    .unwrap_or(VetoReason::OutsidePolygon)
+            };
             fs.vetoes[VetoReason::ALL.iter().position(|r| *r == reason).unwrap_or(0)] += 1;
             info!(
                 frame = task.frame,

@@ -85,19 +85,42 @@ impl Coordinator {
             return Err(mismatch());
         }
         let eval = evaluate(&self.model, task, &r.coords);
+        // Judged again: a journal record that breaks a constraint is not a frame of this walk.
+        if eval.violation.is_some() {
+            return Err(mismatch());
+        }
         self.apply(task, eval, support, r.held == 1, &r.stats(), r.rms);
         Ok(eval)
     }
 }
 
+/// Why a journal is not a walk.
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    /// A field did not decode.
+    #[error(transparent)]
+    Malformed(#[from] Malformed),
+    /// A record's posture, judged again, breaks a constraint.
+    #[error("frame {frame}: the recorded posture breaks a constraint ({reason})")]
+    Violation {
+        /// Frame.
+        frame: u32,
+        /// The constraint.
+        reason: &'static str,
+    },
+}
+
 /// Rebuilds a walk from its journal (what a multi-process run's launcher receives): every frame
-/// is evaluated again from its task and committed coordinates.
-pub fn walk_from_journal(model: &Model, records: &[Record]) -> Result<Walk, Malformed> {
+/// is evaluated again from its task and committed coordinates, and judged again.
+pub fn walk_from_journal(model: &Model, records: &[Record]) -> Result<Walk, JournalError> {
     let mut frames = Vec::with_capacity(records.len());
     let mut stats = WalkStats::default();
     for r in records {
         let task = Task::try_from(&r.task)?;
         let eval = evaluate(model, &task, &r.coords);
+        if let Some(v) = eval.violation {
+            return Err(JournalError::Violation { frame: task.frame, reason: v.reason.name() });
+        }
         let support = decode_support(r.support)?;
         let held = r.held == 1;
         frames.push(FrameRecord { frame: task.frame, step: task.step, phase: task.phase, support, eval, held });

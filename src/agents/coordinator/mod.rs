@@ -19,5 +19,5 @@ mod search;
 mod state;
 
 pub use bus::{Bus, BusError, WalkError};
-pub use journal::walk_from_journal;
+pub use journal::{JournalError, walk_from_journal};
 pub use state::Coordinator;

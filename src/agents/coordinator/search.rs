@@ -55,6 +55,10 @@ impl Coordinator {
         }
         let eval = evaluate(&self.model, task, c);
         check_agreement(&eval, &verdict)?;
+        if let Some(v) = eval.violation {
+            // Accepted by the agent, but it breaks a constraint: never committed.
+            return Err(WalkError::NoStablePosture { frame: task.frame, reason: v.reason.name() });
+        }
         Ok(eval)
     }
 
