@@ -159,6 +159,24 @@ pub fn mjcf(w: &Walker, o: &MjcfOptions) -> String {
     x
 }
 
+/// A leg segment hanging from its joint along −z: its mass at its COM fraction, its inertia, and
+/// a capsule to see it by.
+struct Rod {
+    length: f64,
+    com: f64,
+    mass: f64,
+    gyration: f64,
+    radius: f64,
+}
+
+fn rod(x: &mut String, indent: &str, r: Rod) {
+    let inertia = rod_inertia(r.mass, r.length, r.gyration, r.radius);
+    let (com, mass, inertia) = (num(-r.com * r.length), num(r.mass), v3(inertia));
+    let _ = writeln!(x, "{indent}<inertial pos=\"0 0 {com}\" mass=\"{mass}\" diaginertia=\"{inertia}\"/>");
+    let (end, size) = (num(-r.length), num(r.radius));
+    let _ = writeln!(x, "{indent}<geom type=\"capsule\" fromto=\"0 0 0 0 0 {end}\" size=\"{size}\" mass=\"0\"/>");
+}
+
 /// One leg, as the pelvis's child bodies.
 fn leg(x: &mut String, w: &Walker, o: &MjcfOptions, side: Side) {
     let (m, c, g, s) = (&w.segment_mass, &w.com_fractions, GYRATION, o.mass_scale);
@@ -173,35 +191,12 @@ fn leg(x: &mut String, w: &Walker, o: &MjcfOptions, side: Side) {
     let _ = writeln!(x, "        <joint name=\"{}\" axis=\"{roll_axis}\"/>", name(Joint::Hip, "roll"));
     // Flexion swings the thigh forward: a rotation about −y.
     let _ = writeln!(x, "        <joint name=\"{}\" axis=\"0 -1 0\"/>", name(Joint::Hip, "pitch"));
-    let _ = writeln!(
-        x,
-        "        <inertial pos=\"0 0 {}\" mass=\"{}\" diaginertia=\"{}\"/>",
-        num(-c.thigh * w.thigh),
-        num(m.thigh * s),
-        v3(rod_inertia(m.thigh * s, w.thigh, g.thigh, radius))
-    );
-    let _ = writeln!(
-        x,
-        "        <geom type=\"capsule\" fromto=\"0 0 0 0 0 {}\" size=\"{}\" mass=\"0\"/>",
-        num(-w.thigh),
-        num(radius)
-    );
+    rod(x, "        ", Rod { length: w.thigh, com: c.thigh, mass: m.thigh * s, gyration: g.thigh, radius });
     let _ = writeln!(x, "        <body name=\"{p}_shank\" pos=\"0 0 {}\">", num(-w.thigh));
     // Knee flexion folds the shank backward: a rotation about +y.
     let _ = writeln!(x, "          <joint name=\"{}\" axis=\"0 1 0\"/>", name(Joint::Knee, "pitch"));
-    let _ = writeln!(
-        x,
-        "          <inertial pos=\"0 0 {}\" mass=\"{}\" diaginertia=\"{}\"/>",
-        num(-c.shank * w.shank),
-        num(m.shank * s),
-        v3(rod_inertia(m.shank * s, w.shank, g.shank, radius))
-    );
-    let _ = writeln!(
-        x,
-        "          <geom type=\"capsule\" fromto=\"0 0 0 0 0 {}\" size=\"{}\" mass=\"0\"/>",
-        num(-w.shank),
-        num(0.8 * radius)
-    );
+    let shank = Rod { length: w.shank, com: c.shank, mass: m.shank * s, gyration: g.shank, radius: 0.8 * radius };
+    rod(x, "          ", shank);
     let _ = writeln!(x, "          <body name=\"{p}_foot\" pos=\"0 0 {}\">", num(-w.shank));
     // Dorsiflexion lifts the toes: about −y; eversion turns the sole outward: about ±x as the hip.
     let _ = writeln!(x, "            <joint name=\"{}\" axis=\"0 -1 0\"/>", name(Joint::Ankle, "pitch"));
