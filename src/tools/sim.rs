@@ -106,7 +106,6 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
         "soles": rows.iter().map(|r| sole_points(r).to_vec()).collect::<Vec<_>>(),
         "height": walker.height,
         "mass": walker.mass,
-        "leg_length": walker.leg_length,
         "foot_length": walker.foot_length,
     });
     let base = MjcfOptions::for_walker(&walker);

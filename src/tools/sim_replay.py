@@ -90,7 +90,7 @@ def main():
     support = plan["support"]
     com_plan = np.array(plan["com"], dtype=float)
     zmp_plan = plan["zmp"]
-    h, mass, leg, fl = plan["height"], plan["mass"], plan["leg_length"], plan["foot_length"]
+    h, mass, fl = plan["height"], plan["mass"], plan["foot_length"]
     n = len(q)
     tangents = hermite(q, dt)
 
@@ -165,7 +165,7 @@ def main():
                 mujoco.mj_contactForce(model, data, c, force)
                 fz += force[0]
                 cop += force[0] * con.pos[:2]
-            if fz > 1e-9 * mass * G and "zmp" in plan:
+            if fz > 1e-9 * mass * G:
                 zmp_err.append(float(np.linalg.norm(cop / fz - np.array(plan["zmp"][k]))))
             for leg_i in range(2):
                 here = 0.5 * (data.site_xpos[sites[leg_i][0]] + data.site_xpos[sites[leg_i][1]])

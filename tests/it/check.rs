@@ -77,6 +77,17 @@ fn the_run_directory_as_a_whole_is_checked() {
         let lines = f(text.lines().map(String::from).collect());
         std::fs::write(d.join("trajectory.csv"), lines.join("\n") + "\n").unwrap();
     };
+    // Every data row of the trajectory, as cells, changed by `f`.
+    let edit_rows = |d: &Path, f: &dyn Fn(&mut Vec<String>)| {
+        edit_csv(d, &|l| {
+            let rows = l[1..].iter().map(|line| {
+                let mut c: Vec<String> = line.split(',').map(String::from).collect();
+                f(&mut c);
+                c.join(",")
+            });
+            std::iter::once(l[0].clone()).chain(rows).collect()
+        })
+    };
     type Case<'a> = (&'a str, Box<dyn Fn(&Path) + 'a>, u64);
     let cases: Vec<Case> = vec![
         (
@@ -92,44 +103,21 @@ fn the_run_directory_as_a_whole_is_checked() {
         (
             "hip pitch columns swapped",
             Box::new(|d: &Path| {
-                edit_csv(d, &|l| {
-                    let head: Vec<String> = l[0].split(',').map(String::from).collect();
-                    let (a, b) = (
-                        head.iter().position(|c| c == "l_hip_pitch").unwrap(),
-                        head.iter().position(|c| c == "r_hip_pitch").unwrap(),
-                    );
-                    l.iter()
-                        .enumerate()
-                        .map(|(i, line)| {
-                            if i == 0 {
-                                return line.clone();
-                            }
-                            let mut c: Vec<String> = line.split(',').map(String::from).collect();
-                            c.swap(a, b);
-                            c.join(",")
-                        })
-                        .collect()
-                })
+                let head = std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
+                let head: Vec<&str> = head.lines().next().unwrap().split(',').collect();
+                let col = |name: &str| head.iter().position(|c| *c == name).unwrap();
+                let (a, b) = (col("l_hip_pitch"), col("r_hip_pitch"));
+                edit_rows(d, &|c| c.swap(a, b))
             }),
             2,
         ),
         (
             "every angle set to 0",
             Box::new(|d: &Path| {
-                edit_csv(d, &|l| {
-                    l.iter()
-                        .enumerate()
-                        .map(|(i, line)| {
-                            if i == 0 {
-                                return line.clone();
-                            }
-                            let mut c: Vec<String> = line.split(',').map(String::from).collect();
-                            for a in &mut c[40..50] {
-                                *a = "0".into();
-                            }
-                            c.join(",")
-                        })
-                        .collect()
+                edit_rows(d, &|c| {
+                    for a in &mut c[40..50] {
+                        *a = "0".into();
+                    }
                 })
             }),
             2,
