@@ -46,6 +46,7 @@ fn mid_swing() -> (Model, Task, Coords) {
         memory: prev.eval.pose,
         velocity_scale: [[0.01; 2]; 6],
         com_history: [prev.eval.com; 2],
+        memory_prev: prev.eval.pose,
     };
     let c = coords(&model.walker, &prev.eval.pose);
     (model, task, c)

@@ -35,7 +35,7 @@ impl AgentKind {
             Addr::Swarm(_) => Some(AgentKind::Swarm),
             Addr::Stability => Some(match cfg.stability.model {
                 StabilityModel::Static => AgentKind::Stability,
-                StabilityModel::Zmp => AgentKind::Zmp,
+                StabilityModel::Zmp | StabilityModel::Planned => AgentKind::Zmp,
             }),
             Addr::Controller(i) => is_builtin_controller(cfg, i as usize).then_some(AgentKind::Classical),
         }
@@ -56,7 +56,11 @@ pub fn build(kind: AgentKind, cfg: &RunConfig, at: Addr) -> Option<Box<dyn Agent
         (AgentKind::Swarm, Addr::Swarm(j)) => Some(Box::new(JointSwarm::new(j, model, cfg.swarm, cfg.seed))),
         (AgentKind::Stability, Addr::Stability) => Some(Box::new(StabilityAgent::new(model))),
         (AgentKind::Zmp, Addr::Stability) => {
-            let rule = ComRule::Zmp { gravity: cfg.stability.gravity_m_s2 };
+            // The ZMP agent judges frame by frame, or against the plan under the planned rule.
+            let rule = match cfg.stability.rule() {
+                r @ ComRule::Planned { .. } => r,
+                _ => ComRule::Zmp { gravity: cfg.stability.gravity_m_s2 },
+            };
             Some(Box::new(StabilityAgent::with_rule(model, rule)))
         }
         (AgentKind::Classical, Addr::Controller(i)) => {

@@ -11,7 +11,7 @@ use crate::agents::{Agent, AgentError};
 use crate::config::SwarmParams;
 use crate::model::coords::{Coords, coords, coords_of};
 use crate::model::joint::{Joint, JointId, Pose};
-use crate::model::objective::{Model, Task, evaluate};
+use crate::model::objective::{Model, Task, search_fitness};
 use crate::protocol::{Msg, SearchReply, SearchRequest};
 use crate::search::pso::{Rng, Swarm, stream};
 
@@ -62,7 +62,7 @@ impl JointSwarm {
         move |x: &[f64; 2]| {
             let mut c = context;
             c[id.index()] = *x;
-            evaluate(model, task, &c).fitness
+            search_fitness(model, task, &c)
         }
     }
 

@@ -4,10 +4,11 @@
 use crate::config::error::{ConfigError, invalid};
 use crate::config::run::{Arbitration, ControllerSpec, MAX_CONTROLLERS, RunConfig, SwarmParams};
 use crate::config::schema::{
-    ConfigFile, GaitConfig, JointLimitsDeg, LaunchConfig, StabilityConfig, SwarmConfig, WalkerConfig,
+    ConfigFile, GaitConfig, JointLimitsDeg, LaunchConfig, StabilityConfig, StabilityModel, SwarmConfig, WalkerConfig,
 };
 use crate::model::gait::GaitParams;
 use crate::model::joint::{JointId, JointMask, Side};
+use crate::model::objective::ComRule;
 use crate::model::walker::{JointLimits, Walker};
 use crate::search::pso::{PsoParams, PsoVariant};
 
@@ -130,10 +131,11 @@ fn count(field: &str, v: usize, min: usize, max: usize) -> Result<usize, ConfigE
 /// Validates a parsed file into a [`RunConfig`], section by section in the file's order.
 pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     let walker = walker(&file.walker)?;
-    let gait = gait(&file.gait, &file.walker.limits, &walker)?;
-    let swarm = swarm(&file.swarm, file.gait.max_joint_speed_deg_s, gait.dt)?;
-    launch(&file.launch)?;
     stability(&file.stability)?;
+    let gait = gait(&file.gait, &file.walker.limits, &walker, &file.stability)?;
+    let swarm = swarm(&file.swarm, gait.max_joint_speed.to_degrees(), gait.dt)?;
+    launch(&file.launch)?;
+    planned(&walker, &gait, &file.stability)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
     Ok(RunConfig {
         seed: file.seed,
@@ -198,25 +200,43 @@ fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
     Ok(Walker::new(height, mass, *l, *m, *c, limits))
 }
 
-/// `[gait]`, checked against the walker it moves (reach, stance within the limits, margins).
-fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<GaitParams, ConfigError> {
+/// `[gait]`, checked against the walker it moves (reach, stance within the limits, margins),
+/// its times and limits scaled to the body by dynamic similarity where left out.
+fn gait(
+    g: &GaitConfig,
+    limits_deg: &JointLimitsDeg,
+    walker: &Walker,
+    st: &StabilityConfig,
+) -> Result<GaitParams, ConfigError> {
     let height = walker.height;
+    let dynamic = st.model == StabilityModel::Planned;
     let steps = count("gait.steps", g.steps, 1, 10_000)?;
+    // Times scale with √(h/g), speeds with √(g·h), accelerations with g (GAIT.md invariant 8).
+    // The static and the frame-by-frame ZMP rules keep the paper's fixed clock.
+    let time_scale = if dynamic { (height / REFERENCE_HEIGHT_M).sqrt() } else { 1.0 };
     // Below a millisecond a phase cannot finish within `max_phase_frames` at the joint speed limit.
-    let dt = within("gait.dt_s", g.dt_s, 1e-3, 1.0, "s")?;
-    let max_joint_speed_deg =
-        within("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s, 1.0, 100_000.0, "degrees per second")?;
-    let stance_knee_deg = g.stance_knee_deg;
-    stance(stance_knee_deg, limits_deg, walker)?;
+    let dt = within("gait.dt_s", g.dt_s.unwrap_or(0.02 * time_scale), 1e-3, 1.0, "s")?;
+    let max_joint_speed_deg = within(
+        "gait.max_joint_speed_deg_s",
+        g.max_joint_speed_deg_s.unwrap_or(300.0 / time_scale),
+        1.0,
+        100_000.0,
+        "degrees per second",
+    )?;
+    let stance_knee_deg = g.stance_knee_deg.unwrap_or(if dynamic { 30.0 } else { 40.0 });
+    stance(stance_knee_deg, limits_deg, walker, dynamic)?;
     let step_length = match g.step_length_m {
         // Shorter than 1 % of the height, and the landing tolerance (2.5 % of a step) is below
         // what the search can resolve: the swing never touches down.
         Some(v) => within("gait.step_length_m", v, 0.01 * height, f64::MAX, "m (at least 1 % of walker.height_m)")?,
+        None if dynamic => 0.14 * height,
         None => 0.1 * height,
     };
     let stance_knee = stance_knee_deg.to_radians();
+    // The static walk swings from a pelvis held over the support foot; the planned walk is
+    // checked against its own plan (`planned`).
     let reach = walker.max_step_length(stance_knee);
-    if step_length > reach {
+    if !dynamic && step_length > reach {
         return Err(invalid(
             "gait.step_length_m",
             step_length,
@@ -228,6 +248,24 @@ fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<
     let (clearance, min_margin) = clearance_and_margin(g, walker)?;
     let max_phase_frames = count("gait.max_phase_frames", g.max_phase_frames, 10, 1_000_000)?;
     let max_retries = count("gait.max_retries", g.max_retries, 0, 1000)?;
+    let gravity = st.gravity_m_s2;
+    let (single_support, double_support) = phase_times(g, walker, step_length, gravity)?;
+    let max_joint_accel = within(
+        "gait.max_joint_accel_deg_s2",
+        g.max_joint_accel_deg_s2.unwrap_or(8000.0 / (time_scale * time_scale)),
+        1.0,
+        1e9,
+        "degrees per second²",
+    )?;
+    let max_com_accel =
+        within("gait.max_com_accel_m_s2", g.max_com_accel_m_s2.unwrap_or(0.5 * gravity), 1e-3, 1e4, "m/s²")?;
+    let max_touchdown_speed = within(
+        "gait.max_touchdown_speed_m_s",
+        g.max_touchdown_speed_m_s.unwrap_or(0.05 * (gravity * height).sqrt()),
+        1e-4,
+        1e3,
+        "m/s",
+    )?;
     Ok(GaitParams {
         steps,
         step_length,
@@ -239,16 +277,78 @@ fn gait(g: &GaitConfig, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<
         first_swing: g.first_swing,
         max_phase_frames,
         max_retries,
+        single_support,
+        double_support,
+        gravity,
+        max_joint_accel: max_joint_accel.to_radians(),
+        max_com_accel,
+        max_touchdown_speed,
     })
+}
+
+/// The height the default times, speeds and limits are given for; other walkers scale from it.
+pub const REFERENCE_HEIGHT_M: f64 = 1.75;
+
+/// Default walking speed as a Froude number `v² / (g · leg length)`.
+pub const DEFAULT_FROUDE: f64 = 0.019;
+
+/// Single- and double-support durations, s: the step period is the step length over the walking
+/// speed, shared by `double_support_share`.
+fn phase_times(g: &GaitConfig, walker: &Walker, step_length: f64, gravity: f64) -> Result<(f64, f64), ConfigError> {
+    let leg = walker.thigh + walker.shank + walker.ankle_height;
+    let speed = match (g.speed_m_s, g.froude) {
+        (Some(_), Some(_)) => {
+            return Err(invalid(
+                "gait.froude",
+                format!("{:?}", g.froude),
+                "must be left out when gait.speed_m_s is given",
+            ));
+        }
+        (Some(v), None) => within("gait.speed_m_s", v, 1e-3, 100.0, "m/s")?,
+        (None, f) => {
+            let f = within("gait.froude", f.unwrap_or(DEFAULT_FROUDE), 1e-5, 1.0, "(v² / (g · leg length))")?;
+            (f * gravity * leg).sqrt()
+        }
+    };
+    let share = within("gait.double_support_share", g.double_support_share, 0.05, 0.6, "")?;
+    let period = step_length / speed;
+    Ok(((1.0 - share) * period, share * period))
+}
+
+/// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
+/// carry (footsteps out of the legs' reach) is refused here, not after a stalled walk.
+fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(), ConfigError> {
+    if st.model != StabilityModel::Planned {
+        return Ok(());
+    }
+    let model =
+        crate::model::objective::Model::new(walker.clone(), *gait, ComRule::Planned { gravity: st.gravity_m_s2 });
+    match model.plan {
+        Ok(_) => Ok(()),
+        Err(e) => Err(invalid(
+            "gait.step_length_m",
+            gait.step_length,
+            format!(
+                "must let the legs reach every planned footstep: {e} (a shorter step or a smaller gait.stance_knee_deg)"
+            ),
+        )),
+    }
 }
 
 /// The stance knee flexion: within its range and the knee's limits, and the standing posture
 /// within every joint's limits.
-fn stance(stance_knee_deg: f64, limits_deg: &JointLimitsDeg, walker: &Walker) -> Result<(), ConfigError> {
+fn stance(
+    stance_knee_deg: f64,
+    limits_deg: &JointLimitsDeg,
+    walker: &Walker,
+    planned: bool,
+) -> Result<(), ConfigError> {
     // Straighter, and the swing leg cannot reach forward from the stance height; more crouched,
     // and the ankles run into their dorsiflexion limit while the COM shifts (measured: 50° stalls).
-    if !(stance_knee_deg.is_finite() && (30.0..=45.0).contains(&stance_knee_deg)) {
-        return Err(invalid("gait.stance_knee_deg", stance_knee_deg, "must be from 30 to 45 degrees"));
+    // The planned walk lowers the pelvis where its footsteps need it, so it may stand straighter.
+    let lo = if planned { 10.0 } else { 30.0 };
+    if !(stance_knee_deg.is_finite() && (lo..=45.0).contains(&stance_knee_deg)) {
+        return Err(invalid("gait.stance_knee_deg", stance_knee_deg, format!("must be from {lo} to 45 degrees")));
     }
     let [klo, khi] = limits_deg.knee_pitch;
     if stance_knee_deg <= klo || stance_knee_deg >= khi {

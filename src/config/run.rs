@@ -99,6 +99,7 @@ impl StabilityConfig {
         match self.model {
             StabilityModel::Static => ComRule::Static,
             StabilityModel::Zmp => ComRule::Zmp { gravity: self.gravity_m_s2 },
+            StabilityModel::Planned => ComRule::Planned { gravity: self.gravity_m_s2 },
         }
     }
 }

@@ -60,8 +60,11 @@ impl Default for StabilityConfig {
 pub enum StabilityModel {
     /// Static stability: the COM particle (the paper's P*.0).
     Static,
-    /// Dynamic stability: the cart-table zero-moment point.
+    /// Dynamic stability: the cart-table zero-moment point, judged frame by frame.
     Zmp,
+    /// Dynamic stability over a walk planned ahead: footsteps, timing from the body, the COM path
+    /// that keeps the cart-table ZMP on its reference, postures projected onto that path.
+    Planned,
 }
 
 impl StabilityModel {
@@ -69,7 +72,7 @@ impl StabilityModel {
     pub fn program(self) -> &'static str {
         match self {
             StabilityModel::Static => "iziman-stability",
-            StabilityModel::Zmp => "iziman-zmp",
+            StabilityModel::Zmp | StabilityModel::Planned => "iziman-zmp",
         }
     }
 }
@@ -287,18 +290,37 @@ pub struct GaitConfig {
     /// Number of steps (swing phases), `n2` of Fig. 4a.
     pub steps: usize,
     /// Step length in metres: the forward distance between the two ankles at each footfall.
-    /// Defaults to 0.1 · height.
+    /// Defaults to 0.1 · height (0.14 · height under the planned rule).
     pub step_length_m: Option<f64>,
+    /// Walking speed in m/s (the planned rule): with the step length it sets the step period.
+    /// Give this or `froude`, not both.
+    pub speed_m_s: Option<f64>,
+    /// Walking speed as a Froude number `v² / (g · leg length)`; defaults to 0.019 (0.42 m/s
+    /// for a 1.75 m walker, 0.20 m/s for a 0.40 m one).
+    pub froude: Option<f64>,
+    /// Share of each step spent in double support (the planned rule). Defaults to 0.25.
+    pub double_support_share: f64,
     /// Swing foot clearance above the ground in metres. Defaults to 0.04 · height.
     pub clearance_m: Option<f64>,
-    /// Time between frames, seconds.
-    pub dt_s: f64,
+    /// Time between frames, seconds. Defaults to 0.02 (0.02 · √(height / 1.75 m) under the
+    /// planned rule).
+    pub dt_s: Option<f64>,
     /// Minimum stability margin in metres. Defaults to 0.1 · foot breadth.
     pub min_margin_m: Option<f64>,
-    /// Largest joint speed between frames, degrees per second.
-    pub max_joint_speed_deg_s: f64,
+    /// Largest joint speed between frames, degrees per second. Defaults to 300
+    /// (300 · √(1.75 m / height) under the planned rule).
+    pub max_joint_speed_deg_s: Option<f64>,
+    /// Largest joint acceleration, degrees per second² (the planned rule). Defaults to
+    /// 8000 · (1.75 m / height), about the peak knee acceleration of human walking.
+    pub max_joint_accel_deg_s2: Option<f64>,
+    /// Largest COM acceleration at a change of phase, m/s² (the jump of the COM velocity is at
+    /// most this times `dt`). Defaults to half of gravity.
+    pub max_com_accel_m_s2: Option<f64>,
+    /// Largest vertical speed of a swing sole at touchdown, m/s. Defaults to 0.05 · √(g · height).
+    pub max_touchdown_speed_m_s: Option<f64>,
     /// Knee flexion of the standing posture, degrees; sets the pelvis height the walk keeps.
-    pub stance_knee_deg: f64,
+    /// Defaults to 40 (30 under the planned rule).
+    pub stance_knee_deg: Option<f64>,
     /// Which foot steps first.
     pub first_swing: FirstSwing,
     /// A phase that has not finished after this many committed frames stops the run (stall).
@@ -312,11 +334,17 @@ impl Default for GaitConfig {
         Self {
             steps: 10,
             step_length_m: None,
+            speed_m_s: None,
+            froude: None,
+            double_support_share: 0.25,
             clearance_m: None,
-            dt_s: 0.02,
+            dt_s: None,
             min_margin_m: None,
-            max_joint_speed_deg_s: 300.0,
-            stance_knee_deg: 40.0,
+            max_joint_speed_deg_s: None,
+            max_joint_accel_deg_s2: None,
+            max_com_accel_m_s2: None,
+            max_touchdown_speed_m_s: None,
+            stance_knee_deg: None,
             first_swing: FirstSwing::Left,
             max_phase_frames: 400,
             max_retries: 3,

@@ -56,11 +56,16 @@ pub enum VetoReason {
     /// The zero-moment point of the cart-table model is outside the support polygon, or closer
     /// to its edge than `min_margin` (the `zmp` stability agent).
     ZmpOutside = 8,
+    /// A joint would accelerate faster than `max_joint_accel`.
+    JointAccel = 9,
+    /// The posture is farther from the planned one than the COM particle may correct (the
+    /// dynamic rule: the swarms have not found the plan's posture).
+    OffPlan = 10,
 }
 
 impl VetoReason {
     /// All reasons.
-    pub const ALL: [VetoReason; 8] = [
+    pub const ALL: [VetoReason; 10] = [
         VetoReason::OutsidePolygon,
         VetoReason::JointLimit,
         VetoReason::GroundPenetration,
@@ -69,6 +74,8 @@ impl VetoReason {
         VetoReason::JointSpeed,
         VetoReason::FeetCrossing,
         VetoReason::ZmpOutside,
+        VetoReason::JointAccel,
+        VetoReason::OffPlan,
     ];
 
     /// Snake-case name.
@@ -82,6 +89,8 @@ impl VetoReason {
             VetoReason::JointSpeed => "joint_speed",
             VetoReason::FeetCrossing => "feet_crossing",
             VetoReason::ZmpOutside => "zmp_outside",
+            VetoReason::JointAccel => "joint_accel",
+            VetoReason::OffPlan => "off_plan",
         }
     }
 }
@@ -119,11 +128,29 @@ pub struct GaitParams {
     pub max_phase_frames: usize,
     /// Retries after a veto.
     pub max_retries: usize,
+    /// Duration of one single-support phase, s (the dynamic rule's plan).
+    pub single_support: f64,
+    /// Duration of one double-support phase between steps, s.
+    pub double_support: f64,
+    /// Gravity, m/s².
+    pub gravity: f64,
+    /// Joint acceleration limit, rad/s² (the dynamic rule).
+    pub max_joint_accel: f64,
+    /// COM acceleration limit at a change of phase, m/s² (bounds the jump of the COM velocity
+    /// to `max_com_accel · dt`).
+    pub max_com_accel: f64,
+    /// Largest vertical speed of a swing sole at touchdown, m/s.
+    pub max_touchdown_speed: f64,
 }
 
 impl GaitParams {
     /// Largest change of any joint angle between two frames, rad.
     pub fn max_joint_step(&self) -> f64 {
         self.max_joint_speed * self.dt
+    }
+
+    /// Largest second difference of any joint angle over three frames, rad.
+    pub fn max_joint_step2(&self) -> f64 {
+        self.max_joint_accel * self.dt * self.dt
     }
 }

@@ -10,6 +10,7 @@ pub mod gait;
 pub mod joint;
 pub mod kinematics;
 pub mod objective;
+pub mod plan;
 pub mod polygon;
 pub mod walk;
 pub mod walker;

@@ -21,6 +21,7 @@ use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
     Body, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, hip_to_ankle, leg_inverse,
 };
+use crate::model::plan::{Plan, PlanError, PlanFrame};
 use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
 use crate::model::walker::Walker;
 use crate::model::zmp;
@@ -77,21 +78,36 @@ pub struct Model {
     pub ik_reach: f64,
     /// The stability rule the swarms search under and the stability agent judges.
     pub rule: ComRule,
+    /// Under the planned rule, the walk planned ahead (`Err` when the gait cannot be planned).
+    pub plan: Result<std::sync::Arc<Plan>, PlanError>,
 }
 
 impl Model {
     /// The model of a walker walking this gait under this stability rule.
     pub fn new(walker: Walker, gait: GaitParams, rule: ComRule) -> Self {
         let (w, g) = (&walker, gait);
+        let stance_height = w.stance_height(g.stance_knee);
+        let ik_reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
+        let plan = match rule {
+            ComRule::Static | ComRule::Zmp { .. } => {
+                Err(PlanError { what: "only the planned rule plans ahead".into() })
+            }
+            ComRule::Planned { .. } => {
+                let (pose, ankles) = standing(w, stance_height);
+                let com0 = centre_of_mass(w, &body_from_pelvis(w, Vec3::new(0.0, 0.0, stance_height), &pose));
+                Plan::new(w, &g, ankles, com0, stance_height, ik_reach).map(std::sync::Arc::new)
+            }
+        };
         Self {
-            stance_height: w.stance_height(g.stance_knee),
+            plan,
+            stance_height,
             liftoff_margin: g.min_margin + 0.5 * (0.5 * w.foot_breadth - g.min_margin),
             landing_xy: 0.025 * g.step_length,
             landing_z: 0.002 * w.height,
             landing_span: 0.5 * g.step_length,
             lift_span: 0.25 * g.step_length,
             centre_tolerance: 0.1 * w.foot_breadth,
-            ik_reach: w.hip_ankle_distance(MIN_IK_KNEE.to_radians()),
+            ik_reach,
             rule,
             walker,
             gait,
@@ -124,6 +140,8 @@ pub struct Task {
     pub velocity_scale: [[f64; 2]; 6],
     /// COM of the last two committed frames, `[n-1, n-2]`.
     pub com_history: [Vec3; 2],
+    /// The pose committed before the memory's (frame `n-2`; the memory itself at the start).
+    pub memory_prev: Pose,
 }
 
 impl Task {
@@ -166,6 +184,21 @@ pub struct ZmpEval {
     pub stop_root_margin: f64,
 }
 
+/// How far the COM particle may move a searched posture onto the planned one (the pelvis, or the
+/// swing ankle), in units of the walker's height: farther, and the swarms have not found the
+/// plan's posture ([`VetoReason::OffPlan`]).
+pub const OFF_PLAN: f64 = 0.03;
+
+/// The fitness the swarms minimise for `candidate`: under the dynamic rule the searched posture's
+/// distance from the planned one, before the COM particle's projection (which a single swarm's
+/// move must not be hidden by); under the static rule [`evaluate`]'s fitness.
+pub fn search_fitness(m: &Model, t: &Task, candidate: &Coords) -> f64 {
+    match (m.rule, &m.plan) {
+        (ComRule::Planned { gravity }, Ok(plan)) => evaluate_planned(m, t, candidate, (plan, gravity), false).fitness,
+        _ => evaluate(m, t, candidate).fitness,
+    }
+}
+
 /// A completed, checked and scored candidate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Evaluation {
@@ -191,6 +224,9 @@ pub struct Evaluation {
     pub violation: Option<Violation>,
     /// The swing foot touched down in this candidate.
     pub touchdown: bool,
+    /// Under the dynamic rule, how far the COM particle moved the searched posture onto the
+    /// plan (the larger of the pelvis's and the swing ankle's displacement), m.
+    pub projection: f64,
 }
 
 fn planted(w: &Walker, leg: &mut LegPoints, ankle: Vec3) {
@@ -219,6 +255,12 @@ pub enum ComRule {
         /// Gravity, m/s².
         gravity: f64,
     },
+    /// Dynamic stability over the walk planned ahead ([`crate::model::plan`]): the contract's
+    /// central-difference ZMP of every frame on the planned COM path.
+    Planned {
+        /// Gravity, m/s².
+        gravity: f64,
+    },
 }
 
 /// Completes, checks and scores one candidate (see the module doc) under the model's stability
@@ -229,7 +271,10 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
 
 /// [`evaluate`] under a COM rule.
 pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> Evaluation {
-    let Closed { pose, body, pelvis, residual, touchdown } = close_chain(m, t, candidate);
+    if let (ComRule::Planned { gravity }, Ok(plan)) = (rule, &m.plan) {
+        return evaluate_planned(m, t, candidate, (plan, gravity), true);
+    }
+    let Closed { pose, body, pelvis, residual, touchdown } = close_chain(m, t, candidate, true);
     let com = centre_of_mass(&m.walker, &body);
     let Judged { margin, root_margin, eq14, zmp } = judge(m, t, &body, &com, rule);
     let judged = match zmp {
@@ -251,7 +296,200 @@ pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> 
     if !fitness.is_finite() {
         fitness = f64::MAX;
     }
-    Evaluation { pose, body, com, margin, root_margin, eq14, task, fitness, zmp, violation, touchdown }
+    Evaluation { pose, body, com, margin, root_margin, eq14, task, fitness, zmp, violation, touchdown, projection: 0.0 }
+}
+
+/// [`evaluate`] under the dynamic rule (see `docs/ALGORITHM.md`, "the planned walk"): the
+/// searched posture is scored by its distance from the plan's frame (the COM projection, the
+/// pelvis height, the swing ankle); with `project`, the COM particle then moves it onto the
+/// plan — the pelvis so that the COM is the planned one to 1e-12 m, the swing ankle onto its
+/// planned point, both legs closed by inverse kinematics — and judges that posture: the ZMP of
+/// this frame (with the plan's next COM) and of the one before (with the committed history), the
+/// joint speeds and accelerations, and how far it had to be moved.
+fn evaluate_planned(
+    m: &Model,
+    t: &Task,
+    candidate: &Coords,
+    (plan, gravity): (&Plan, f64),
+    project: bool,
+) -> Evaluation {
+    let w = &m.walker;
+    let pf = plan.frame(t.frame);
+    let searched = close_chain(m, t, candidate, false);
+    let other = t.root.other().index();
+    let scale = 0.5 * w.foot_breadth;
+    let com0 = centre_of_mass(w, &searched.body);
+    let rounded = |e: f64| (e * e + SMOOTHING * SMOOTHING).sqrt();
+    let mut task = rounded(horizontal(&com0, &Vec3::new(pf.com[0], pf.com[1], 0.0)) / scale)
+        + rounded((searched.pelvis.z - pf.pelvis_z) / scale);
+    if let Some(g) = pf.swing {
+        task += rounded((searched.body.legs[other].ankle - g).norm() / scale);
+    }
+    let (pose, body, residual, projection) =
+        if project { onto_plan(m, t, pf, &searched) } else { (searched.pose, searched.body, searched.residual, 0.0) };
+    let com = if project { centre_of_mass(w, &body) } else { com0 };
+    let Judged { margin, root_margin, eq14, .. } = judge(m, t, &body, &com, ComRule::Static);
+    let mut motion = 0.0;
+    for j in 0..6 {
+        motion += (pose.q[j][0] - t.memory.q[j][0]).abs() + (pose.q[j][1] - t.memory.q[j][1]).abs();
+    }
+    let mut fitness = task + W_MOTION * motion;
+    let (zmp, violation, excess) = if project {
+        let z = planned_zmp(m, t, plan, &body, &com, gravity);
+        let (first, mut excess) =
+            constraints(m, t, &pose, &body, (z.margin.min(z.stop_margin), VetoReason::ZmpOutside), residual);
+        let mut tally = Tally { first, excess: 0.0 };
+        accelerations(m, t, &pose, &mut tally);
+        let limit = OFF_PLAN * w.height;
+        if projection > limit {
+            let v = Violation { reason: VetoReason::OffPlan, joint: None, value: projection };
+            tally.flag(v, (projection - limit) / w.height);
+        }
+        excess += tally.excess;
+        (Some(z), tally.first, excess)
+    } else {
+        // The swarms' posture is judged where the projection does not change it: its limits, the
+        // ground, the feet, the closure.
+        let (v, e) = search_constraints(m, &pose, &searched.body, residual);
+        (None, v, e)
+    };
+    if violation.is_some() {
+        fitness += INFEASIBLE + excess;
+    }
+    if !fitness.is_finite() {
+        fitness = f64::MAX;
+    }
+    Evaluation {
+        pose,
+        body,
+        com,
+        margin,
+        root_margin,
+        eq14,
+        task,
+        fitness,
+        zmp,
+        violation,
+        touchdown: pf.touchdown,
+        projection,
+    }
+}
+
+/// The COM particle's projection of a searched posture onto the plan's frame: the pelvis at the
+/// plan's height and moved horizontally (secant steps per axis) until the COM is the planned one,
+/// the root leg and the other leg (to its planted or planned ankle) closed by inverse kinematics.
+/// Returns the pose, the body, the closure's residual and how far the pelvis or the swing ankle
+/// moved.
+fn onto_plan(m: &Model, t: &Task, pf: &PlanFrame, searched: &Closed) -> (Pose, Body, f64, f64) {
+    let w = &m.walker;
+    let (root, other) = (t.root, t.root.other());
+    let other_ankle = pf.swing.unwrap_or(t.other_ankle);
+    let other_flat = pf.swing.is_none() || pf.touchdown;
+    let mut pelvis = Vec3::new(searched.pelvis.x, searched.pelvis.y, pf.pelvis_z);
+    let mut gain = [1.0; 2];
+    let mut last: Option<([f64; 2], [f64; 2])> = None;
+    let mut out = (Pose::default(), searched.body, 0.0);
+    for _ in 0..40 {
+        let (rl, r1) = leg_inverse(w, root, pelvis + hip_offset(w, root), t.root_ankle);
+        let (ol, r2) = leg_inverse(w, other, pelvis + hip_offset(w, other), other_ankle);
+        let mut pose = Pose::default();
+        pose.set_leg(root, rl);
+        pose.set_leg(other, ol);
+        let mut body = body_from_pelvis(w, pelvis, &pose);
+        planted(w, &mut body.legs[root.index()], t.root_ankle);
+        if other_flat {
+            planted(w, &mut body.legs[other.index()], other_ankle);
+        }
+        let com = centre_of_mass(w, &body);
+        out = (pose, body, r1 + r2);
+        let err = [pf.com[0] - com.x, pf.com[1] - com.y];
+        if err[0].abs().max(err[1].abs()) < 1e-13 {
+            break;
+        }
+        let now = ([pelvis.x, pelvis.y], [com.x, com.y]);
+        if let Some((p, c)) = last {
+            for ax in 0..2 {
+                let dc = now.1[ax] - c[ax];
+                if dc.abs() > 1e-14 {
+                    gain[ax] = ((now.0[ax] - p[ax]) / dc).clamp(0.5, 2.0);
+                }
+            }
+        }
+        last = Some(now);
+        pelvis.x += gain[0] * err[0];
+        pelvis.y += gain[1] * err[1];
+    }
+    let moved_pelvis = (pelvis - searched.pelvis).norm();
+    let moved_swing = match pf.swing {
+        Some(g) => (g - searched.body.legs[other.index()].ankle).norm(),
+        None => 0.0,
+    };
+    let (pose, body, residual) = out;
+    (pose, body, residual, moved_pelvis.max(moved_swing))
+}
+
+/// The zero-moment points the dynamic rule judges, by the contract's central difference: this
+/// frame's (with the plan's next COM; the standing walker's COM in frame 0) as `margin`, the
+/// previous frame's (now that this frame's COM is known; none before frame 2) as `stop_margin`,
+/// both in this frame's support polygon.
+fn planned_zmp(m: &Model, t: &Task, plan: &Plan, body: &Body, com: &Vec3, g: f64) -> ZmpEval {
+    let (poly, _) = support(&m.walker, t, body);
+    let dt2 = m.gait.dt * m.gait.dt;
+    let cart = |base: &Vec3, before: &Vec3, after: &Vec3| {
+        let a = (after - 2.0 * base + before) / dt2;
+        [base.x - base.z / g * a.x, base.y - base.z / g * a.y]
+    };
+    let now = if t.frame == 0 {
+        [com.x, com.y]
+    } else {
+        let n = plan.frame(t.frame + 1).com;
+        cart(com, &t.com_history[0], &Vec3::new(n[0], n[1], com.z))
+    };
+    let margin = poly.margin(now);
+    let stop_margin =
+        if t.frame >= 2 { poly.margin(cart(&t.com_history[0], &t.com_history[1], com)) } else { f64::INFINITY };
+    ZmpEval { margin, stop_margin, stop_root_margin: margin }
+}
+
+/// The joint accelerations against the two committed poses before this one.
+fn accelerations(m: &Model, t: &Task, pose: &Pose, tally: &mut Tally) {
+    let step2 = m.gait.max_joint_step2();
+    for id in JointId::ALL {
+        let (q, q1, q2) = (pose.joint(id), t.memory.joint(id), t.memory_prev.joint(id));
+        for d in 0..2 {
+            let a = q[d] - 2.0 * q1[d] + q2[d];
+            let out = a.abs() - step2;
+            if out > 1e-12 {
+                tally.flag(
+                    Violation { reason: VetoReason::JointAccel, joint: Some(id), value: a / (m.gait.dt * m.gait.dt) },
+                    out,
+                );
+            }
+        }
+    }
+}
+
+/// The constraints of a searched posture that its projection onto the plan leaves as they are.
+fn search_constraints(m: &Model, pose: &Pose, body: &Body, residual: f64) -> (Option<Violation>, f64) {
+    let w = &m.walker;
+    let mut tally = Tally::default();
+    if !pose.q.iter().flatten().all(|v| v.is_finite()) {
+        return (Some(Violation { reason: VetoReason::NonFinite, joint: None, value: f64::NAN }), 1e6);
+    }
+    if residual > 1e-9 {
+        tally.flag(
+            Violation { reason: VetoReason::KinematicInconsistency, joint: None, value: residual },
+            residual / w.height,
+        );
+    }
+    joint_limits(m, pose, &mut tally);
+    for leg in &body.legs {
+        let low = leg.heel.z.min(leg.toe.z);
+        if low < -1e-9 {
+            tally.flag(Violation { reason: VetoReason::GroundPenetration, joint: None, value: low }, -low / w.height);
+        }
+    }
+    (tally.first, tally.excess)
 }
 
 /// A candidate with its chain closed: both legs' angles and every point, the planted feet flat.
@@ -265,7 +503,7 @@ struct Closed {
 }
 
 /// Closes the chain of a candidate (steps 1 and 2 of the module doc).
-fn close_chain(m: &Model, t: &Task, candidate: &Coords) -> Closed {
+fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed {
     let w = &m.walker;
     let root = t.root;
     let other = root.other();
@@ -305,7 +543,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords) -> Closed {
             let a = LegAngles::flat_from_hip(h[0] + knee_offset(w, k), h[1], k);
             let ankle = other_hip + hip_to_ankle(w, other, &a);
             let near = horizontal(&ankle, &t.target) <= m.landing_xy;
-            if t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
+            if landing && t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
                 let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
                 let (a2, r) = leg_inverse(w, other, other_hip, down);
                 residual += r;
@@ -347,7 +585,7 @@ fn judge(m: &Model, t: &Task, body: &Body, com: &Vec3, rule: ComRule) -> Judged 
     let centre = poly.centroid();
     let eq14 = ((c[0] - centre[0]).powi(2) + (c[1] - centre[1]).powi(2)).sqrt();
     let zmp = match rule {
-        ComRule::Static => None,
+        ComRule::Static | ComRule::Planned { .. } => None,
         ComRule::Zmp { gravity } => {
             // Frame 0 has no history: the walker stood still.
             let [p1, p2] = if t.frame == 0 { [*com, *com] } else { t.com_history };
@@ -456,6 +694,20 @@ fn constraints(
 
 /// Joint limits, then joint speeds against the memory particles.
 fn joint_constraints(m: &Model, t: &Task, pose: &Pose, tally: &mut Tally) {
+    joint_limits(m, pose, tally);
+    let step = m.gait.max_joint_step();
+    for id in JointId::ALL {
+        let (q, q0) = (pose.joint(id), t.memory.joint(id));
+        for d in 0..2 {
+            let out = (q[d] - q0[d]).abs() - step;
+            if out > 1e-12 {
+                tally.flag(Violation { reason: VetoReason::JointSpeed, joint: Some(id), value: q[d] - q0[d] }, out);
+            }
+        }
+    }
+}
+
+fn joint_limits(m: &Model, pose: &Pose, tally: &mut Tally) {
     for id in JointId::ALL {
         let lim = m.walker.limits.of(id.joint);
         let q = pose.joint(id);
@@ -464,16 +716,6 @@ fn joint_constraints(m: &Model, t: &Task, pose: &Pose, tally: &mut Tally) {
             let out = (lo - q[d]).max(q[d] - hi);
             if out > 1e-12 {
                 tally.flag(Violation { reason: VetoReason::JointLimit, joint: Some(id), value: q[d] }, out);
-            }
-        }
-    }
-    let step = m.gait.max_joint_step();
-    for id in JointId::ALL {
-        let (q, q0) = (pose.joint(id), t.memory.joint(id));
-        for d in 0..2 {
-            let out = (q[d] - q0[d]).abs() - step;
-            if out > 1e-12 {
-                tally.flag(Violation { reason: VetoReason::JointSpeed, joint: Some(id), value: q[d] - q0[d] }, out);
             }
         }
     }
@@ -498,8 +740,11 @@ pub fn support(w: &Walker, t: &Task, body: &Body) -> (Polygon, Polygon) {
 /// The initial standing posture: feet side by side under the hips, ankles at `y = ±inter_hip/2`
 /// on the line `x = 0`, pelvis above their midpoint at the stance height.
 pub fn initial_pose(m: &Model) -> (Pose, [Vec3; 2]) {
-    let w = &m.walker;
-    let pelvis = Vec3::new(0.0, 0.0, m.stance_height);
+    standing(&m.walker, m.stance_height)
+}
+
+fn standing(w: &Walker, stance_height: f64) -> (Pose, [Vec3; 2]) {
+    let pelvis = Vec3::new(0.0, 0.0, stance_height);
     let mut pose = Pose::default();
     let mut ankles = [Vec3::zeros(); 2];
     for side in Side::BOTH {

@@ -58,7 +58,7 @@ pub fn decode_reason(v: u8) -> Result<Option<VetoReason>, Malformed> {
     VetoReason::ALL.iter().copied().find(|r| *r as u8 == v).map(Some).ok_or(Malformed {
         what: "veto reason",
         value: v,
-        expected: "0 to 8",
+        expected: "0 to 10",
     })
 }
 

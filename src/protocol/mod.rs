@@ -82,7 +82,7 @@ mod tests {
         fn assert_copy<T: Copy + 'static>() {}
         assert_copy::<FrameTask>();
         assert_copy::<Verdict>();
-        assert_eq!(std::mem::size_of::<FrameTask>(), 16 + 9 * 8 + 24 * 8 + 6 * 8);
+        assert_eq!(std::mem::size_of::<FrameTask>(), 16 + 9 * 8 + 24 * 8 + 6 * 8 + 12 * 8);
         assert_eq!(std::mem::size_of::<SearchRequest>(), 16 + 12 * 8);
     }
 }

@@ -41,6 +41,9 @@ pub struct FrameTask {
     /// The COM of the last two committed frames (`[n-1, n-2]`), m: the trajectory's own timing,
     /// from which a dynamic stability agent takes the COM acceleration.
     pub com_history: [[f64; 3]; 2],
+    /// The pose committed before the memory's (frame `n-2`): with the memory, the joints'
+    /// velocities, from which the acceleration limit is judged.
+    pub memory_prev: [[f64; 2]; 6],
 }
 
 impl FrameTask {
@@ -61,6 +64,7 @@ impl FrameTask {
             memory: task.memory.q,
             velocity_scale: task.velocity_scale,
             com_history: [a(task.com_history[0]), a(task.com_history[1])],
+            memory_prev: task.memory_prev.q,
         }
     }
 
@@ -86,6 +90,7 @@ impl TryFrom<&FrameTask> for Task {
             memory: Pose { q: t.memory },
             velocity_scale: t.velocity_scale,
             com_history: [v(t.com_history[0]), v(t.com_history[1])],
+            memory_prev: Pose { q: t.memory_prev },
         })
     }
 }

@@ -146,7 +146,11 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "restarts": info.restarts,
         "prefix": info.prefix,
         "stability": {
-            "model": match cfg.stability.model { StabilityModel::Static => "static", StabilityModel::Zmp => "zmp" },
+            "model": match cfg.stability.model {
+                StabilityModel::Static => "static",
+                StabilityModel::Zmp => "zmp",
+                StabilityModel::Planned => "planned",
+            },
             "gravity_m_s2": cfg.stability.gravity_m_s2,
         },
         "arbitration": { "tolerance_deg": cfg.arbitration.tolerance.to_degrees(), "swarm_rank": cfg.arbitration.swarm_rank },
@@ -228,7 +232,7 @@ fn walker_json(w: &Walker) -> Value {
 /// The resolved gait parameters, in the units of the configuration.
 fn gait_json(cfg: &RunConfig) -> Value {
     let g = &cfg.gait;
-    json!({
+    let mut v = json!({
         "steps": g.steps,
         "step_length_m": g.step_length,
         "clearance_m": g.clearance,
@@ -237,7 +241,21 @@ fn gait_json(cfg: &RunConfig) -> Value {
         "max_joint_speed_deg_s": g.max_joint_speed.to_degrees(),
         "stance_knee_deg": g.stance_knee.to_degrees(),
         "first_swing": g.first_swing,
-    })
+    });
+    // The planned rule's timing and limits, as used (GAIT.md invariant 8).
+    if cfg.stability.model == StabilityModel::Planned {
+        for (k, x) in [
+            ("single_support_s", g.single_support),
+            ("double_support_s", g.double_support),
+            ("speed_m_s", g.step_length / (g.single_support + g.double_support)),
+            ("max_joint_accel_deg_s2", g.max_joint_accel.to_degrees()),
+            ("max_com_accel_m_s2", g.max_com_accel),
+            ("max_touchdown_speed_m_s", g.max_touchdown_speed),
+        ] {
+            v[k] = json!(x);
+        }
+    }
+    v
 }
 
 /// The resolved swarm parameters.

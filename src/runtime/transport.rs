@@ -499,6 +499,7 @@ mod tests {
             memory: Pose { q: ctx },
             velocity_scale: c,
             com_history: [Vec3::new(0.5, 0.0, 0.2); 2],
+            memory_prev: Pose::default(),
         }
     }
 
@@ -541,7 +542,7 @@ mod tests {
                 Msg::Commit(Commit { frame, reserved: 0, pose: c }),
                 Msg::Control(Control::new(ControlKind::Journal, 7, frame as u64)),
                 Msg::Record(Record {
-                    task: ft, coords: c, rms: c, support: 2, held: 1, reserved: [0; 6], vetoes: [frame; 8],
+                    task: ft, coords: c, rms: c, support: 2, held: 1, reserved: [0; 6], vetoes: [frame; 10],
                     iterations: 3, evaluations: 4, rounds: 5,
                 }),
                 Msg::Request(CommandRequest { task: ft, controller: 1, claims: 3, active: 7, reserved: [0; 5], context: c }),

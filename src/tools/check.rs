@@ -50,8 +50,11 @@ struct Spec {
     max_step_deg: f64,
     step_length: f64,
     steps: usize,
-    /// Gravity when the run was judged by the ZMP rule (`stability.model = "zmp"`).
+    /// Gravity when the run was judged by a ZMP rule (`stability.model = "zmp"` or `"planned"`).
     zmp_gravity: Option<f64>,
+    /// The planned rule: the ZMP by the contract's central difference (GAIT.md invariant 9),
+    /// not the frame-by-frame rule's backward one.
+    central: bool,
 }
 
 fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
@@ -91,9 +94,10 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
         step_length: n(&["gait", "step_length_m"])?,
         steps: n(&["gait", "steps"])? as usize,
         zmp_gravity: match v["stability"]["model"].as_str() {
-            Some("zmp") => Some(n(&["stability", "gravity_m_s2"])?),
+            Some("zmp" | "planned") => Some(n(&["stability", "gravity_m_s2"])?),
             _ => None,
         },
+        central: v["stability"]["model"].as_str() == Some("planned"),
     })
 }
 
@@ -310,8 +314,15 @@ fn check_stability(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) -> bool
         // (the walker stood still before frame 0). The checker's own formula, on purpose.
         Some(g) => {
             let c = |k: usize| rows[k].com;
-            let (c1, c2) = (c(i.saturating_sub(1)), c(i.saturating_sub(2)));
-            let a = (r.com - 2.0 * c1 + c2) / (s.dt * s.dt);
+            let a = if !s.central {
+                let (c1, c2) = (c(i.saturating_sub(1)), c(i.saturating_sub(2)));
+                (r.com - 2.0 * c1 + c2) / (s.dt * s.dt)
+            } else if i == 0 || i + 1 == rows.len() {
+                // The first and the last frame: the standing walker, at rest.
+                Vec3::zeros()
+            } else {
+                (c(i + 1) - 2.0 * r.com + c(i - 1)) / (s.dt * s.dt)
+            };
             let zmp = [r.com.x - r.com.z / g * a.x, r.com.y - r.com.z / g * a.y];
             let zm = poly.margin(zmp);
             if zm < s.min_margin - 1e-9 {

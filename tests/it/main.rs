@@ -6,6 +6,7 @@ mod controllers;
 mod gait;
 mod inspect;
 mod layers;
+mod planned;
 mod plots;
 mod runtime;
 mod sim;

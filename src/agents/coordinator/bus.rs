@@ -99,6 +99,9 @@ pub enum WalkError {
         /// Reason.
         reason: &'static str,
     },
+    /// The dynamic rule's plan could not be made for this gait.
+    #[error("the gait cannot be planned: {0}")]
+    Unplannable(String),
 }
 
 impl WalkError {
@@ -110,6 +113,7 @@ impl WalkError {
             WalkError::Stalled { .. } => 3,
             WalkError::JournalMismatch { .. } => 4,
             WalkError::NoStablePosture { .. } => 5,
+            WalkError::Unplannable(_) => 6,
         }
     }
 }

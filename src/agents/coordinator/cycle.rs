@@ -10,7 +10,8 @@ use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::coords;
 use crate::model::gait::{FirstSwing, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, Pose, Side, Vec3};
-use crate::model::objective::{Evaluation, Model, Task, double_centre, evaluate, initial_pose, sole_centre};
+use crate::model::objective::{ComRule, Evaluation, Model, Task, double_centre, evaluate, initial_pose, sole_centre};
+use crate::model::plan::PlanFrame;
 use crate::model::walk::{FrameStats, Support, Walk, WalkStats, steps_of};
 use crate::protocol::decode_reason;
 use crate::search::arbitration::postures;
@@ -153,6 +154,9 @@ impl Coordinator {
     /// Runs the whole walk: the initial stance, `steps` steps (shift, then swing), and the final
     /// centring.
     pub fn run(&mut self, bus: &mut dyn Bus) -> Result<Walk, WalkError> {
+        if let ComRule::Planned { .. } = self.model.rule {
+            return self.run_planned(bus);
+        }
         let m = self.model.clone();
         let g = m.gait;
         let _span = info_span!("walk", steps = g.steps).entered();
@@ -161,12 +165,7 @@ impl Coordinator {
             FirstSwing::Left => Side::Left,
             FirstSwing::Right => Side::Right,
         };
-        self.memory = pose0;
-        self.frames.clear();
-        self.stats = WalkStats::default();
-        let r = 0.25 * self.params.search_step_rad;
-        self.scales = [[r, r]; 6];
-        self.rms = self.scales;
+        self.start(pose0);
 
         self.stance(bus, pose0, &feet, first)?;
         let lanes = [feet[0].y, feet[1].y];
@@ -184,11 +183,78 @@ impl Coordinator {
         Ok(Walk { steps: steps_of(&frames, g.steps), frames, stats: self.stats.clone() })
     }
 
+    /// A new walk from `pose0`: nothing committed, the particle dynamics at their initial scale.
+    fn start(&mut self, pose0: Pose) {
+        self.memory = pose0;
+        self.frames.clear();
+        self.stats = WalkStats::default();
+        let r = 0.25 * self.params.search_step_rad;
+        self.scales = [[r, r]; 6];
+        self.rms = self.scales;
+    }
+
+    /// The planned rule's walk: every frame of the plan in order, each searched, judged and
+    /// committed (or the walk fails); the phases last as long as the plan says.
+    fn run_planned(&mut self, bus: &mut dyn Bus) -> Result<Walk, WalkError> {
+        let plan = match &self.model.plan {
+            Ok(p) => p.clone(),
+            Err(e) => return Err(WalkError::Unplannable(e.what.clone())),
+        };
+        let g = self.model.gait;
+        let _span = info_span!("walk", steps = g.steps, frames = plan.frames.len()).entered();
+        let (pose0, _) = initial_pose(&self.model);
+        self.start(pose0);
+        let first = plan.frames[0];
+        self.stance(bus, pose0, &first.feet, first.root.other())?;
+        let support_of = |pf: &PlanFrame| if pf.phase == Phase::Single { Support::One(pf.root) } else { Support::Both };
+        let mut support = support_of(&first);
+        for (n, pf) in plan.frames.iter().enumerate().skip(1) {
+            let now = support_of(pf);
+            if now != support {
+                if let (Support::Both, Support::One(s)) = (now, support) {
+                    info!(step = pf.step, support = pf.root.name(), "change of support");
+                    if pf.step > 1 {
+                        self.transfer_dynamics(s.other());
+                    }
+                }
+                support = now;
+            }
+            let task = Task {
+                frame: n as u32,
+                step: pf.step,
+                phase: pf.phase,
+                goal: pf.goal,
+                root: pf.root,
+                root_ankle: pf.feet[pf.root.index()],
+                other_ankle: pf.feet[pf.root.other().index()],
+                target: pf.swing.unwrap_or(Vec3::new(pf.com[0], pf.com[1], 0.0)),
+                memory: self.memory,
+                velocity_scale: self.scales,
+                com_history: self.com_history(),
+                memory_prev: self.memory_prev(),
+            };
+            let e = self.frame(bus, &task, now)?;
+            if pf.touchdown {
+                info!(
+                    step = pf.step,
+                    length = e.body.legs[pf.root.other().index()].ankle.x - pf.feet[pf.root.index()].x,
+                    "footfall"
+                );
+            }
+        }
+        let frames = std::mem::take(&mut self.frames);
+        Ok(Walk { steps: steps_of(&frames, g.steps), frames, stats: self.stats.clone() })
+    }
+
     /// Frame 0: the initial stance, judged like any other posture.
     fn stance(&mut self, bus: &mut dyn Bus, pose0: Pose, feet: &[Vec3; 2], first: Side) -> Result<(), WalkError> {
         let w = &self.model.walker;
         let centre = double_centre(w, &feet[0], &feet[1]);
-        let stance = Task { memory: pose0, ..plan(0, Phase::Double, Goal::Centre, first.other(), feet, centre) };
+        let stance = Task {
+            memory: pose0,
+            memory_prev: pose0,
+            ..plan(0, Phase::Double, Goal::Centre, first.other(), feet, centre)
+        };
         if let Some(r) = bus.journal(0)? {
             self.replay(&stance, &r, Support::Both)?;
             return Ok(());
@@ -257,5 +323,6 @@ fn plan(step: u32, phase: Phase, goal: Goal, root: Side, feet: &[Vec3; 2], targe
         memory: Pose::default(),
         velocity_scale: [[0.0; 2]; 6],
         com_history: [Vec3::zeros(); 2],
+        memory_prev: Pose::default(),
     }
 }

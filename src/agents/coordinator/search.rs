@@ -7,7 +7,7 @@ use crate::agents::Addr;
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
 use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::{Coords, coords};
-use crate::model::objective::{Evaluation, Task, evaluate};
+use crate::model::objective::{Evaluation, Task, evaluate, search_fitness};
 use crate::model::walk::FrameStats;
 use crate::protocol::{Msg, Proposal, SearchRequest, Verdict, decode_reason};
 
@@ -78,7 +78,7 @@ impl Coordinator {
         let active = task.active_joints();
         let mut by_round = Vec::with_capacity(self.params.rounds);
         // Where the search starts from: the memory particles in this frame's task.
-        let start_fitness = evaluate(&self.model, task, &context).fitness;
+        let start_fitness = search_fitness(&self.model, task, &context);
         for round in 0..self.params.rounds as u32 {
             let _r = tracing::debug_span!("round", round).entered();
             fs.rounds += 1;

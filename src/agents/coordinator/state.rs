@@ -64,6 +64,12 @@ impl Coordinator {
         }
     }
 
+    /// The pose committed before the last (the last at the start: the walker stood still).
+    pub(super) fn memory_prev(&self) -> Pose {
+        let n = self.frames.len();
+        if n >= 2 { self.frames[n - 2].eval.pose } else { self.memory }
+    }
+
     /// The message of `task` at this attempt, carrying the committed state (memory particles,
     /// transferred dynamics, COM history).
     pub(super) fn task_message(&self, task: &Task, attempt: u32) -> FrameTask {
@@ -71,6 +77,7 @@ impl Coordinator {
         t.memory = self.memory;
         t.velocity_scale = self.scales;
         t.com_history = self.com_history();
+        t.memory_prev = self.memory_prev();
         FrameTask::new(&t, attempt)
     }
 

@@ -1,0 +1,83 @@
+//! The planned walk (`[stability] model = "planned"`): footsteps, timing and the COM path planned
+//! ahead, every frame's contract ZMP on the support polygon, the same bytes in every process
+//! layout, and the timing scaled from the body.
+
+use std::path::Path;
+
+use crate::{iziman, run_walk, summary};
+
+/// `trajectory.csv` rows as maps from column to value.
+fn rows(dir: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines.map(|l| header.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+}
+
+fn f(r: &std::collections::HashMap<String, String>, k: &str) -> f64 {
+    r[k].parse().unwrap()
+}
+
+#[test]
+fn the_planned_walk_keeps_its_zmp_inside_the_feet_and_is_the_same_in_every_layout() {
+    let base = tempfile::tempdir().unwrap();
+    let (one, many) = (base.path().join("one"), base.path().join("many"));
+    run_walk("config/planned.toml", &one, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    run_walk("config/planned.toml", &many, &["--quiet", "--no-plots", "--trace", "off"]);
+    let a = std::fs::read(one.join("trajectory.csv")).unwrap();
+    assert_eq!(a, std::fs::read(many.join("trajectory.csv")).unwrap(), "one process and many differ");
+
+    let s = summary(&one);
+    assert_eq!(s["stability"]["model"], "planned");
+    let g = &s["gait"];
+    let (dt, min_margin) = (g["dt_s"].as_f64().unwrap(), g["min_margin_m"].as_f64().unwrap());
+    // Timing from the body: 20 ms · √(0.40 / 1.75).
+    assert!((dt - 0.02 * (0.40f64 / 1.75).sqrt()).abs() < 1e-12, "{g}");
+    let r = rows(&one);
+    assert_eq!(s["frames"].as_u64().unwrap() as usize, r.len());
+    // Invariant 9, recomputed here from the written COM: the central difference, at rest at both
+    // ends, inside the frame's support polygon (the written margin is the checker's concern).
+    for k in 0..r.len() {
+        let zm = f(&r[k], "zmp_margin");
+        assert!(zm >= min_margin - 1e-9, "frame {k}: ZMP margin {zm}");
+        if k > 0 && k + 1 < r.len() {
+            for ax in ["x", "y"] {
+                let c = |i: usize| f(&r[i], &format!("com_{ax}"));
+                let z = f(&r[k], "com_z");
+                let p = c(k) - z / 9.81 * (c(k + 1) - 2.0 * c(k) + c(k - 1)) / (dt * dt);
+                assert!((p - f(&r[k], &format!("zmp_{ax}"))).abs() < 1e-9, "frame {k}");
+            }
+        }
+    }
+    // Every joint's acceleration within the limit written in the summary.
+    let amax = g["max_joint_accel_deg_s2"].as_f64().unwrap();
+    for j in ["l_hip_pitch", "l_knee_pitch", "l_ankle_pitch", "r_hip_pitch", "r_knee_pitch", "r_ankle_pitch"] {
+        for k in 1..r.len() - 1 {
+            let a = (f(&r[k + 1], j) - 2.0 * f(&r[k], j) + f(&r[k - 1], j)) / (dt * dt);
+            assert!(a.abs() <= amax * (1.0 + 1e-9), "{j} frame {k}: {a} °/s²");
+        }
+    }
+    // Ten steps of 0.14 h, the double support a natural share of the step.
+    assert_eq!(s["steps"], 10);
+    let ds = r.iter().filter(|x| x["phase"] == "double").count() as f64;
+    let share = g["double_support_s"].as_f64().unwrap()
+        / (g["double_support_s"].as_f64().unwrap() + g["single_support_s"].as_f64().unwrap());
+    assert!((0.1..=0.35).contains(&share), "{share}");
+    assert!(ds < r.len() as f64, "some frames are single support");
+    let check = iziman(&["check", one.to_str().unwrap()]);
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
+}
+
+#[test]
+fn a_step_the_legs_cannot_reach_is_refused_before_the_walk() {
+    let base = tempfile::tempdir().unwrap();
+    let cfg = base.path().join("far.toml");
+    let text = std::fs::read_to_string(crate::root().join("config/planned.toml")).unwrap();
+    std::fs::write(&cfg, text.replace("steps = 10", "steps = 10\nstep_length_m = 0.2")).unwrap();
+    let out = base.path().join("out");
+    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("gait.step_length_m") && err.contains("reach"), "{err}");
+    assert!(!out.join("trajectory.csv").exists());
+}
