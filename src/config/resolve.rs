@@ -229,7 +229,7 @@ fn gait(
         // Shorter than 1 % of the height, and the landing tolerance (2.5 % of a step) is below
         // what the search can resolve: the swing never touches down.
         Some(v) => within("gait.step_length_m", v, 0.01 * height, f64::MAX, "m (at least 1 % of walker.height_m)")?,
-        None if dynamic => 0.14 * height,
+        None if dynamic => 0.15 * height,
         None => 0.1 * height,
     };
     let stance_knee = stance_knee_deg.to_radians();
@@ -245,7 +245,7 @@ fn gait(
             ),
         ));
     }
-    let (clearance, min_margin) = clearance_and_margin(g, walker)?;
+    let (clearance, min_margin) = clearance_and_margin(g, walker, dynamic)?;
     let max_phase_frames = count("gait.max_phase_frames", g.max_phase_frames, 10, 1_000_000)?;
     let max_retries = count("gait.max_retries", g.max_retries, 0, 1000)?;
     let gravity = st.gravity_m_s2;
@@ -383,10 +383,13 @@ fn stance(
 }
 
 /// The swing clearance and the stability margin, checked against the body they apply to.
-fn clearance_and_margin(g: &GaitConfig, walker: &Walker) -> Result<(f64, f64), ConfigError> {
+fn clearance_and_margin(g: &GaitConfig, walker: &Walker, planned: bool) -> Result<(f64, f64), ConfigError> {
     let height = walker.height;
     let clearance = match g.clearance_m {
         Some(v) => within("gait.clearance_m", v, 0.001 * height, f64::MAX, "m (at least 0.1 % of walker.height_m)")?,
+        // A flat foot lifted from behind the hip runs into the ankle's dorsiflexion limit sooner
+        // the higher it rises: the planned walk's faster swing keeps it lower.
+        None if planned => 0.025 * height,
         None => 0.04 * height,
     };
     if clearance > 0.5 * walker.shank {

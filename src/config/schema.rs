@@ -290,7 +290,7 @@ pub struct GaitConfig {
     /// Number of steps (swing phases), `n2` of Fig. 4a.
     pub steps: usize,
     /// Step length in metres: the forward distance between the two ankles at each footfall.
-    /// Defaults to 0.1 · height (0.14 · height under the planned rule).
+    /// Defaults to 0.1 · height (0.15 · height under the planned rule).
     pub step_length_m: Option<f64>,
     /// Walking speed in m/s (the planned rule): with the step length it sets the step period.
     /// Give this or `froude`, not both.
@@ -300,7 +300,8 @@ pub struct GaitConfig {
     pub froude: Option<f64>,
     /// Share of each step spent in double support (the planned rule). Defaults to 0.25.
     pub double_support_share: f64,
-    /// Swing foot clearance above the ground in metres. Defaults to 0.04 · height.
+    /// Swing foot clearance above the ground in metres. Defaults to 0.04 · height (0.025 · height
+    /// under the planned rule).
     pub clearance_m: Option<f64>,
     /// Time between frames, seconds. Defaults to 0.02 (0.02 · √(height / 1.75 m) under the
     /// planned rule).

@@ -121,6 +121,20 @@ pub fn centre_of_mass(w: &Walker, b: &Body) -> Vec3 {
     sum / m.total()
 }
 
+/// The seven segments' masses and centres (GAIT.md's table): HAT, then per leg thigh, shank,
+/// foot.
+pub fn segment_centres(w: &Walker, b: &Body) -> [(f64, Vec3); 7] {
+    let m = &w.segment_mass;
+    let f = &w.com_fractions;
+    let mut out = [(m.hat, b.pelvis + (b.neck - b.pelvis) * f.hat); 7];
+    for (i, leg) in b.legs.iter().enumerate() {
+        out[1 + 3 * i] = (m.thigh, leg.hip + (leg.knee - leg.hip) * f.thigh);
+        out[2 + 3 * i] = (m.shank, leg.knee + (leg.ankle - leg.knee) * f.shank);
+        out[3 + 3 * i] = (m.foot, (leg.ankle + leg.heel + leg.toe) / 3.0);
+    }
+    out
+}
+
 /// Builds the whole body from the pelvis position and both legs' angles, top down.
 pub fn body_from_pelvis(w: &Walker, pelvis: Vec3, pose: &Pose) -> Body {
     let legs = Side::BOTH.map(|side| leg_forward(w, side, pelvis + hip_offset(w, side), &pose.leg(side)));

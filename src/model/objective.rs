@@ -20,6 +20,7 @@ use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
     Body, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, hip_to_ankle, leg_inverse,
+    segment_centres,
 };
 use crate::model::plan::{Plan, PlanError, PlanFrame};
 use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
@@ -95,7 +96,8 @@ impl Model {
             ComRule::Planned { .. } => {
                 let (pose, ankles) = standing(w, stance_height);
                 let com0 = centre_of_mass(w, &body_from_pelvis(w, Vec3::new(0.0, 0.0, stance_height), &pose));
-                Plan::new(w, &g, ankles, com0, stance_height, ik_reach).map(std::sync::Arc::new)
+                Plan::new(w, &g, ankles, com0, stance_height, ik_reach)
+                    .map(|p| std::sync::Arc::new(multibody_corrected(w, g.gravity, g.dt, p)))
             }
         };
         Self {
@@ -375,33 +377,49 @@ fn evaluate_planned(
     }
 }
 
-/// The COM particle's projection of a searched posture onto the plan's frame: the pelvis at the
-/// plan's height and moved horizontally (secant steps per axis) until the COM is the planned one,
-/// the root leg and the other leg (to its planted or planned ankle) closed by inverse kinematics.
-/// Returns the pose, the body, the closure's residual and how far the pelvis or the swing ankle
-/// moved.
+/// The COM particle's projection of a searched posture onto the plan's frame (see
+/// [`onto_plan_from`]). Returns the pose, the body, the closure's residual and how far the pelvis
+/// or the swing ankle moved.
 fn onto_plan(m: &Model, t: &Task, pf: &PlanFrame, searched: &Closed) -> (Pose, Body, f64, f64) {
-    let w = &m.walker;
-    let (root, other) = (t.root, t.root.other());
-    let other_ankle = pf.swing.unwrap_or(t.other_ankle);
+    let (pose, body, residual) = onto_plan_from(&m.walker, (t.root, t.root_ankle, t.other_ankle), pf, searched.pelvis);
+    let moved_pelvis = (body.pelvis - searched.pelvis).norm();
+    let moved_swing = match pf.swing {
+        Some(g) => (g - searched.body.legs[t.root.other().index()].ankle).norm(),
+        None => 0.0,
+    };
+    (pose, body, residual, moved_pelvis.max(moved_swing))
+}
+
+/// The posture of a plan frame from a pelvis guess: the pelvis at the plan's height and moved
+/// horizontally (secant steps per axis) until the COM is the planned one, the root leg (rooted at
+/// `root_ankle`) and the other leg (to its planted `other_ankle`, or the planned swing ankle)
+/// closed by inverse kinematics. Returns the pose, the body and the closure's residual.
+fn onto_plan_from(
+    w: &Walker,
+    (root, root_ankle, planted_other): (Side, Vec3, Vec3),
+    pf: &PlanFrame,
+    guess: Vec3,
+) -> (Pose, Body, f64) {
+    let other = root.other();
+    let other_ankle = pf.swing.unwrap_or(planted_other);
     let other_flat = pf.swing.is_none() || pf.touchdown;
-    let mut pelvis = Vec3::new(searched.pelvis.x, searched.pelvis.y, pf.pelvis_z);
+    let mut pelvis = Vec3::new(guess.x, guess.y, pf.pelvis_z);
     let mut gain = [1.0; 2];
     let mut last: Option<([f64; 2], [f64; 2])> = None;
-    let mut out = (Pose::default(), searched.body, 0.0);
+    let mut out = None;
     for _ in 0..40 {
-        let (rl, r1) = leg_inverse(w, root, pelvis + hip_offset(w, root), t.root_ankle);
+        let (rl, r1) = leg_inverse(w, root, pelvis + hip_offset(w, root), root_ankle);
         let (ol, r2) = leg_inverse(w, other, pelvis + hip_offset(w, other), other_ankle);
         let mut pose = Pose::default();
         pose.set_leg(root, rl);
         pose.set_leg(other, ol);
         let mut body = body_from_pelvis(w, pelvis, &pose);
-        planted(w, &mut body.legs[root.index()], t.root_ankle);
+        planted(w, &mut body.legs[root.index()], root_ankle);
         if other_flat {
             planted(w, &mut body.legs[other.index()], other_ankle);
         }
         let com = centre_of_mass(w, &body);
-        out = (pose, body, r1 + r2);
+        out = Some((pose, body, r1 + r2));
         let err = [pf.com[0] - com.x, pf.com[1] - com.y];
         if err[0].abs().max(err[1].abs()) < 1e-13 {
             break;
@@ -419,13 +437,44 @@ fn onto_plan(m: &Model, t: &Task, pf: &PlanFrame, searched: &Closed) -> (Pose, B
         pelvis.x += gain[0] * err[0];
         pelvis.y += gain[1] * err[1];
     }
-    let moved_pelvis = (pelvis - searched.pelvis).norm();
-    let moved_swing = match pf.swing {
-        Some(g) => (g - searched.body.legs[other.index()].ankle).norm(),
-        None => 0.0,
-    };
-    let (pose, body, residual) = out;
-    (pose, body, residual, moved_pelvis.max(moved_swing))
+    out.expect("at least one iteration")
+}
+
+/// How many times the plan's COM path is solved again for the multi-body ZMP of its own postures.
+pub const MULTIBODY_PASSES: usize = 3;
+
+/// Corrects the plan for the walker's segments: the cart-table model puts the whole mass at the
+/// COM, but a swinging leg accelerates its own mass and moves the real (multi-body) ZMP by up to
+/// half a foot length. From the plan's postures (every frame projected as the COM particle does)
+/// the multi-body ZMP of every frame is compared with the cart-table one, and the COM path solved
+/// again so that the two lie symmetrically about the target: both inside the sole when the sole
+/// can hold both. Returns the corrected plan.
+fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Plan {
+    for _ in 0..MULTIBODY_PASSES {
+        let mut guess = Vec3::new(0.0, 0.0, plan.frames[0].pelvis_z);
+        let segments: Vec<_> = plan
+            .frames
+            .iter()
+            .map(|pf| {
+                let (pose, body, _) =
+                    onto_plan_from(w, (pf.root, pf.feet[pf.root.index()], pf.feet[pf.root.other().index()]), pf, guess);
+                let _ = pose;
+                guess = body.pelvis;
+                segment_centres(w, &body)
+            })
+            .collect();
+        let offsets: Vec<[f64; 2]> = (0..segments.len())
+            .map(|k| {
+                if k == 0 || k + 1 == segments.len() {
+                    return [0.0; 2];
+                }
+                let (mb, ct) = zmp::multibody(&segments[k - 1], &segments[k], &segments[k + 1], dt, gravity);
+                [mb[0] - ct[0], mb[1] - ct[1]]
+            })
+            .collect();
+        plan.shift_references(&offsets, 0.5, gravity, dt);
+    }
+    plan
 }
 
 /// The zero-moment points the dynamic rule judges, by the contract's central difference: this

@@ -62,7 +62,10 @@ pub struct PlanFrame {
     pub swing: Option<Vec3>,
     /// The swing foot lands in this frame (the last of a single-support phase).
     pub touchdown: bool,
-    /// The reference zero-moment point, m.
+    /// Where the walk's ZMP should be, m: the support sole's centre, or between the soles.
+    pub target: [f64; 2],
+    /// The reference of the cart-table ZMP, m: the target, moved against the multi-body ZMP's
+    /// offset from the cart-table one so that the two lie about the target.
     pub zmp: [f64; 2],
     /// The planned COM projection, m.
     pub com: [f64; 2],
@@ -98,16 +101,18 @@ pub fn smooth(s: f64) -> f64 {
     s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 }
 
-/// The swing sole's height profile: 0 at both ends with zero speed and acceleration, 1 at the
-/// middle (`64 s³ (1 − s)³`).
+/// The swing sole's height profile: 0 at both ends with zero speed and acceleration, its peak
+/// at `s = 4/7`: `s⁴ (1 − s)³`, normalised. The foot leaves the ground slowly and moves forward
+/// before it rises, so that a flat foot lifted from behind the hip does not ask the ankle for
+/// more dorsiflexion than it has.
 pub fn arch(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
-    64.0 * (s * (1.0 - s)).powi(3)
+    const PEAK: f64 = 0.008_393_004_372_570_708; // (4/7)⁴ (3/7)³
+    s.powi(4) * (1.0 - s).powi(3) / PEAK
 }
 
-/// Where the reference ZMP sits on a supporting sole, ahead of the ankle, in foot lengths: near
-/// the ankle, where the leg stands over the foot without leaning (the sole's centre is 0.25 foot
-/// lengths ahead, its heel 0.25 behind).
+/// Where the ZMP target sits on a supporting sole, ahead of the ankle, in foot lengths: the
+/// sole's centre (its heel is 0.25 foot lengths behind the ankle).
 pub const ZMP_AHEAD: f64 = 0.08;
 
 fn sole_centre(w: &Walker, a: &Vec3) -> [f64; 2] {
@@ -145,6 +150,7 @@ impl Plan {
             feet,
             swing: None,
             touchdown: false,
+            target: p,
             zmp: p,
             com: p,
             pelvis_z: stance_height,
@@ -182,6 +188,7 @@ impl Plan {
                     feet,
                     swing: Some(if k == timing.single { land } else { Vec3::new(x, start.y, z) }),
                     touchdown: k == timing.single,
+                    target: to,
                     zmp: to,
                     com: to,
                     pelvis_z: stance_height,
@@ -205,10 +212,20 @@ impl Plan {
         // The COM at the stance height, the heights the legs allow along that path, and the COM
         // again at those heights.
         let above = com0.z - stance_height;
-        solve_com(&mut frames, above, gait);
+        solve_com(&mut frames, above, gait.gravity, gait.dt);
         let pelvis_z = pelvis_heights(&mut frames, walker, stance_height, reach, com0, timing)?;
-        solve_com(&mut frames, above, gait);
+        solve_com(&mut frames, above, gait.gravity, gait.dt);
         Ok(Self { frames, com_z: com0.z, pelvis_z, timing })
+    }
+
+    /// Moves every frame's cart-table ZMP reference to `target − share · offset` and solves the COM
+    /// path again (the pelvis heights stay).
+    pub fn shift_references(&mut self, offsets: &[[f64; 2]], share: f64, gravity: f64, dt: f64) {
+        for (f, o) in self.frames.iter_mut().zip(offsets) {
+            f.zmp = [f.target[0] - share * o[0], f.target[1] - share * o[1]];
+        }
+        let above = self.com_z - self.frames[0].pelvis_z;
+        solve_com(&mut self.frames, above, gravity, dt);
     }
 
     /// The planned frame `n` (the last one past the end: the walker stands).
@@ -227,12 +244,12 @@ fn max_arch(n: usize) -> f64 {
 /// the module doc), with the first and the last frame's COM fixed at their ZMP (at rest). The
 /// table's height in each frame is the planned pelvis height plus `above`, the COM's height over
 /// the pelvis when standing.
-fn solve_com(frames: &mut [PlanFrame], above: f64, gait: &GaitParams) {
+fn solve_com(frames: &mut [PlanFrame], above: f64, gravity: f64, dt: f64) {
     let n = frames.len();
     if n < 3 {
         return;
     }
-    let alpha: Vec<f64> = frames.iter().map(|f| (f.pelvis_z + above) / (gait.gravity * gait.dt * gait.dt)).collect();
+    let alpha: Vec<f64> = frames.iter().map(|f| (f.pelvis_z + above) / (gravity * dt * dt)).collect();
     for axis in 0..2 {
         // Unknowns c_1 … c_{n-2}: −a c_{k−1} + (1 + 2a) c_k − a c_{k+1} = p_k.
         let m = n - 2;

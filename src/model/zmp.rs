@@ -43,6 +43,34 @@ pub fn central(coms: &[Vec3], dt: f64, g: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// The multi-body ZMP of the middle of three frames `dt` apart — every segment's mass at its
+/// centre, each with its own acceleration (central differences), rotational inertia neglected —
+/// and the cart-table ZMP of the same three frames' whole-body COM, for comparison.
+pub fn multibody(
+    before: &[(f64, Vec3); 7],
+    now: &[(f64, Vec3); 7],
+    after: &[(f64, Vec3); 7],
+    dt: f64,
+    g: f64,
+) -> ([f64; 2], [f64; 2]) {
+    let (mut num, mut den, mut mass) = ([0.0; 2], 0.0, 0.0);
+    let mut c = [Vec3::zeros(); 3];
+    for i in 0..7 {
+        let (m, x) = now[i];
+        let a = (after[i].1 - 2.0 * x + before[i].1) / (dt * dt);
+        num[0] += m * (x.x * (a.z + g) - x.z * a.x);
+        num[1] += m * (x.y * (a.z + g) - x.z * a.y);
+        den += m * (a.z + g);
+        mass += m;
+        c[0] += before[i].1 * m;
+        c[1] += x * m;
+        c[2] += after[i].1 * m;
+    }
+    let [c0, c1, c2] = c.map(|v| v / mass);
+    let a = (c2 - 2.0 * c1 + c0) / (dt * dt);
+    ([num[0] / den, num[1] / den], [c1.x - c1.z / g * a.x, c1.y - c1.z / g * a.y])
+}
+
 /// Standard gravity, m/s²: the contract's `g` for the ZMP columns.
 pub const G: f64 = 9.81;
 
