@@ -20,10 +20,16 @@ fn f(r: &std::collections::HashMap<String, String>, k: &str) -> f64 {
 
 #[test]
 fn the_planned_walk_keeps_its_zmp_inside_the_feet_and_is_the_same_in_every_layout() {
+    for (config, height) in [("config/planned.toml", 0.40), ("config/planned-human.toml", 1.75)] {
+        planned_walk(config, height);
+    }
+}
+
+fn planned_walk(config: &str, height: f64) {
     let base = tempfile::tempdir().unwrap();
     let (one, many) = (base.path().join("one"), base.path().join("many"));
-    run_walk("config/planned.toml", &one, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
-    run_walk("config/planned.toml", &many, &["--quiet", "--no-plots", "--trace", "off"]);
+    run_walk(config, &one, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    run_walk(config, &many, &["--quiet", "--no-plots", "--trace", "off"]);
     let a = std::fs::read(one.join("trajectory.csv")).unwrap();
     assert_eq!(a, std::fs::read(many.join("trajectory.csv")).unwrap(), "one process and many differ");
 
@@ -31,8 +37,9 @@ fn the_planned_walk_keeps_its_zmp_inside_the_feet_and_is_the_same_in_every_layou
     assert_eq!(s["stability"]["model"], "planned");
     let g = &s["gait"];
     let (dt, min_margin) = (g["dt_s"].as_f64().unwrap(), g["min_margin_m"].as_f64().unwrap());
-    // Timing from the body: 20 ms · √(0.40 / 1.75).
-    assert!((dt - 0.02 * (0.40f64 / 1.75).sqrt()).abs() < 1e-12, "{g}");
+    // Timing from the body: 20 ms · √(h / 1.75 m); steps of 0.15 h.
+    assert!((dt - 0.02 * (height / 1.75f64).sqrt()).abs() < 1e-12, "{g}");
+    assert!((g["step_length_m"].as_f64().unwrap() - 0.15 * height).abs() < 1e-12, "{g}");
     let r = rows(&one);
     assert_eq!(s["frames"].as_u64().unwrap() as usize, r.len());
     // Invariant 9, recomputed here from the written COM: the central difference, at rest at both
@@ -57,7 +64,7 @@ fn the_planned_walk_keeps_its_zmp_inside_the_feet_and_is_the_same_in_every_layou
             assert!(a.abs() <= amax * (1.0 + 1e-9), "{j} frame {k}: {a} °/s²");
         }
     }
-    // Ten steps of 0.14 h, the double support a natural share of the step.
+    // Ten steps, the double support a natural share of the step.
     assert_eq!(s["steps"], 10);
     let ds = r.iter().filter(|x| x["phase"] == "double").count() as f64;
     let share = g["double_support_s"].as_f64().unwrap()

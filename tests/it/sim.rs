@@ -70,3 +70,19 @@ fn bad_replay_options_are_refused() {
     let o = Command::new(env!("CARGO_BIN_EXE_iziman")).args(["sim", base.path().to_str().unwrap()]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn the_planned_walk_stays_up_far_longer_than_the_static_one_at_its_own_timing() {
+    let base = tempfile::tempdir().unwrap();
+    let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
+    let (stat, plan) = (base.path().join("static"), base.path().join("planned"));
+    run_walk("config/walk.toml", &stat, &quiet);
+    run_walk("config/planned.toml", &plan, &quiet);
+    let (_, s) = sim(&stat, &[]);
+    let (_, p) = sim(&plan, &[]);
+    assert!(p["model_error_m"].as_f64().unwrap() < 1e-9, "{p}");
+    // Not upright yet (docs/PHYSICS.md): the planned walk falls in its second or third step, the
+    // static one in its first tenth of a second. The ratio is what the planner has bought.
+    let fell = |r: &serde_json::Value| r["fall_time_s"].as_f64().unwrap_or(f64::INFINITY);
+    assert!(fell(&p) > 8.0 * fell(&s), "planned {p}\nstatic {s}");
+}
