@@ -13,26 +13,37 @@
 
 use crate::agents::{Agent, AgentError};
 use crate::model::objective::{ComRule, Evaluation, Model, Task, evaluate_with};
-use crate::protocol::{Msg, Proposal, Verdict};
+use crate::protocol::{FrameTask, Msg, Proposal, Verdict, digest};
 
 /// The stability agent.
 #[derive(Debug, Clone)]
 pub struct StabilityAgent {
     model: Model,
     rule: ComRule,
-    task: Option<(Task, u32)>,
+    task: Option<(Task, FrameTask)>,
 }
 
-/// The task a proposal must belong to: the current one, this attempt or a later one.
-fn current_task(task: &Option<(Task, u32)>, p: &Proposal, agent: &str) -> Result<Task, AgentError> {
-    let Some((task, attempt)) = *task else {
+/// The task a proposal must belong to: the current one, this very attempt, and — by its digest —
+/// exactly the task this agent holds, with exactly these coordinates.
+fn current_task(task: &Option<(Task, FrameTask)>, p: &Proposal, agent: &str) -> Result<Task, AgentError> {
+    let Some((task, ft)) = *task else {
         return Err(AgentError::Unexpected { agent: agent.into(), what: "a proposal before any frame task".into() });
     };
-    if p.frame != task.frame || p.attempt < attempt {
+    let attempt = ft.attempt;
+    if p.frame != task.frame || p.attempt != attempt {
         return Err(AgentError::Unexpected {
             agent: agent.into(),
             what: format!(
                 "a proposal for frame {} attempt {} during frame {} attempt {attempt}",
+                p.frame, p.attempt, task.frame
+            ),
+        });
+    }
+    if digest(&ft, &p.coords) != p.digest {
+        return Err(AgentError::Unexpected {
+            agent: agent.into(),
+            what: format!(
+                "a proposal for frame {} attempt {} whose digest is not that of the task held (frame {} attempt {attempt}) and its coordinates",
                 p.frame, p.attempt, task.frame
             ),
         });
@@ -57,6 +68,8 @@ fn verdict(p: &Proposal, e: &Evaluation) -> Verdict {
         margin: e.margin,
         fitness: e.eq14,
         com: [e.com.x, e.com.y, e.com.z],
+        nonce: p.nonce,
+        digest: p.digest,
     }
 }
 
@@ -87,12 +100,59 @@ impl Agent for StabilityAgent {
     fn handle(&mut self, msg: &Msg) -> Result<Option<Msg>, AgentError> {
         match msg {
             Msg::Task(t) => {
-                self.task = Some((Task::try_from(t)?, t.attempt));
+                self.task = Some((Task::try_from(t)?, *t));
                 Ok(None)
             }
             Msg::Proposal(p) => Ok(Some(Msg::Verdict(self.judge(p)?))),
             Msg::Commit(_) => Ok(None),
             other => Err(AgentError::Unexpected { agent: self.name().into(), what: format!("{other:?}") }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::coords::coords;
+    use crate::model::gait::{Goal, Phase};
+    use crate::model::joint::{Side, Vec3};
+    use crate::model::objective::initial_pose;
+
+    #[test]
+    fn a_verdict_is_bound_to_the_task_and_the_posture_judged() {
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/walk.toml"));
+        let model = crate::config::load(path).unwrap().model();
+        let (pose, ankles) = initial_pose(&model);
+        let task = Task {
+            frame: 0,
+            step: 0,
+            phase: Phase::Double,
+            goal: Goal::Centre,
+            root: Side::Right,
+            root_ankle: ankles[1],
+            other_ankle: ankles[0],
+            target: Vec3::zeros(),
+            memory: pose,
+            velocity_scale: [[0.0; 2]; 6],
+            com_history: [Vec3::zeros(); 2],
+            memory_prev: pose,
+        };
+        let ft = FrameTask::new(&task, 0);
+        let c = coords(&model.walker, &pose);
+        let mut agent = StabilityAgent::new(model);
+        agent.handle(&Msg::Task(ft)).unwrap();
+        let p =
+            Proposal { frame: 0, attempt: 0, candidate: 0, reserved: 0, coords: c, nonce: 7, digest: digest(&ft, &c) };
+        let v = agent.judge(&p).unwrap();
+        assert_eq!((v.nonce, v.digest), (7, p.digest));
+        // Another posture under that digest, another attempt, a task that changed since.
+        let mut moved = c;
+        moved[0][0] += 1e-3;
+        assert!(agent.judge(&Proposal { coords: moved, ..p }).is_err());
+        assert!(agent.judge(&Proposal { attempt: 1, ..p }).is_err());
+        let mut later = task;
+        later.memory.q[0][0] += 1e-3;
+        agent.handle(&Msg::Task(FrameTask::new(&later, 0))).unwrap();
+        assert!(agent.judge(&p).is_err());
     }
 }

@@ -56,6 +56,10 @@ pub struct Verdict {
     pub fitness: f64,
     /// The COM the stability agent computed, m.
     pub com: [f64; 3],
+    /// The proposal's nonce, echoed.
+    pub nonce: u64,
+    /// The digest the stability agent computed from its task and the proposal's coordinates.
+    pub digest: u64,
 }
 
 impl Verdict {

@@ -130,6 +130,22 @@ pub struct Proposal {
     /// Candidate in search coordinates (only the searched joints matter; the rest follow by
     /// closure).
     pub coords: [[f64; 2]; 6],
+    /// A number the coordinator gives this proposal alone; its verdict carries it back.
+    pub nonce: u64,
+    /// [`digest`] of the frame task this proposal belongs to and of `coords`: the stability
+    /// agent judges only a proposal whose digest it computes itself from the task it holds, and
+    /// echoes it, so a verdict answers exactly the posture and the task it was asked about.
+    pub digest: u64,
+}
+
+/// FNV-1a (64-bit) of a frame task's bytes and a candidate's: what a verdict is bound to.
+pub fn digest(task: &FrameTask, coords: &[[f64; 2]; 6]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in task.as_bytes().iter().chain(coords.as_bytes()) {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
 }
 
 /// Coordinator → every swarm: this pose is committed; move the memory particles.

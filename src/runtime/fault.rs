@@ -56,5 +56,7 @@ pub fn forged_acceptance(frame: u32, attempt: u32) -> Verdict {
         margin: 1.0,
         fitness: 0.0,
         com: [0.0; 3],
+        nonce: 0,
+        digest: 0,
     }
 }

@@ -534,10 +534,10 @@ mod tests {
                     frame, attempt, round: 1, joint: 4, reserved: [0; 3], best: [x, -x], fitness: x, evaluations: 7,
                     iterations: 5, reserved2: 0, velocity_rms: [x, x],
                 }),
-                Msg::Proposal(Proposal { frame, attempt, candidate: 1, reserved: 0, coords: c }),
+                Msg::Proposal(Proposal { frame, attempt, candidate: 1, reserved: 0, coords: c, nonce: 9, digest: 11 }),
                 Msg::Verdict(Verdict {
                     frame, attempt, candidate: 2, reason: 3, joint: 1, reserved: [0; 2], value: x, margin: -x,
-                    fitness: x, com: [x, 0.0, 1.0],
+                    fitness: x, com: [x, 0.0, 1.0], nonce: 9, digest: 11,
                 }),
                 Msg::Commit(Commit { frame, reserved: 0, pose: c }),
                 Msg::Control(Control::new(ControlKind::Journal, 7, frame as u64)),

@@ -305,3 +305,53 @@ fn an_agent_that_accepts_everything_commits_nothing_unsafe() {
     let trace = std::fs::read_to_string(out.join("trace/coordinator.jsonl")).unwrap();
     assert!(trace.contains("accepted a posture that breaks a constraint"), "no refusal traced");
 }
+
+#[test]
+fn a_verdict_answers_its_own_proposal_only() {
+    // Every verdict is bound to its proposal (nonce) and to the task and posture judged (digest):
+    // a stability agent that repeats its verdicts changes nothing; one that answers late or under
+    // another candidate's number never has a verdict acted on, and the run fails cleanly.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let short = |p: &Path| {
+        let t = std::fs::read_to_string(p).unwrap().replace("steps = 10", "steps = 2");
+        std::fs::write(p, t).unwrap();
+    };
+    let clean = config(dir.path(), "clean.toml", 20, "");
+    short(&clean);
+    let clean_out = dir.path().join("clean");
+    let (code, err, _) = run_bounded(&clean, &clean_out, Duration::from_secs(90));
+    assert_eq!(code, 0, "{err}");
+    let bytes = std::fs::read(clean_out.join("trajectory.csv")).unwrap();
+
+    let twice = config(
+        dir.path(),
+        "twice.toml",
+        20,
+        &format!("[launch]\nstability = [{:?}, \"--twice\"]\n", bin("iziman-fault-veto")),
+    );
+    short(&twice);
+    let out = dir.path().join("twice");
+    let (code, err, seen) = run_bounded(&twice, &out, Duration::from_secs(90));
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read(out.join("trajectory.csv")).unwrap(), bytes, "a repeated verdict changed the walk");
+    let trace = std::fs::read_to_string(out.join("trace/coordinator.jsonl")).unwrap();
+    assert!(trace.contains("message outside the protocol dropped"), "the repeated verdicts were not traced");
+    assert_clean(&seen, summary(&out)["prefix"].as_str().unwrap());
+
+    for mode in ["--late", "--wrong-candidate"] {
+        let extra = format!(
+            "[launch]\nstability = [{:?}, {mode:?}]\ndeadline_ms = 300\nmax_restarts = 2\n",
+            bin("iziman-fault-veto")
+        );
+        let cfg = config(dir.path(), "bad.toml", 20, &extra);
+        short(&cfg);
+        let out = dir.path().join(mode.trim_start_matches('-'));
+        let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(90));
+        assert_eq!(code, 1, "{mode}: {err}");
+        assert!(!out.join("trajectory.csv").exists(), "{mode}: a walk was written");
+        let inc: Value = serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+        assert_eq!(inc["frames_committed"], 0, "{mode}: a frame was committed without its own verdict: {inc}");
+        assert_clean(&seen, inc["prefix"].as_str().unwrap());
+    }
+}

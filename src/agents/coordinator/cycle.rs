@@ -63,7 +63,7 @@ impl Coordinator {
         let commands = if self.controllers.is_empty() { Vec::new() } else { self.gather(bus, task, attempt, &swarm)? };
         let decisions = self.decisions(task, &swarm, &commands);
         for (k, (c, choices)) in postures(&swarm, &decisions).iter().enumerate() {
-            let verdict = self.ask_verdict(bus, task.frame, (attempt, k as u32), c)?;
+            let verdict = self.ask_verdict(bus, task, (attempt, k as u32), c)?;
             let eval = evaluate(&self.model, task, c);
             let reason = if verdict.accepted() {
                 check_agreement(&eval, &verdict)?;

@@ -81,7 +81,7 @@ impl Coordinator {
                 .flatten()
                 .zip(self.memory.q.iter().flatten())
                 .all(|(a, b)| a.to_bits() == b.to_bits());
-        if !same {
+        if !same || r.support != support_byte(support) {
             return Err(mismatch());
         }
         let eval = evaluate(&self.model, task, &r.coords);

@@ -9,20 +9,29 @@ use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::{Coords, coords};
 use crate::model::objective::{Evaluation, Task, evaluate, search_fitness};
 use crate::model::walk::FrameStats;
-use crate::protocol::{Msg, Proposal, SearchRequest, Verdict, decode_reason};
+use crate::protocol::{Msg, Proposal, SearchRequest, Verdict, decode_reason, digest};
 
 impl Coordinator {
     /// Asks the stability agent to judge candidate `c` of this attempt.
     pub(super) fn ask_verdict(
         &mut self,
         bus: &mut dyn Bus,
-        frame: u32,
+        task: &Task,
         (attempt, candidate): (u32, u32),
         c: &Coords,
     ) -> Result<Verdict, WalkError> {
-        let p = Proposal { frame, attempt, candidate, reserved: 0, coords: *c };
+        let frame = task.frame;
+        let digest = digest(&self.task_message(task, attempt), c);
+        self.nonce = self.nonce.wrapping_add(1);
+        let nonce = self.nonce;
+        let p = Proposal { frame, attempt, candidate, reserved: 0, coords: *c, nonce, digest };
         bus.send(Addr::Stability, &Msg::Proposal(p))?;
-        let accept = move |m: &Msg| matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt && v.candidate == candidate);
+        // A verdict answers this proposal only: a late one, a repeated one or one for another
+        // candidate or task is dropped (and traced by the bus).
+        let accept = move |m: &Msg| {
+            matches!(m, Msg::Verdict(v) if v.frame == frame && v.attempt == attempt && v.candidate == candidate
+                && v.nonce == nonce && v.digest == digest)
+        };
         match bus.recv(Addr::Stability, &accept)? {
             Msg::Verdict(v) => Ok(v),
             other => Err(WalkError::Protocol {
@@ -43,7 +52,7 @@ impl Coordinator {
         c: &Coords,
     ) -> Result<Evaluation, WalkError> {
         let verdict = loop {
-            let r = self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task.frame, (attempt, 0), c));
+            let r = self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task, (attempt, 0), c));
             match r {
                 Err(WalkError::Bus(BusError::Restarted(_))) => continue,
                 other => break other?,

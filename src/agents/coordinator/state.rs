@@ -25,6 +25,8 @@ pub struct Coordinator {
     pub(super) arbitration: Arbitration,
     /// (controller, reason) pairs already reported as warnings.
     pub(super) warned: std::collections::BTreeSet<(usize, &'static str)>,
+    /// The last proposal's nonce.
+    pub(super) nonce: u64,
 }
 
 impl Coordinator {
@@ -42,6 +44,7 @@ impl Coordinator {
             controllers: Vec::new(),
             arbitration: Arbitration { tolerance: 0.0, swarm_rank: 1 },
             warned: Default::default(),
+            nonce: 0,
         }
     }
 
