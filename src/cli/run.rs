@@ -55,6 +55,8 @@ pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
 fn run(a: &RunArgs) -> Result<(), Failure> {
     let mut cfg = config::load(a.config).map_err(|e| Failure::Input(e.into()))?;
     check_out(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
+    // One run at a time writes a directory: a second is refused before it starts.
+    let _lock = OutLock::take(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -155,6 +157,56 @@ fn start_trace(out: &Path, role: &str, run: &str, log: Option<&str>, trace: &str
 
 /// `--out` must be a directory this process can write, and either new, empty or a previous run
 /// (which the new one replaces): checked before anything starts, and nothing is created here.
+/// An exclusive lock on a run directory for the life of a run: `flock` on a hidden file beside
+/// it (`.NAME.iziman-lock` in its parent), released by the kernel however the process ends, and
+/// removed by the run that held it.
+struct OutLock {
+    path: PathBuf,
+    _file: std::fs::File,
+}
+
+impl OutLock {
+    fn take(out: &Path) -> Result<Self, String> {
+        use std::os::unix::fs::MetadataExt;
+        use std::os::unix::io::AsRawFd;
+        let shown = out.display();
+        let name = out.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "run".into());
+        let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::create_dir_all(parent)
+            .map_err(|e| format!("invalid --out {shown}: cannot create {} ({e})", parent.display()))?;
+        let path = parent.join(format!(".{name}.iziman-lock"));
+        loop {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .read(true)
+                .write(true)
+                .open(&path)
+                .map_err(|e| format!("invalid --out {shown}: cannot create its lock {} ({e})", path.display()))?;
+            // SAFETY: flock(2) on a descriptor this function owns.
+            if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+                return Err(format!(
+                    "invalid --out {shown}: another run is writing it, expected a directory no run holds"
+                ));
+            }
+            // The holder before us may have removed the file between our open and our lock: the
+            // lock counts only on the file that is still there.
+            match (std::fs::metadata(&path), file.metadata()) {
+                (Ok(now), Ok(held)) if now.ino() == held.ino() && now.dev() == held.dev() => {
+                    return Ok(Self { path, _file: file });
+                }
+                _ => continue,
+            }
+        }
+    }
+}
+
+impl Drop for OutLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 fn check_out(out: &Path) -> Result<(), String> {
     let shown = out.display();
     let existing = if out.exists() {

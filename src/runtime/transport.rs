@@ -454,6 +454,29 @@ pub fn cleanup_stale_runs() -> usize {
             removed += cleanup_prefix(&prefix);
         }
     }
+    removed + sweep_empty_node_dirs(std::path::Path::new("/tmp/iceoryx2/nodes"), std::time::Duration::from_secs(10))
+}
+
+/// Removes the empty directories a dead node leaves under iceoryx2's `nodes/` (its files are
+/// gone with the node; the directory is not). A directory younger than `min_age` is left alone:
+/// a node being created this moment has an empty directory too. `rmdir` refuses anything that
+/// is not empty, so a live node is never touched.
+pub fn sweep_empty_node_dirs(nodes: &std::path::Path, min_age: std::time::Duration) -> usize {
+    let Ok(entries) = std::fs::read_dir(nodes) else { return 0 };
+    let now = std::time::SystemTime::now();
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let old = e
+            .metadata()
+            .ok()
+            .filter(|m| m.is_dir())
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| now.duration_since(t).ok())
+            .is_some_and(|age| age >= min_age);
+        if old && std::fs::remove_dir(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
     removed
 }
 
@@ -572,5 +595,21 @@ mod tests {
         let mut w = Wire::new(0, 0, &Msg::Control(Control::new(ControlKind::Stop, 0, 0)));
         w.kind = 0xDEAD;
         assert_eq!(w.decode(), None);
+    }
+
+    #[test]
+    fn only_old_empty_node_directories_are_swept() {
+        let root = tempfile::tempdir().unwrap();
+        let (old, full, young) = (root.path().join("old"), root.path().join("full"), root.path().join("young"));
+        for d in [&old, &full, &young] {
+            std::fs::create_dir(d).unwrap();
+        }
+        std::fs::write(full.join("node"), b"alive").unwrap();
+        let past = std::time::SystemTime::now() - std::time::Duration::from_secs(60);
+        for d in [&old, &full] {
+            std::fs::File::open(d).unwrap().set_modified(past).unwrap();
+        }
+        assert_eq!(sweep_empty_node_dirs(root.path(), std::time::Duration::from_secs(10)), 1);
+        assert!(!old.exists() && full.exists() && young.exists());
     }
 }

@@ -503,3 +503,41 @@ fn what_an_agent_program_leaves_behind_is_ended_with_the_run() {
     }
     assert!(processes_naming(marker).is_empty(), "the scripts' children outlived the run");
 }
+
+#[test]
+fn two_runs_into_one_directory_are_refused_but_one() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let cfg = config(dir.path(), "slow.toml", 200, "");
+    // A previous run in the directory: both would be allowed to replace it, one at a time.
+    let first =
+        iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots", "--quiet"]);
+    assert!(first.status.success());
+    let start = || {
+        Command::new(env!("CARGO_BIN_EXE_iziman"))
+            .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-plots", "--quiet"])
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (start(), start());
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let mut codes = [a.status.code(), b.status.code()];
+    codes.sort();
+    assert_eq!(
+        codes,
+        [Some(0), Some(2)],
+        "{} / {}",
+        String::from_utf8_lossy(&a.stderr),
+        String::from_utf8_lossy(&b.stderr)
+    );
+    let refused = if a.status.code() == Some(2) { &a } else { &b };
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("another run is writing it"));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(!left.iter().any(|n| n.to_string_lossy().contains("iziman-lock")), "{left:?}");
+    let check = iziman(&["check", out.to_str().unwrap()]);
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
+}
