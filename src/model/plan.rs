@@ -115,8 +115,12 @@ pub fn arch(s: f64) -> f64 {
 /// sole's centre (its heel is 0.25 foot lengths behind the ankle).
 pub const ZMP_AHEAD: f64 = 0.08;
 
+/// How far inside the sole's centre line (toward the other foot) the ZMP target sits, in foot
+/// breadths.
+pub const ZMP_INWARD: f64 = 0.2;
+
 fn sole_centre(w: &Walker, a: &Vec3) -> [f64; 2] {
-    [a.x + ZMP_AHEAD * w.foot_length, a.y]
+    [a.x + ZMP_AHEAD * w.foot_length, a.y - a.y.signum() * ZMP_INWARD * w.foot_breadth]
 }
 
 fn lerp(a: [f64; 2], b: [f64; 2], s: f64) -> [f64; 2] {

@@ -105,8 +105,8 @@ def main():
     floor = model.geom("floor").id
 
     # The model's servos: position actuators (kp) on every joint, joint damping (kd, integrated
-    # implicitly). The damping acts against the joint velocity; the planned velocity's share is fed
-    # forward with the torques.
+    # implicitly). The feed-forward is mj_inverse's, which already holds the damping of the planned
+    # velocity (qfrc_inverse = M qacc + bias - passive): it is not added a second time.
     kp = float(model.actuator_gainprm[0][0])
     kd = float(model.dof_damping[6])
 
@@ -148,8 +148,9 @@ def main():
         f = inv.qfrc_inverse.copy()
         tau_ff = f[6:] - ground_torques(inv_model, inv, f, support[k], feet, sites, zmp_plan[k], jacp, jacr)
         data.ctrl[:] = ref[7:]
-        data.qfrc_applied[6:] = tau_ff + kd * vref[7:]
-        tau = tau_ff + kp * (ref[7:] - data.qpos[7:]) + kd * (vref[7:] - data.qvel[6:])
+        data.qfrc_applied[6:] = tau_ff
+        # The joints' own torque: feed-forward and servo (the damping is the joint's, not theirs).
+        tau = tau_ff + kp * (ref[7:] - data.qpos[7:])
         energy += float(tau @ tau) * step
 
         # Observations at each planned frame.

@@ -72,17 +72,20 @@ fn bad_replay_options_are_refused() {
 }
 
 #[test]
-fn the_planned_walk_stays_up_far_longer_than_the_static_one_at_its_own_timing() {
+fn both_planned_walkers_stay_upright_at_their_own_timing() {
     let base = tempfile::tempdir().unwrap();
     let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
-    let (stat, plan) = (base.path().join("static"), base.path().join("planned"));
-    run_walk("config/walk.toml", &stat, &quiet);
-    run_walk("config/planned.toml", &plan, &quiet);
-    let (_, s) = sim(&stat, &[]);
-    let (_, p) = sim(&plan, &[]);
-    assert!(p["model_error_m"].as_f64().unwrap() < 1e-9, "{p}");
-    // Not upright yet (docs/PHYSICS.md): the planned walk falls in its second or third step, the
-    // static one in its first tenth of a second. The ratio is what the planner has bought.
-    let fell = |r: &serde_json::Value| r["fall_time_s"].as_f64().unwrap_or(f64::INFINITY);
-    assert!(fell(&p) > 8.0 * fell(&s), "planned {p}\nstatic {s}");
+    for (config, h) in [("config/planned.toml", 0.40), ("config/planned-human.toml", 1.75)] {
+        let dir = base.path().join(Path::new(config).file_stem().unwrap());
+        run_walk(config, &dir, &quiet);
+        let (code, r) = sim(&dir, &[]);
+        assert!(r["model_error_m"].as_f64().unwrap() < 1e-9, "{config}: {r}");
+        assert_eq!(code, 0, "{config}: {r}");
+        assert_eq!(r["upright"], true, "{config}: {r}");
+        // Measured 13 % and 7 % of a foot length, 5.2 % and 3.5 % of the height (docs/PHYSICS.md);
+        // the issue asks for 1 % and 2 %, which is what is left to do.
+        assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
+        assert!(r["final_pelvis_error_h"].as_f64().unwrap() < 0.1, "{config}: {r}");
+        assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * h, "{config}: {r}");
+    }
 }
