@@ -55,6 +55,18 @@ struct Spec {
     /// The planned rule: the ZMP by the contract's central difference (GAIT.md invariant 9),
     /// not the frame-by-frame rule's backward one.
     central: bool,
+    /// The planned rule's smoothness and swing limits (GAIT.md invariants 10 and 11), as the
+    /// summary gives them.
+    smooth: Option<Smoothness>,
+}
+
+/// Invariants 10 and 11's limits.
+#[derive(Debug, Clone, Copy)]
+struct Smoothness {
+    max_joint_accel_deg_s2: f64,
+    max_com_accel: f64,
+    clearance: f64,
+    max_touchdown_speed: f64,
 }
 
 fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
@@ -98,6 +110,15 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
             _ => None,
         },
         central: v["stability"]["model"].as_str() == Some("planned"),
+        smooth: match v["stability"]["model"].as_str() {
+            Some("planned") => Some(Smoothness {
+                max_joint_accel_deg_s2: n(&["gait", "max_joint_accel_deg_s2"])?,
+                max_com_accel: n(&["gait", "max_com_accel_m_s2"])?,
+                clearance: n(&["gait", "clearance_m"])?,
+                max_touchdown_speed: n(&["gait", "max_touchdown_speed_m_s"])?,
+            }),
+            _ => None,
+        },
     })
 }
 
@@ -176,7 +197,66 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
     }
     check_steps(s, rows, &mut out);
     check_zmp_columns(s, rows, &mut out);
+    if let Some(m) = s.smooth {
+        check_smoothness(s, &m, rows, &mut out);
+        check_swings(s, &m, rows, &mut out);
+    }
     out.0
+}
+
+/// 10: no joint angle's second difference over `dt²` exceeds `max_joint_accel`, and the COM
+/// velocity jumps by at most `max_com_accel · dt` across every change of phase (the walker at
+/// rest before the first frame and after the last).
+fn check_smoothness(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) {
+    let dt2 = s.dt * s.dt;
+    for i in 1..rows.len().saturating_sub(1) {
+        for k in 0..10 {
+            let a = (rows[i + 1].angles[k] - 2.0 * rows[i].angles[k] + rows[i - 1].angles[k]) / dt2;
+            if a.abs() > m.max_joint_accel_deg_s2 * (1.0 + 1e-9) + 1e-6 {
+                out.add(rows[i].frame, 10, format!("{} accelerates at {a} °/s²", angle_name(k)), a);
+            }
+        }
+        if rows[i].phase != rows[i - 1].phase {
+            let jump = (rows[i + 1].com - 2.0 * rows[i].com + rows[i - 1].com) / s.dt;
+            let j = (jump.x * jump.x + jump.y * jump.y).sqrt();
+            if j > m.max_com_accel * s.dt + 1e-9 {
+                out.add(rows[i].frame, 10, format!("the COM velocity jumps by {j} m/s at a change of phase"), j);
+            }
+        }
+    }
+}
+
+/// 11: each swing sole rises at least `clearance` above the ground at some frame of its swing, and
+/// touches down with a vertical speed of at most `max_touchdown_speed`.
+fn check_swings(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) {
+    let sole_z = |r: &Row, b: usize| r.p[b + HEEL].z.min(r.p[b + TOE].z);
+    let mut i = 0;
+    while i < rows.len() {
+        if rows[i].phase != "single" {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        let b = if supports(&rows[i], L) { R } else { L };
+        while i < rows.len() && rows[i].phase == "single" {
+            i += 1;
+        }
+        let top = rows[start..i].iter().map(|r| sole_z(r, b)).fold(f64::MIN, f64::max);
+        if top < m.clearance - 1e-6 {
+            out.add(rows[start].frame, 11, format!("the swing sole rises only {top} m"), top);
+        }
+        // The step into contact: the first frame the sole is on the ground again.
+        for k in start + 1..(i + 1).min(rows.len()) {
+            let (before, now) = (sole_z(&rows[k - 1], b), sole_z(&rows[k], b));
+            if now <= 1e-6 && before > 1e-6 {
+                let v = (before - now) / s.dt;
+                if v > m.max_touchdown_speed + 1e-9 {
+                    out.add(rows[k].frame, 11, format!("the swing sole touches down at {v} m/s"), v);
+                }
+                break;
+            }
+        }
+    }
 }
 
 /// 9 (the columns): `zmp_x`, `zmp_y` are the cart-table ZMP of the written COM path — its

@@ -155,3 +155,31 @@ fn an_unreadable_directory_is_bad_input() {
     let o = iziman(&["check", "/nonexistent/run"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn the_planned_rule_is_checked_for_smoothness_and_swing() {
+    let base = tempfile::tempdir().unwrap();
+    let clean = base.path().join("clean");
+    run_walk("config/planned.toml", &clean, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    assert_eq!(findings(&clean), (0, vec![]));
+    // Each limit of invariants 10 and 11, made stricter than the walk meets, is found broken.
+    for (field, value, invariant) in [
+        ("max_joint_accel_deg_s2", 100.0, 10),
+        ("max_com_accel_m_s2", 1e-6, 10),
+        ("clearance_m", 0.05, 11),
+        ("max_touchdown_speed_m_s", 1e-9, 11),
+    ] {
+        let dir = variant(base.path(), &clean, field, |d| {
+            let p = d.join("summary.json");
+            let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+            v["gait"][field] = serde_json::json!(value);
+            std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+        });
+        let (code, inv) = findings(&dir);
+        assert_eq!(code, 1, "{field}: check passed");
+        assert!(inv.contains(&invariant), "{field}: expected invariant {invariant}, got {inv:?}");
+    }
+    // A joint that jumps in one frame breaks the acceleration limit (and the points, 2).
+    let dir = variant(base.path(), &clean, "jerk", |d| tamper(d, 200, "l_hip_roll", |v| v + 3.0));
+    assert!(findings(&dir).1.contains(&10));
+}
