@@ -11,7 +11,7 @@ N=${1:-100}
 BIN=${BIN:-target/release/iziman}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-sed 's/particles = 20/particles = 100/' config/walk.toml > "$work/walk.toml"
+sed 's/particles = 20/particles = 100/' config/paper.toml > "$work/walk.toml"
 "$BIN" run "$work/walk.toml" --out "$work/ref" --in-process --quiet --no-plots --trace off || exit 1
 
 declare -A outcome

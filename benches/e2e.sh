@@ -34,7 +34,7 @@ print(int(rows[0][0]), spf, rows[0][2] / rows[0][0])'
 
 with() { # with KEY VALUE...: the default walk with [swarm] values replaced, and [launch] appended
   local out=$tmp/cfg_$RANDOM.toml
-  cp config/walk.toml "$out"
+  cp config/paper.toml "$out"
   while [ $# -ge 2 ]; do
     case $1 in
       pin) printf '\n[launch]\npin = "%s"\n' "$2" >> "$out" ;;
@@ -46,7 +46,7 @@ with() { # with KEY VALUE...: the default walk with [swarm] values replaced, and
 }
 
 echo "## default walk: frames per second (median of $runs)"
-read -r f1 s1 _ < <(median config/walk.toml --in-process)
+read -r f1 s1 _ < <(median config/paper.toml --in-process)
 read -r f2 s2 _ < <(median "$(with pin one-core)")
 read -r f3 s3 _ < <(median "$(with pin none)")
 python3 -c "
@@ -56,8 +56,8 @@ print(f'| 8 processes, one core (default) | {pinned:.0f} | {pinned/one:.2f} |')
 print(f'| 8 processes, placed by the kernel | {free:.0f} | {free/one:.2f} |')"
 
 echo "## tracing at the default level (median of $runs; 8 processes, one core)"
-read -r _ s_on _ < <(median config/walk.toml --trace info)
-read -r _ s_off _ < <(median config/walk.toml --trace off)
+read -r _ s_on _ < <(median config/paper.toml --trace info)
+read -r _ s_off _ < <(median config/paper.toml --trace off)
 python3 -c "print(f'| --trace info (default) | {1/$s_on:.0f} fps | --trace off | {1/$s_off:.0f} fps | cost {($s_on/$s_off - 1)*100:+.1f} % |')"
 
 echo "## cost per frame against particles per swarm (iterations 20, 8 processes, one core)"
@@ -73,7 +73,7 @@ for it in 20 40 80 160; do
 done
 
 echo "## controllers: cost per frame with arbitration (median of $runs; processes on one core)"
-read -r fw sw _ < <(median config/walk.toml)
+read -r fw sw _ < <(median config/paper.toml)
 read -r fc sc _ < <(median config/classical.toml)
 cargo build --release --quiet --workspace
 read -r fd sd _ < <(median config/plugin-demo.toml)

@@ -16,7 +16,7 @@ use iziman::search::pso::{PsoParams, PsoVariant, Swarm, Topology, functions, min
 use rand::RngExt;
 
 fn default_config() -> config::RunConfig {
-    config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/walk.toml")).expect("config/walk.toml")
+    config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/paper.toml")).expect("config/paper.toml")
 }
 
 /// A mid-swing frame of the default walk, as the swarms see it.

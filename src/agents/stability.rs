@@ -120,7 +120,7 @@ mod tests {
 
     #[test]
     fn a_verdict_is_bound_to_the_task_and_the_posture_judged() {
-        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/walk.toml"));
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml"));
         let model = crate::config::load(path).unwrap().model();
         let (pose, ankles) = initial_pose(&model);
         let task = Task {

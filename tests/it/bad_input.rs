@@ -147,7 +147,7 @@ fn values_outside_their_physical_range_are_refused_before_anything_runs() {
 fn an_out_that_cannot_hold_a_run_is_refused_before_the_walk() {
     let dir = tempfile::tempdir().unwrap();
     let run =
-        |out: &std::path::Path| iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process"]);
+        |out: &std::path::Path| iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--in-process"]);
     // A file.
     let file = dir.path().join("a-file");
     std::fs::write(&file, "mine").unwrap();

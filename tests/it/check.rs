@@ -27,7 +27,7 @@ fn findings(dir: &Path) -> (i32, Vec<u64>) {
 fn tampering_is_caught_invariant_by_invariant() {
     let base = tempfile::tempdir().unwrap();
     let clean = base.path().join("clean");
-    run_walk("config/walk.toml", &clean, &[]);
+    run_walk("config/paper.toml", &clean, &[]);
     assert_eq!(findings(&clean), (0, vec![]));
     type Edit = fn(f64) -> f64;
     let cases: [(&str, usize, Edit, u64); 11] = [
@@ -71,7 +71,7 @@ fn variant(base: &Path, clean: &Path, name: &str, edit: impl Fn(&Path)) -> std::
 fn the_run_directory_as_a_whole_is_checked() {
     let base = tempfile::tempdir().unwrap();
     let clean = base.path().join("clean");
-    run_walk("config/walk.toml", &clean, &["--in-process", "--no-plots", "--trace", "off"]);
+    run_walk("config/paper.toml", &clean, &["--in-process", "--no-plots", "--trace", "off"]);
     let edit_csv = |d: &Path, f: &dyn Fn(Vec<String>) -> Vec<String>| {
         let text = std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
         let lines = f(text.lines().map(String::from).collect());
@@ -160,7 +160,7 @@ fn an_unreadable_directory_is_bad_input() {
 fn the_planned_rule_is_checked_for_smoothness_and_swing() {
     let base = tempfile::tempdir().unwrap();
     let clean = base.path().join("clean");
-    run_walk("config/planned.toml", &clean, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    run_walk("config/walk.toml", &clean, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
     assert_eq!(findings(&clean), (0, vec![]));
     // Each limit of invariants 10 and 11, made stricter than the walk meets, is found broken.
     for (field, value, invariant) in [

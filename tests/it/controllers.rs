@@ -163,7 +163,7 @@ fn swapping_in_the_zmp_stability_agent_is_one_line() {
     assert_eq!(dynamic[1]["accepted"], true, "the zmp walk at its own speed: {dynamic}");
     // The static walk of the same walker: accepted slowed down twentyfold, not at its own speed.
     let stat = dir.path().join("static");
-    crate::run_walk("config/walk.toml", &stat, &["--in-process", "-q", "--no-plots"]);
+    crate::run_walk("config/paper.toml", &stat, &["--in-process", "-q", "--no-plots"]);
     let table = zmp(&stat);
     assert_eq!(table[0]["accepted"], true, "{table}");
     assert_eq!(table[1]["accepted"], false, "{table}");

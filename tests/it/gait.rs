@@ -39,7 +39,10 @@ fn shipped_config_walks(name: &str) {
     let s = summary(&out);
     assert_eq!(s["steps"], 10);
     let min_margin = s["gait"]["min_margin_m"].as_f64().unwrap();
-    assert!(s["min_margin_m"].as_f64().unwrap() > min_margin);
+    if s["stability"]["model"] == "static" {
+        // The COM projection inside the polygon; under the planned rule the ZMP is (`check`).
+        assert!(s["min_margin_m"].as_f64().unwrap() > min_margin);
+    }
     let step_length = s["gait"]["step_length_m"].as_f64().unwrap();
     let steps = step_records(&s);
     assert_eq!(steps.len(), 10);
@@ -74,12 +77,18 @@ fn the_human_walk_meets_every_invariant() {
 }
 
 #[test]
+fn the_papers_walks_meet_every_invariant() {
+    shipped_config_walks("paper");
+    shipped_config_walks("paper-human");
+}
+
+#[test]
 fn one_seed_gives_one_gait_and_another_seed_another() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
-    run_walk("config/walk.toml", &a, &["--seed", "7"]);
-    run_walk("config/walk.toml", &b, &["--seed", "7"]);
-    run_walk("config/walk.toml", &c, &["--seed", "8"]);
+    run_walk("config/paper.toml", &a, &["--seed", "7"]);
+    run_walk("config/paper.toml", &b, &["--seed", "7"]);
+    run_walk("config/paper.toml", &c, &["--seed", "8"]);
     let read = |p: &Path| std::fs::read(p.join("trajectory.csv")).unwrap();
     assert_eq!(read(&a), read(&b), "same seed, different bytes");
     assert_ne!(read(&a), read(&c), "another seed, the same gait");
@@ -90,7 +99,7 @@ fn one_seed_gives_one_gait_and_another_seed_another() {
 /// each complete the requested steps with every invariant holding.
 #[test]
 fn twenty_consecutive_seeds_each_complete_the_walk() {
-    let base = config::load(&root().join("config/walk.toml")).unwrap();
+    let base = config::load(&root().join("config/paper.toml")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     for seed in 100..120 {
         let mut cfg = base.clone();
@@ -106,7 +115,7 @@ fn twenty_consecutive_seeds_each_complete_the_walk() {
 
 #[test]
 fn every_committed_frame_was_accepted_and_none_is_a_hold() {
-    let cfg = config::load(&root().join("config/walk.toml")).unwrap();
+    let cfg = config::load(&root().join("config/paper.toml")).unwrap();
     let walk = iziman::runtime::local::run_in_process(&cfg).unwrap();
     assert!(walk.frames.iter().all(|f| f.eval.violation.is_none()));
     assert_eq!(walk.stats.holds, 0);

@@ -17,7 +17,7 @@ fn inspect_reports_every_step_and_the_chrome_export_has_eight_tracks() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap()]);
+    let o = iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap()]);
     assert!(o.status.success());
     let r = inspect_json(&out);
     let steps = r["steps"].as_array().unwrap();

@@ -20,7 +20,7 @@ fn f(r: &std::collections::HashMap<String, String>, k: &str) -> f64 {
 
 #[test]
 fn the_planned_walk_keeps_its_zmp_inside_the_feet_and_is_the_same_in_every_layout() {
-    for (config, height) in [("config/planned.toml", 0.40), ("config/planned-human.toml", 1.75)] {
+    for (config, height) in [("config/walk.toml", 0.40), ("config/human.toml", 1.75)] {
         planned_walk(config, height);
     }
 }
@@ -79,7 +79,7 @@ fn planned_walk(config: &str, height: f64) {
 fn a_step_the_legs_cannot_reach_is_refused_before_the_walk() {
     let base = tempfile::tempdir().unwrap();
     let cfg = base.path().join("far.toml");
-    let text = std::fs::read_to_string(crate::root().join("config/planned.toml")).unwrap();
+    let text = std::fs::read_to_string(crate::root().join("config/walk.toml")).unwrap();
     std::fs::write(&cfg, text.replace("steps = 10", "steps = 10\nstep_length_m = 0.2")).unwrap();
     let out = base.path().join("out");
     let o = iziman(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process"]);

@@ -23,7 +23,7 @@ fn read(dir: &Path, name: &str) -> String {
 fn run_writes_four_plots_that_render_with_their_series() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process"]);
+    let o = iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--in-process"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for name in iziman::tools::plot::PLOTS {
         let svg = read(&out, name);
@@ -50,7 +50,7 @@ fn run_writes_four_plots_that_render_with_their_series() {
 fn a_reference_band_is_drawn_behind_the_joint_curves() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots"]);
+    let o = iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots"]);
     assert!(o.status.success());
     assert!(!out.join("plots").exists(), "--no-plots wrote plots");
     let reference = dir.path().join("normative.csv");

@@ -22,7 +22,11 @@ pub fn bin(name: &str) -> String {
 
 /// A configuration file: the default walk with `extra` TOML appended (tables must come last).
 pub fn config(dir: &Path, name: &str, particles: usize, extra: &str) -> PathBuf {
-    let base = std::fs::read_to_string(root().join("config/walk.toml")).unwrap();
+    let mut base = std::fs::read_to_string(root().join("config/paper.toml")).unwrap();
+    if extra.contains("[stability]") {
+        // The extra table replaces the paper's own.
+        base = base.replace("[stability]\nmodel = \"static\"\n", "");
+    }
     let text = base.replace("particles = 20", &format!("particles = {particles}")) + "\n" + extra;
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
@@ -323,7 +327,7 @@ fn when_restarts_run_out_the_run_fails_and_says_so() {
 fn two_walks_at_once_do_not_see_each_other() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = root().join("config/walk.toml");
+    let cfg = root().join("config/paper.toml");
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let ca = launch(&cfg, &a, &["--seed", "11"]);
     let cb = launch(&cfg, &b, &["--seed", "12"]);
@@ -346,7 +350,7 @@ fn a_lone_iziman_binary_runs_its_agents_as_iziman_agent() {
     let lone = dir.path().join("iziman");
     std::fs::copy(env!("CARGO_BIN_EXE_iziman"), &lone).unwrap();
     let out = dir.path().join("out");
-    let cfg = root().join("config/walk.toml");
+    let cfg = root().join("config/paper.toml");
     let o = Command::new(&lone).args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
@@ -512,7 +516,7 @@ fn two_runs_into_one_directory_are_refused_but_one() {
     let cfg = config(dir.path(), "slow.toml", 200, "");
     // A previous run in the directory: both would be allowed to replace it, one at a time.
     let first =
-        iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots", "--quiet"]);
+        iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots", "--quiet"]);
     assert!(first.status.success());
     let start = || {
         Command::new(env!("CARGO_BIN_EXE_iziman"))

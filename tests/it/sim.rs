@@ -24,7 +24,7 @@ fn sim(dir: &Path, args: &[&str]) -> (i32, serde_json::Value) {
 #[test]
 fn the_model_reproduces_the_plan_and_todays_static_gaits_fall_at_their_own_timing() {
     let base = tempfile::tempdir().unwrap();
-    for config in ["config/walk.toml", "config/human.toml"] {
+    for config in ["config/paper.toml", "config/paper-human.toml"] {
         let dir = base.path().join(Path::new(config).file_stem().unwrap());
         run_walk(config, &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
         let (code, r) = sim(&dir, &[]);
@@ -42,7 +42,7 @@ fn the_model_reproduces_the_plan_and_todays_static_gaits_fall_at_their_own_timin
 fn the_replay_keeps_a_slow_enough_walk_upright() {
     let base = tempfile::tempdir().unwrap();
     let dir = base.path().join("walk");
-    run_walk("config/walk.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    run_walk("config/paper.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
     // Played ten times more slowly the same walk is quasi-static: the servos and the feed-forward
     // carry it, so a fall at 1× is the gait's, not the replay's.
     let (code, r) = sim(&dir, &["--speed", "0.1"]);
@@ -75,7 +75,7 @@ fn bad_replay_options_are_refused() {
 fn both_planned_walkers_stay_upright_at_their_own_timing() {
     let base = tempfile::tempdir().unwrap();
     let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
-    for (config, h) in [("config/planned.toml", 0.40), ("config/planned-human.toml", 1.75)] {
+    for (config, h) in [("config/walk.toml", 0.40), ("config/human.toml", 1.75)] {
         let dir = base.path().join(Path::new(config).file_stem().unwrap());
         run_walk(config, &dir, &quiet);
         let (code, r) = sim(&dir, &[]);
