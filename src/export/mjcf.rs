@@ -103,9 +103,11 @@ pub fn mjcf(w: &Walker, o: &MjcfOptions) -> String {
     let g = GYRATION;
     let s = o.mass_scale;
     let h = w.height;
-    // Contact time constant scaled with the body, as the timestep (default 0.02 s at 1.75 m), but
-    // never below two timesteps.
-    let timeconst = (0.02 * (h / 1.75).sqrt()).max(2.0 * o.timestep);
+    // Contact time constant scaled with the body (2 ms at 1.75 m), never below two timesteps: a
+    // stiff floor. A soft one (20 ms was tried) lets a loaded sole creep: the planned walk's
+    // stance foot slipped 13 % of its length and its pelvis ended 5 % of h off, against 1.6 % and
+    // 0.6 % with this one (docs/PHYSICS.md).
+    let timeconst = (0.002 * (h / 1.75).sqrt()).max(2.0 * o.timestep);
     let mut x = String::new();
     let _ = writeln!(x, "<mujoco model=\"iziman-walker\">");
     let _ = writeln!(x, "  <compiler angle=\"radian\" autolimits=\"true\"/>");

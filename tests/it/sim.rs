@@ -82,10 +82,10 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         assert!(r["model_error_m"].as_f64().unwrap() < 1e-9, "{config}: {r}");
         assert_eq!(code, 0, "{config}: {r}");
         assert_eq!(r["upright"], true, "{config}: {r}");
-        // Measured 13 % and 7 % of a foot length, 5.2 % and 3.5 % of the height (docs/PHYSICS.md);
-        // the issue asks for 1 % and 2 %, which is what is left to do.
-        assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
-        assert!(r["final_pelvis_error_h"].as_f64().unwrap() < 0.1, "{config}: {r}");
+        // Measured 1.5 % of a foot length and 0.6–0.8 % of the height (docs/PHYSICS.md); the
+        // physics issue asks for a slip under 1 %, which is what is left to do.
+        assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.03, "{config}: {r}");
+        assert!(r["final_pelvis_error_h"].as_f64().unwrap() < 0.02, "{config}: {r}");
         assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * h, "{config}: {r}");
     }
 }
