@@ -2,9 +2,13 @@
 //! whole candidate posture; it recomputes the closure, the COM and the support polygon and
 //! accepts the posture or vetoes it with a reason. Nothing it vetoes is ever committed.
 //!
-//! It judges by one of two rules ([`ComRule`]):
-//! - static (GAIT.md section "static stability", the default): the COM projection stays inside
-//!   the support polygon by `min_margin`;
+//! It judges by one of three rules ([`ComRule`]):
+//! - planned (the default, `iziman-zmp`): the walk planned ahead ([`crate::model::plan`]); the
+//!   contract's central-difference ZMP of the frame and of the one before inside the support
+//!   polygon by `min_margin`, joint speeds and accelerations, and how far the posture had to be
+//!   moved onto the plan;
+//! - static (GAIT.md section "static stability", `iziman-stability`): the COM projection stays
+//!   inside the support polygon by `min_margin`;
 //! - `zmp` (`[stability] model = "zmp"`): dynamic stability. Every constraint of the static rule
 //!   but the COM projection holds, and the zero-moment point of the cart-table model
 //!   ([`crate::model::zmp`]) at the walk's own timing — the candidate's COM after the two committed

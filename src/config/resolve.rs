@@ -325,6 +325,14 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
         crate::model::objective::Model::new(walker.clone(), *gait, ComRule::Planned { gravity: st.gravity_m_s2 });
     match model.plan {
         Ok(_) => Ok(()),
+        Err(e) if e.too_long => Err(invalid(
+            "gait.dt_s",
+            gait.dt,
+            format!(
+                "must give a walk of at most {} frames at this speed and step length: {e}",
+                crate::model::plan::MAX_PLAN_FRAMES
+            ),
+        )),
         Err(e) => Err(invalid(
             "gait.step_length_m",
             gait.step_length,

@@ -41,8 +41,9 @@ pub struct ConfigFile {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StabilityConfig {
-    /// `"static"`: the COM projection stays inside the support polygon (GAIT.md); `"zmp"`: the
-    /// zero-moment point of the cart-table model at the walk's own timing does.
+    /// `"planned"` (the default): the walk planned ahead, its zero-moment point on the feet at
+    /// its own timing; `"static"`: the paper's rule, the COM projection inside the support
+    /// polygon (GAIT.md); `"zmp"`: the cart-table ZMP judged frame by frame, without a plan.
     pub model: StabilityModel,
     /// Gravity for the cart-table model, m/s².
     pub gravity_m_s2: f64,
@@ -50,7 +51,7 @@ pub struct StabilityConfig {
 
 impl Default for StabilityConfig {
     fn default() -> Self {
-        Self { model: StabilityModel::Static, gravity_m_s2: 9.81 }
+        Self { model: StabilityModel::Planned, gravity_m_s2: 9.81 }
     }
 }
 

@@ -91,7 +91,7 @@ impl Model {
         let ik_reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
         let plan = match rule {
             ComRule::Static | ComRule::Zmp { .. } => {
-                Err(PlanError { what: "only the planned rule plans ahead".into() })
+                Err(PlanError { what: "only the planned rule plans ahead".into(), too_long: false })
             }
             ComRule::Planned { .. } => {
                 let (pose, ankles) = standing(w, stance_height);

@@ -80,7 +80,12 @@ pub struct PlanFrame {
 pub struct PlanError {
     /// What fails.
     pub what: String,
+    /// The walk is too long to plan (rather than out of the legs' reach).
+    pub too_long: bool,
 }
+
+/// The most frames a planned walk may have (about 80 minutes of walking at 20 ms frames).
+pub const MAX_PLAN_FRAMES: u128 = 250_000;
 
 /// The whole walk, frame by frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -139,6 +144,16 @@ impl Plan {
         reach: f64,
     ) -> Result<Self, PlanError> {
         let timing = Timing::of(gait, com0.z);
+        // Counted before anything is built: a walk of tiny frames or a crawl is refused, not
+        // allocated.
+        let (r, s, d, n) = (timing.rest as u128, timing.single as u128, timing.double as u128, gait.steps as u128);
+        let total = 2 * r + 2 + n * (s + d) + 3 * d;
+        if total > MAX_PLAN_FRAMES {
+            return Err(PlanError {
+                too_long: true,
+                what: format!("the walk would have {total} frames, more than {MAX_PLAN_FRAMES}"),
+            });
+        }
         let mut frames = Vec::new();
         let mut feet = ankles;
         let first = match gait.first_swing {
@@ -312,6 +327,7 @@ fn pelvis_heights(
             let d2 = (hip[0] - a.x).powi(2) + (hip[1] - a.y).powi(2);
             if d2 >= r * r {
                 return Err(PlanError {
+                    too_long: false,
                     what: format!(
                         "the hip cannot reach the ankle planned {:.4} m away horizontally (reach {:.4} m)",
                         d2.sqrt(),
@@ -340,6 +356,7 @@ fn pelvis_heights(
     let lowest = smooth_z.iter().copied().fold(f64::MAX, f64::min);
     if lowest < 0.85 * stance_height {
         return Err(PlanError {
+            too_long: false,
             what: format!(
                 "the legs reach the planned footsteps only with the pelvis at {lowest:.4} m, below 85 % of the stance height {stance_height:.4} m"
             ),

@@ -35,7 +35,12 @@ fn unknown_field() {
 
 #[test]
 fn a_step_longer_than_the_leg_can_reach() {
-    refused(&format!("{WALKER}[gait]\nstep_length_m = 0.3\n"), &["gait.step_length_m", "0.3", "at most"]);
+    // The planned rule (the default) checks its plan; the static rule a pelvis held over the foot.
+    refused(&format!("{WALKER}[gait]\nstep_length_m = 0.3\n"), &["gait.step_length_m", "0.3", "reach"]);
+    refused(
+        &format!("{WALKER}[gait]\nstep_length_m = 0.3\n[stability]\nmodel = \"static\"\n"),
+        &["gait.step_length_m", "0.3", "at most"],
+    );
 }
 
 #[test]
@@ -74,7 +79,11 @@ fn an_unknown_joint_in_launch() {
 
 #[test]
 fn a_stance_too_crouched() {
-    refused(&format!("{WALKER}[gait]\nstance_knee_deg = 60\n"), &["gait.stance_knee_deg", "60", "30 to 45"]);
+    refused(&format!("{WALKER}[gait]\nstance_knee_deg = 60\n"), &["gait.stance_knee_deg", "60", "10 to 45"]);
+    refused(
+        &format!("{WALKER}[gait]\nstance_knee_deg = 60\n[stability]\nmodel = \"static\"\n"),
+        &["gait.stance_knee_deg", "60", "30 to 45"],
+    );
 }
 
 fn controller(fields: &str) -> String {
