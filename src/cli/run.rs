@@ -9,7 +9,7 @@ use crate::agents::registry::builtin_controllers;
 use crate::cli::failure::Failure;
 use crate::config::{self, RunConfig};
 use crate::model::walk::{FrameRecord, Walk, steps_of};
-use crate::rundir::{RunInfo, trajectory_csv, write_incomplete, write_run};
+use crate::rundir::{RunInfo, min_zmp_margin, trajectory_csv, write_incomplete, write_run};
 use crate::runtime::launcher::{self, LaunchError, LaunchOptions};
 use crate::runtime::local::run_in_process_with;
 use crate::runtime::progress::Progress;
@@ -130,11 +130,16 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
 
 /// The one line a finished run prints on stderr.
 fn closing_summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) {
-    let min_margin = walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min);
+    // The margin the rule keeps: the COM's under the static rule, the ZMP's under the others.
+    let (which, min_margin) = if cfg.stability.model == config::StabilityModel::Static {
+        ("min margin", walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min))
+    } else {
+        ("min ZMP margin", min_zmp_margin(walk, &cfg.walker, cfg.gait.dt))
+    };
     let mid = |f: &FrameRecord| 0.5 * (f.eval.body.legs[0].ankle.x + f.eval.body.legs[1].ankle.x);
     let distance = walk.frames.last().map(mid).unwrap_or(0.0) - walk.frames.first().map(mid).unwrap_or(0.0);
     eprintln!(
-        "walked {} steps, {:.3} m, in {} frames ({:.2} s of gait); min margin {:.4} m (limit {:.4} m); {} vetoes; {} restarts; {:.2} s wall, {}",
+        "walked {} steps, {:.3} m, in {} frames ({:.2} s of gait); {which} {:.4} m (limit {:.4} m); {} vetoes; {} restarts; {:.2} s wall, {}",
         walk.steps.len(),
         distance,
         walk.frames.len(),

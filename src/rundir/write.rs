@@ -55,6 +55,17 @@ fn support_polygon_of(f: &FrameRecord, foot_breadth: f64) -> Polygon {
     }
 }
 
+/// The smallest `zmp_margin` of a walk: the contract's ZMP (central difference) in each frame's
+/// support polygon, as `trajectory.csv` writes it.
+pub fn min_zmp_margin(walk: &Walk, walker: &Walker, dt: f64) -> f64 {
+    let coms: Vec<Vec3> = walk.frames.iter().map(|f| f.eval.com).collect();
+    walk.frames
+        .iter()
+        .zip(zmp::central(&coms, dt, zmp::G))
+        .map(|(f, z)| support_polygon_of(f, walker.foot_breadth).margin(z))
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The whole `trajectory.csv` of a walk by this walker with frames `dt` apart.
 pub fn trajectory_csv(walk: &Walk, walker: &Walker, dt: f64) -> String {
     let mut s = String::with_capacity(64 + walk.frames.len() * 1200);
@@ -132,6 +143,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "distance_m": mid(last) - mid(first),
         "mean_step_length_m": mean,
         "min_margin_m": min_margin,
+        "min_zmp_margin_m": min_zmp_margin(walk, &cfg.walker, cfg.gait.dt),
         "vetoes": walk.stats.total_vetoes(),
         "vetoes_by_reason": by_reason,
         "holds": walk.stats.holds,
