@@ -456,9 +456,8 @@ fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Pla
             .frames
             .iter()
             .map(|pf| {
-                let (pose, body, _) =
+                let (_, body, _) =
                     onto_plan_from(w, (pf.root, pf.feet[pf.root.index()], pf.feet[pf.root.other().index()]), pf, guess);
-                let _ = pose;
                 guess = body.pelvis;
                 segment_centres(w, &body)
             })
