@@ -519,25 +519,41 @@ fn accelerations(m: &Model, t: &Task, pose: &Pose, tally: &mut Tally) {
 
 /// The constraints of a searched posture that its projection onto the plan leaves as they are.
 fn search_constraints(m: &Model, pose: &Pose, body: &Body, residual: f64) -> (Option<Violation>, f64) {
-    let w = &m.walker;
-    let mut tally = Tally::default();
-    if !pose.q.iter().flatten().all(|v| v.is_finite()) {
+    if !finite(pose, body) {
         return (Some(Violation { reason: VetoReason::NonFinite, joint: None, value: f64::NAN }), 1e6);
     }
-    if residual > 1e-9 {
-        tally.flag(
-            Violation { reason: VetoReason::KinematicInconsistency, joint: None, value: residual },
-            residual / w.height,
-        );
-    }
+    let mut tally = Tally::default();
+    closure(&m.walker, residual, &mut tally);
     joint_limits(m, pose, &mut tally);
+    ground(&m.walker, body, &mut tally);
+    (tally.first, tally.excess)
+}
+
+/// Every angle and every point is a number.
+fn finite(pose: &Pose, body: &Body) -> bool {
+    let finite3 = |p: &Vec3| p.iter().all(|c| c.is_finite());
+    pose.q.iter().flatten().all(|v| v.is_finite())
+        && finite3(&body.pelvis)
+        && finite3(&body.neck)
+        && body.legs.iter().all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3))
+}
+
+/// Eq. 10's residual: a planted foot the chain does not reach.
+fn closure(w: &Walker, residual: f64, tally: &mut Tally) {
+    if residual > 1e-9 {
+        let v = Violation { reason: VetoReason::KinematicInconsistency, joint: None, value: residual };
+        tally.flag(v, residual / w.height);
+    }
+}
+
+/// No sole point below the ground.
+fn ground(w: &Walker, body: &Body, tally: &mut Tally) {
     for leg in &body.legs {
         let low = leg.heel.z.min(leg.toe.z);
         if low < -1e-9 {
             tally.flag(Violation { reason: VetoReason::GroundPenetration, joint: None, value: low }, -low / w.height);
         }
     }
-    (tally.first, tally.excess)
 }
 
 /// A candidate with its chain closed: both legs' angles and every point, the planted feet flat.
@@ -708,26 +724,13 @@ fn constraints(
     residual: f64,
 ) -> (Option<Violation>, f64) {
     let w = &m.walker;
-    let finite3 = |p: &Vec3| p.iter().all(|c| c.is_finite());
-    let finite = pose.q.iter().flatten().all(|v| v.is_finite())
-        && finite3(&body.pelvis)
-        && finite3(&body.neck)
-        && body.legs.iter().all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3));
-    if !finite {
+    if !finite(pose, body) {
         return (Some(Violation { reason: VetoReason::NonFinite, joint: None, value: f64::NAN }), 1e6);
     }
     let mut tally = Tally::default();
-    if residual > 1e-9 {
-        let v = Violation { reason: VetoReason::KinematicInconsistency, joint: None, value: residual };
-        tally.flag(v, residual / w.height);
-    }
+    closure(w, residual, &mut tally);
     joint_constraints(m, t, pose, &mut tally);
-    for leg in &body.legs {
-        let low = leg.heel.z.min(leg.toe.z);
-        if low < -1e-9 {
-            tally.flag(Violation { reason: VetoReason::GroundPenetration, joint: None, value: low }, -low / w.height);
-        }
-    }
+    ground(w, body, &mut tally);
     let [l, r] = &body.legs;
     let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth) - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
     if gap <= 0.0 {
