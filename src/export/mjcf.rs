@@ -111,8 +111,15 @@ pub fn mjcf(w: &Walker, o: &MjcfOptions) -> String {
     let mut x = String::new();
     let _ = writeln!(x, "<mujoco model=\"iziman-walker\">");
     let _ = writeln!(x, "  <compiler angle=\"radian\" autolimits=\"true\"/>");
-    let _ =
-        writeln!(x, "  <option timestep=\"{}\" gravity=\"0 0 -9.81\" integrator=\"implicitfast\"/>", num(o.timestep));
+    // Elliptic friction cones with frictional impedance 100 × the normal one (as MuJoCo Menagerie's
+    // legged robots set it): at the default ratio of 1 MuJoCo's soft friction lets a loaded sole
+    // creep below its friction limit, here 1.1 % of the foot length per single support, 0.6 %
+    // with these (docs/PHYSICS.md).
+    let _ = writeln!(
+        x,
+        "  <option timestep=\"{}\" gravity=\"0 0 -9.81\" integrator=\"implicitfast\" cone=\"elliptic\" impratio=\"100\"/>",
+        num(o.timestep)
+    );
     let _ = writeln!(x, "  <default>");
     let _ = writeln!(x, "    <joint damping=\"{}\" armature=\"{}\"/>", num(o.kd), num(1e-5 * w.mass * h * h));
     let _ = writeln!(x, "    <position kp=\"{}\"/>", num(o.kp));

@@ -148,7 +148,7 @@ pub fn render(dir: &Path, r: &Value) -> String {
         Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
     };
     format!(
-        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths); ZMP rms {} m from the plan\n",
+        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded; touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n",
         dir.display(),
         r["speed"],
         r["friction"],
@@ -161,6 +161,8 @@ pub fn render(dir: &Path, r: &Value) -> String {
         f("final_pelvis_error_h"),
         f("max_slip_m"),
         f("max_slip_foot_lengths"),
+        f("max_touchdown_error_m"),
+        f("max_touchdown_error_foot_lengths"),
         f("zmp_rms_error_m"),
     )
 }

@@ -19,6 +19,8 @@ import mujoco
 import numpy as np
 
 G = 9.81
+# A sole carries weight when its floor contacts push at least this share of the body's weight.
+LOADED = 0.05
 
 
 def hermite(q, dt):
@@ -134,6 +136,7 @@ def main():
     com_err, zmp_err, energy = [], [], 0.0
     slip_start = [None, None]
     max_slip = 0.0
+    touchdown_err = 0.0
     next_frame = 0
     force = np.zeros(6)
     for s in range(steps + 1):
@@ -168,13 +171,25 @@ def main():
                 cop += force[0] * con.pos[:2]
             if fz > 1e-9 * mass * G:
                 zmp_err.append(float(np.linalg.norm(cop / fz - np.array(plan["zmp"][k]))))
+            # Stance-foot slip: how far a sole's centre travels while it carries weight (at least
+            # LOADED of the body's), from where it first carried it in this support. Where it
+            # first carried it against the plan's sole is the touchdown error, a tracking error.
+            loads = [0.0, 0.0]
+            for c in range(data.ncon):
+                con = data.contact[c]
+                for leg_i in range(2):
+                    if soles[leg_i] in (con.geom1, con.geom2):
+                        mujoco.mj_contactForce(model, data, c, force)
+                        loads[leg_i] += force[0]
             for leg_i in range(2):
                 here = 0.5 * (data.site_xpos[sites[leg_i][0]] + data.site_xpos[sites[leg_i][1]])
-                if support[k][leg_i]:
+                if support[k][leg_i] and loads[leg_i] >= LOADED * mass * G:
                     if slip_start[leg_i] is None:
                         slip_start[leg_i] = here[:2].copy()
+                        planned = 0.5 * (np.array(plan["soles"][k][2 * leg_i]) + np.array(plan["soles"][k][2 * leg_i + 1]))
+                        touchdown_err = max(touchdown_err, float(np.linalg.norm(here[:2] - planned[:2])))
                     max_slip = max(max_slip, float(np.linalg.norm(here[:2] - slip_start[leg_i])))
-                else:
+                elif not support[k][leg_i]:
                     slip_start[leg_i] = None
 
         # Upright: trunk within 30° of upright (the plan's), pelvis above 60 % of its planned height.
@@ -197,6 +212,8 @@ def main():
         "final_pelvis_error_h": float(final / h),
         "max_slip_m": max_slip,
         "max_slip_foot_lengths": max_slip / fl,
+        "max_touchdown_error_m": touchdown_err,
+        "max_touchdown_error_foot_lengths": touchdown_err / fl,
         "zmp_rms_error_m": float(np.sqrt(np.mean(np.square(zmp_err)))) if zmp_err else None,
         "torque_energy": energy,
         "timestep_s": step,

@@ -71,6 +71,13 @@ fn planned_walk(config: &str, height: f64) {
         / (g["double_support_s"].as_f64().unwrap() + g["single_support_s"].as_f64().unwrap());
     assert!((0.1..=0.35).contains(&share), "{share}");
     assert!(ds < r.len() as f64, "some frames are single support");
+    // No lateral sway wider than the stance needs: the COM stays between the two ankles' lines,
+    // and sways at most to the middle of each (its ZMP target is inside the sole's centre line).
+    for (k, x) in r.iter().enumerate() {
+        let (ly, ry, cy) = (f(x, "l_ankle_y"), f(x, "r_ankle_y"), f(x, "com_y"));
+        let inside = (cy - ly.min(ry)).min(ly.max(ry) - cy) / (ly - ry).abs();
+        assert!(inside >= 0.2, "frame {k}: the COM is {inside} of the stance width inside an ankle");
+    }
     let check = iziman(&["check", one.to_str().unwrap()]);
     assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
 }

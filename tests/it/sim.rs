@@ -82,10 +82,15 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         assert!(r["model_error_m"].as_f64().unwrap() < 1e-9, "{config}: {r}");
         assert_eq!(code, 0, "{config}: {r}");
         assert_eq!(r["upright"], true, "{config}: {r}");
-        // Measured 1.5 % of a foot length and 0.6–0.8 % of the height (docs/PHYSICS.md); the
-        // physics issue asks for a slip under 1 %, which is what is left to do.
-        assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.03, "{config}: {r}");
+        // GAIT.md invariant 12: loaded feet slip less than 1 % of the foot length (measured
+        // 0.56–0.70 % over seeds 1–20, the pelvis 0.5–0.8 % of h off: docs/PHYSICS.md).
+        assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.01, "{config}: {r}");
+        assert!(r["max_touchdown_error_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
         assert!(r["final_pelvis_error_h"].as_f64().unwrap() < 0.02, "{config}: {r}");
         assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * h, "{config}: {r}");
     }
+    // The slip measure can fail: on a slippery floor (friction 0.3) the same walk stays upright
+    // but its loaded feet slide (measured 6.8 % of a foot length).
+    let (_, r) = sim(&base.path().join("walk"), &["--friction", "0.3"]);
+    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() > 0.01, "{r}");
 }
