@@ -6,14 +6,14 @@
 //!   signed as another controller;
 //! - `wrong-type`: sends a verdict that accepts everything (only the stability agent's count),
 //!   then a valid command;
-//! - `flood`: sends thousands of messages per request;
+//! - `flood`: sends thousands of messages per request (verdicts, then control messages);
 //! - `silent`: never answers;
 //! - `crash`: aborts at its third request;
 //! - `unstable`: commands moves far beyond the joint speed limit, which the stability agent
 //!   vetoes.
 
 use clap::Parser;
-use iziman::protocol::{Command, Msg};
+use iziman::protocol::{Command, Control, ControlKind, Msg};
 use iziman::runtime::fault::forged_acceptance;
 use iziman::runtime::host::{AgentArgs, AgentPorts, init_agent_tracing, slot_name};
 
@@ -70,8 +70,15 @@ fn main() -> std::process::ExitCode {
                     ports.reply(&Msg::Command(good))
                 }
                 Fault::Flood => {
-                    for _ in 0..3000 {
-                        let _ = ports.reply(&Msg::Verdict(verdict));
+                    // Control messages count toward the flood limit as much as any other: the
+                    // last 2000 are only control messages (a restart of the stability agent,
+                    // which only the coordinator may ask for).
+                    for i in 0..3000 {
+                        let _ = if i < 1000 {
+                            ports.reply(&Msg::Verdict(verdict))
+                        } else {
+                            ports.reply(&Msg::Control(Control::new(ControlKind::Restart, 6, 0)))
+                        };
                     }
                     ports.reply(&Msg::Command(good))
                 }

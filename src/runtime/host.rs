@@ -21,7 +21,7 @@ use crate::model::joint::JointId;
 use crate::protocol::{Control, ControlKind, Msg};
 use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::{
-    CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, publish,
+    CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, Wire, publish,
     publish_unknown,
 };
 
@@ -172,6 +172,18 @@ impl AgentPorts {
     pub fn send_unknown_kind(&mut self) -> Result<(), TransportError> {
         let seq = self.t.next_seq();
         publish_unknown(&self.out, &[&self.coordinator], self.t.slot(), seq)
+    }
+
+    /// Sends `msg` to the coordinator as `wire` makes it from this agent's slot and next sequence
+    /// number, exactly as made (fault injection: a forged sender, a missing seal, an old number).
+    pub fn send_forged(
+        &mut self,
+        msg: &Msg,
+        wire: impl FnOnce(&Pub, usize, u64, &Msg) -> Wire,
+    ) -> Result<(), TransportError> {
+        let seq = self.t.next_seq();
+        let w = wire(&self.out, self.t.slot(), seq, msg);
+        self.out.send_raw(w, &[&self.coordinator])
     }
 
     /// Waits for the next batch of messages; `Ok(None)` when a `Stop` came.

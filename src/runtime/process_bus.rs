@@ -190,7 +190,9 @@ impl ProcessBus {
         while let Some(w) = self.from[from.index()].receive().map_err(transport)? {
             match w.decode() {
                 Some(m) if accept(&m) => return Ok(Some(m)),
-                Some(Msg::Control(_)) => {}
+                // An agent's hello is the launcher's (it reads the same service); any other
+                // control message from an agent is outside the protocol and counts.
+                Some(Msg::Control(c)) if c.kind() == Ok(ControlKind::Hello) => {}
                 _ => {
                     *dropped += 1;
                     if *dropped == 1 {

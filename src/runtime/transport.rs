@@ -16,6 +16,22 @@
 //! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` and under
 //! iceoryx2's root once every process of the run is gone.
 //!
+//! # The hierarchy is enforced here
+//! The prefix is on every agent's command line, so it is no secret. What gates the ports is:
+//! - **The launcher creates every service** ([`Transport::create_services`]) before any agent
+//!   starts; agents only open them. An `out` service admits one publisher (its owner), an `in`
+//!   service two (the coordinator and the launcher): a process that arrives later cannot publish.
+//! - **Every sample is sealed** with the run's key ([`RunKey`], 16 random bytes the launcher
+//!   makes per run and hands each agent on an inherited pipe, never on a command line or in the
+//!   environment): a SipHash-2-4 MAC over the service, the kind, the sender, the sequence
+//!   number and the body.
+//! - **Every inlet admits only its senders**: `out/<s>` only slot `s`, `in/<s>` only the
+//!   coordinator and the launcher (the coordinator's own `in` only the launcher), each with a
+//!   sequence number above the last it admitted from that sender (sequence numbers start at the
+//!   monotonic clock's nanoseconds, so a restarted sender continues above its predecessor). A
+//!   sample that fails any of the three is refused, traced (`message refused`, with why) and
+//!   counted, and never reaches the agent.
+//!
 //! # Wire format
 //! [`Wire`] is `#[repr(C)]`: a kind, the sender's slot, a sequence number and the bytes of one of
 //! the protocol's message structs, copied into the loaned sample as they are (never serialised).
@@ -32,6 +48,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2_bb_system_types::file_name::FileName;
 
+use siphasher::sip128::{Hasher128, SipHasher24};
+use tracing::{info, warn};
 use zerocopy::{FromBytes, IntoBytes};
 
 use crate::protocol::{
@@ -54,7 +72,11 @@ pub const CONTROLLERS: usize = 9;
 /// Limits, the same in every process (a process that asks for more than the creator allowed
 /// cannot open the service). Restarts leave dead ports behind until the next clean-up, hence the
 /// headroom.
-const MAX_PUBLISHERS: usize = 4;
+/// An `out` service's one publisher is its owner; an `in` service's two are the coordinator and
+/// the launcher (the coordinator's own `in` has one, the launcher). A dead publisher's port is freed ([`Transport::cleanup_dead`]) before its
+/// successor starts.
+const OUT_PUBLISHERS: usize = 1;
+const IN_PUBLISHERS: usize = 2;
 const MAX_SUBSCRIBERS: usize = 4;
 const MAX_NODES: usize = 40;
 const MAX_NOTIFIERS: usize = 64;
@@ -99,6 +121,9 @@ pub struct Wire {
     pub from: u32,
     /// The sender's sequence number.
     pub seq: u64,
+    /// The seal: the MAC of the service, kind, sender, sequence number and body under the run's
+    /// key ([`RunKey::seal`]); zero until sealed.
+    pub mac: [u64; 2],
     /// The message's bytes, zero past its end.
     pub body: [u64; BODY_WORDS],
 }
@@ -118,7 +143,7 @@ macro_rules! wire_kinds {
         impl Wire {
             /// Wraps a message.
             pub fn new(from: usize, seq: u64, msg: &Msg) -> Self {
-                let mut w = Self { kind: 0, from: from as u32, seq, body: [0; BODY_WORDS] };
+                let mut w = Self { kind: 0, from: from as u32, seq, mac: [0; 2], body: [0; BODY_WORDS] };
                 let bytes = w.body.as_mut_bytes();
                 w.kind = match msg {
                     $(Msg::$variant(m) => {
@@ -160,6 +185,111 @@ pub fn new_prefix() -> String {
     format!("iziman_{:x}_{:x}_", std::process::id(), nanos & 0xFFFF_FFFF_FFFF)
 }
 
+/// The environment variable naming the inherited file descriptor the run's key is read from.
+pub const KEY_FD_ENV: &str = "IZIMAN_KEY_FD";
+/// The descriptor number the launcher puts the key's pipe on in every agent.
+pub const KEY_FD: i32 = 3;
+
+/// The run's secret: 16 random bytes, made by the launcher for each run and read once by each
+/// agent from an inherited pipe (descriptor [`KEY_FD`], named by [`KEY_FD_ENV`]). It is in no
+/// command line, no environment and no file: a process that knows only the prefix cannot seal a
+/// sample. (A process of the same user that reads another's memory can; nothing short of
+/// separate users stops that.)
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct RunKey([u8; 16]);
+
+impl std::fmt::Debug for RunKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("RunKey(..)")
+    }
+}
+
+impl RunKey {
+    /// A fresh key from the kernel's random source.
+    pub fn fresh() -> Result<Self, TransportError> {
+        use std::io::Read;
+        let mut k = [0u8; 16];
+        std::fs::File::open("/dev/urandom")
+            .and_then(|mut f| f.read_exact(&mut k))
+            .map_err(|e| TransportError { what: "the run's key".into(), detail: format!("/dev/urandom: {e}") })?;
+        Ok(Self(k))
+    }
+
+    /// The key's bytes (the launcher writes them into each agent's pipe).
+    pub fn bytes(&self) -> [u8; 16] {
+        self.0
+    }
+
+    /// The key this agent inherited: read from the descriptor [`KEY_FD_ENV`] names, which is then
+    /// closed.
+    fn inherited() -> Result<Self, TransportError> {
+        use std::io::Read;
+        use std::os::fd::FromRawFd;
+        let missing = |detail: String| TransportError { what: "the run's key".into(), detail };
+        let fd: i32 = std::env::var(KEY_FD_ENV)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .filter(|fd| *fd >= 0)
+            .ok_or_else(|| missing(format!("{KEY_FD_ENV} is not set: agents are started by `iziman run`")))?;
+        // SAFETY: the descriptor was inherited for this purpose and nothing else in this process
+        // uses it; the File owns it from here and closes it.
+        let mut f = unsafe { std::fs::File::from_raw_fd(fd) };
+        let mut k = [0u8; 16];
+        f.read_exact(&mut k).map_err(|e| missing(format!("descriptor {fd}: {e}")))?;
+        Ok(Self(k))
+    }
+
+    /// The MAC of `w` (its `mac` field aside) on the service `channel`.
+    pub fn seal(&self, channel: u32, w: &Wire) -> [u64; 2] {
+        use std::hash::Hasher;
+        let mut h = SipHasher24::new_with_key(&self.0);
+        h.write_u32(channel);
+        h.write_u32(w.kind);
+        h.write_u32(w.from);
+        h.write_u64(w.seq);
+        h.write(w.body.as_bytes());
+        let m = h.finish128();
+        [m.h1, m.h2]
+    }
+}
+
+/// The key of this process's run: the one the launcher installed, or else the inherited one.
+static KEY: std::sync::Mutex<Option<RunKey>> = std::sync::Mutex::new(None);
+
+/// Makes `key` the run's key in this process (the launcher, before it opens its transport).
+pub fn install_key(key: RunKey) {
+    *KEY.lock().unwrap_or_else(|e| e.into_inner()) = Some(key);
+}
+
+fn run_key() -> Result<RunKey, TransportError> {
+    let mut k = KEY.lock().unwrap_or_else(|e| e.into_inner());
+    match *k {
+        Some(key) => Ok(key),
+        None => {
+            let key = RunKey::inherited()?;
+            *k = Some(key);
+            Ok(key)
+        }
+    }
+}
+
+/// The first sequence number of a sender: the monotonic clock in nanoseconds, so that a sender
+/// started later (a restarted agent) always continues above its predecessor.
+pub fn first_seq() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    (ts.tv_sec as u64).saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec as u64)
+}
+
+/// The service a seal is bound to: direction and slot.
+fn channel(name: &str, slot: usize) -> u32 {
+    let dir = if name == "in" { 1 } else { 2 };
+    (dir << 16) | slot as u32
+}
+
 fn config(prefix: &str) -> Result<Config, TransportError> {
     let mut config = Config::default();
     config.global.prefix = tr!(FileName::new(prefix.as_bytes()), format!("prefix {prefix:?}"))?;
@@ -175,6 +305,7 @@ pub struct Transport {
     node: Node<Ipc>,
     slot: usize,
     seq: u64,
+    key: RunKey,
 }
 
 impl std::fmt::Debug for Transport {
@@ -183,8 +314,12 @@ impl std::fmt::Debug for Transport {
     }
 }
 
-/// A publisher of [`Wire`] samples (a process's own `out` service).
-pub type Pub = Publisher<Ipc, Wire, ()>;
+/// A publisher of [`Wire`] samples on one service; it seals what it sends.
+pub struct Pub {
+    publisher: Publisher<Ipc, Wire, ()>,
+    key: RunKey,
+    channel: u32,
+}
 type Sub = Subscriber<Ipc, Wire, ()>;
 /// A notifier of one slot's wake-up.
 pub type Waker = Notifier<Ipc>;
@@ -195,9 +330,38 @@ pub struct Outlet {
     notifier: Notifier<Ipc>,
 }
 
-/// Receives from one slot's `out` service.
+/// Receives from one service, admitting only sealed samples of its senders in order.
 pub struct Inlet {
     subscriber: Sub,
+    key: RunKey,
+    channel: u32,
+    /// The service's name, for traces.
+    service: String,
+    /// Who may write to it, with the last sequence number admitted from each.
+    senders: Vec<(u32, std::cell::Cell<u64>)>,
+    refused: std::cell::Cell<u64>,
+}
+
+/// Why a sample was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refusal {
+    /// Not sealed with the run's key (or altered since).
+    Unsealed,
+    /// Sealed, but its sender may not write to this service.
+    WrongSender,
+    /// A sequence number not above the last one admitted from its sender: a replay.
+    Replayed,
+}
+
+impl Refusal {
+    /// The reason as traced.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Unsealed => "not sealed with the run's key",
+            Self::WrongSender => "a sender that may not write to this service",
+            Self::Replayed => "a replayed or out-of-order sequence number",
+        }
+    }
 }
 
 /// Wakes this process.
@@ -218,7 +382,48 @@ impl Transport {
                 .create::<Ipc>(),
             "node creation"
         )?;
-        Ok(Self { node, slot, seq: 0 })
+        Ok(Self { node, slot, seq: first_seq(), key: run_key()? })
+    }
+
+    /// Creates every service of a run whose agents have these slots (the launcher, before any
+    /// agent starts): `in` and `out` for each agent slot, a wake-up for each slot and the
+    /// launcher. Agents only open them; the services live as long as the returned value.
+    pub fn create_services(&self, agent_slots: &[usize]) -> Result<Services, TransportError> {
+        let mut pubsub = Vec::new();
+        let mut events = Vec::new();
+        for &slot in agent_slots {
+            // The coordinator's own `in` has one writer, the launcher.
+            let inward = if slot == COORDINATOR { 1 } else { IN_PUBLISHERS };
+            for (dir, publishers) in [("in", inward), ("out", OUT_PUBLISHERS)] {
+                let name = format!("iziman/{dir}/{slot}");
+                pubsub.push(tr!(
+                    self.node
+                        .service_builder(&service_name(&name)?)
+                        .publish_subscribe::<Wire>()
+                        .max_publishers(publishers)
+                        .max_subscribers(MAX_SUBSCRIBERS)
+                        .max_nodes(MAX_NODES)
+                        .subscriber_max_buffer_size(BUFFER)
+                        .history_size(0)
+                        .create(),
+                    format!("service {name}")
+                )?);
+            }
+        }
+        for slot in agent_slots.iter().copied().chain([LAUNCHER]) {
+            let name = format!("iziman/ev/{slot}");
+            events.push(tr!(
+                self.node
+                    .service_builder(&service_name(&name)?)
+                    .event()
+                    .max_notifiers(MAX_NOTIFIERS)
+                    .max_listeners(MAX_LISTENERS)
+                    .max_nodes(MAX_NODES)
+                    .create(),
+                format!("service {name}")
+            )?);
+        }
+        Ok(Services { _pubsub: pubsub, _events: events })
     }
 
     /// This process's slot.
@@ -226,52 +431,58 @@ impl Transport {
         self.slot
     }
 
+    /// Opens a service the launcher created (an agent never creates one).
     fn pubsub(
         &self,
         name: &str,
     ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Wire, ()>, TransportError> {
         tr!(
-            self.node
-                .service_builder(&service_name(name)?)
-                .publish_subscribe::<Wire>()
-                .max_publishers(MAX_PUBLISHERS)
-                .max_subscribers(MAX_SUBSCRIBERS)
-                .max_nodes(MAX_NODES)
-                .subscriber_max_buffer_size(BUFFER)
-                .history_size(0)
-                .open_or_create(),
+            self.node.service_builder(&service_name(name)?).publish_subscribe::<Wire>().open(),
             format!("service {name}")
         )
     }
 
     fn event(&self, slot: usize) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
         let name = format!("iziman/ev/{slot}");
-        tr!(
-            self.node
-                .service_builder(&service_name(&name)?)
-                .event()
-                .max_notifiers(MAX_NOTIFIERS)
-                .max_listeners(MAX_LISTENERS)
-                .max_nodes(MAX_NODES)
-                .open_or_create(),
-            format!("service {name}")
-        )
+        tr!(self.node.service_builder(&service_name(&name)?).event().open(), format!("service {name}"))
+    }
+
+    /// A publisher on `iziman/<dir>/<slot>` (`dir` is `in` or `out`). Agents use [`Self::outlet`]
+    /// and [`Self::own_outlet`]; any process of the user could ask for another (the rogue-process
+    /// test does): the services' publisher limits and the inlets' seals decide what comes of it.
+    pub fn publisher(&self, dir: &str, slot: usize) -> Result<Pub, TransportError> {
+        let name = format!("iziman/{dir}/{slot}");
+        let publisher = tr!(self.pubsub(&name)?.publisher_builder().create(), format!("publisher on {name}"))?;
+        Ok(Pub { publisher, key: self.key, channel: channel(dir, slot) })
+    }
+
+    /// A subscriber on `iziman/<dir>/<slot>` that admits `senders`.
+    fn subscriber(&self, dir: &str, slot: usize, senders: &[usize]) -> Result<Inlet, TransportError> {
+        let name = format!("iziman/{dir}/{slot}");
+        let subscriber = tr!(
+            self.pubsub(&name)?.subscriber_builder().buffer_size(BUFFER).create(),
+            format!("subscriber on {name}")
+        )?;
+        Ok(Inlet {
+            subscriber,
+            key: self.key,
+            channel: channel(dir, slot),
+            service: name,
+            senders: senders.iter().map(|&s| (s as u32, std::cell::Cell::new(0))).collect(),
+            refused: std::cell::Cell::new(0),
+        })
     }
 
     /// A sender to `slot`: its `in` service (for agent slots) and its wake-up.
     pub fn outlet(&self, slot: usize) -> Result<Outlet, TransportError> {
-        let publisher = if slot != LAUNCHER {
-            Some(tr!(self.pubsub(&format!("iziman/in/{slot}"))?.publisher_builder().create(), "publisher")?)
-        } else {
-            None
-        };
+        let publisher = if slot != LAUNCHER { Some(self.publisher("in", slot)?) } else { None };
         let notifier = tr!(self.event(slot)?.notifier_builder().create(), "notifier")?;
         Ok(Outlet { publisher, notifier })
     }
 
-    /// This process's own `out` publisher; `wake` are the slots to notify after each send.
+    /// This process's own `out` publisher.
     pub fn own_outlet(&self) -> Result<Pub, TransportError> {
-        tr!(self.pubsub(&format!("iziman/out/{}", self.slot))?.publisher_builder().create(), "publisher")
+        self.publisher("out", self.slot)
     }
 
     /// A notifier of `slot`'s wake-up.
@@ -279,22 +490,16 @@ impl Transport {
         tr!(self.event(slot)?.notifier_builder().create(), "notifier")
     }
 
-    /// A receiver of `slot`'s `out` service.
+    /// A receiver of `slot`'s `out` service: only `slot` may write there.
     pub fn inlet(&self, slot: usize) -> Result<Inlet, TransportError> {
-        let s = tr!(
-            self.pubsub(&format!("iziman/out/{slot}"))?.subscriber_builder().buffer_size(BUFFER).create(),
-            "subscriber"
-        )?;
-        Ok(Inlet { subscriber: s })
+        self.subscriber("out", slot, &[slot])
     }
 
-    /// A receiver of this process's own `in` service.
+    /// A receiver of this process's own `in` service: the coordinator and the launcher write
+    /// there (the coordinator's own, only the launcher).
     pub fn own_inlet(&self) -> Result<Inlet, TransportError> {
-        let s = tr!(
-            self.pubsub(&format!("iziman/in/{}", self.slot))?.subscriber_builder().buffer_size(BUFFER).create(),
-            "subscriber"
-        )?;
-        Ok(Inlet { subscriber: s })
+        let senders: &[usize] = if self.slot == COORDINATOR { &[LAUNCHER] } else { &[COORDINATOR, LAUNCHER] };
+        self.subscriber("in", self.slot, senders)
     }
 
     /// This process's wake-up listener.
@@ -314,19 +519,33 @@ impl Transport {
     }
 }
 
-/// Publishes a sample of an unknown kind (fault injection: receivers must drop it).
+impl Pub {
+    /// `w` sealed for this publisher's service.
+    pub fn seal(&self, mut w: Wire) -> Wire {
+        w.mac = self.key.seal(self.channel, &w);
+        w
+    }
+
+    /// Sends `w` exactly as it is (sealed or not) and wakes every notifier: fault injection and
+    /// the tests of the seal; everything else goes through [`publish`].
+    pub fn send_raw(&self, w: Wire, wake: &[&Notifier<Ipc>]) -> Result<(), TransportError> {
+        let sample = tr!(self.publisher.loan_uninit(), "loan")?;
+        tr!(sample.write_payload(w).send(), "send")?;
+        for n in wake {
+            tr!(n.notify(), "notify")?;
+        }
+        Ok(())
+    }
+}
+
+/// Publishes a sealed sample of an unknown kind (fault injection: receivers must drop it).
 pub fn publish_unknown(publisher: &Pub, wake: &[&Notifier<Ipc>], from: usize, seq: u64) -> Result<(), TransportError> {
     let mut w = Wire::new(from, seq, &Msg::Control(Control::new(ControlKind::Stop, 0, 0)));
     w.kind = 0xDEAD;
-    let sample = tr!(publisher.loan_uninit(), "loan")?;
-    tr!(sample.write_payload(w).send(), "send")?;
-    for n in wake {
-        tr!(n.notify(), "notify")?;
-    }
-    Ok(())
+    publisher.send_raw(publisher.seal(w), wake)
 }
 
-/// Publishes `msg` with `publisher` as `from`, then wakes every notifier.
+/// Publishes `msg` with `publisher` as `from`, sealed, then wakes every notifier.
 pub fn publish(
     publisher: &Pub,
     wake: &[&Notifier<Ipc>],
@@ -334,12 +553,7 @@ pub fn publish(
     seq: u64,
     msg: &Msg,
 ) -> Result<(), TransportError> {
-    let sample = tr!(publisher.loan_uninit(), "loan")?;
-    tr!(sample.write_payload(Wire::new(from, seq, msg)).send(), "send")?;
-    for n in wake {
-        tr!(n.notify(), "notify")?;
-    }
-    Ok(())
+    publisher.send_raw(publisher.seal(Wire::new(from, seq, msg)), wake)
 }
 
 impl Outlet {
@@ -366,11 +580,58 @@ impl Outlet {
     }
 }
 
+/// Refusals of one inlet traced one by one; past this, every thousandth.
+const TRACED_REFUSALS: u64 = 100;
+
 impl Inlet {
-    /// The next sample, if any.
+    /// The next admitted sample, if any: sealed with the run's key on this service, from one of
+    /// its senders, with a sequence number above the last admitted from that sender. Anything
+    /// else is refused ([`Inlet::refused`]) and traced.
     pub fn receive(&self) -> Result<Option<Wire>, TransportError> {
-        Ok(tr!(self.subscriber.receive(), "receive")?.map(|s| *s))
+        loop {
+            let Some(sample) = tr!(self.subscriber.receive(), "receive")? else { return Ok(None) };
+            let w = *sample;
+            match self.admit(&w) {
+                Ok(()) => return Ok(Some(w)),
+                Err(why) => self.refuse(&w, why),
+            }
+        }
     }
+
+    fn admit(&self, w: &Wire) -> Result<(), Refusal> {
+        if self.key.seal(self.channel, w) != w.mac {
+            return Err(Refusal::Unsealed);
+        }
+        let (_, last) = self.senders.iter().find(|(s, _)| *s == w.from).ok_or(Refusal::WrongSender)?;
+        if w.seq <= last.get() {
+            return Err(Refusal::Replayed);
+        }
+        last.set(w.seq);
+        Ok(())
+    }
+
+    fn refuse(&self, w: &Wire, why: Refusal) {
+        let n = self.refused.get() + 1;
+        self.refused.set(n);
+        let (service, reason) = (self.service.as_str(), why.name());
+        if n == 1 {
+            warn!(target: "iziman::hierarchy", service, from = w.from, kind = w.kind, reason, refused = n, "message refused");
+        } else if n <= TRACED_REFUSALS || n.is_multiple_of(1000) {
+            info!(target: "iziman::hierarchy", service, from = w.from, kind = w.kind, reason, refused = n, "message refused");
+        }
+    }
+
+    /// How many samples this inlet refused.
+    pub fn refused(&self) -> u64 {
+        self.refused.get()
+    }
+}
+
+/// The services of a run, created by the launcher; they go when this is dropped (and every
+/// port on them is closed).
+pub struct Services {
+    _pubsub: Vec<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Wire, ()>>,
+    _events: Vec<iceoryx2::service::port_factory::event::PortFactory<Ipc>>,
 }
 
 impl Wakeup {
@@ -588,6 +849,47 @@ mod tests {
             w.body.copy_from_slice(&words);
             prop_assert_eq!(w.decode().is_some(), (1..=10).contains(&kind));
         }
+    }
+
+    /// An inlet admits only sealed samples of its own senders, each once and in order; the rest
+    /// it refuses and counts. A second publisher on a service with one is refused by iceoryx2.
+    #[test]
+    fn an_inlet_admits_only_sealed_samples_of_its_senders_in_order() {
+        let prefix = format!("{}seal_", new_prefix());
+        install_key(RunKey::fresh().unwrap());
+        let t = Transport::new(&prefix, LAUNCHER, "seal-test").unwrap();
+        let services = t.create_services(&[2]).unwrap();
+        let owner = Transport::new(&prefix, 2, "owner").unwrap();
+        let (out, inlet) = (owner.own_outlet().unwrap(), t.inlet(2).unwrap());
+        assert!(t.publisher("out", 2).is_err(), "a second publisher on an `out` service");
+        let msg = Msg::Control(Control::new(ControlKind::Hello, 2, 0));
+        let sealed = out.seal(Wire::new(2, 10, &msg));
+        let foreign = {
+            let mut w = Wire::new(2, 12, &msg);
+            w.mac = RunKey([7; 16]).seal(out.channel, &w);
+            w
+        };
+        for w in [
+            Wire::new(2, 11, &msg),           // no seal
+            foreign,                          // another key's seal
+            out.seal(Wire::new(3, 13, &msg)), // another slot
+            {
+                let mut w = out.seal(Wire::new(2, 14, &msg));
+                w.body[0] ^= 1; // altered after sealing
+                w
+            },
+            sealed,
+        ] {
+            out.send_raw(w, &[]).unwrap();
+        }
+        out.send_raw(sealed, &[]).unwrap(); // replayed
+        out.send_raw(out.seal(Wire::new(2, 9, &msg)), &[]).unwrap(); // older
+        let got = inlet.receive().unwrap().expect("the sealed sample");
+        assert_eq!((got.from, got.seq, got.decode()), (2, 10, Some(msg)));
+        assert!(inlet.receive().unwrap().is_none());
+        assert_eq!(inlet.refused(), 6);
+        drop((out, inlet, owner, services, t));
+        cleanup_prefix(&prefix);
     }
 
     #[test]

@@ -213,7 +213,8 @@ impl Report {
             | "a non-finite best was dropped"
             | "an unknown message kind was dropped" => self.rejected.push(json!({"t": l.t, "by": l.role,
                 "what": l.message, "agent": l.fields.get("agent"), "kind": l.fields.get("kind"),
-                "error": l.fields.get("error")})),
+                "error": l.fields.get("error"), "service": l.fields.get("service"), "from": l.fields.get("from"),
+                "reason": l.fields.get("reason").or(l.fields.get("why"))})),
             "deadline missed; asking for a restart" => {
                 self.deadlines.push(json!({"t": l.t, "agent": l.fields.get("agent")}))
             }
@@ -383,14 +384,14 @@ pub fn render(r: &Value) -> String {
     let _ = writeln!(s, "deadline misses: {}", r["deadline_misses"].as_array().map(Vec::len).unwrap_or(0));
     let _ = writeln!(s, "rejected messages: {}", r["rejected_messages"].as_array().map(Vec::len).unwrap_or(0));
     for x in r["rejected_messages"].as_array().into_iter().flatten().take(20) {
-        let _ = writeln!(
-            s,
-            "  {} by {} (agent {}, kind {})",
-            x["what"].as_str().unwrap_or("?"),
-            x["by"].as_str().unwrap_or("?"),
-            x["agent"],
-            x["kind"]
-        );
+        let mut line = format!("  {} by {}", x["what"].as_str().unwrap_or("?"), x["by"].as_str().unwrap_or("?"));
+        for k in ["agent", "service", "from", "kind", "reason"] {
+            if !x[k].is_null() {
+                let v = x[k].as_str().map(String::from).unwrap_or_else(|| x[k].to_string());
+                line.push_str(&format!(", {k} {v}"));
+            }
+        }
+        let _ = writeln!(s, "{line}");
     }
     s
 }

@@ -306,6 +306,22 @@ fn messages_outside_the_hierarchy_are_dropped() {
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rejected = r["rejected_messages"].as_array().unwrap();
     assert!(rejected.iter().any(|m| m["agent"] == "swarm-r_knee"), "inspect does not list the rejected messages");
+    // Its second hello was refused: it was not restarted, so no frame was searched again.
+    assert!(
+        rejected.iter().any(|m| m["by"] == "launcher"
+            && m["agent"] == "swarm-r_knee"
+            && m["reason"] == "a hello from an agent that was not started again"),
+        "inspect does not list the second hello: {rejected:?}"
+    );
+    // The poisoned replies the transport refused, each for its reason, on the swarm's service.
+    for reason in ["not sealed with the run's key", "a sender that may not write to this service", "a replayed"] {
+        assert!(
+            rejected.iter().any(|m| m["what"] == "message refused"
+                && m["service"] == "iziman/out/4"
+                && m["reason"].as_str().is_some_and(|r| r.starts_with(reason))),
+            "inspect does not list a refusal for {reason:?}: {rejected:?}"
+        );
+    }
 }
 
 #[test]
@@ -544,4 +560,46 @@ fn two_runs_into_one_directory_are_refused_but_one() {
     assert!(!left.iter().any(|n| n.to_string_lossy().contains("iziman-lock")), "{left:?}");
     let check = iziman(&["check", out.to_str().unwrap()]);
     assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
+}
+
+/// The run's prefix, read from an agent's command line (where any process can read it).
+fn prefix_of(agents: &[(u32, String)]) -> String {
+    let cmd = &agents[0].1;
+    let rest = &cmd[cmd.find("--prefix ").expect("an agent names its prefix") + "--prefix ".len()..];
+    rest.split(' ').next().unwrap().to_string()
+}
+
+#[test]
+fn a_rogue_process_that_knows_the_prefix_changes_nothing() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 300, "");
+    let reference = in_process_reference(&cfg, dir.path());
+    let out = dir.path().join("attacked");
+    let child = launch(&cfg, &out, &[]);
+    let agents = wait_for_agents(child.id());
+    let prefix = prefix_of(&agents);
+    // Once every agent holds its ports (the walk has started), the rogue tries every service.
+    let ready = out.join("trace/launcher.jsonl");
+    let until = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(&ready).unwrap_or_default().contains("every agent is ready") {
+        assert!(Instant::now() < until, "the walk did not start");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let rogue =
+        Command::new(bin("iziman-fault-rogue")).args(["--prefix", &prefix, "--for-ms", "1500"]).output().unwrap();
+    assert!(rogue.status.success(), "{}", String::from_utf8_lossy(&rogue.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&rogue.stdout).unwrap();
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    // It could open the services and wake every agent, but publish on none of them: each has
+    // its owners' publishers and no room for another.
+    assert_eq!(report["opened"], true, "{report}");
+    assert_eq!(report["publishers"], 0, "{report}");
+    assert!(report["publishers_refused"].as_u64().unwrap() >= 16, "{report}");
+    assert!(report["wakeups"].as_u64().unwrap() > 0, "{report}");
+    assert!(trajectory(&out) == reference, "the rogue changed the walk");
+    let s = summary(&out);
+    assert_eq!(s["restarts"], 0);
+    assert_clean(&agents, &prefix);
 }

@@ -13,7 +13,7 @@ use crate::model::joint::JointId;
 use crate::rundir::AgentProcess;
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
-use crate::runtime::transport::{CONTROLLERS, COORDINATOR, LAUNCHER};
+use crate::runtime::transport::{CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, RunKey};
 
 /// A child process exited: its slot and which start of that slot it was.
 pub(super) struct Exit {
@@ -27,6 +27,8 @@ pub(super) struct Children {
     cpu: Option<usize>,
     /// By slot (the launcher's own slot stays empty).
     pub pids: Vec<Option<u32>>,
+    /// The process descriptor of each slot's current process, if the kernel gives one.
+    pidfds: Vec<Option<std::os::fd::OwnedFd>>,
     generation: Vec<u32>,
     /// Controllers stopped for good after too many failures.
     pub disabled: Vec<bool>,
@@ -35,14 +37,34 @@ pub(super) struct Children {
     pub alive: usize,
     /// Every process started, in start order (peak memory read at the end of the run).
     pub started: Vec<AgentProcess>,
+    /// The run's key, written into each agent's key pipe.
+    key: RunKey,
 }
 
-/// Sends `sig` to `pid`.
-pub(super) fn signal(pid: u32, sig: i32) {
-    // SAFETY: kill(2) has no memory-safety preconditions; a stale pid is at worst ESRCH.
-    unsafe {
-        libc::kill(pid as i32, sig);
+/// A pipe holding the run's key, its read end for an agent to inherit.
+fn key_pipe(key: &RunKey) -> std::io::Result<std::os::fd::OwnedFd> {
+    use std::io::Write;
+    use std::os::fd::FromRawFd;
+    let mut fds = [0i32; 2];
+    // SAFETY: pipe2 writes two descriptors into the array it is given.
+    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
+        return Err(std::io::Error::last_os_error());
     }
+    // SAFETY: both descriptors were just made and are owned by nothing else.
+    let (read, write) = unsafe { (std::os::fd::OwnedFd::from_raw_fd(fds[0]), std::fs::File::from_raw_fd(fds[1])) };
+    // 16 bytes fit in any pipe's buffer: this never blocks. The write end closes here.
+    (&write).write_all(&key.bytes())?;
+    Ok(read)
+}
+
+/// A process descriptor of `pid` (`pidfd_open`): it names that process and no other, even once
+/// its pid is reused. `None` where the kernel has none (before Linux 5.3).
+fn pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
+    use std::os::fd::FromRawFd;
+    // SAFETY: pidfd_open takes a pid and flags and returns a new descriptor or -1.
+    let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::c_int, 0) };
+    // SAFETY: a descriptor the kernel just made for this process, owned by nothing else.
+    (fd >= 0).then(|| unsafe { std::os::fd::OwnedFd::from_raw_fd(fd as i32) })
 }
 
 /// Every agent slot of a run: the built-in agents, then the controllers.
@@ -93,7 +115,7 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
 
 impl Children {
     /// No process yet; every agent will be pinned to the launcher's core under `Pinning::OneCore`.
-    pub fn new(cfg: &RunConfig, exits: mpsc::UnboundedSender<Exit>) -> Self {
+    pub fn new(cfg: &RunConfig, exits: mpsc::UnboundedSender<Exit>, key: RunKey) -> Self {
         let cpu = match cfg.launch.pin {
             // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
             Pinning::OneCore => usize::try_from(unsafe { libc::sched_getcpu() }).ok(),
@@ -103,11 +125,13 @@ impl Children {
         Self {
             cpu,
             pids: vec![None; n],
+            pidfds: (0..n).map(|_| None).collect(),
             generation: vec![0; n],
             disabled: vec![false; n],
             exits,
             alive: 0,
             started: Vec::new(),
+            key,
         }
     }
 
@@ -117,8 +141,45 @@ impl Children {
         let current = self.generation[e.slot] == e.generation;
         if current {
             self.pids[e.slot] = None;
+            self.pidfds[e.slot] = None;
         }
         current
+    }
+
+    /// Sends `sig` to the process group of `slot`'s agent (every agent leads its own, so a
+    /// launch program that is a script takes its children along), and forgets the slot's process
+    /// when `forget`. Only while the agent is this launcher's unreaped child: its pid (and so its
+    /// group's id) cannot have been reused then. Where the kernel gives a process descriptor, that
+    /// is checked first; without one, the slot is cleared the moment its exit is seen.
+    pub fn signal(&mut self, slot: usize, sig: i32, forget: bool) {
+        let Some(pid) = self.pids[slot] else { return };
+        let ours = match &self.pidfds[slot] {
+            Some(fd) => {
+                use std::os::fd::AsRawFd;
+                // SAFETY: pidfd_send_signal with signal 0 only checks the process still exists
+                // (a zombie does: not yet reaped).
+                unsafe {
+                    libc::syscall(
+                        libc::SYS_pidfd_send_signal,
+                        fd.as_raw_fd(),
+                        0,
+                        std::ptr::null::<libc::siginfo_t>(),
+                        0,
+                    ) == 0
+                }
+            }
+            None => true,
+        };
+        if ours {
+            // SAFETY: kill(2) on a process group whose leader is our unreaped child.
+            unsafe {
+                libc::kill(-(pid as i32), sig);
+            }
+        }
+        if forget {
+            self.pids[slot] = None;
+            self.pidfds[slot] = None;
+        }
     }
 
     /// Peak resident memory (kB) of every agent still alive, read before it goes.
@@ -134,10 +195,13 @@ impl Children {
         prefix: &str,
         slot: usize,
     ) -> Result<(), LaunchError> {
+        use std::os::fd::AsRawFd;
         let (program, args) = command(cfg, opts, prefix, slot);
+        let spawn_error = |error| LaunchError::Spawn { program: program.display().to_string(), error };
+        let pipe = key_pipe(&self.key).map_err(spawn_error)?;
         let mut cmd = tokio::process::Command::new(&program);
-        cmd.args(&args).stdin(std::process::Stdio::null()).kill_on_drop(true);
-        let (cpu, launcher) = (self.cpu, std::process::id());
+        cmd.args(&args).stdin(std::process::Stdio::null()).env(KEY_FD_ENV, KEY_FD.to_string()).kill_on_drop(true);
+        let (cpu, launcher, key_fd) = (self.cpu, std::process::id(), pipe.as_raw_fd());
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
@@ -157,14 +221,21 @@ impl Children {
                 if libc::getppid() as u32 != launcher {
                     libc::_exit(1);
                 }
+                // The key's pipe on its agreed descriptor, kept open across exec (dup2 clears
+                // close-on-exec, but not when the descriptor already is that number).
+                if libc::dup2(key_fd, KEY_FD) < 0 || libc::fcntl(KEY_FD, libc::F_SETFD, 0) < 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
                 Ok(())
             });
         }
-        let mut child =
-            cmd.spawn().map_err(|error| LaunchError::Spawn { program: program.display().to_string(), error })?;
+        let spawned = cmd.spawn();
+        drop(pipe);
+        let mut child = spawned.map_err(spawn_error)?;
         let pid = child.id().unwrap_or(0);
         self.generation[slot] += 1;
         self.pids[slot] = Some(pid);
+        self.pidfds[slot] = pidfd(pid);
         self.alive += 1;
         let command =
             std::iter::once(program.display().to_string()).chain(args.iter().cloned()).collect::<Vec<_>>().join(" ");

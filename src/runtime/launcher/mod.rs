@@ -35,9 +35,9 @@ use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg};
 use crate::rundir::AgentProcess;
 use crate::runtime::signals;
-use crate::runtime::transport::{self, LAUNCHER, Transport};
+use crate::runtime::transport::{self, LAUNCHER, RunKey, Transport};
 
-use children::{Children, Exit, signal};
+use children::{Children, Exit};
 pub use children::{check_programs, exe_dir, slots};
 pub use options::{LaunchError, LaunchFailure, LaunchOptions, LaunchOutcome};
 use supervisor::{Ports, SIGNAL_TICK, Supervisor};
@@ -78,12 +78,20 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
 
 async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Result<LaunchOutcome, LaunchFailure> {
     let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
-    let mut children = Children::new(cfg, exit_tx);
-    let opened = Transport::new(prefix, LAUNCHER, "launcher").and_then(|t| Ports::open(&t, cfg).map(|p| (t, p)));
-    let (t, ports) = match opened {
-        Ok(tp) => tp,
+    // The run's key, made here and handed to each agent on an inherited pipe; the launcher
+    // creates every service before any agent starts (agents only open them).
+    let opened = RunKey::fresh().and_then(|key| {
+        transport::install_key(key);
+        let t = Transport::new(prefix, LAUNCHER, "launcher")?;
+        let services = t.create_services(&slots(cfg))?;
+        let ports = Ports::open(&t, cfg)?;
+        Ok((key, t, services, ports))
+    });
+    let (key, t, services, ports) = match opened {
+        Ok(x) => x,
         Err(e) => return Err(LaunchFailure { error: e.into(), journal: Vec::new(), prefix: prefix.into() }),
     };
+    let mut children = Children::new(cfg, exit_tx, key);
     let mut bridge = WakeBridge::start(prefix);
     let mut sup = Supervisor::new(cfg, opts, prefix, &t, ports);
     let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes).await;
@@ -93,6 +101,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     bridge.stop();
     let (journal, walk_s) = (std::mem::take(&mut sup.journal), sup.walk_s);
     drop(sup);
+    drop(services);
     drop(t);
     match outcome {
         Ok(restarts) => {
@@ -126,8 +135,8 @@ async fn stop_ladder(
     }
     for sig in [None, Some(libc::SIGTERM), Some(libc::SIGKILL)] {
         if let Some(sig) = sig {
-            for pid in children.pids.iter().flatten() {
-                signal(*pid, sig);
+            for slot in 0..children.pids.len() {
+                children.signal(slot, sig, false);
             }
         }
         // A second Ctrl-C (or SIGTERM) during the stop skips what is left of each grace.

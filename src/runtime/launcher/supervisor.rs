@@ -10,7 +10,7 @@ use tracing::{info, warn};
 use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg, Record};
 use crate::runtime::host::{controller_index, role_name};
-use crate::runtime::launcher::children::{Children, Exit, signal, slots};
+use crate::runtime::launcher::children::{Children, Exit, slots};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::progress::Progress;
 use crate::runtime::signals;
@@ -71,6 +71,8 @@ pub(super) struct Supervisor<'a> {
     started: bool,
     walk_start: Instant,
     progress: Progress,
+    /// Messages outside the hierarchy dropped.
+    dropped: u64,
 }
 
 impl<'a> Supervisor<'a> {
@@ -93,6 +95,7 @@ impl<'a> Supervisor<'a> {
             started: false,
             walk_start: Instant::now(),
             progress: Progress::new(cfg.gait.steps, opts.progress),
+            dropped: 0,
         }
     }
 
@@ -172,9 +175,7 @@ impl<'a> Supervisor<'a> {
         if exhausted && controller_index(slot).is_none() {
             return Err(LaunchError::RestartsExhausted { agent: role_name(cfg, slot), restarts: self.restarts.len() });
         }
-        if let Some(pid) = children.pids[slot].take() {
-            signal(pid, libc::SIGKILL);
-        }
+        children.signal(slot, libc::SIGKILL, true);
         if exhausted {
             let (agent, restarts) = (role_name(cfg, slot), cfg.launch.max_restarts);
             warn!(target: "iziman::controller", agent, why, restarts, "controller disabled");
@@ -199,7 +200,7 @@ impl<'a> Supervisor<'a> {
             None => None,
         } {
             let Some(msg) = w.decode() else {
-                warn!(agent = role_name(self.cfg, slot), kind = w.kind, "an unknown message kind was dropped");
+                self.outside(slot, "an unknown message kind");
                 continue;
             };
             match msg {
@@ -209,6 +210,7 @@ impl<'a> Supervisor<'a> {
                     }
                 }
                 Msg::Record(r) if slot == COORDINATOR => self.record(r)?,
+                Msg::Record(_) => self.outside(slot, "a journal record from an agent other than the coordinator"),
                 // Replies meant for the coordinator: not the launcher's business.
                 _ => {}
             }
@@ -249,7 +251,7 @@ impl<'a> Supervisor<'a> {
             Ok(ControlKind::Failed) if slot == COORDINATOR => {
                 return Err(LaunchError::WalkFailed { code: c.code, frames: c.value });
             }
-            _ => {}
+            _ => self.outside(slot, "a control message the launcher does not take from this agent"),
         }
         Ok(None)
     }
@@ -258,6 +260,13 @@ impl<'a> Supervisor<'a> {
     /// started with the journal to replay; any other restarted agent is announced to the
     /// coordinator.
     fn hello(&mut self, slot: usize) -> Result<(), LaunchError> {
+        // Only a process this launcher started (or restarted) and has not heard from says hello:
+        // another one (an agent reopening its ports) would make the coordinator search a frame
+        // again without spending any restart budget.
+        if self.awaiting[slot].is_none() {
+            self.outside(slot, "a hello from an agent that was not started again");
+            return Ok(());
+        }
         self.awaiting[slot] = None;
         if !self.started && self.awaiting.iter().all(Option::is_none) {
             self.started = true;
@@ -271,6 +280,18 @@ impl<'a> Supervisor<'a> {
             self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Restarted, slot as u8, 0)))?;
         }
         Ok(())
+    }
+
+    /// A message outside the hierarchy from `slot`: dropped, traced and counted.
+    fn outside(&mut self, slot: usize, why: &str) {
+        self.dropped += 1;
+        let (agent, dropped) = (role_name(self.cfg, slot), self.dropped);
+        // Traced one by one up to a hundred, then every thousandth (a flood stays readable).
+        if dropped == 1 {
+            warn!(target: "iziman::hierarchy", agent, why, dropped, "message outside the protocol dropped");
+        } else if dropped <= 100 || dropped.is_multiple_of(1000) {
+            info!(target: "iziman::hierarchy", agent, why, dropped, "message outside the protocol dropped");
+        }
     }
 
     /// A committed frame from the coordinator, appended to the journal in order.
