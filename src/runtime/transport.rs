@@ -396,15 +396,21 @@ impl Transport {
             let inward = if slot == COORDINATOR { 1 } else { IN_PUBLISHERS };
             for (dir, publishers) in [("in", inward), ("out", OUT_PUBLISHERS)] {
                 let name = format!("iziman/{dir}/{slot}");
+                // The coordinator's `out` carries the journal: its one reader is the launcher, and
+                // it never overflows — a full buffer (the launcher paused) makes the coordinator
+                // wait until there is room (iceoryx2's default back-pressure, retry until
+                // delivered) instead of overwriting a record.
+                let journal = dir == "out" && slot == COORDINATOR;
                 pubsub.push(tr!(
                     self.node
                         .service_builder(&service_name(&name)?)
                         .publish_subscribe::<Wire>()
                         .max_publishers(publishers)
-                        .max_subscribers(MAX_SUBSCRIBERS)
+                        .max_subscribers(if journal { 1 } else { MAX_SUBSCRIBERS })
                         .max_nodes(MAX_NODES)
                         .subscriber_max_buffer_size(BUFFER)
                         .history_size(0)
+                        .enable_safe_overflow(!journal)
                         .create(),
                     format!("service {name}")
                 )?);

@@ -603,3 +603,34 @@ fn a_rogue_process_that_knows_the_prefix_changes_nothing() {
     assert_eq!(s["restarts"], 0);
     assert_clean(&agents, &prefix);
 }
+
+#[test]
+fn a_paused_launcher_loses_no_journal_record() {
+    // The launcher stopped for 3 s while the coordinator commits about 600 frames a second: the
+    // journal's service never overflows (the coordinator waits for room), so every record arrives
+    // in order and the walk is the one-process walk.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("config/walk.toml")).unwrap();
+    let cfg = dir.path().join("long.toml");
+    std::fs::write(&cfg, text.replace("steps = 10", "steps = 80")).unwrap();
+    let reference = in_process_reference(&cfg, dir.path());
+    let out = dir.path().join("paused");
+    let child = launch(&cfg, &out, &["--quiet", "--no-plots"]);
+    let agents = wait_for_agents(child.id());
+    let ready = out.join("trace/launcher.jsonl");
+    let until = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(&ready).unwrap_or_default().contains("every agent is ready") {
+        assert!(Instant::now() < until, "the walk did not start");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_secs(3));
+    // SAFETY: as above.
+    unsafe { libc::kill(child.id() as i32, libc::SIGCONT) };
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    assert!(trajectory(&out) == reference, "the walk after the pause differs");
+    assert_clean(&agents, &prefix_of(&agents));
+}
