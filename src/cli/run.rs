@@ -113,6 +113,8 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
                 restarts: o.restarts,
                 prefix: o.prefix,
                 walk_s: o.walk_s,
+                disabled_controllers: o.disabled_controllers,
+                dropped_messages: o.dropped,
             };
             Ok((o.walk, info))
         }

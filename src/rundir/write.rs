@@ -109,12 +109,25 @@ pub struct RunInfo {
     pub prefix: String,
     /// Seconds of the walk itself: `wall_s` less process start-up and stop.
     pub walk_s: f64,
+    /// Indices (in the configuration) of the controllers the supervisor disabled.
+    pub disabled_controllers: Vec<usize>,
+    /// Messages outside the hierarchy the launcher dropped.
+    pub dropped_messages: u64,
 }
 
 impl RunInfo {
     /// A one-process run.
     pub fn in_process(wall_s: f64) -> Self {
-        Self { wall_s, mode: "in-process", processes: Vec::new(), restarts: 0, prefix: String::new(), walk_s: wall_s }
+        Self {
+            wall_s,
+            mode: "in-process",
+            processes: Vec::new(),
+            restarts: 0,
+            prefix: String::new(),
+            walk_s: wall_s,
+            disabled_controllers: Vec::new(),
+            dropped_messages: 0,
+        }
     }
 }
 
@@ -166,7 +179,8 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
             "gravity_m_s2": cfg.stability.gravity_m_s2,
         },
         "arbitration": { "tolerance_deg": cfg.arbitration.tolerance.to_degrees(), "swarm_rank": cfg.arbitration.swarm_rank },
-        "controllers": cfg.controllers.iter().map(|c| json!({"name": c.name, "claims": c.claims.names(), "rank": c.rank, "command": c.command})).collect::<Vec<_>>(),
+        "controllers": cfg.controllers.iter().enumerate().map(|(i, c)| json!({"name": c.name, "claims": c.claims.names(), "rank": c.rank, "command": c.command, "disabled": info.disabled_controllers.contains(&i)})).collect::<Vec<_>>(),
+        "dropped_messages": info.dropped_messages,
         "walker": walker_json(w),
         "gait": gait_json(cfg),
         "swarm": swarm_json(cfg),

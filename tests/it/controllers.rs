@@ -244,7 +244,11 @@ fn bad_controllers_never_commit_an_unstable_frame_nor_hang_the_run() {
         check_ok(&out);
         let s = summary(&out);
         assert_clean(&seen, s["prefix"].as_str().unwrap());
-        expect_fault(fault, restarts, &inspect_json(&out));
+        let report = inspect_json(&out);
+        expect_fault(fault, restarts, &report);
+        // The summary says which controllers the walk went on without.
+        let disabled = report["controllers"]["bad"]["disabled"] == true;
+        assert_eq!(s["controllers"][0]["disabled"], disabled, "{fault}: {}", s["controllers"]);
         // The text report has a line for the controller.
         let o = iziman(&["inspect", out.to_str().unwrap()]);
         let text = String::from_utf8_lossy(&o.stdout);
@@ -354,4 +358,39 @@ fn a_verdict_answers_its_own_proposal_only() {
         assert_eq!(inc["frames_committed"], 0, "{mode}: a frame was committed without its own verdict: {inc}");
         assert_clean(&seen, inc["prefix"].as_str().unwrap());
     }
+}
+
+#[test]
+fn a_controller_that_never_says_hello_delays_the_start_by_its_ready_timeout_only() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("mute.sh");
+    std::fs::write(&script, "#!/bin/sh\nexec sleep 600\n").unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let extra = format!(
+        "[launch]\nready_timeout_ms = 1000\nmax_restarts = 20\n\n[[controller]]\nname = \"mute\"\nclaims = \"l_knee\"\ncommand = [{:?}]\nrank = 1\n",
+        script.display().to_string()
+    );
+    let cfg = config(dir.path(), "mute.toml", 20, &extra);
+    let out = dir.path().join("mute");
+    let started = Instant::now();
+    let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(60));
+    assert_eq!(code, 0, "{err}");
+    // One ready timeout, not one per restart: restarted 20 times it would wait 21 s.
+    assert!(started.elapsed() < Duration::from_secs(15), "{:?}", started.elapsed());
+    let s = summary(&out);
+    assert_eq!(s["controllers"][0]["name"], "mute");
+    assert_eq!(s["controllers"][0]["disabled"], true, "{}", s["controllers"]);
+    assert_eq!(s["restarts"], 0);
+    assert_clean(&seen, s["prefix"].as_str().unwrap());
+    // It never took part: the walk is the walk without it.
+    let plain = dir.path().join("plain");
+    let base = config(dir.path(), "plain.toml", 20, "");
+    let o = iziman(&["run", base.to_str().unwrap(), "--out", plain.to_str().unwrap(), "--in-process", "--quiet"]);
+    assert!(o.status.success());
+    let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert!(bytes(&out) == bytes(&plain), "a controller that never started changed the walk");
+    let report = inspect_json(&out);
+    assert_eq!(report["controllers"]["mute"]["disabled"], true, "{report}");
 }

@@ -34,6 +34,7 @@ use crate::agents::coordinator::walk_from_journal;
 use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg};
 use crate::rundir::AgentProcess;
+use crate::runtime::host::controller_index;
 use crate::runtime::signals;
 use crate::runtime::transport::{self, LAUNCHER, RunKey, Transport};
 
@@ -99,7 +100,7 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
     stop_ladder(cfg, &mut sup.ports, &mut children, &mut exit_rx).await;
     sweep_orphans();
     bridge.stop();
-    let (journal, walk_s) = (std::mem::take(&mut sup.journal), sup.walk_s);
+    let (journal, walk_s, dropped) = (std::mem::take(&mut sup.journal), sup.walk_s, sup.dropped);
     drop(sup);
     drop(services);
     drop(t);
@@ -115,7 +116,17 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
                 .iter()
                 .map(|p| AgentProcess { peak_rss_kb: peak_rss_kb.get(&p.pid).copied(), ..p.clone() })
                 .collect();
-            Ok(LaunchOutcome { walk, processes, restarts, prefix: prefix.into(), walk_s })
+            let disabled_controllers =
+                slots(cfg).into_iter().filter(|&s| children.disabled[s]).filter_map(controller_index).collect();
+            Ok(LaunchOutcome {
+                walk,
+                processes,
+                restarts,
+                prefix: prefix.into(),
+                walk_s,
+                disabled_controllers,
+                dropped,
+            })
         }
         Err(error) => Err(LaunchFailure { error, journal, prefix: prefix.into() }),
     }

@@ -42,6 +42,11 @@ pub struct LaunchOutcome {
     pub prefix: String,
     /// Seconds from the coordinator's start to its last frame (no process start-up or stop).
     pub walk_s: f64,
+    /// The controllers (by index in the configuration) the supervisor disabled: restarts used up,
+    /// or no hello before the walk started.
+    pub disabled_controllers: Vec<usize>,
+    /// Messages outside the hierarchy the launcher dropped.
+    pub dropped: u64,
 }
 
 /// Why a multi-process run did not complete.

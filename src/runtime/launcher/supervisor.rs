@@ -72,7 +72,7 @@ pub(super) struct Supervisor<'a> {
     walk_start: Instant,
     progress: Progress,
     /// Messages outside the hierarchy dropped.
-    dropped: u64,
+    pub dropped: u64,
 }
 
 impl<'a> Supervisor<'a> {
@@ -146,12 +146,16 @@ impl<'a> Supervisor<'a> {
             if let Some(until) = self.awaiting[slot]
                 && Instant::now() > until
             {
-                // A controller that never says hello is restarted, then disabled, like one that
-                // falls silent later; a built-in agent that never does stops the run.
-                if !self.started && controller_index(slot).is_none() {
-                    return Err(LaunchError::NotReady(role_name(self.cfg, slot)));
+                // Before the walk: a built-in agent that never says hello stops the run; a
+                // controller is disabled (the walk starts without it, so a controller takes part
+                // from the first frame or not at all, and the start waits `ready_timeout_ms` at
+                // most). Later, one that does not come back from a restart is restarted again.
+                match (self.started, controller_index(slot)) {
+                    (false, None) => return Err(LaunchError::NotReady(role_name(self.cfg, slot))),
+                    (false, Some(_)) => self.disable(children, slot, "it did not say hello before the walk")?,
+                    (true, _) => self.restart(children, slot, "it did not say hello in time")?,
                 }
-                self.restart(children, slot, "it did not say hello in time")?;
+                self.start_when_ready()?;
             }
         }
         Ok(())
@@ -177,18 +181,36 @@ impl<'a> Supervisor<'a> {
         }
         children.signal(slot, libc::SIGKILL, true);
         if exhausted {
-            let (agent, restarts) = (role_name(cfg, slot), cfg.launch.max_restarts);
-            warn!(target: "iziman::controller", agent, why, restarts, "controller disabled");
-            children.disabled[slot] = true;
-            self.awaiting[slot] = None;
-            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Disabled, slot as u8, 0)))?;
-            return Ok(());
+            return self.disable(children, slot, why);
         }
         self.total_restarts += 1;
         warn!(agent = role_name(cfg, slot), why, "restarting agent");
         self.t.cleanup_dead();
         children.spawn(cfg, self.opts, self.prefix, slot)?;
         self.awaiting[slot] = Some(Instant::now() + self.ready_timeout);
+        Ok(())
+    }
+
+    /// Stops the controller of `slot` for good (killed, never restarted); the walk goes on
+    /// without it and the summary lists it.
+    fn disable(&mut self, children: &mut Children, slot: usize, why: &str) -> Result<(), LaunchError> {
+        let (agent, restarts) = (role_name(self.cfg, slot), self.cfg.launch.max_restarts);
+        warn!(target: "iziman::controller", agent, why, restarts, "controller disabled");
+        children.signal(slot, libc::SIGKILL, true);
+        children.disabled[slot] = true;
+        self.awaiting[slot] = None;
+        self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Disabled, slot as u8, 0)))?;
+        Ok(())
+    }
+
+    /// Starts the walk once no agent's hello is awaited.
+    fn start_when_ready(&mut self) -> Result<(), LaunchError> {
+        if !self.started && self.awaiting.iter().all(Option::is_none) {
+            self.started = true;
+            info!("every agent is ready; starting the walk");
+            self.walk_start = Instant::now();
+            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
+        }
         Ok(())
     }
 
@@ -268,15 +290,12 @@ impl<'a> Supervisor<'a> {
             return Ok(());
         }
         self.awaiting[slot] = None;
-        if !self.started && self.awaiting.iter().all(Option::is_none) {
-            self.started = true;
-            info!("every agent is ready; starting the walk");
-            self.walk_start = Instant::now();
-            self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
-        } else if self.started && slot == COORDINATOR {
+        if !self.started {
+            self.start_when_ready()?;
+        } else if slot == COORDINATOR {
             let n = self.journal.len() as u64;
             self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, n)))?;
-        } else if self.started {
+        } else {
             self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Restarted, slot as u8, 0)))?;
         }
         Ok(())
