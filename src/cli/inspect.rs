@@ -21,7 +21,7 @@ pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option
     if let Some(n) = frame {
         let lines = inspect::frame_lines(dir, n).map_err(input)?;
         if json {
-            println!("{}", serde_json::to_string_pretty(&lines).map_err(|e| Failure::Run(e.into()))?);
+            outln!("{}", serde_json::to_string_pretty(&lines).map_err(|e| Failure::Run(e.into()))?);
         } else {
             for l in &lines {
                 let what = if l.message == "close" {
@@ -33,17 +33,17 @@ pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option
                 } else {
                     format!("{} {}", l.message, serde_json::Value::Object(l.fields.clone()))
                 };
-                println!("{:.6}  {:<16} {}", l.t, l.role, what);
+                outln!("{:.6}  {:<16} {}", l.t, l.role, what);
             }
-            println!("{} lines for frame {n}", lines.len());
+            outln!("{} lines for frame {n}", lines.len());
         }
         return Ok(true);
     }
     let r = inspect::report(dir).map_err(input)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
+        outln!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
     } else {
-        print!("{}", inspect::render(&r));
+        out!("{}", inspect::render(&r));
     }
     Ok(true)
 }

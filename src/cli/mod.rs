@@ -1,10 +1,37 @@
 //! The `iziman` command line: one file per group of subcommands. `src/main.rs` only calls
 //! [`main`].
 
+/// Prints a line on standard output, through [`write_out`]: a reader that went away (`| head`)
+/// ends the output quietly instead of a panic.
+macro_rules! outln {
+    ($($t:tt)*) => { $crate::cli::write_out(format_args!("{}\n", format_args!($($t)*))) };
+}
+/// Prints on standard output without a newline, as [`outln!`].
+macro_rules! out {
+    ($($t:tt)*) => { $crate::cli::write_out(format_args!($($t)*)) };
+}
+
 mod failure;
 mod inspect;
 mod run;
 mod tools;
+
+/// Set once standard output failed (its reader closed the pipe): nothing more is written to it.
+static STDOUT_GONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Writes to standard output; after the first failure (a broken pipe), writes nothing more. The
+/// command still ends with its own exit code.
+pub(crate) fn write_out(args: std::fmt::Arguments) {
+    use std::io::Write;
+    use std::sync::atomic::Ordering;
+    if STDOUT_GONE.load(Ordering::Relaxed) {
+        return;
+    }
+    let mut o = std::io::stdout().lock();
+    if o.write_fmt(args).and_then(|()| o.flush()).is_err() {
+        STDOUT_GONE.store(true, Ordering::Relaxed);
+    }
+}
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -40,6 +67,11 @@ pub enum Command {
         /// Override the configuration's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Override one configuration value, as a dotted key and a TOML value: `--set gait.steps=4`,
+        /// `--set swarm.particles=100`, `--set stability.model=static` (repeatable, applied in
+        /// order, validated as the file is).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
         /// Run every agent in this process instead of one process per agent.
         #[arg(long)]
         in_process: bool,
@@ -52,7 +84,8 @@ pub enum Command {
         /// No progress bar and no closing summary.
         #[arg(long, short)]
         quiet: bool,
-        /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
+        /// Normative joint angles to draw behind the joint curves: `builtin` (Schwartz et al.
+        /// 2008, shipped in `data/normative/`) or a CSV file of `percent,joint,mean,sd`.
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
     },
@@ -63,7 +96,8 @@ pub enum Command {
     Plot {
         /// The run directory.
         dir: PathBuf,
-        /// Normative joint angles to draw behind the joint curves (CSV: percent,joint,mean,sd).
+        /// Normative joint angles to draw behind the joint curves: `builtin` (Schwartz et al.
+        /// 2008, shipped in `data/normative/`) or a CSV file of `percent,joint,mean,sd`.
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
     },
@@ -84,6 +118,12 @@ pub enum Command {
         /// Two or more run directories.
         #[arg(num_args = 1.., required = true)]
         dirs: Vec<PathBuf>,
+        /// Compare each run's mean stride with normative gait data: `builtin` (Schwartz et al.
+        /// 2008, shipped in `data/normative/`) or a CSV file of `percent,joint,mean,sd`. Adds
+        /// per leg and joint r, RMS difference and range of motion, and speed, cadence, step
+        /// length, stance, swing and double-support shares.
+        #[arg(long, value_name = "builtin|FILE")]
+        reference: Option<PathBuf>,
         /// Print the figures as JSON.
         #[arg(long)]
         json: bool,
@@ -169,14 +209,16 @@ pub fn main() -> ExitCode {
                 tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into())
             }))
             .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
             .try_init();
     }
     let result = match &cli.command {
-        Command::Run { config, out, seed, in_process, trace, no_plots, reference, quiet } => {
+        Command::Run { config, out, seed, set, in_process, trace, no_plots, reference, quiet } => {
             run::command(&run::RunArgs {
                 config,
                 out,
                 seed: *seed,
+                overrides: set,
                 in_process: *in_process,
                 log: cli.log.as_deref(),
                 trace,
@@ -188,7 +230,7 @@ pub fn main() -> ExitCode {
         Command::Plot { dir, reference } => tools::plot(dir, reference.as_deref()),
         Command::Check { dir, json } => tools::check(dir, *json),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
-        Command::Compare { dirs, json } => tools::compare(dirs, *json),
+        Command::Compare { dirs, reference, json } => tools::compare(dirs, reference.as_deref(), *json),
         Command::Sim { dir, speed, friction, mass_scale, stiffness, json } => {
             let o = crate::tools::sim::SimOptions {
                 speed: *speed,

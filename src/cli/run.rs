@@ -24,6 +24,7 @@ pub(super) struct RunArgs<'a> {
     pub config: &'a Path,
     pub out: &'a Path,
     pub seed: Option<u64>,
+    pub overrides: &'a [String],
     pub in_process: bool,
     pub log: Option<&'a str>,
     pub trace: &'a str,
@@ -53,7 +54,7 @@ pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
 
 /// One process or many, then the run directory and the closing summary.
 fn run(a: &RunArgs) -> Result<(), Failure> {
-    let mut cfg = config::load(a.config).map_err(|e| Failure::Input(e.into()))?;
+    let mut cfg = config::load_with(a.config, a.overrides).map_err(|e| Failure::Input(e.into()))?;
     check_out(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
     // One run at a time writes a directory: a second is refused before it starts.
     let _lock = OutLock::take(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
@@ -95,6 +96,7 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
     let opts = LaunchOptions {
         config_path: a.config.to_path_buf(),
         seed: a.seed,
+        overrides: a.overrides.to_vec(),
         log: a.log.map(String::from),
         exe_dir: launcher::exe_dir(),
         trace_dir: (a.trace != "off").then(|| a.out.join("trace")),

@@ -17,7 +17,7 @@ pub(super) fn plot(dir: &Path, reference: Option<&Path>) -> Result<bool, Failure
         e => Failure::Run(e.into()),
     })?;
     for p in written {
-        println!("{}", p.display());
+        outln!("{}", p.display());
     }
     Ok(true)
 }
@@ -26,14 +26,14 @@ pub(super) fn plot(dir: &Path, reference: Option<&Path>) -> Result<bool, Failure
 pub(super) fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
     let findings = check_dir(dir).map_err(|e| Failure::Input(e.into()))?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&findings).map_err(|e| Failure::Run(e.into()))?);
+        outln!("{}", serde_json::to_string_pretty(&findings).map_err(|e| Failure::Run(e.into()))?);
     } else if findings.is_empty() {
-        println!("{}: every invariant holds", dir.display());
+        outln!("{}: every invariant holds", dir.display());
     } else {
         for f in &findings {
-            println!("frame {:>5}  invariant {}  {}  (value {})", f.frame, f.invariant, f.what, f.value);
+            outln!("frame {:>5}  invariant {}  {}  (value {})", f.frame, f.invariant, f.what, f.value);
         }
-        println!("{} violations", findings.len());
+        outln!("{} violations", findings.len());
     }
     Ok(findings.is_empty())
 }
@@ -42,21 +42,23 @@ pub(super) fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
 pub(super) fn zmp(dir: &Path, speeds: &[f64], gravity: f64, json: bool) -> Result<bool, Failure> {
     let r = zmp_report::report(dir, speeds, gravity).map_err(|e| Failure::Input(e.into()))?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&r.table).map_err(|e| Failure::Run(e.into()))?);
+        outln!("{}", serde_json::to_string_pretty(&r.table).map_err(|e| Failure::Run(e.into()))?);
     } else {
-        print!("{}", zmp_report::render(dir, &r));
+        out!("{}", zmp_report::render(dir, &r));
     }
     Ok(true)
 }
 
-/// `iziman compare DIR DIR… [--json]`.
-pub(super) fn compare(dirs: &[PathBuf], json: bool) -> Result<bool, Failure> {
+/// `iziman compare DIR DIR… [--reference builtin|FILE] [--json]`.
+pub(super) fn compare(dirs: &[PathBuf], reference: Option<&Path>, json: bool) -> Result<bool, Failure> {
     let dirs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
-    let f = compare::compare(&dirs).map_err(|e| Failure::Input(e.into()))?;
+    let reference =
+        reference.map(crate::tools::plot::read_reference).transpose().map_err(|e| Failure::Input(e.into()))?;
+    let f = compare::compare(&dirs, reference.as_ref()).map_err(|e| Failure::Input(e.into()))?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&f).map_err(|e| Failure::Run(e.into()))?);
+        outln!("{}", serde_json::to_string_pretty(&f).map_err(|e| Failure::Run(e.into()))?);
     } else {
-        print!("{}", compare::render(&f));
+        out!("{}", compare::render(&f));
     }
     Ok(true)
 }
@@ -69,9 +71,9 @@ pub(super) fn sim(dir: &Path, o: &SimOptions, json: bool) -> Result<bool, Failur
         e => Failure::Input(e.into()),
     })?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
+        outln!("{}", serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?);
     } else {
-        print!("{}", sim::render(dir, &r));
+        out!("{}", sim::render(dir, &r));
     }
     Ok(r["upright"].as_bool() == Some(true))
 }

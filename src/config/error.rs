@@ -19,6 +19,14 @@ pub enum ConfigError {
         /// The parser's message, which names the field.
         message: String,
     },
+    /// A `--set KEY=VALUE` override that cannot be applied.
+    #[error("invalid --set {arg:?}: {why}")]
+    Override {
+        /// The override as given.
+        arg: String,
+        /// What is wrong with it.
+        why: String,
+    },
     /// A value is out of its range.
     #[error("invalid {field} {value}: {expected}")]
     Invalid {

@@ -27,6 +27,54 @@ pub fn load(path: &Path) -> Result<RunConfig, ConfigError> {
     parse(&text, &shown)
 }
 
+/// Reads a configuration file, applies `--set KEY=VALUE` overrides (in order), and validates the
+/// result.
+pub fn load_with(path: &Path, overrides: &[String]) -> Result<RunConfig, ConfigError> {
+    if overrides.is_empty() {
+        return load(path);
+    }
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: shown.clone(), source })?;
+    parse_with(&text, &shown, overrides)
+}
+
+/// [`parse`] with overrides: each `KEY=VALUE` sets the dotted key (`gait.steps=4`,
+/// `walker.limits.knee_pitch=[0, 120]`, tables created as needed) to the value read as TOML, or as
+/// a string when it is not TOML (`stability.model=zmp`). The result is validated as a file would be.
+pub fn parse_with(text: &str, origin: &str, overrides: &[String]) -> Result<RunConfig, ConfigError> {
+    let parse_error = |path: String| {
+        move |e: toml::de::Error| ConfigError::Parse { path, message: e.to_string().trim_end().to_string() }
+    };
+    let mut table: toml::Table = toml::from_str(text).map_err(parse_error(origin.to_string()))?;
+    for o in overrides {
+        apply_override(&mut table, o)?;
+    }
+    let file: ConfigFile = table.try_into().map_err(parse_error(format!("{origin} with --set")))?;
+    resolve(file)
+}
+
+fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {
+    let fail = |why: String| ConfigError::Override { arg: arg.to_string(), why };
+    let (key, value) = arg.split_once('=').ok_or_else(|| fail("expected KEY=VALUE, e.g. gait.steps=4".into()))?;
+    let path: Vec<&str> = key.trim().split('.').map(str::trim).collect();
+    if path.iter().any(|p| p.is_empty()) {
+        return Err(fail(format!("{key:?} is not a dotted key such as gait.steps")));
+    }
+    let value = value.trim();
+    let value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let (last, tables) = path.split_last().expect("a key has at least one part");
+    let mut here = table;
+    for (i, part) in tables.iter().enumerate() {
+        let entry = here.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        here = entry.as_table_mut().ok_or_else(|| fail(format!("{} is not a table", path[..=i].join("."))))?;
+    }
+    here.insert(last.to_string(), value);
+    Ok(())
+}
+
 /// Parses and validates configuration text; `origin` names it in errors.
 pub fn parse(text: &str, origin: &str) -> Result<RunConfig, ConfigError> {
     let file: ConfigFile = toml::from_str(text)

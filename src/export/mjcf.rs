@@ -80,9 +80,7 @@ pub const JOINTS: [&str; 10] = [
 const SOLE_THICKNESS: f64 = 0.5;
 
 fn num(v: f64) -> String {
-    // Shortest text that reads back to the same f64; no "-0".
-    let v = if v == 0.0 { 0.0 } else { v };
-    format!("{v}")
+    crate::rundir::Num(v).to_string()
 }
 
 fn v3(v: [f64; 3]) -> String {

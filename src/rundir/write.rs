@@ -16,16 +16,33 @@ use crate::model::walker::Walker;
 use crate::model::zmp;
 use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, ZMP_COLUMNS, write_atomic};
 
+/// The number as the shortest text that reads back to the same `f64`: plain where that is short
+/// (`0.0456`, `12.5`), with an exponent for the very small and the very large (`3.4694e-18`, not
+/// `0.0000000000000000034694`), and never `-0`.
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if v == 0.0 {
+            f.write_str("0")
+        } else if (1e-5..1e16).contains(&v.abs()) || !v.is_finite() {
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
+
 fn push3(s: &mut String, v: &Vec3) {
-    // `{}` prints the shortest text that reads back to the same f64.
-    let _ = write!(s, ",{},{},{}", v.x, v.y, v.z);
+    let _ = write!(s, ",{},{},{}", Num(v.x), Num(v.y), Num(v.z));
 }
 
 /// One CSV row (no newline): the contract's columns, then the ZMP columns (`zmp` and the sole
 /// breadth of the walker, for its margin).
 pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64) -> String {
     let mut s = String::with_capacity(1024);
-    let _ = write!(s, "{},{},{},{}", f.frame, f.frame as f64 * dt, f.phase.name(), f.support.name());
+    let _ = write!(s, "{},{},{},{}", f.frame, Num(f.frame as f64 * dt), f.phase.name(), f.support.name());
     let b = &f.eval.body;
     push3(&mut s, &b.pelvis);
     push3(&mut s, &b.neck);
@@ -35,12 +52,12 @@ pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64) -> String
         }
     }
     for a in f.eval.pose.flat10() {
-        let _ = write!(s, ",{}", a.to_degrees());
+        let _ = write!(s, ",{}", Num(a.to_degrees()));
     }
     push3(&mut s, &f.eval.com);
-    let _ = write!(s, ",{},{}", f.eval.margin, f.eval.eq14);
+    let _ = write!(s, ",{},{}", Num(f.eval.margin), Num(f.eval.eq14));
     let margin = support_polygon_of(f, foot_breadth).margin(zmp);
-    let _ = write!(s, ",{},{},{}", zmp[0], zmp[1], margin);
+    let _ = write!(s, ",{},{},{}", Num(zmp[0]), Num(zmp[1]), Num(margin));
     s
 }
 
@@ -298,4 +315,34 @@ fn swarm_json(cfg: &RunConfig) -> Value {
         "topology": cfg.swarm.pso.topology,
         "search_step_deg": cfg.swarm.search_step_rad.to_degrees(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Num;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Any finite number reads back to itself, in at most 24 characters, and zero is "0".
+        #[test]
+        fn numbers_read_back_short(bits in any::<u64>()) {
+            let v = f64::from_bits(bits);
+            prop_assume!(v.is_finite());
+            let text = Num(v).to_string();
+            let back: f64 = text.parse().unwrap();
+            prop_assert!(back == v, "{v:?} -> {text}");
+            prop_assert!(text.len() <= 24, "{text}");
+            if v == 0.0 {
+                prop_assert_eq!(text, "0");
+            }
+        }
+    }
+
+    #[test]
+    fn tiny_numbers_take_an_exponent_and_ordinary_ones_do_not() {
+        assert_eq!(Num(-3.469446951953614e-18).to_string(), "-3.469446951953614e-18");
+        assert_eq!(Num(-0.0).to_string(), "0");
+        assert_eq!(Num(0.0456).to_string(), "0.0456");
+        assert_eq!(Num(12.5).to_string(), "12.5");
+    }
 }

@@ -41,6 +41,9 @@ pub struct AgentArgs {
     /// The run seed (overrides the file's).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// The run's `--set KEY=VALUE` overrides of the configuration file, in order.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// The agent's slot: 0 to 5 a joint swarm, 6 the stability agent, 7 the coordinator.
     #[arg(long)]
     pub slot: usize,
@@ -74,7 +77,7 @@ pub fn role_name(cfg: &RunConfig, slot: usize) -> String {
 impl AgentArgs {
     /// The validated configuration, with the seed override applied.
     pub fn run_config(&self) -> Result<RunConfig, config::ConfigError> {
-        let mut cfg = config::load(&self.config)?;
+        let mut cfg = config::load_with(&self.config, &self.set)?;
         if let Some(s) = self.seed {
             cfg.seed = s;
         }

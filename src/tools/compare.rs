@@ -7,7 +7,29 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::rundir::{ReadError, Row, read_summary, read_trajectory};
+use crate::rundir::{L, R, ReadError, Row, read_summary, read_trajectory};
+use crate::tools::human::{self, GaitFigures, JointLikeness};
+use crate::tools::plot::Reference;
+
+/// One leg's mean stride against the reference.
+#[derive(Debug, Clone, Serialize)]
+pub struct LegLikeness {
+    /// `left` or `right`.
+    pub leg: &'static str,
+    /// Full cycles averaged into the mean stride.
+    pub cycles: usize,
+    /// Hip, knee and ankle pitch against the reference.
+    pub joints: Vec<JointLikeness>,
+}
+
+/// Human-likeness of a run (with `--reference`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Likeness {
+    /// Speed, cadence, step length and support shares over the full cycles.
+    pub gait: Option<GaitFigures>,
+    /// Each leg with at least one full cycle.
+    pub legs: Vec<LegLikeness>,
+}
 
 /// The figures of one run.
 #[derive(Debug, Clone, Serialize)]
@@ -40,9 +62,21 @@ pub struct Figures {
     pub vetoes: u64,
     /// Seconds from the first to the last frame's search (wall clock of the walk).
     pub walk_s: f64,
+    /// Against the reference, when one is given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub likeness: Option<Likeness>,
 }
 
-fn figures(dir: &Path) -> Result<Figures, ReadError> {
+fn likeness(rows: &[Row], reference: &Reference) -> Likeness {
+    let legs = [L, R]
+        .into_iter()
+        .filter_map(|leg| human::mean_stride(rows, leg))
+        .map(|s| LegLikeness { leg: s.leg, cycles: s.cycles, joints: human::likeness(&s, reference) })
+        .collect();
+    Likeness { gait: human::gait_figures(rows), legs }
+}
+
+fn figures(dir: &Path, reference: Option<&Reference>) -> Result<Figures, ReadError> {
     let rows: Vec<Row> = read_trajectory(dir)?;
     let summary = read_summary(dir).unwrap_or(serde_json::Value::Null);
     let n = rows.len();
@@ -89,12 +123,18 @@ fn figures(dir: &Path) -> Result<Figures, ReadError> {
         pitch_range_deg: range,
         vetoes: summary["vetoes"].as_u64().unwrap_or(0),
         walk_s: summary["walk_s"].as_f64().unwrap_or(f64::NAN),
+        likeness: reference.map(|r| likeness(&rows, r)),
     })
 }
 
-/// The figures of every run.
-pub fn compare(dirs: &[&Path]) -> Result<Vec<Figures>, ReadError> {
-    dirs.iter().map(|d| figures(d)).collect()
+/// The figures of every run, against `reference` when given.
+pub fn compare(dirs: &[&Path], reference: Option<&Reference>) -> Result<Vec<Figures>, ReadError> {
+    dirs.iter().map(|d| figures(d, reference)).collect()
+}
+
+/// A cell of the spatio-temporal figures, `-` when the run has no full cycle.
+fn gait_cell(r: &Figures, f: impl Fn(&GaitFigures) -> String) -> String {
+    r.likeness.as_ref().and_then(|l| l.gait.as_ref()).map(f).unwrap_or_else(|| "-".into())
 }
 
 /// The figures as a table, one column per run.
@@ -111,7 +151,7 @@ pub fn render(runs: &[Figures]) -> String {
     row(&mut s, "run", &|r| r.run.rsplit('/').next().unwrap_or("").to_string());
     row(&mut s, "frames", &|r| r.frames.to_string());
     row(&mut s, "gait duration (s)", &|r| format!("{:.2}", r.duration_s));
-    row(&mut s, "distance (m)", &|r| format!("{:.3}", r.distance_m));
+    row(&mut s, "pelvis travel (m)", &|r| format!("{:.3}", r.distance_m));
     row(&mut s, "speed (m/s)", &|r| format!("{:.4}", r.speed_m_s));
     row(&mut s, "min margin (m)", &|r| format!("{:.4}", r.min_margin_m));
     row(&mut s, "mean margin (m)", &|r| format!("{:.4}", r.mean_margin_m));
@@ -124,5 +164,30 @@ pub fn render(runs: &[Figures]) -> String {
     }
     row(&mut s, "vetoes", &|r| r.vetoes.to_string());
     row(&mut s, "walk wall time (s)", &|r| format!("{:.3}", r.walk_s));
+    if runs.iter().any(|r| r.likeness.is_some()) {
+        s.push_str("\nagainst the reference (mean stride of the full cycles)\n");
+        row(&mut s, "speed, full cycles (m/s)", &|r| gait_cell(r, |g| format!("{:.3}", g.speed_m_s)));
+        row(&mut s, "cadence (steps/min)", &|r| gait_cell(r, |g| format!("{:.1}", g.cadence_steps_min)));
+        row(&mut s, "step length (m)", &|r| gait_cell(r, |g| format!("{:.3}", g.step_length_m)));
+        row(&mut s, "stance share", &|r| gait_cell(r, |g| format!("{:.2}", g.stance_share)));
+        row(&mut s, "swing share", &|r| gait_cell(r, |g| format!("{:.2}", g.swing_share)));
+        row(&mut s, "double-support share", &|r| gait_cell(r, |g| format!("{:.2}", g.double_support_share)));
+        for leg in ["left", "right"] {
+            for joint in human::JOINTS {
+                let of = |r: &Figures| -> Option<JointLikeness> {
+                    let l = r.likeness.as_ref()?.legs.iter().find(|l| l.leg == leg)?;
+                    l.joints.iter().find(|j| j.joint == joint).cloned()
+                };
+                let name = format!("{} {joint}", &leg[..1]);
+                row(&mut s, &format!("{name} r"), &|r| of(r).map(|j| format!("{:.2}", j.r)).unwrap_or("-".into()));
+                row(&mut s, &format!("{name} RMS diff. (deg)"), &|r| {
+                    of(r).map(|j| format!("{:.1}", j.rms_deg)).unwrap_or("-".into())
+                });
+                row(&mut s, &format!("{name} ROM ours/ref (deg)"), &|r| {
+                    of(r).map(|j| format!("{:.1}/{:.1}", j.rom_deg, j.reference_rom_deg)).unwrap_or("-".into())
+                });
+            }
+        }
+    }
     s
 }

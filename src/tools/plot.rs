@@ -7,9 +7,12 @@
 //! - `convergence.svg`: the search's fitness against exchange round for a few frames.
 //!
 //! The reference file (`--reference FILE`) is CSV with the header `percent,joint,mean,sd`, one
-//! row per point: `percent` of the gait cycle (0 to 100), `joint` one of `hip`, `knee`, `ankle`,
-//! `mean` and `sd` the normative pitch angle and its standard deviation in degrees (the same
-//! anatomical conventions as `trajectory.csv`). The band drawn is mean ± sd.
+//! row per point: `percent` of the gait cycle (0 to 100, from heel strike), `joint` one of
+//! `hip_pitch`, `knee_pitch`, `ankle_pitch` (or `hip`, `knee`, `ankle`; the rows of `hip_roll`,
+//! `pelvis_tilt` and `pelvis_obliquity` are read past), `mean` and `sd` the normative angle and
+//! its standard deviation in degrees (the same anatomical conventions as `trajectory.csv`). The
+//! band drawn is mean ± sd. `--reference builtin` is the normative data shipped in
+//! `data/normative/` (Schwartz et al. 2008, free speed; its README says what it is).
 
 use std::path::Path;
 
@@ -56,10 +59,22 @@ pub struct RefPoint {
 /// Reference bands for hip, knee and ankle.
 pub type Reference = [Vec<RefPoint>; 3];
 
-/// Reads a reference file (format in the module doc).
+/// The normative data shipped with iziman (`--reference builtin`).
+pub const BUILTIN_REFERENCE: &str = include_str!("../../data/normative/schwartz2008_free.csv");
+
+/// Reads a reference file (format in the module doc), or the built-in one for `builtin`.
 pub fn read_reference(path: &Path) -> Result<Reference, PlotError> {
+    if path == Path::new("builtin") {
+        return parse_reference(BUILTIN_REFERENCE, path);
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| PlotError::Reference { path: path.display().to_string(), message: e.to_string() })?;
+    parse_reference(&text, path)
+}
+
+/// Parses reference text (`path` names it in errors).
+pub fn parse_reference(text: &str, path: &Path) -> Result<Reference, PlotError> {
     let bad = |message: String| PlotError::Reference { path: path.display().to_string(), message };
-    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     let header = lines.next().ok_or_else(|| bad("empty file".into()))?;
     if header.split(',').map(str::trim).collect::<Vec<_>>() != ["percent", "joint", "mean", "sd"] {
@@ -78,10 +93,16 @@ pub fn read_reference(path: &Path) -> Result<Reference, PlotError> {
                 .ok_or_else(|| bad(format!("line {}: {what} {:?} is not a number", i + 2, c[k])))
         };
         let j = match c[1] {
-            "hip" => 0,
-            "knee" => 1,
-            "ankle" => 2,
-            other => return Err(bad(format!("line {}: joint {other:?}, expected hip, knee or ankle", i + 2))),
+            "hip" | "hip_pitch" => 0,
+            "knee" | "knee_pitch" => 1,
+            "ankle" | "ankle_pitch" => 2,
+            "hip_roll" | "pelvis_tilt" | "pelvis_obliquity" => continue,
+            other => {
+                return Err(bad(format!(
+                    "line {}: joint {other:?}, expected hip_pitch, knee_pitch or ankle_pitch",
+                    i + 2
+                )));
+            }
         };
         let p = RefPoint { percent: num(0, "percent")?, mean: num(2, "mean")?, sd: num(3, "sd")? };
         if !(0.0..=100.0).contains(&p.percent) || p.sd < 0.0 {

@@ -190,3 +190,25 @@ fn an_out_that_cannot_hold_a_run_is_refused_before_the_walk() {
     assert!(run(&prev).status.success());
     assert!(run(&prev).status.success());
 }
+
+#[test]
+fn bad_overrides_are_refused_naming_the_override() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    for (set, needles) in [
+        ("gait.steps", &["--set \"gait.steps\"", "KEY=VALUE"][..]),
+        ("gait.stepz=4", &["stepz"]),
+        ("gait.steps=0", &["gait.steps", "0"]),
+        ("gait.steps=four", &["gait.steps", "four"]),
+        ("walker.height_m.x=1", &["walker.height_m is not a table"]),
+        ("gait..steps=4", &["not a dotted key"]),
+    ] {
+        let o = iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--set", set]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--set {set}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "--set {set}: {err:?} does not mention {n:?}");
+        }
+        assert!(!out.exists(), "--set {set}: an output directory was created");
+    }
+}

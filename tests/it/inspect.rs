@@ -80,3 +80,57 @@ fn inspect_reports_injected_vetoes_and_a_restart() {
     let ankle = &r["agents"]["swarm-l_ankle"]["pids"];
     assert_eq!(ankle.as_array().map(Vec::len), Some(1), "the killed process wrote no exit record; its successor did");
 }
+
+/// Runs `iziman args` with its standard output a pipe whose reader is already gone (as with
+/// `| head -1` once `head` has its line).
+fn into_a_closed_pipe(args: &[&str]) -> std::process::Output {
+    use std::os::fd::FromRawFd;
+    let mut fds = [0i32; 2];
+    // SAFETY: pipe(2) writes two new descriptors into the array.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+    // SAFETY: both were just made and are owned by nothing else; the read end closes at once.
+    let (read, write) =
+        unsafe { (std::os::fd::OwnedFd::from_raw_fd(fds[0]), std::os::fd::OwnedFd::from_raw_fd(fds[1])) };
+    drop(read);
+    std::process::Command::new(env!("CARGO_BIN_EXE_iziman"))
+        .args(args)
+        .current_dir(crate::root())
+        .stdout(std::process::Stdio::from(write))
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_reader_that_goes_away_ends_the_report_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&[
+        "run",
+        "config/paper.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--in-process",
+        "--quiet",
+        "--no-plots",
+        "--log",
+        "iziman=info",
+    ]);
+    assert!(o.status.success());
+    // Log lines into a pipe carry no colour codes.
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("INFO") && !err.contains('\u{1b}'), "{err}");
+    let d = out.to_str().unwrap();
+    for args in [
+        &["inspect", d, "--json"][..],
+        &["inspect", d],
+        &["inspect", d, "--frame", "5"],
+        &["check", d],
+        &["check", d, "--json"],
+        &["compare", d, d],
+    ] {
+        let o = into_a_closed_pipe(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
+    }
+}

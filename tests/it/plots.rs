@@ -72,3 +72,46 @@ fn a_reference_band_is_drawn_behind_the_joint_curves() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("percent,joint,mean,sd"));
 }
+
+#[test]
+fn the_builtin_reference_is_drawn_and_compared_against() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&["run", "config/human.toml", "--out", out.to_str().unwrap(), "--in-process", "--no-plots", "-q"]);
+    assert!(o.status.success());
+    let o = iziman(&["plot", out.to_str().unwrap(), "--reference", "builtin"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(read(&out, "joint_angles.svg").matches("<polygon").count() >= 3, "a band per joint");
+    // The shipped data: three sagittal joints, 51 points each, a knee that flexes to about 60°.
+    let reference = iziman::tools::plot::read_reference(std::path::Path::new("builtin")).unwrap();
+    assert!(reference.iter().all(|band| band.len() == 51));
+    let knee_peak = reference[1].iter().map(|p| p.mean).fold(f64::MIN, f64::max);
+    assert!((50.0..70.0).contains(&knee_peak), "{knee_peak}");
+    // `compare --reference builtin`: both legs, every joint, and the walk's own timing.
+    let o = iziman(&["compare", out.to_str().unwrap(), "--reference", "builtin", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let f: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let l = &f[0]["likeness"];
+    let legs = l["legs"].as_array().unwrap();
+    assert_eq!(legs.len(), 2, "{l}");
+    for leg in legs {
+        assert!(leg["cycles"].as_u64().unwrap() >= 3, "{leg}");
+        let joints = leg["joints"].as_array().unwrap();
+        assert_eq!(joints.len(), 3);
+        for j in joints {
+            let r = j["r"].as_f64().unwrap();
+            assert!((-1.0..=1.0).contains(&r), "{j}");
+            assert!(j["rom_deg"].as_f64().unwrap() > 0.0 && j["rms_deg"].as_f64().unwrap() >= 0.0, "{j}");
+        }
+    }
+    // The planned human walk: 0.15 h steps at its configured speed, a quarter in double support.
+    let g = &l["gait"];
+    let s = crate::summary(&out);
+    assert!((g["step_length_m"].as_f64().unwrap() - s["gait"]["step_length_m"].as_f64().unwrap()).abs() < 0.01, "{g}");
+    assert!((g["double_support_share"].as_f64().unwrap() - 0.25).abs() < 0.05, "{g}");
+    let text = iziman(&["compare", out.to_str().unwrap(), "--reference", "builtin"]);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("l knee_pitch r"));
+    // A reference that is not there is bad input.
+    let o = iziman(&["compare", out.to_str().unwrap(), "--reference", "no/such.csv"]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -634,3 +634,28 @@ fn a_paused_launcher_loses_no_journal_record() {
     assert!(trajectory(&out) == reference, "the walk after the pause differs");
     assert_clean(&agents, &prefix_of(&agents));
 }
+
+#[test]
+fn set_overrides_reach_every_process_and_match_the_edited_file() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let paper = root().join("config/paper.toml");
+    let (set, many) = (dir.path().join("set"), dir.path().join("many"));
+    let args = ["--set", "gait.steps=4", "--set", "swarm.particles=30", "--quiet", "--no-plots"];
+    let o = iziman(
+        &[&["run", paper.to_str().unwrap(), "--out", set.to_str().unwrap(), "--in-process"][..], &args].concat(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = iziman(&[&["run", paper.to_str().unwrap(), "--out", many.to_str().unwrap()][..], &args].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The same walk as the file edited by hand, in one process and in many.
+    let text = std::fs::read_to_string(&paper).unwrap();
+    assert!(text.contains("steps = 10") && text.contains("particles = 20"));
+    let edited = dir.path().join("edited.toml");
+    std::fs::write(&edited, text.replace("steps = 10", "steps = 4").replace("particles = 20", "particles = 30"))
+        .unwrap();
+    let reference = in_process_reference(&edited, dir.path());
+    assert!(trajectory(&set) == reference, "--set gives another walk than the edited file");
+    assert!(trajectory(&many) == reference, "the agents did not get the overrides");
+    assert_eq!(summary(&set)["steps"], 4);
+}

@@ -104,6 +104,9 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
     if let Some(s) = opts.seed {
         args.extend(["--seed".into(), s.to_string()]);
     }
+    for o in &opts.overrides {
+        args.extend(["--set".into(), o.clone()]);
+    }
     if let Some(l) = &opts.log {
         args.extend(["--agent-log".into(), l.clone()]);
     }

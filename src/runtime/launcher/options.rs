@@ -14,6 +14,8 @@ pub struct LaunchOptions {
     pub config_path: PathBuf,
     /// Seed override.
     pub seed: Option<u64>,
+    /// `--set KEY=VALUE` overrides, passed on to every agent.
+    pub overrides: Vec<String>,
     /// Log filter for the agents.
     pub log: Option<String>,
     /// Where programs named without a `/` are found (the `iziman` executable's directory).
