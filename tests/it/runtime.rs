@@ -659,3 +659,32 @@ fn set_overrides_reach_every_process_and_match_the_edited_file() {
     assert!(trajectory(&many) == reference, "the agents did not get the overrides");
     assert_eq!(summary(&set)["steps"], 4);
 }
+
+#[test]
+fn agents_die_with_their_launcher_under_a_subreaper() {
+    // Under a child subreaper the agents of a SIGKILLed launcher are re-parented to it, not to
+    // pid 1; killed from 20 ms to 1 s after the start (before, while and after the agents are
+    // forked and exec'd), none outlives it.
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 300, "");
+    let mut orphans = 0;
+    for (i, ms) in [20u64, 50, 80, 130, 200, 300, 1000].into_iter().enumerate() {
+        let out = dir.path().join(format!("k{i}"));
+        let o = Command::new(bin("iziman-fault-subreaper"))
+            .args(["--kill-after-ms", &ms.to_string(), "--"])
+            .arg(env!("CARGO_BIN_EXE_iziman"))
+            .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet", "--no-plots"])
+            .current_dir(root())
+            .stderr(Stdio::null())
+            .output()
+            .unwrap();
+        let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(report["left_alive"], 0, "killed after {ms} ms: {report}");
+        orphans += report["orphans_seen"].as_u64().unwrap();
+    }
+    // The later kills come once the agents run: their orphans were there to outlive it.
+    assert!(orphans > 0, "no kill came after the agents started");
+    // What the killed launchers left in shared memory goes with the next run's sweep.
+    iziman::runtime::transport::cleanup_stale_runs();
+}
