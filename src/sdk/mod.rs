@@ -20,6 +20,56 @@
 //! `[launch]` — implement [`Agent`] directly and serve it with [`run_with`] and [`serve_slot`].
 //!
 //! `examples/custom-controller/` is a complete controller crate built on this module alone.
+//!
+//! # Search coordinates
+//!
+//! Commands are in the swarms' search coordinates ([`Coords`], radians), two numbers per joint:
+//!
+//! | joint | `[0]` | `[1]` |
+//! | --- | --- | --- |
+//! | hip | leg-axis pitch: the hip → ankle line's pitch in the leg's plane, forward positive | hip roll (abduction positive) |
+//! | knee | knee flexion (0 straight) | unused, 0 |
+//! | ankle | leg-axis pitch seen from the ankle | ankle roll |
+//!
+//! From anatomical angles: [`coords_of`] (one joint) and [`coords`] (all six). Back: the leg
+//! whose foot is flat on the ground (a supporting leg, or the swing leg as the search builds it)
+//! is [`leg_from_coords`]; its angles are in degrees in `trajectory.csv`.
+//!
+//! # A controller, tested without the runtime
+//!
+//! ```
+//! use iziman::sdk::harness::{record_requests, replay};
+//! use iziman::sdk::{Agent, AgentError, Commands, Controller, ControllerAgent, Joint, Msg, Request};
+//!
+//! /// Holds every knee it claims at 25° of flexion, in the frames where the knee is searched.
+//! struct KneeAt25;
+//!
+//! impl Controller for KneeAt25 {
+//!     fn command(&mut self, req: &Request) -> Result<Commands, AgentError> {
+//!         let mut out = Commands::none();
+//!         for j in req.claims.joints() {
+//!             // A command for a joint not searched in this frame would be ignored.
+//!             if j.joint == Joint::Knee && req.active.contains(j) {
+//!                 out.set(j, [25f64.to_radians(), 0.0]);
+//!             }
+//!         }
+//!         Ok(out)
+//!     }
+//! }
+//!
+//! // The plug-in demo's configuration names a controller "knee-damper"; record what it would be
+//! // asked in a two-step walk, then feed those requests to ours.
+//! let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/plugin-demo.toml");
+//! let mut cfg = iziman::config::load(std::path::Path::new(path)).unwrap();
+//! cfg.gait.steps = 2;
+//! let requests = record_requests(&cfg, "knee-damper").unwrap();
+//! let mut agent = ControllerAgent::new("knee-damper", KneeAt25);
+//! let answers = replay(&mut agent as &mut dyn Agent, &requests);
+//! assert!(answers.iter().any(|a| matches!(a.result, Ok(Some(Msg::Command(c))) if c.mask != 0)));
+//! ```
+//!
+//! Its program is `fn main() -> std::process::ExitCode { iziman::sdk::controller_main(|_setup|
+//! KneeAt25) }`; name the binary in a `[[controller]]` entry of the configuration.
 
 use std::process::ExitCode;
 
@@ -28,7 +78,7 @@ pub mod harness;
 pub use crate::agents::controller::{Commands, Controller, ControllerAgent, Request};
 pub use crate::agents::{Agent, AgentError};
 pub use crate::config::{ControllerSpec, RunConfig};
-pub use crate::model::coords::{Coords, coords, coords_of};
+pub use crate::model::coords::{Coords, coords, coords_of, leg_from_coords};
 pub use crate::model::gait::{Goal, Phase};
 pub use crate::model::joint::{Joint, JointId, JointMask, Pose, Side, Vec3};
 pub use crate::model::objective::{Evaluation, Model, Task, evaluate};

@@ -103,9 +103,24 @@ impl Coordinator {
                 self.reject(i, task, "out_of_range", format!("{} = {:?}, beyond ±π", j.name(), v));
             } else if active.contains(j) {
                 kept = kept.with(j);
+            } else {
+                self.ignored(i, task, j);
             }
         }
         Some(kept)
+    }
+
+    /// A command for a joint not searched in this frame (it follows by closure) is ignored: the
+    /// first per controller is a warning, saying so; the rest are traced at `debug`.
+    fn ignored(&mut self, i: usize, task: &FrameTask, j: crate::model::joint::JointId) {
+        let name = self.controllers[i].name.as_str();
+        let (frame, attempt, joint) = (task.frame, task.attempt, j.name());
+        let why = "not searched in this frame: its angle follows from the chain's closure (Request::active)";
+        if self.warned.insert((i, "not_searched")) {
+            warn!(target: "iziman::controller", controller = name, frame, attempt, joint, why, "command ignored (later ones at debug)");
+        } else {
+            debug!(target: "iziman::controller", controller = name, frame, attempt, joint, why, "command ignored");
+        }
     }
 
     /// Traces a rejected command. Every rejection is traced; only the first of each kind per
