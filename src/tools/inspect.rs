@@ -43,6 +43,14 @@ pub enum InspectError {
         /// Why.
         message: String,
     },
+    /// `--frame` past the run's frames.
+    #[error("invalid --frame {frame}: the run has frames 0 to {last}")]
+    NoSuchFrame {
+        /// The frame asked for.
+        frame: u64,
+        /// The run's last frame (for an incomplete run, the frame it stopped at).
+        last: u64,
+    },
 }
 
 /// Parses `2026-12-12T10:59:32.398524Z` into seconds since the epoch.
@@ -297,6 +305,19 @@ impl Report {
 
 /// Every line about one frame, in time order.
 pub fn frame_lines(dir: &Path, frame: u64) -> Result<Vec<Line>, InspectError> {
+    // The frames the run has: a complete run's `frames`; an incomplete one's committed frames and
+    // the one it stopped at.
+    let read =
+        |name: &str| -> Option<Value> { serde_json::from_str(&std::fs::read_to_string(dir.join(name)).ok()?).ok() };
+    let last = read(crate::rundir::SUMMARY)
+        .and_then(|s| s["frames"].as_u64())
+        .map(|n| n.saturating_sub(1))
+        .or_else(|| read(crate::rundir::INCOMPLETE).and_then(|s| s["frames_committed"].as_u64()));
+    if let Some(last) = last
+        && frame > last
+    {
+        return Err(InspectError::NoSuchFrame { frame, last });
+    }
     Ok(read_traces(dir)?
         .into_iter()
         .filter(|l| {

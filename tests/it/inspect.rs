@@ -120,6 +120,12 @@ fn a_reader_that_goes_away_ends_the_report_quietly() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("INFO") && !err.contains('\u{1b}'), "{err}");
     let d = out.to_str().unwrap();
+    // A frame the run does not have is an error naming the run's frames.
+    let frames = summary(&out)["frames"].as_u64().unwrap();
+    let o = iziman(&["inspect", d, "--frame", "9999"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--frame 9999") && err.contains(&format!("0 to {}", frames - 1)), "{err}");
     for args in [
         &["inspect", d, "--json"][..],
         &["inspect", d],
