@@ -144,6 +144,8 @@ struct Report {
     veto_reasons: BTreeMap<String, u64>,
     agents: BTreeMap<String, Map<String, Value>>,
     restarts: Vec<Value>,
+    /// The coordinator's account of a stalled phase, if the walk stalled.
+    stalled: Option<Value>,
     rejected: Vec<Value>,
     deadlines: Vec<Value>,
     vetoes: Vec<Value>,
@@ -212,6 +214,10 @@ impl Report {
                 let a = self.agents.entry(l.role.clone()).or_default();
                 let busy = l.fields.get("time.busy").and_then(Value::as_str).and_then(parse_duration).unwrap_or(0.0);
                 a.insert("walk_s".into(), json!(busy));
+            }
+            "walk stalled" => {
+                self.stalled = Some(json!({"step": l.fields.get("step"), "phase": l.fields.get("phase"),
+                    "frames": l.fields.get("frames"), "diagnosis": l.fields.get("diagnosis")}))
             }
             "restarting agent" => {
                 self.restarts.push(json!({"t": l.t, "agent": l.fields.get("agent"), "why": l.fields.get("why")}))
@@ -297,6 +303,7 @@ impl Report {
             "controllers": self.controllers,
             "agents": self.agents,
             "restarts": self.restarts,
+            "stalled": self.stalled,
             "deadline_misses": self.deadlines,
             "rejected_messages": self.rejected,
         })
@@ -396,6 +403,16 @@ pub fn render(r: &Value) -> String {
             a["waiting_s"].as_f64().unwrap_or(0.0),
             a["messages"].as_f64().unwrap_or(0.0),
             a["pids"]
+        );
+    }
+    if let Some(st) = r.get("stalled").filter(|v| !v.is_null()) {
+        let _ = writeln!(
+            s,
+            "\nstalled: step {} ({}) did not finish within {} frames: {}",
+            st["step"],
+            st["phase"].as_str().unwrap_or("?"),
+            st["frames"],
+            st["diagnosis"].as_str().unwrap_or("?")
         );
     }
     let _ = writeln!(s, "\nrestarts: {}", r["restarts"].as_array().map(Vec::len).unwrap_or(0));

@@ -140,3 +140,25 @@ fn a_reader_that_goes_away_ends_the_report_quietly() {
         assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_stalled_walk_names_what_held_it() {
+    // Ankle roll limited to ±5°: the COM cannot shift over the support foot, the first shift
+    // never finishes. The failure and `inspect` name the joints at their limits.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("stall.toml");
+    let text = std::fs::read_to_string(crate::root().join("config/paper.toml")).unwrap();
+    std::fs::write(&cfg, text + "\n[walker.limits]\nankle_roll = [-5, 5]\n").unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process", "-q", "--no-plots"]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("stalled: step 1 (shift)") && err.contains("ankle_roll at its lower limit -5.0°"), "{err}");
+    let o = iziman(&["inspect", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["stalled"]["phase"], "shift", "{}", r["stalled"]);
+    assert!(r["stalled"]["diagnosis"].as_str().unwrap().contains("ankle_roll at its"), "{}", r["stalled"]);
+    let text = iziman(&["inspect", out.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("stalled: step 1 (shift)"));
+}

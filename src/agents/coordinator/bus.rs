@@ -76,7 +76,7 @@ pub enum WalkError {
         message: String,
     },
     /// A phase did not finish within `gait.max_phase_frames`.
-    #[error("the walk stalled: step {step} ({phase}) did not finish within {frames} frames")]
+    #[error("the walk stalled: step {step} ({phase}) did not finish within {frames} frames; {diagnosis}")]
     Stalled {
         /// Step number.
         step: u32,
@@ -84,6 +84,9 @@ pub enum WalkError {
         phase: &'static str,
         /// Frames spent.
         frames: usize,
+        /// What held it: the vetoes of the phase by reason, the joints at a limit in its last
+        /// frame, the last frame's margin.
+        diagnosis: String,
     },
     /// The journal of a resumed walk does not match what this coordinator computes.
     #[error("frame {frame}: the journal does not match the walk being resumed")]

@@ -125,6 +125,7 @@ impl Coordinator {
         if now.violation.is_none() && done(&self.model, &now) {
             return Ok((0, now));
         }
+        let vetoes_before = self.stats.vetoes;
         for n in 1..=self.model.gait.max_phase_frames {
             task.frame = self.frames.len() as u32;
             task.memory = self.memory;
@@ -134,7 +135,49 @@ impl Coordinator {
                 return Ok((n, e));
             }
         }
-        Err(WalkError::Stalled { step: task.step, phase: goal, frames: self.model.gait.max_phase_frames })
+        let vetoes: Vec<(&str, u64)> = VetoReason::ALL
+            .iter()
+            .zip(self.stats.vetoes.iter().zip(vetoes_before))
+            .map(|(r, (after, before))| (r.name(), after - before))
+            .filter(|(_, n)| *n > 0)
+            .collect();
+        let diagnosis = self.stall_diagnosis(&vetoes);
+        warn!(step = task.step, phase = goal, frames = self.model.gait.max_phase_frames, diagnosis, "walk stalled");
+        Err(WalkError::Stalled { step: task.step, phase: goal, frames: self.model.gait.max_phase_frames, diagnosis })
+    }
+
+    /// Why a phase did not finish, as far as the committed frames tell: the phase's vetoes by
+    /// reason, the joints of the last committed posture at (within 0.5° of) a limit, and its margin.
+    fn stall_diagnosis(&self, vetoes: &[(&str, u64)]) -> String {
+        let limits = &self.model.walker.limits;
+        let mut at_limit = Vec::new();
+        for id in JointId::ALL {
+            let q = self.memory.joint(id);
+            for (axis, name) in [(0, "pitch"), (1, "roll")] {
+                let [lo, hi] = limits.of(id.joint)[axis];
+                if id.joint == Joint::Knee && axis == 1 {
+                    continue;
+                }
+                for (bound, side) in [(lo, "lower"), (hi, "upper")] {
+                    if (q[axis] - bound).abs() < 0.5f64.to_radians() {
+                        at_limit.push(format!("{}_{name} at its {side} limit {:.1}°", id.name(), bound.to_degrees()));
+                    }
+                }
+            }
+        }
+        let vetoes = if vetoes.is_empty() {
+            "no veto in the phase".to_string()
+        } else {
+            let list: Vec<String> = vetoes.iter().map(|(r, n)| format!("{r} {n}")).collect();
+            format!("vetoes in the phase: {}", list.join(", "))
+        };
+        let limits = if at_limit.is_empty() {
+            "no joint at a limit".to_string()
+        } else {
+            format!("in its last frame {}", at_limit.join(", "))
+        };
+        let margin = self.frames.last().map(|f| format!("; last margin {:.4} m", f.eval.margin)).unwrap_or_default();
+        format!("{vetoes}; {limits}{margin}")
     }
 
     /// At a change of support the swing swarms of the leg that just landed hand their particle
