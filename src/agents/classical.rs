@@ -15,7 +15,7 @@ use crate::agents::AgentError;
 use crate::agents::controller::{Commands, Controller, Request};
 use crate::model::coords::coords;
 use crate::model::gait::{Goal, Phase};
-use crate::model::joint::{Pose, Side, Vec3};
+use crate::model::joint::{JointMask, Pose, Side, Vec3};
 use crate::model::kinematics::{hip_offset, leg_inverse};
 use crate::model::objective::{Model, Task, evaluate, sole_centre};
 
@@ -120,6 +120,7 @@ impl Controller for Classical {
     fn command(&mut self, req: &Request) -> Result<Commands, AgentError> {
         let pose = self.plan(&req.task);
         let c = coords(&self.model.walker, &pose);
-        Ok(Commands::from_coords(req.claims, &c))
+        // Only the joints searched in this frame: the others follow from the chain's closure.
+        Ok(Commands::from_coords(JointMask(req.claims.0 & req.active.0), &c))
     }
 }

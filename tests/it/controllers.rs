@@ -109,13 +109,7 @@ fn the_classical_controller_runs_the_same_in_one_process_and_in_its_own() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = root().join("config/classical.toml");
     let (one, many) = (dir.path().join("one"), dir.path().join("many"));
-    // Classical commands every joint in every frame: the ones not searched are ignored, and the
-    // run says so once.
-    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", one.to_str().unwrap(), "--in-process", "-q", "--no-plots"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(err.matches("command ignored").count(), 1, "{err}");
-    assert!(err.contains("not searched in this frame"), "{err}");
+    crate::run_walk(cfg.to_str().unwrap(), &one, &["--in-process", "-q", "--no-plots"]);
     crate::run_walk(cfg.to_str().unwrap(), &many, &["-q", "--no-plots"]);
     let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
     assert!(bytes(&one) == bytes(&many), "the classical walk differs between one process and nine");
@@ -247,6 +241,12 @@ fn bad_controllers_never_commit_an_unstable_frame_nor_hang_the_run() {
         let out = dir.path().join(format!("{fault}{restarts}"));
         let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(90));
         assert_eq!(code, 0, "{fault}: {err}");
+        if fault == "foreign" {
+            // It commands every joint in every frame: those not searched are ignored, and the run
+            // says so once.
+            assert_eq!(err.matches("command ignored").count(), 1, "{err}");
+            assert!(err.contains("not searched in this frame"), "{err}");
+        }
         check_ok(&out);
         let s = summary(&out);
         assert_clean(&seen, s["prefix"].as_str().unwrap());

@@ -134,7 +134,8 @@ fn the_harness_replays_recorded_requests_into_the_classical_controller() {
     let outputs = replay(agent.as_mut(), &inputs);
     for (i, o) in inputs.iter().zip(&outputs) {
         let (Msg::Request(req), Ok(Some(Msg::Command(cmd)))) = (i, &o.result) else { panic!("{:?}", o.result) };
-        assert_eq!(cmd.mask, JointMask::ALL.0, "classical claims the walker");
+        // Classical claims the walker and commands every joint searched in the frame.
+        assert_eq!(cmd.mask, JointMask::ALL.0 & req.active, "classical commands the searched joints");
         assert_eq!((cmd.frame, cmd.attempt), (req.task.frame, req.task.attempt));
         assert!(cmd.coords.iter().flatten().all(|v| v.is_finite()));
     }
