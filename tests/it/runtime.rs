@@ -562,6 +562,16 @@ fn two_runs_into_one_directory_are_refused_but_one() {
     assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
 }
 
+/// Waits until the launcher writing `out` has started the walk (every agent said hello).
+fn wait_until_walking(out: &Path) {
+    let trace = out.join("trace/launcher.jsonl");
+    let until = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(&trace).unwrap_or_default().contains("every agent is ready") {
+        assert!(Instant::now() < until, "the walk did not start");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 /// The run's prefix, read from an agent's command line (where any process can read it).
 fn prefix_of(agents: &[(u32, String)]) -> String {
     let cmd = &agents[0].1;
@@ -580,12 +590,7 @@ fn a_rogue_process_that_knows_the_prefix_changes_nothing() {
     let agents = wait_for_agents(child.id());
     let prefix = prefix_of(&agents);
     // Once every agent holds its ports (the walk has started), the rogue tries every service.
-    let ready = out.join("trace/launcher.jsonl");
-    let until = Instant::now() + Duration::from_secs(30);
-    while !std::fs::read_to_string(&ready).unwrap_or_default().contains("every agent is ready") {
-        assert!(Instant::now() < until, "the walk did not start");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_until_walking(&out);
     let rogue =
         Command::new(bin("iziman-fault-rogue")).args(["--prefix", &prefix, "--for-ms", "1500"]).output().unwrap();
     assert!(rogue.status.success(), "{}", String::from_utf8_lossy(&rogue.stderr));
@@ -618,12 +623,7 @@ fn a_paused_launcher_loses_no_journal_record() {
     let out = dir.path().join("paused");
     let child = launch(&cfg, &out, &["--quiet", "--no-plots"]);
     let agents = wait_for_agents(child.id());
-    let ready = out.join("trace/launcher.jsonl");
-    let until = Instant::now() + Duration::from_secs(30);
-    while !std::fs::read_to_string(&ready).unwrap_or_default().contains("every agent is ready") {
-        assert!(Instant::now() < until, "the walk did not start");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_until_walking(&out);
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGSTOP) };
     std::thread::sleep(Duration::from_secs(3));
