@@ -314,12 +314,14 @@ impl Report {
 pub fn frame_lines(dir: &Path, frame: u64) -> Result<Vec<Line>, InspectError> {
     // The frames the run has: a complete run's `frames`; an incomplete one's committed frames and
     // the one it stopped at.
-    let read =
-        |name: &str| -> Option<Value> { serde_json::from_str(&std::fs::read_to_string(dir.join(name)).ok()?).ok() };
-    let last = read(crate::rundir::SUMMARY)
+    let incomplete = || -> Option<Value> {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(crate::rundir::INCOMPLETE)).ok()?).ok()
+    };
+    let last = crate::rundir::read_summary(dir)
+        .ok()
         .and_then(|s| s["frames"].as_u64())
         .map(|n| n.saturating_sub(1))
-        .or_else(|| read(crate::rundir::INCOMPLETE).and_then(|s| s["frames_committed"].as_u64()));
+        .or_else(|| incomplete().and_then(|s| s["frames_committed"].as_u64()));
     if let Some(last) = last
         && frame > last
     {
