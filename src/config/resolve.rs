@@ -283,6 +283,7 @@ fn gait(
         max_joint_accel: max_joint_accel.to_radians(),
         max_com_accel,
         max_touchdown_speed,
+        imitation: within("gait.imitation", g.imitation, 0.0, 1.0, "(0 is the plain swarm gait)")?,
     })
 }
 

@@ -329,6 +329,10 @@ pub struct GaitConfig {
     pub max_phase_frames: usize,
     /// How many times a vetoed frame is searched again before the walker holds its posture.
     pub max_retries: usize,
+    /// Weight of the human-likeness (imitation) term, from 0 to 1 (the planned rule): how far the
+    /// plan's free motions — the feet rolling over heel and toe in double support, the swing
+    /// foot's pitch and path — follow the normative gait. 0, the default, is the plain swarm gait.
+    pub imitation: f64,
 }
 
 impl Default for GaitConfig {
@@ -350,6 +354,7 @@ impl Default for GaitConfig {
             first_swing: FirstSwing::Left,
             max_phase_frames: 400,
             max_retries: 3,
+            imitation: 0.0,
         }
     }
 }

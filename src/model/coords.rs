@@ -6,7 +6,8 @@ use crate::model::walker::Walker;
 /// The search coordinates of the six swarms, `[[f64; 2]; 6]` in [`JointId::ALL`] order:
 /// - hip: `[leg-axis pitch, hip roll]`, the pitch of the hip → ankle line in the leg's plane;
 /// - knee: `[knee flexion, 0]`;
-/// - ankle: `[leg-axis pitch, ankle roll]`, the same line seen from the ankle.
+/// - ankle: `[leg-axis pitch, ankle roll]`, the same line seen from the ankle of a flat foot (a
+///   sole pitched to the ground, rolling on its heel or toe, counts as flat).
 ///
 /// Flexing the knee at a fixed leg-axis pitch shortens the leg along its axis instead of
 /// swinging the foot backward, so forward motion, lateral motion and height belong to different
@@ -24,7 +25,13 @@ pub fn coords_of(w: &Walker, pose: &Pose, id: JointId) -> [f64; 2] {
     match id.joint {
         Joint::Hip => [l.hip_pitch - knee_offset(w, l.knee), l.hip_roll],
         Joint::Knee => [l.knee, 0.0],
-        Joint::Ankle => [l.knee - l.ankle_pitch - knee_offset(w, l.knee), l.ankle_roll],
+        Joint::Ankle => {
+            // A sole pitched to the ground (a foot rolling on its heel or toe) is seen as flat:
+            // the ankle swarm's line is the leg axis against the ground, whatever the sole does.
+            let sole = l.hip_pitch - l.knee + l.ankle_pitch;
+            let ankle = if sole.abs() > 1e-9 { l.ankle_pitch - sole } else { l.ankle_pitch };
+            [l.knee - ankle - knee_offset(w, l.knee), l.ankle_roll]
+        }
     }
 }
 

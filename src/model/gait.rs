@@ -141,6 +141,8 @@ pub struct GaitParams {
     pub max_com_accel: f64,
     /// Largest vertical speed of a swing sole at touchdown, m/s.
     pub max_touchdown_speed: f64,
+    /// Weight of the imitation of the normative gait, 0 to 1 (the planned rule's plan).
+    pub imitation: f64,
 }
 
 impl GaitParams {

@@ -9,6 +9,7 @@ pub mod coords;
 pub mod gait;
 pub mod joint;
 pub mod kinematics;
+pub mod normative;
 pub mod objective;
 pub mod plan;
 pub mod polygon;

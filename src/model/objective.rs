@@ -19,11 +19,11 @@ use crate::model::coords::{Coords, knee_offset};
 use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
-    Body, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, hip_to_ankle, leg_inverse,
-    segment_centres,
+    Body, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, hip_to_ankle, leg_forward, leg_inverse,
+    m_sg, segment_centres,
 };
 use crate::model::plan::{Plan, PlanError, PlanFrame};
-use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
+use crate::model::polygon::{P2, Polygon, contact_corners, sole_corners, support_polygon};
 use crate::model::walker::Walker;
 use crate::model::zmp;
 
@@ -381,7 +381,7 @@ fn evaluate_planned(
 /// [`onto_plan_from`]). Returns the pose, the body, the closure's residual and how far the pelvis
 /// or the swing ankle moved.
 fn onto_plan(m: &Model, t: &Task, pf: &PlanFrame, searched: &Closed) -> (Pose, Body, f64, f64) {
-    let (pose, body, residual) = onto_plan_from(&m.walker, (t.root, t.root_ankle, t.other_ankle), pf, searched.pelvis);
+    let (pose, body, residual) = onto_plan_from(&m.walker, pf, searched.pelvis);
     let moved_pelvis = (body.pelvis - searched.pelvis).norm();
     let moved_swing = match pf.swing {
         Some(g) => (g - searched.body.legs[t.root.other().index()].ankle).norm(),
@@ -391,31 +391,30 @@ fn onto_plan(m: &Model, t: &Task, pf: &PlanFrame, searched: &Closed) -> (Pose, B
 }
 
 /// The posture of a plan frame from a pelvis guess: the pelvis at the plan's height and moved
-/// horizontally (secant steps per axis) until the COM is the planned one, the root leg (rooted at
-/// `root_ankle`) and the other leg (to its planted `other_ankle`, or the planned swing ankle)
-/// closed by inverse kinematics. Returns the pose, the body and the closure's residual.
-fn onto_plan_from(
-    w: &Walker,
-    (root, root_ankle, planted_other): (Side, Vec3, Vec3),
-    pf: &PlanFrame,
-    guess: Vec3,
-) -> (Pose, Body, f64) {
-    let other = root.other();
-    let other_ankle = pf.swing.unwrap_or(planted_other);
-    let other_flat = pf.swing.is_none() || pf.touchdown;
+/// horizontally (secant steps per axis) until the COM is the planned one, both legs closed by
+/// inverse kinematics to the plan's ankles (the root's planted foot, the other's planted foot or
+/// swing ankle) with the plan's sole pitches. Returns the pose, the body and the closure's
+/// residual.
+fn onto_plan_from(w: &Walker, pf: &PlanFrame, guess: Vec3) -> (Pose, Body, f64) {
+    let (root, other) = (pf.root, pf.root.other());
+    let (root_ankle, other_ankle) = (pf.ankles[root.index()], pf.ankles[other.index()]);
+    let (root_pitch, other_pitch) = (pf.pitch[root.index()], pf.pitch[other.index()]);
+    let other_planted = pf.swing.is_none() || pf.touchdown;
     let mut pelvis = Vec3::new(guess.x, guess.y, pf.pelvis_z);
     let mut gain = [1.0; 2];
     let mut last: Option<([f64; 2], [f64; 2])> = None;
     let mut out = None;
     for _ in 0..40 {
-        let (rl, r1) = leg_inverse(w, root, pelvis + hip_offset(w, root), root_ankle);
-        let (ol, r2) = leg_inverse(w, other, pelvis + hip_offset(w, other), other_ankle);
+        let (rl, r1) = pitched_leg(w, root, pelvis + hip_offset(w, root), root_ankle, root_pitch, true);
+        let (ol, r2) = pitched_leg(w, other, pelvis + hip_offset(w, other), other_ankle, other_pitch, other_planted);
         let mut pose = Pose::default();
         pose.set_leg(root, rl);
         pose.set_leg(other, ol);
         let mut body = body_from_pelvis(w, pelvis, &pose);
-        planted(w, &mut body.legs[root.index()], root_ankle);
-        if other_flat {
+        if root_pitch == 0.0 {
+            planted(w, &mut body.legs[root.index()], root_ankle);
+        }
+        if other_planted && other_pitch == 0.0 {
             planted(w, &mut body.legs[other.index()], other_ankle);
         }
         let com = centre_of_mass(w, &body);
@@ -440,6 +439,37 @@ fn onto_plan_from(
     out.expect("at least one iteration")
 }
 
+/// Inverse kinematics of a leg whose sole pitches by `pitch` (rad, toe up positive; 0 is
+/// [`leg_inverse`]'s flat foot): the hip and knee put the ankle at `ankle`, the ankle pitch tilts
+/// the sole. A `planted` pitched foot supports on its heel edge (`pitch > 0`) or its toe edge:
+/// the ankle is then moved (fixed-point steps) until that edge's centre is exactly where the
+/// plan's ankle puts it with a pure pitch, whatever the hip roll does to the ankle's axis.
+/// Returns the angles and eq. 10's residual.
+fn pitched_leg(w: &Walker, side: Side, hip: Vec3, ankle: Vec3, pitch: f64, planted: bool) -> (LegAngles, f64) {
+    if pitch == 0.0 {
+        return leg_inverse(w, side, hip, ankle);
+    }
+    let along = if pitch > 0.0 { w.ankle_to_heel() } else { w.ankle_to_toe() };
+    let pivot = ankle + m_sg(pitch) * Vec3::new(along, 0.0, -w.ankle_height);
+    let mut target = ankle;
+    let mut out = (LegAngles::default(), 0.0);
+    for _ in 0..12 {
+        let (mut a, r) = leg_inverse(w, side, hip, target);
+        a.ankle_pitch += pitch;
+        out = (a, r);
+        if !planted {
+            break;
+        }
+        let p = leg_forward(w, side, hip, &a);
+        let miss = pivot - if pitch > 0.0 { p.heel } else { p.toe };
+        if miss.norm() < 1e-14 {
+            break;
+        }
+        target += miss;
+    }
+    out
+}
+
 /// How many times the plan's COM path is solved again for the multi-body ZMP of its own postures.
 pub const MULTIBODY_PASSES: usize = 3;
 
@@ -456,8 +486,7 @@ fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Pla
             .frames
             .iter()
             .map(|pf| {
-                let (_, body, _) =
-                    onto_plan_from(w, (pf.root, pf.feet[pf.root.index()], pf.feet[pf.root.other().index()]), pf, guess);
+                let (_, body, _) = onto_plan_from(w, pf, guess);
                 guess = body.pelvis;
                 segment_centres(w, &body)
             })
@@ -471,7 +500,10 @@ fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Pla
                 [mb[0] - ct[0], mb[1] - ct[1]]
             })
             .collect();
-        plan.shift_references(&offsets, 0.5, gravity, dt);
+        let heights: Option<Vec<f64>> = plan.keep_inside.map(|_| {
+            segments.iter().map(|seg| seg.iter().map(|(m, c)| m * c.z).sum::<f64>() / w.segment_mass.total()).collect()
+        });
+        plan.shift_references(w, &offsets, heights.as_deref(), 0.5, gravity, dt);
     }
     plan
 }
@@ -776,12 +808,12 @@ fn joint_limits(m: &Model, pose: &Pose, tally: &mut Tally) {
 pub fn support(w: &Walker, t: &Task, body: &Body) -> (Polygon, Polygon) {
     let fb = w.foot_breadth;
     let r = &body.legs[t.root.index()];
-    let root_sole = sole_corners(&r.heel, &r.toe, fb);
+    let root_sole = contact_corners(&r.heel, &r.toe, fb);
     let root_poly = support_polygon(&[root_sole]);
     let poly = match t.phase {
         Phase::Double => {
             let o = &body.legs[t.root.other().index()];
-            support_polygon(&[root_sole, sole_corners(&o.heel, &o.toe, fb)])
+            support_polygon(&[root_sole, contact_corners(&o.heel, &o.toe, fb)])
         }
         Phase::Single => root_poly,
     };

@@ -13,6 +13,8 @@
 
 use crate::model::gait::{FirstSwing, GaitParams, Goal, Phase};
 use crate::model::joint::{Side, Vec3};
+use crate::model::kinematics::m_sg;
+use crate::model::normative::Normative;
 use crate::model::walker::Walker;
 
 /// Rest before the first step and after the last, in time constants `√(z_c/g)` of the cart-table
@@ -60,6 +62,12 @@ pub struct PlanFrame {
     pub feet: [Vec3; 2],
     /// Single support: where the swing ankle is planned in this frame.
     pub swing: Option<Vec3>,
+    /// Where each ankle is in this frame: a planted foot's (on its footstep in `feet`, or rolled
+    /// about its heel or toe edge) or the swing ankle.
+    pub ankles: [Vec3; 2],
+    /// Each sole's pitch to the ground, rad, toe up positive: 0 for a flat foot; a planted foot
+    /// with a pitch supports on its heel edge (positive) or its toe edge (negative).
+    pub pitch: [f64; 2],
     /// The swing foot lands in this frame (the last of a single-support phase).
     pub touchdown: bool,
     /// Where the walk's ZMP should be, m: the support sole's centre, or between the soles.
@@ -72,6 +80,10 @@ pub struct PlanFrame {
     /// The planned pelvis height, m: the stance height in frame 0, the walking height (lower
     /// when the footsteps need it) from the end of the first rest to the start of the last.
     pub pelvis_z: f64,
+    /// The COM height the cart-table model uses in this frame, m, once known from the frame's
+    /// posture (with rolling feet); `None`: the pelvis height plus the standing COM's height
+    /// above the pelvis.
+    pub table_z: Option<f64>,
 }
 
 /// Why a gait cannot be planned (the configuration names the field).
@@ -98,6 +110,9 @@ pub struct Plan {
     pub pelvis_z: f64,
     /// The frame counts.
     pub timing: Timing,
+    /// With rolling feet: how far inside each frame's support the shifted ZMP references are kept,
+    /// m (see [`Plan::shift_references`]).
+    pub keep_inside: Option<f64>,
 }
 
 /// `0 → 1` with zero slope at both ends (the quintic of minimum jerk).
@@ -168,11 +183,14 @@ impl Plan {
             root,
             feet,
             swing: None,
+            ankles: feet,
+            pitch: [0.0; 2],
             touchdown: false,
             target: p,
             zmp: p,
             com: p,
             pelvis_z: stance_height,
+            table_z: None,
         };
         // Frame 0 and the rest before the first shift.
         for _ in 0..=timing.rest {
@@ -180,41 +198,80 @@ impl Plan {
         }
         let mut swing = first;
         let mut from = centre0;
+        let roll = Roll::new(walker, gait);
+        // The pitch each foot landed with (its heel edge supports until it rolls flat).
+        let mut landed = [0.0f64; 2];
         for step in 1..=gait.steps as u32 {
             let support = swing.other();
+            let (front, rear) = (support.index(), swing.index());
             // Double support: the ZMP moves onto the support sole (twice as long before the first
             // step, which starts from standing).
-            let to = sole_centre(walker, &feet[support.index()]);
+            // With the imitation term the ZMP then rolls along the sole from its heel toward its
+            // toe through single support, as a person's centre of pressure does.
+            let (to, toward) = roll.single_zmp(walker, &feet[front]);
             let n = if step == 1 { 2 * timing.double } else { timing.double };
+            // With the imitation term, and room between the trailing toe and the leading heel,
+            // the feet roll (see `Roll`).
+            let rolls = roll.on() && step > 1 && roll.gap(walker, &feet[rear], &feet[front]) > 0.0;
+            let curve = roll.curve(&timing, rolls);
             for k in 1..=n {
-                let p = lerp(from, to, smooth(k as f64 / n as f64));
-                frames.push(PlanFrame { goal: Goal::Shift, ..still(feet, support, p, Goal::Shift, step) });
+                let s = k as f64 / n as f64;
+                let p = if rolls {
+                    roll.double_zmp(walker, (&feet[rear], from), (&feet[front], to), s)
+                } else {
+                    lerp(from, to, smooth(s))
+                };
+                let mut f = PlanFrame { goal: Goal::Shift, ..still(feet, support, p, Goal::Shift, step) };
+                if rolls {
+                    f.pitch[front] = landed[front] * (1.0 - smooth(s / ROLL_SPLIT[1]));
+                    f.pitch[rear] = curve.at((s - ROLL_SPLIT[0]).max(0.0) * n as f64);
+                    f.ankles = [0, 1].map(|i| rolled_ankle(walker, feet[i], f.pitch[i]));
+                }
+                frames.push(f);
             }
             // Single support: the swing ankle from where it is to its landing point.
             let closing = step == gait.steps as u32 && gait.steps >= 2;
             let ahead = if closing { 0.0 } else { gait.step_length };
-            let start = feet[swing.index()];
-            let land = Vec3::new(feet[support.index()].x + ahead, start.y, walker.ankle_height);
+            let start = feet[rear];
+            let land = Vec3::new(feet[front].x + ahead, start.y, walker.ankle_height);
+            let strike = if closing || !roll.on() { 0.0 } else { roll.strike };
+            let a1 = rolled_ankle(walker, land, strike);
+            let curve = Curve { strike, ..curve };
             for k in 1..=timing.single {
                 let s = k as f64 / timing.single as f64;
-                let x = start.x + (land.x - start.x) * smooth(s);
-                let z = walker.ankle_height + gait.clearance * arch(s) / max_arch(timing.single);
+                let top = gait.clearance * arch(s) / max_arch(timing.single);
+                let (at, pitch) = if roll.on() {
+                    let pitch = curve.at(curve.lift + k as f64);
+                    (roll.swing_ankle(walker, s, top, pitch, &start, (&a1, strike)), pitch)
+                } else {
+                    let x = start.x + (land.x - start.x) * smooth(s);
+                    (Vec3::new(x, start.y, walker.ankle_height + top), 0.0)
+                };
+                let at = if k == timing.single { a1 } else { at };
+                let mut ankles = feet;
+                ankles[rear] = at;
+                let mut pitches = [0.0; 2];
+                pitches[rear] = if k == timing.single { strike } else { pitch };
                 frames.push(PlanFrame {
                     phase: Phase::Single,
                     goal: Goal::Swing,
                     step,
                     root: support,
                     feet,
-                    swing: Some(if k == timing.single { land } else { Vec3::new(x, start.y, z) }),
+                    swing: Some(at),
+                    ankles,
+                    pitch: pitches,
                     touchdown: k == timing.single,
-                    target: to,
-                    zmp: to,
-                    com: to,
+                    target: lerp(to, toward, smooth(s)),
+                    zmp: lerp(to, toward, smooth(s)),
+                    com: lerp(to, toward, smooth(s)),
                     pelvis_z: stance_height,
+                    table_z: None,
                 });
             }
-            feet[swing.index()] = land;
-            from = to;
+            feet[rear] = land;
+            landed[rear] = strike;
+            from = toward;
             swing = support;
         }
         // The final centring: the ZMP to the middle of both soles, then rest there.
@@ -232,16 +289,58 @@ impl Plan {
         // again at those heights.
         let above = com0.z - stance_height;
         solve_com(&mut frames, above, gait.gravity, gait.dt);
-        let pelvis_z = pelvis_heights(&mut frames, walker, stance_height, reach, com0, timing)?;
+        let pelvis_z = pelvis_heights(&mut frames, walker, stance_height, reach, com0, (timing, roll.on()))?;
         solve_com(&mut frames, above, gait.gravity, gait.dt);
-        Ok(Self { frames, com_z: com0.z, pelvis_z, timing })
+        let keep_inside = roll.on().then_some(gait.min_margin + KEEP_INSIDE_EXTRA);
+        Ok(Self { frames, com_z: com0.z, pelvis_z, timing, keep_inside })
     }
 
     /// Moves every frame's cart-table ZMP reference to `target − share · offset` and solves the COM
-    /// path again (the pelvis heights stay).
-    pub fn shift_references(&mut self, offsets: &[[f64; 2]], share: f64, gravity: f64, dt: f64) {
-        for (f, o) in self.frames.iter_mut().zip(offsets) {
-            f.zmp = [f.target[0] - share * o[0], f.target[1] - share * o[1]];
+    /// path again (the pelvis heights stay). With rolling feet, whose heel and toe edges leave the
+    /// ZMP little room, a reference is moved only as far toward that point as keeps it
+    /// `keep_inside` within the frame's support and the next frame's (a frame's ZMP is judged in
+    /// both: bisection on the segment from the target).
+    /// `heights`, when given, are the COM heights of the frames' postures: the cart-table model
+    /// then uses them (the ZMP of the written COM path is computed with the written COM's height).
+    pub fn shift_references(
+        &mut self,
+        w: &Walker,
+        offsets: &[[f64; 2]],
+        heights: Option<&[f64]>,
+        share: f64,
+        gravity: f64,
+        dt: f64,
+    ) {
+        if let Some(h) = heights {
+            for (f, z) in self.frames.iter_mut().zip(h) {
+                f.table_z = Some(*z);
+            }
+        }
+        let keep = self.keep_inside;
+        let polys: Vec<_> = match keep {
+            Some(_) => self.frames.iter().map(|f| frame_support(w, f)).collect(),
+            None => Vec::new(),
+        };
+        let n = self.frames.len();
+        for (k, (f, o)) in self.frames.iter_mut().zip(offsets).enumerate() {
+            let shifted = [f.target[0] - share * o[0], f.target[1] - share * o[1]];
+            f.zmp = match keep {
+                None => shifted,
+                Some(m) => {
+                    let (a, b) = (&polys[k], &polys[(k + 1).min(n - 1)]);
+                    let margin = |p: [f64; 2]| a.margin(p).min(b.margin(p));
+                    if margin(shifted) >= m || margin(f.target) < m {
+                        shifted
+                    } else {
+                        let (mut lo, mut hi) = (0.0, 1.0);
+                        for _ in 0..40 {
+                            let mid = 0.5 * (lo + hi);
+                            if margin(lerp(f.target, shifted, mid)) >= m { lo = mid } else { hi = mid }
+                        }
+                        lerp(f.target, shifted, lo)
+                    }
+                }
+            };
         }
         let above = self.com_z - self.frames[0].pelvis_z;
         solve_com(&mut self.frames, above, gravity, dt);
@@ -250,6 +349,204 @@ impl Plan {
     /// The planned frame `n` (the last one past the end: the walker stands).
     pub fn frame(&self, n: u32) -> &PlanFrame {
         &self.frames[(n as usize).min(self.frames.len() - 1)]
+    }
+}
+
+/// How much farther than `min_margin` inside the support a shifted ZMP reference is kept, m: room
+/// for the difference between the plan's feet (pitched purely about `y`) and the projected ones.
+pub const KEEP_INSIDE_EXTRA: f64 = 1e-4;
+
+/// The support polygon of a plan frame: the planted soles (both in double support, the root's in
+/// single support), each whole when flat and its heel or toe edge when pitched.
+pub fn frame_support(w: &Walker, f: &PlanFrame) -> crate::model::polygon::Polygon {
+    use crate::model::polygon::{contact_corners, support_polygon};
+    let sole = |i: usize| {
+        let (a, p) = (f.ankles[i], f.pitch[i]);
+        let point = |along: f64| {
+            let q = a + m_sg(p) * Vec3::new(along, 0.0, -w.ankle_height);
+            // The pivot of a pitched foot is on the ground by construction.
+            Vec3::new(q.x, q.y, if q.z.abs() < 1e-9 { 0.0 } else { q.z })
+        };
+        contact_corners(&point(w.ankle_to_heel()), &point(w.ankle_to_toe()), w.foot_breadth)
+    };
+    let r = f.root.index();
+    match f.phase {
+        Phase::Double => support_polygon(&[sole(r), sole(1 - r)]),
+        Phase::Single => support_polygon(&[sole(r)]),
+    }
+}
+
+/// Where the ankle of a foot whose flat footstep puts its ankle at `flat` is when the sole pitches
+/// by `pitch` (rad, toe up positive) about its heel edge (`pitch > 0`) or its toe edge
+/// (`pitch < 0`); `flat` itself for a flat foot.
+pub fn rolled_ankle(w: &Walker, flat: Vec3, pitch: f64) -> Vec3 {
+    if pitch == 0.0 {
+        return flat;
+    }
+    let along = if pitch > 0.0 { w.ankle_to_heel() } else { w.ankle_to_toe() };
+    let pivot = flat + Vec3::new(along, 0.0, -w.ankle_height);
+    pivot + m_sg(pitch) * Vec3::new(-along, 0.0, w.ankle_height)
+}
+
+/// Where in the normative cycle the foot leaves the ground, percent.
+pub const TOE_OFF_PERCENT: f64 = 60.0;
+
+/// The share of the normative toe-off pitch the trailing foot rolls to while it still supports
+/// (the rest of the pitch it takes in the air): a rigid sole pivots about its toe tip, where a
+/// person's foot bends at the toes, and the double support is too short for the whole roll
+/// within the joint speed limit.
+pub const TOE_SHARE: f64 = 0.5;
+
+/// Where the ZMP reference ends a single support with rolling feet, ahead of the ankle, in foot
+/// lengths (the sole's toe is 0.75 foot lengths ahead): far enough for a person's forward roll,
+/// short of what would ask the stance ankle for more dorsiflexion than it has.
+pub const ZMP_ROLL_END: f64 = 0.35;
+
+/// How much farther than `min_margin` inside a rolling foot's edge the ZMP reference stays while
+/// that edge supports, in foot lengths: room for the multi-body correction's shift of the
+/// reference (docs/ALGORITHM.md item 19).
+pub const ROLL_MARGIN: f64 = 0.15;
+
+/// The imitation term of the plan (docs/ALGORITHM.md item 19): with weight `w` > 0 the feet roll
+/// over heel and toe in double support and the swing foot pitches as the normative foot does.
+struct Roll {
+    w: f64,
+    /// The sole's pitch at heel strike, rad (positive).
+    strike: f64,
+    /// The sole's steepest pitch, toe down, early in the swing, rad (negative).
+    toe_off: f64,
+    /// How far inside a supporting edge the ZMP reference must be, m.
+    margin: f64,
+}
+
+impl Roll {
+    fn new(walker: &Walker, gait: &GaitParams) -> Self {
+        let n = Normative::builtin();
+        let w = gait.imitation;
+        Self {
+            w,
+            strike: w * n.foot_pitch(0.0),
+            toe_off: w * TOE_SHARE * (0..=15).map(|p| n.foot_pitch(TOE_OFF_PERCENT + p as f64)).fold(0.0, f64::min),
+            margin: gait.min_margin + ROLL_MARGIN * walker.foot_length,
+        }
+    }
+
+    fn on(&self) -> bool {
+        self.w > 0.0
+    }
+
+    /// Where the ZMP reference is on the support sole of `foot` when single support starts and
+    /// when it ends: the sole's centre throughout for the plain gait; with the imitation term from
+    /// the margin inside the heel edge toward [`ZMP_ROLL_END`], by the weight.
+    fn single_zmp(&self, w: &Walker, foot: &Vec3) -> ([f64; 2], [f64; 2]) {
+        let c = sole_centre(w, foot);
+        if !self.on() {
+            return (c, c);
+        }
+        let heel = foot.x + w.ankle_to_heel() + self.margin;
+        let toe = foot.x + ZMP_ROLL_END * w.foot_length;
+        ([c[0] + self.w * (heel - c[0]), c[1]], [c[0] + self.w * (toe - c[0]), c[1]])
+    }
+
+    /// How far apart, with the margins, the trailing foot's toe edge and the leading foot's heel
+    /// edge are, m: the ZMP crosses that gap while both feet roll.
+    fn gap(&self, w: &Walker, rear: &Vec3, front: &Vec3) -> f64 {
+        (front.x + w.ankle_to_heel() - self.margin) - (rear.x + w.ankle_to_toe() + self.margin)
+    }
+
+    /// The ZMP reference at `s` of a double support in which the feet roll, from `from` on the
+    /// trailing sole to `to` on the leading one, in three parts of minimum jerk: over the
+    /// trailing toe edge (to the margin past it, the trailing foot flat), across the gap along the
+    /// middle of the strip between the two edges (both feet on their edges), onto the leading
+    /// sole (past its heel edge, the leading foot flat).
+    fn double_zmp(
+        &self,
+        w: &Walker,
+        (rear, from): (&Vec3, [f64; 2]),
+        (front, to): (&Vec3, [f64; 2]),
+        s: f64,
+    ) -> [f64; 2] {
+        // On the line from the middle of the trailing toe edge to the middle of the leading heel
+        // edge: the middle of the strip the two edges span.
+        let (xt, xh) = (rear.x + w.ankle_to_toe(), front.x + w.ankle_to_heel());
+        let on_line = |x: f64| [x, rear.y + (front.y - rear.y) * (x - xt) / (xh - xt)];
+        let (toe, heel) = (on_line(xt + self.margin), on_line(xh - self.margin));
+        let [a, b] = ROLL_SPLIT;
+        if s <= a {
+            lerp(from, toe, smooth(s / a))
+        } else if s <= b {
+            lerp(toe, heel, smooth((s - a) / (b - a)))
+        } else {
+            lerp(heel, to, smooth((s - b) / (1.0 - b)))
+        }
+    }
+
+    /// The trailing foot's pitch from the moment it may roll to its next heel strike.
+    fn curve(&self, t: &Timing, rolls: bool) -> Curve {
+        // Frames from the start of the roll to lift-off, and to the steepest pitch.
+        let lift = if rolls { (1.0 - ROLL_SPLIT[0]) * t.double as f64 } else { 0.0 };
+        // The same time to the steepest pitch whether the heel rose in double support or not
+        // (the first step lifts a flat foot).
+        let steepest = (1.0 - ROLL_SPLIT[0]) * t.double as f64 + STEEPEST_IN_SWING * t.single as f64;
+        // A foot lifted flat (the first step, from standing) pitches half as steeply: its toe has
+        // not pushed off.
+        let toe = if rolls { self.toe_off } else { 0.5 * self.toe_off };
+        Curve { toe, strike: self.strike, lift, steepest, end: lift + t.single as f64 }
+    }
+
+    /// The swing ankle at `s` of the swing for the sole pitch `pitch`, from the trailing foot's
+    /// footstep `start` to the heel-strike ankle `land` (rolled by `strike`): the toe moves
+    /// forward by the minimum-jerk profile, as high as keeps the sole's lowest point `top` above
+    /// the ground.
+    fn swing_ankle(
+        &self,
+        w: &Walker,
+        s: f64,
+        top: f64,
+        pitch: f64,
+        start: &Vec3,
+        (land, strike): (&Vec3, f64),
+    ) -> Vec3 {
+        let toe_offset = |p: f64| m_sg(p) * Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
+        let t0 = start + toe_offset(0.0);
+        let t1 = land + toe_offset(strike);
+        // A smooth max(0, sin p): the heel is the lowest point when the toe is up.
+        let lift = |x: f64| 0.5 * (x + (x * x + SMOOTH_MAX_EPS * SMOOTH_MAX_EPS).sqrt());
+        let toe = Vec3::new(t0.x + (t1.x - t0.x) * smooth(s), t0.y, top + w.foot_length * lift(pitch.sin()));
+        toe - toe_offset(pitch)
+    }
+}
+
+/// The share of a rolling double support at whose end the ZMP reference is past the trailing toe
+/// edge (the trailing heel may rise from then on), and at whose end it reaches the leading heel
+/// edge (the leading foot is flat by then).
+pub const ROLL_SPLIT: [f64; 2] = [1.0 / 3.0, 2.0 / 3.0];
+
+/// Where in the swing the sole is steepest (toe down), as a share of the swing.
+pub const STEEPEST_IN_SWING: f64 = 0.25;
+
+/// The rounding of the smooth `max(0, x)` of the swing toe's height, dimensionless.
+const SMOOTH_MAX_EPS: f64 = 1e-3;
+
+/// The trailing sole's pitch over time, in frames from the moment its heel may rise: minimum jerk
+/// from flat to the steepest toe-down pitch (`toe`) early in the swing, then to the heel-strike
+/// pitch at touchdown; lift-off is at frame `lift`.
+#[derive(Debug, Clone, Copy)]
+struct Curve {
+    toe: f64,
+    strike: f64,
+    lift: f64,
+    steepest: f64,
+    end: f64,
+}
+
+impl Curve {
+    fn at(&self, frame: f64) -> f64 {
+        if frame <= self.steepest {
+            self.toe * smooth(frame / self.steepest)
+        } else {
+            self.toe + (self.strike - self.toe) * smooth((frame - self.steepest) / (self.end - self.steepest))
+        }
     }
 }
 
@@ -268,7 +565,8 @@ fn solve_com(frames: &mut [PlanFrame], above: f64, gravity: f64, dt: f64) {
     if n < 3 {
         return;
     }
-    let alpha: Vec<f64> = frames.iter().map(|f| (f.pelvis_z + above) / (gravity * dt * dt)).collect();
+    let alpha: Vec<f64> =
+        frames.iter().map(|f| f.table_z.unwrap_or(f.pelvis_z + above) / (gravity * dt * dt)).collect();
     for axis in 0..2 {
         // Unknowns c_1 … c_{n-2}: −a c_{k−1} + (1 + 2a) c_k − a c_{k+1} = p_k.
         let m = n - 2;
@@ -312,17 +610,14 @@ fn pelvis_heights(
     stance_height: f64,
     reach: f64,
     com0: Vec3,
-    timing: Timing,
+    (timing, rolls): (Timing, bool),
 ) -> Result<f64, PlanError> {
     let (ox, r) = (-com0.x, 0.99 * reach);
     let mut limit = Vec::with_capacity(frames.len());
     for f in frames.iter() {
         let mut z = stance_height;
         for side in Side::BOTH {
-            let a = match (f.phase, f.swing) {
-                (Phase::Single, Some(s)) if side != f.root => s,
-                _ => f.feet[side.index()],
-            };
+            let a = f.ankles[side.index()];
             let hip = [f.com[0] + ox, f.com[1] + side.sign() * 0.5 * w.inter_hip];
             let d2 = (hip[0] - a.x).powi(2) + (hip[1] - a.y).powi(2);
             if d2 >= r * r {
@@ -340,7 +635,9 @@ fn pelvis_heights(
         limit.push(z);
     }
     let n = limit.len();
-    let half = (timing.single + timing.double) / 4 + 1;
+    // Rolling feet (the imitation term) let the pelvis rise over the stance leg and sink in double
+    // support, as a person's does: the window is a double support, not half a step.
+    let half = if rolls { timing.double / 2 + 1 } else { (timing.single + timing.double) / 4 + 1 };
     let eroded: Vec<f64> = (0..n)
         .map(|k| limit[k.saturating_sub(half)..(k + half + 1).min(n)].iter().copied().fold(f64::MAX, f64::min))
         .collect();
@@ -410,6 +707,7 @@ mod tests {
             max_joint_accel: (8000.0 / (scale * scale)).to_radians(),
             max_com_accel: 4.9,
             max_touchdown_speed: 0.1,
+            imitation: 0.0,
         };
         let m = Model::new(w, gait, ComRule::Planned { gravity: 9.81 });
         let plan = m.plan.clone().expect("the gait plans");
@@ -470,5 +768,84 @@ mod tests {
         assert_eq!(a.frames.len(), b.frames.len());
         let r = (small.gait.dt / big.gait.dt).powi(2);
         assert!((r - 0.4 / 1.75).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod roll_tests {
+    use super::*;
+
+    fn plan(imitation: &str) -> (crate::model::objective::Model, std::sync::Arc<Plan>) {
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/human-imitation.toml"));
+        let m = crate::config::load_with(path, &[format!("gait.imitation={imitation}")]).unwrap().model();
+        let p = m.plan.clone().expect("the imitation gait plans");
+        (m, p)
+    }
+
+    #[test]
+    fn rolling_feet_pivot_on_their_footsteps_edges_and_keep_the_zmp_inside() {
+        let (m, p) = plan("1");
+        let w = &m.walker;
+        let (mut heel, mut toe) = (0, 0);
+        for (k, f) in p.frames.iter().enumerate() {
+            for i in 0..2 {
+                let planted = f.phase == Phase::Double || i == f.root.index();
+                if f.pitch[i] == 0.0 || !planted {
+                    continue;
+                }
+                // Only in double support, about the heel (after a heel strike) or the toe.
+                assert_eq!(f.phase, Phase::Double, "frame {k}");
+                let along = if f.pitch[i] > 0.0 { w.ankle_to_heel() } else { w.ankle_to_toe() };
+                let pivot = f.ankles[i] + m_sg(f.pitch[i]) * Vec3::new(along, 0.0, -w.ankle_height);
+                let on_step = f.feet[i] + Vec3::new(along, 0.0, -w.ankle_height);
+                assert!((pivot - on_step).norm() < 1e-12, "frame {k}: {pivot:?} vs {on_step:?}");
+                if f.pitch[i] > 0.0 { heel += 1 } else { toe += 1 }
+            }
+            // The cart-table ZMP reference, which the written COM path reproduces, inside this
+            // frame's support and the next's.
+            let next = p.frame(k as u32 + 1);
+            for poly in [frame_support(w, f), frame_support(w, next)] {
+                if k > 0 && k + 1 < p.frames.len() {
+                    assert!(poly.margin(f.zmp) >= m.gait.min_margin, "frame {k}: {}", poly.margin(f.zmp));
+                }
+            }
+        }
+        assert!(heel > 20 && toe > 20, "{heel} {toe}");
+    }
+
+    #[test]
+    fn at_weight_zero_no_foot_rolls() {
+        let (_, p) = plan("0");
+        assert!(p.keep_inside.is_none());
+        for f in &p.frames {
+            assert_eq!(f.pitch, [0.0; 2]);
+            let expected = match f.swing {
+                Some(s) => {
+                    let mut a = f.feet;
+                    a[f.root.other().index()] = s;
+                    a
+                }
+                None => f.feet,
+            };
+            assert_eq!(f.ankles, expected);
+        }
+    }
+
+    #[test]
+    fn a_rolled_ankle_keeps_its_edge_where_the_flat_sole_had_it() {
+        let (m, _) = plan("1");
+        let w = &m.walker;
+        let flat = Vec3::new(0.3, 0.1, w.ankle_height);
+        for p in [-0.6, -0.1, 0.1, 0.3] {
+            let a = rolled_ankle(w, flat, p);
+            assert!((a - flat).norm() > 1e-6);
+            let along = if p > 0.0 { w.ankle_to_heel() } else { w.ankle_to_toe() };
+            let edge = a + m_sg(p) * Vec3::new(along, 0.0, -w.ankle_height);
+            assert!((edge - (flat + Vec3::new(along, 0.0, -w.ankle_height))).norm() < 1e-12);
+            // The other end of the sole is off the ground.
+            let other = a + m_sg(p) * Vec3::new(w.ankle_to_heel() + w.ankle_to_toe() - along, 0.0, -w.ankle_height);
+            assert!(other.z > 1e-3, "{p}: {other:?}");
+        }
+        assert_eq!(rolled_ankle(w, flat, 0.0), flat);
     }
 }

@@ -117,6 +117,22 @@ pub fn sole_corners(heel: &Vec3, toe: &Vec3, breadth: f64) -> [P2; 4] {
     ]
 }
 
+/// Below this height a sole point is on the ground, m (GAIT.md's tolerance).
+pub const CONTACT_TOL: f64 = 1e-6;
+
+/// The ground contact of a supporting sole whose heel and toe are `heel` and `toe`: the whole
+/// sole when both ends are on the ground, the edge across the heel or across the toe when only
+/// that end is (a foot rolling over heel or toe), and the sole's footprint otherwise. An edge is
+/// given as its two corners, each twice, so that it fits where a sole's four corners go.
+pub fn contact_corners(heel: &Vec3, toe: &Vec3, breadth: f64) -> [P2; 4] {
+    let c = sole_corners(heel, toe, breadth);
+    match (heel.z.abs() <= CONTACT_TOL, toe.z.abs() <= CONTACT_TOL) {
+        (true, false) => [c[0], c[0], c[3], c[3]],
+        (false, true) => [c[1], c[1], c[2], c[2]],
+        _ => c,
+    }
+}
+
 /// The support polygon of one sole or of two (their convex hull).
 pub fn support_polygon(soles: &[[P2; 4]]) -> Polygon {
     let mut pts = [[0.0; 2]; 8];

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde_json::Value;
 
 use crate::model::joint::Vec3;
-use crate::model::polygon::{P2, Polygon, sole_corners, support_polygon};
+use crate::model::polygon::{P2, Polygon, contact_corners, support_polygon};
 use crate::model::walker::{ComFractions, JointLimits, LengthFractions, MassFractions, Walker};
 use crate::rundir::layout::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY};
 
@@ -80,10 +80,11 @@ pub struct Row {
     pub zmp: Option<[f64; 3]>,
 }
 
-/// The support polygon of a written row, from its written sole points (`None` for a support
+/// The support polygon of a written row, from its written sole points (a sole with only its heel
+/// or toe on the ground contributes that edge; `None` for a support
 /// that is not `left`, `right` or `both`).
 pub fn support_of(r: &Row, foot_breadth: f64) -> Option<Polygon> {
-    let sole = |b: usize| sole_corners(&r.p[b + HEEL], &r.p[b + TOE], foot_breadth);
+    let sole = |b: usize| contact_corners(&r.p[b + HEEL], &r.p[b + TOE], foot_breadth);
     let soles: Vec<[P2; 4]> = match r.support.as_str() {
         "left" => vec![sole(L)],
         "right" => vec![sole(R)],

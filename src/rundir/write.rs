@@ -10,7 +10,7 @@ use crate::config::{RunConfig, StabilityModel};
 use crate::model::gait::VetoReason;
 use crate::model::joint::{Side, Vec3};
 use crate::model::kinematics::{Body, LegPoints};
-use crate::model::polygon::{Polygon, sole_corners, support_polygon};
+use crate::model::polygon::{Polygon, contact_corners, support_polygon};
 use crate::model::walk::{FrameRecord, Support, Walk};
 use crate::model::walker::Walker;
 use crate::model::zmp;
@@ -63,7 +63,7 @@ pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64) -> String
 
 /// The support polygon of a committed frame, from its soles as written.
 fn support_polygon_of(f: &FrameRecord, foot_breadth: f64) -> Polygon {
-    let sole = |leg: &LegPoints| sole_corners(&leg.heel, &leg.toe, foot_breadth);
+    let sole = |leg: &LegPoints| contact_corners(&leg.heel, &leg.toe, foot_breadth);
     let [l, r] = &f.eval.body.legs;
     match f.support {
         Support::Both => support_polygon(&[sole(l), sole(r)]),
@@ -195,6 +195,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
             },
             "gravity_m_s2": cfg.stability.gravity_m_s2,
         },
+        "foot_roll": foot_roll(cfg),
         "arbitration": { "tolerance_deg": cfg.arbitration.tolerance.to_degrees(), "swarm_rank": cfg.arbitration.swarm_rank },
         "controllers": cfg.controllers.iter().enumerate().map(|(i, c)| json!({"name": c.name, "claims": c.claims.names(), "rank": c.rank, "command": c.command, "disabled": info.disabled_controllers.contains(&i)})).collect::<Vec<_>>(),
         "dropped_messages": info.dropped_messages,
@@ -272,6 +273,12 @@ fn walker_json(w: &Walker) -> Value {
     })
 }
 
+/// Whether a supporting foot may roll on its heel or toe edge (GAIT.md invariant 4): under the
+/// planned rule with an imitation weight above 0.
+pub fn foot_roll(cfg: &RunConfig) -> bool {
+    cfg.stability.model == StabilityModel::Planned && cfg.gait.imitation > 0.0
+}
+
 /// The resolved gait parameters, in the units of the configuration.
 fn gait_json(cfg: &RunConfig) -> Value {
     let g = &cfg.gait;
@@ -284,6 +291,7 @@ fn gait_json(cfg: &RunConfig) -> Value {
         "max_joint_speed_deg_s": g.max_joint_speed.to_degrees(),
         "stance_knee_deg": g.stance_knee.to_degrees(),
         "first_swing": g.first_swing,
+        "imitation": g.imitation,
     });
     // The planned rule's timing and limits, as used (GAIT.md invariant 8).
     if cfg.stability.model == StabilityModel::Planned {

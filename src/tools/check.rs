@@ -58,6 +58,8 @@ struct Spec {
     /// The planned rule's smoothness and swing limits (GAIT.md invariants 10 and 11), as the
     /// summary gives them.
     smooth: Option<Smoothness>,
+    /// A supporting foot may roll on its heel or toe edge (`summary.json` `foot_roll`).
+    foot_roll: bool,
 }
 
 /// Invariants 10 and 11's limits.
@@ -119,6 +121,7 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
             }),
             _ => None,
         },
+        foot_roll: v["foot_roll"].as_bool().unwrap_or(false),
     })
 }
 
@@ -324,16 +327,24 @@ fn check_frame(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) {
     if !check_stability(s, rows, i, out) {
         return;
     }
-    // 4: ground.
+    // 4: ground. A supporting sole lies flat, or, where the model lets feet roll, has its heel
+    // or its toe on the ground.
     for (b, side) in [(L, "l"), (R, "r")] {
+        let mut grounded = 0;
         for (k, name) in [(HEEL, "heel"), (TOE, "toe")] {
             let z = r.p[b + k].z;
             if z < -TOL {
                 out.add(fr, 4, format!("{side}_{name} below the ground"), z);
             }
-            if supports(r, b) && z.abs() > TOL {
+            if z.abs() <= TOL {
+                grounded += 1;
+            } else if supports(r, b) && !s.foot_roll {
                 out.add(fr, 4, format!("supporting {side}_{name} not on the ground"), z);
             }
+        }
+        if supports(r, b) && s.foot_roll && grounded == 0 {
+            let z = r.p[b + HEEL].z.min(r.p[b + TOE].z);
+            out.add(fr, 4, format!("supporting {side} sole has neither heel nor toe on the ground"), z);
         }
     }
     // 6: feet never cross.
@@ -467,6 +478,10 @@ fn check_motion(s: &Spec, q: &Row, r: &Row, out: &mut Findings) {
     for (b, side) in [(L, "l"), (R, "r")] {
         if supports(r, b) && supports(q, b) {
             for (k, name) in [(HEEL, "heel"), (TOE, "toe")] {
+                // A rolling foot's contact is what is on the ground in both frames.
+                if s.foot_roll && (q.p[b + k].z.abs() > TOL || r.p[b + k].z.abs() > TOL) {
+                    continue;
+                }
                 let d = (r.p[b + k] - q.p[b + k]).norm();
                 if d > TOL {
                     out.add(r.frame, 4, format!("supporting {side}_{name} slid {d} m"), d);

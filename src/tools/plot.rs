@@ -6,12 +6,9 @@
 //! - `stick_figures.svg`: side-view stick figures of successive frames (Fig. 6a);
 //! - `convergence.svg`: the search's fitness against exchange round for a few frames.
 //!
-//! The reference file (`--reference FILE`) is CSV with the header `percent,joint,mean,sd`, one
-//! row per point: `percent` of the gait cycle (0 to 100, from heel strike), `joint` one of
-//! `hip_pitch`, `knee_pitch`, `ankle_pitch` (or `hip`, `knee`, `ankle`; the rows of `hip_roll`,
-//! `pelvis_tilt` and `pelvis_obliquity` are read past), `mean` and `sd` the normative angle and
-//! its standard deviation in degrees (the same anatomical conventions as `trajectory.csv`). The
-//! band drawn is mean ± sd. `--reference builtin` is the normative data shipped in
+//! The reference file (`--reference FILE`) is CSV with the header `percent,joint,mean,sd`
+//! ([`crate::model::normative`] gives the format); the band drawn is mean ± sd.
+//! `--reference builtin` is the normative data shipped in
 //! `data/normative/` (Schwartz et al. 2008, free speed; its README says what it is).
 
 use std::path::Path;
@@ -45,22 +42,13 @@ pub enum PlotError {
     },
 }
 
-/// One point of a reference band.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RefPoint {
-    /// Percent of the gait cycle.
-    pub percent: f64,
-    /// Mean, degrees.
-    pub mean: f64,
-    /// Standard deviation, degrees.
-    pub sd: f64,
-}
+pub use crate::model::normative::RefPoint;
 
 /// Reference bands for hip, knee and ankle.
-pub type Reference = [Vec<RefPoint>; 3];
+pub type Reference = crate::model::normative::Bands;
 
 /// The normative data shipped with iziman (`--reference builtin`).
-pub const BUILTIN_REFERENCE: &str = include_str!("../../data/normative/schwartz2008_free.csv");
+pub const BUILTIN_REFERENCE: &str = crate::model::normative::BUILTIN;
 
 /// Reads a reference file (format in the module doc), or the built-in one for `builtin`.
 pub fn read_reference(path: &Path) -> Result<Reference, PlotError> {
@@ -74,46 +62,9 @@ pub fn read_reference(path: &Path) -> Result<Reference, PlotError> {
 
 /// Parses reference text (`path` names it in errors).
 pub fn parse_reference(text: &str, path: &Path) -> Result<Reference, PlotError> {
-    let bad = |message: String| PlotError::Reference { path: path.display().to_string(), message };
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header = lines.next().ok_or_else(|| bad("empty file".into()))?;
-    if header.split(',').map(str::trim).collect::<Vec<_>>() != ["percent", "joint", "mean", "sd"] {
-        return Err(bad(format!("header {header:?}, expected \"percent,joint,mean,sd\"")));
-    }
-    let mut out: Reference = Default::default();
-    for (i, l) in lines.enumerate() {
-        let c: Vec<&str> = l.split(',').map(str::trim).collect();
-        if c.len() != 4 {
-            return Err(bad(format!("line {}: {} fields, expected 4", i + 2, c.len())));
-        }
-        let num = |k: usize, what: &str| -> Result<f64, PlotError> {
-            c[k].parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| bad(format!("line {}: {what} {:?} is not a number", i + 2, c[k])))
-        };
-        let j = match c[1] {
-            "hip" | "hip_pitch" => 0,
-            "knee" | "knee_pitch" => 1,
-            "ankle" | "ankle_pitch" => 2,
-            "hip_roll" | "pelvis_tilt" | "pelvis_obliquity" => continue,
-            other => {
-                return Err(bad(format!(
-                    "line {}: joint {other:?}, expected hip_pitch, knee_pitch or ankle_pitch",
-                    i + 2
-                )));
-            }
-        };
-        let p = RefPoint { percent: num(0, "percent")?, mean: num(2, "mean")?, sd: num(3, "sd")? };
-        if !(0.0..=100.0).contains(&p.percent) || p.sd < 0.0 {
-            return Err(bad(format!("line {}: percent must be in [0, 100] and sd >= 0", i + 2)));
-        }
-        out[j].push(p);
-    }
-    for band in &mut out {
-        band.sort_by(|a, b| a.percent.total_cmp(&b.percent));
-    }
-    Ok(out)
+    crate::model::normative::parse(text)
+        .map(|n| n.bands)
+        .map_err(|message| PlotError::Reference { path: path.display().to_string(), message })
 }
 
 fn draw_err(name: &str) -> impl Fn(&dyn std::fmt::Display) -> PlotError + '_ {

@@ -45,18 +45,21 @@ def sample(q, m, dt, t):
     return pos, vel, acc
 
 
-def ground_torques(model, d, f, support, feet, sites, zmp, jacp, jacr):
+def ground_torques(model, d, f, support, soles, feet, sites, zmp, jacp, jacr):
     """The joint torques of the ground wrenches that carry the floating base's share `f[:6]` of the
     inverse dynamics. One supporting sole takes the whole wrench. Two share the force by where the
     planned ZMP lies between them (as their pressure would), and the moments that remain go to
-    the ankles (least squares)."""
-    js, centres = [], []
+    the ankles (least squares). A sole the plan rolls on its heel or toe (`soles`: the planned
+    heel and toe points) is loaded at that edge and gives no moment about it."""
+    js, centres, edge = [], [], []
     for leg in range(2):
         if support[leg]:
-            point = 0.5 * (d.site_xpos[sites[leg][0]] + d.site_xpos[sites[leg][1]])
+            down = [end for end in range(2) if abs(soles[2 * leg + end][2]) <= 1e-6] or [0, 1]
+            point = sum(d.site_xpos[sites[leg][end]] for end in down) / len(down)
             mujoco.mj_jac(model, d, jacp, jacr, point, feet[leg])
             js.append(np.vstack([jacp, jacr]).copy())
             centres.append(point[:2].copy())
+            edge.append(len(down) == 1)
     if not js:
         return np.zeros(model.nv - 6)
     if len(js) == 1:
@@ -68,6 +71,10 @@ def ground_torques(model, d, f, support, feet, sites, zmp, jacp, jacr):
         forces = [(1.0 - alpha) * force, alpha * force]
         rest = f[:6] - sum(j[:, :6].T[:, :3] @ fo for j, fo in zip(js, forces))
         a = np.hstack([j[:, :6].T[:, 3:] for j in js])
+        # An edge carries no moment about itself (the world y axis, across the foot).
+        for i in range(2):
+            if edge[i]:
+                a[:, 3 * i + 1] = 0.0
         moments = np.linalg.lstsq(a, rest, rcond=None)[0]
         w = [np.concatenate([forces[i], moments[3 * i : 3 * i + 3]]) for i in range(2)]
     out = np.zeros(model.nv - 6)
@@ -134,7 +141,7 @@ def main():
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     fallen_at = None
     com_err, zmp_err, energy = [], [], 0.0
-    slip_start = [None, None]
+    slip_start = [[None, None], [None, None]]
     max_slip = 0.0
     touchdown_err = 0.0
     next_frame = 0
@@ -149,7 +156,7 @@ def main():
         inv.qacc[:] = to_qvel(model, aref)
         mujoco.mj_inverse(inv_model, inv)
         f = inv.qfrc_inverse.copy()
-        tau_ff = f[6:] - ground_torques(inv_model, inv, f, support[k], feet, sites, zmp_plan[k], jacp, jacr)
+        tau_ff = f[6:] - ground_torques(inv_model, inv, f, support[k], plan["soles"][k], feet, sites, zmp_plan[k], jacp, jacr)
         data.ctrl[:] = ref[7:]
         data.qfrc_applied[6:] = tau_ff
         # The joints' own torque: feed-forward and servo (the damping is the joint's, not theirs).
@@ -171,9 +178,11 @@ def main():
                 cop += force[0] * con.pos[:2]
             if fz > 1e-9 * mass * G:
                 zmp_err.append(float(np.linalg.norm(cop / fz - np.array(plan["zmp"][k]))))
-            # Stance-foot slip: how far a sole's centre travels while it carries weight (at least
-            # LOADED of the body's), from where it first carried it in this support. Where it
-            # first carried it against the plan's sole is the touchdown error, a tracking error.
+            # Stance-foot slip: how far a sole's contact travels while it carries weight (at least
+            # LOADED of the body's), from where it first carried it in this support. The contact is
+            # the heel and the toe the plan puts on the ground (both for a flat sole, one for a
+            # sole rolling on its heel or toe). Where it first carried it against the plan's sole
+            # is the touchdown error, a tracking error.
             loads = [0.0, 0.0]
             for c in range(data.ncon):
                 con = data.contact[c]
@@ -182,15 +191,17 @@ def main():
                         mujoco.mj_contactForce(model, data, c, force)
                         loads[leg_i] += force[0]
             for leg_i in range(2):
-                here = 0.5 * (data.site_xpos[sites[leg_i][0]] + data.site_xpos[sites[leg_i][1]])
-                if support[k][leg_i] and loads[leg_i] >= LOADED * mass * G:
-                    if slip_start[leg_i] is None:
-                        slip_start[leg_i] = here[:2].copy()
-                        planned = 0.5 * (np.array(plan["soles"][k][2 * leg_i]) + np.array(plan["soles"][k][2 * leg_i + 1]))
-                        touchdown_err = max(touchdown_err, float(np.linalg.norm(here[:2] - planned[:2])))
-                    max_slip = max(max_slip, float(np.linalg.norm(here[:2] - slip_start[leg_i])))
-                elif not support[k][leg_i]:
-                    slip_start[leg_i] = None
+                for end in range(2):
+                    planned = np.array(plan["soles"][k][2 * leg_i + end])
+                    on_ground = support[k][leg_i] and abs(planned[2]) <= 1e-6
+                    if on_ground and loads[leg_i] >= LOADED * mass * G:
+                        here = data.site_xpos[sites[leg_i][end]]
+                        if slip_start[leg_i][end] is None:
+                            slip_start[leg_i][end] = here[:2].copy()
+                            touchdown_err = max(touchdown_err, float(np.linalg.norm(here[:2] - planned[:2])))
+                        max_slip = max(max_slip, float(np.linalg.norm(here[:2] - slip_start[leg_i][end])))
+                    elif not on_ground:
+                        slip_start[leg_i][end] = None
 
         # Upright: trunk within 30° of upright (the plan's), pelvis above 60 % of its planned height.
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, data.xmat[pelvis][8]))))

@@ -4,6 +4,7 @@ mod bad_input;
 mod check;
 mod controllers;
 mod gait;
+mod human;
 mod inspect;
 mod layers;
 mod planned;
