@@ -143,7 +143,8 @@ mod tests {
     fn interpolation_hits_the_points_and_wraps() {
         let n = Normative::builtin();
         let knee = &n.bands[1];
-        for p in knee {
+        // 100 % is 0 % of the next cycle.
+        for p in knee.iter().filter(|p| p.percent < 100.0) {
             assert!((mean_at(knee, p.percent) - p.mean).abs() < 1e-12);
         }
         let mid = mean_at(knee, 1.0);

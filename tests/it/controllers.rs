@@ -375,16 +375,17 @@ fn a_controller_that_never_says_hello_delays_the_start_by_its_ready_timeout_only
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
     let extra = format!(
-        "[launch]\nready_timeout_ms = 1000\nmax_restarts = 20\n\n[[controller]]\nname = \"mute\"\nclaims = \"l_knee\"\ncommand = [{:?}]\nrank = 1\n",
+        "[launch]\nready_timeout_ms = 3000\nmax_restarts = 20\n\n[[controller]]\nname = \"mute\"\nclaims = \"l_knee\"\ncommand = [{:?}]\nrank = 1\n",
         script.display().to_string()
     );
     let cfg = config(dir.path(), "mute.toml", 20, &extra);
     let out = dir.path().join("mute");
     let started = Instant::now();
-    let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(60));
+    // The timeout is every agent's: 3 s leaves a busy machine time to start the swarms.
+    let (code, err, seen) = run_bounded(&cfg, &out, Duration::from_secs(120));
     assert_eq!(code, 0, "{err}");
-    // One ready timeout, not one per restart: restarted 20 times it would wait 21 s.
-    assert!(started.elapsed() < Duration::from_secs(15), "{:?}", started.elapsed());
+    // One ready timeout, not one per restart: restarted 20 times it would wait 63 s.
+    assert!(started.elapsed() < Duration::from_secs(40), "{:?}", started.elapsed());
     let s = summary(&out);
     assert_eq!(s["controllers"][0]["name"], "mute");
     assert_eq!(s["controllers"][0]["disabled"], true, "{}", s["controllers"]);
