@@ -353,8 +353,9 @@ impl Plan {
 }
 
 /// How much farther than `min_margin` inside the support a shifted ZMP reference is kept, m: room
-/// for the difference between the plan's feet (pitched purely about `y`) and the projected ones.
-pub const KEEP_INSIDE_EXTRA: f64 = 1e-4;
+/// for the difference between the plan's feet (pitched purely about `y`) and the projected ones,
+/// and between the cart-table heights (the last pass's postures) and the committed COM's.
+pub const KEEP_INSIDE_EXTRA: f64 = 1e-3;
 
 /// The support polygon of a plan frame: the planted soles (both in double support, the root's in
 /// single support), each whole when flat and its heel or toe edge when pitched.
