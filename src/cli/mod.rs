@@ -58,8 +58,9 @@ pub enum Command {
     ///
     /// Example: iziman run config/walk.toml --out runs/walk --seed 7
     Run {
-        /// Configuration file (TOML).
-        #[arg(default_value = "config/walk.toml")]
+        /// Configuration file (TOML). Defaults to `config/walk.toml`, looked up in the current
+        /// directory and then in the iziman checkout the binary was built from.
+        #[arg(default_value = DEFAULT_CONFIG)]
         config: PathBuf,
         /// Output directory (created; existing files in it are replaced).
         #[arg(long)]
@@ -198,7 +199,23 @@ pub enum Command {
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the
 /// exit code (0 success, 1 failure or findings, 2 bad input, 130 interrupted).
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap suggests close names itself; a short typo (`rn`) is below its threshold.
+            let typed = match e.get(clap::error::ContextKind::InvalidSubcommand) {
+                Some(clap::error::ContextValue::String(t)) => Some(t.clone()),
+                _ => None,
+            };
+            let suggested = e.get(clap::error::ContextKind::SuggestedSubcommand).is_some();
+            let hint = typed.filter(|_| !suggested).and_then(|t| nearest_command(&t));
+            let _ = e.print();
+            if let Some(name) = hint {
+                eprintln!("\n  did you mean `iziman {name}`?");
+            }
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
     if let Command::Agent(args) = cli.command {
         return crate::runtime::entry::run_agent_args(args);
     }
@@ -214,6 +231,7 @@ pub fn main() -> ExitCode {
     }
     let result = match &cli.command {
         Command::Run { config, out, seed, set, in_process, trace, no_plots, reference, quiet } => {
+            let config = &default_config(config);
             run::command(&run::RunArgs {
                 config,
                 out,
@@ -247,11 +265,11 @@ pub fn main() -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
         Err(Failure::Input(e)) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", chain_text(&e));
             ExitCode::from(2)
         }
         Err(Failure::Run(e)) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", chain_text(&e));
             ExitCode::from(1)
         }
         Err(Failure::Interrupted) => {
@@ -259,4 +277,62 @@ pub fn main() -> ExitCode {
             ExitCode::from(130)
         }
     }
+}
+
+/// The default configuration of `iziman run`.
+const DEFAULT_CONFIG: &str = "config/walk.toml";
+
+/// The configuration to load: the one given, or, for the default when the current directory has
+/// no `config/walk.toml`, the checkout's own (so that a walk needs no repository at hand).
+fn default_config(given: &std::path::Path) -> PathBuf {
+    if given == std::path::Path::new(DEFAULT_CONFIG) && !given.exists() {
+        let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_CONFIG);
+        if shipped.exists() {
+            return shipped;
+        }
+    }
+    given.to_path_buf()
+}
+
+/// An error and its causes, each once: a cause whose text its parent already carries (a
+/// `thiserror` message that names its source) is not repeated.
+pub(crate) fn chain_text(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+/// The subcommand within two edits of `typed` (a typo such as `rn` for `run`), when one is.
+fn nearest_command(typed: &str) -> Option<String> {
+    use clap::CommandFactory;
+    let distance = |a: &str, b: &str| {
+        let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+        let mut row: Vec<usize> = (0..=b.len()).collect();
+        for i in 1..=a.len() {
+            let mut prev = row[0];
+            row[0] = i;
+            for j in 1..=b.len() {
+                let cur = row[j];
+                row[j] = (row[j] + 1).min(row[j - 1] + 1).min(prev + usize::from(a[i - 1] != b[j - 1]));
+                prev = cur;
+            }
+        }
+        row[b.len()]
+    };
+    Cli::command()
+        .get_subcommands()
+        .filter(|c| !c.is_hide_set())
+        .map(|c| (distance(typed, c.get_name()), c.get_name().to_string()))
+        .filter(|(d, _)| *d <= 2)
+        .min()
+        .map(|(_, name)| name)
 }

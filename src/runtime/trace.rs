@@ -37,8 +37,14 @@ pub fn init(
         .unwrap_or_else(|| EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")));
     // Colours only for a terminal: a file or a pipe gets plain text.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let stderr =
-        tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_ansi(ansi).with_filter(stderr_filter);
+    // The terminal's lines stay short: time since start, no module path (the run directory's
+    // trace has both in full).
+    let stderr = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_ansi(ansi)
+        .with_target(false)
+        .with_timer(tracing_subscriber::fmt::time::uptime())
+        .with_filter(stderr_filter);
     let file = trace_dir.and_then(|dir| {
         std::fs::create_dir_all(dir).ok()?;
         let f = std::fs::OpenOptions::new().create(true).append(true).open(dir.join(format!("{role}.jsonl"))).ok()?;

@@ -212,3 +212,45 @@ fn bad_overrides_are_refused_naming_the_override() {
         assert!(!out.exists(), "--set {set}: an output directory was created");
     }
 }
+
+#[test]
+fn a_missing_file_is_named_once_with_its_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.toml");
+    for args in [
+        vec!["run", missing.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()],
+        vec!["check", dir.path().join("nowhere").to_str().unwrap()],
+    ] {
+        let o = iziman(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.matches("No such file or directory").count(), 1, "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn the_default_walk_needs_no_repository_at_hand() {
+    // From a directory with no `config/`: the shipped default walk, in every process layout.
+    let dir = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_iziman"))
+        .args(["run", "--out", "walk", "--quiet", "--no-plots", "--trace", "off"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let walked = std::fs::read(dir.path().join("walk/trajectory.csv")).unwrap();
+    let here = dir.path().join("here");
+    crate::run_walk("config/walk.toml", &here, &["--quiet", "--no-plots", "--trace", "off", "--in-process"]);
+    assert_eq!(walked, std::fs::read(here.join("trajectory.csv")).unwrap());
+}
+
+#[test]
+fn a_mistyped_subcommand_gets_a_suggestion() {
+    for (typed, meant) in [("rn", "iziman run"), ("chek", "check")] {
+        let o = iziman(&[typed]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(meant), "{typed}: {err}");
+    }
+}
