@@ -111,6 +111,10 @@ pub enum Command {
         /// Print the findings as JSON.
         #[arg(long)]
         json: bool,
+        /// Check the frames a failed run committed (`trajectory.partial.csv`): every per-frame
+        /// invariant, not the whole walk's.
+        #[arg(long)]
+        partial: bool,
     },
     /// Compare written walks side by side: COM path, joint curves, margins, time.
     ///
@@ -246,7 +250,7 @@ pub fn main() -> ExitCode {
             })
         }
         Command::Plot { dir, reference } => tools::plot(dir, reference.as_deref()),
-        Command::Check { dir, json } => tools::check(dir, *json),
+        Command::Check { dir, json, partial } => tools::check(dir, *json, *partial),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
         Command::Compare { dirs, reference, json } => tools::compare(dirs, reference.as_deref(), *json),
         Command::Sim { dir, speed, friction, mass_scale, stiffness, json } => {

@@ -71,7 +71,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
                 Walk { steps: steps_of(&u.frames, cfg.gait.steps), frames: u.frames, stats: Default::default() };
             let csv = (!partial.frames.is_empty()).then(|| trajectory_csv(&partial, &cfg.walker, cfg.gait.dt));
             let reason = if signals::interrupted() { "interrupted".to_string() } else { u.error.to_string() };
-            let _ = write_incomplete(a.out, &reason, partial.frames.len(), "", csv.as_deref());
+            let _ = write_incomplete(a.out, &reason, partial.frames.len(), "", csv.as_deref().map(|c| (c, &cfg)));
             if signals::interrupted() {
                 Failure::Interrupted
             } else {
@@ -123,7 +123,13 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
         Err(f) => {
             let partial =
                 walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, &cfg.walker, cfg.gait.dt));
-            let _ = write_incomplete(a.out, &f.error.to_string(), f.journal.len(), &f.prefix, partial.as_deref());
+            let _ = write_incomplete(
+                a.out,
+                &f.error.to_string(),
+                f.journal.len(),
+                &f.prefix,
+                partial.as_deref().map(|c| (c, cfg)),
+            );
             Err(match f.error {
                 LaunchError::Interrupted => Failure::Interrupted,
                 e => Failure::Run(anyhow::Error::new(e).context("the walk failed")),

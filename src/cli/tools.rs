@@ -23,7 +23,23 @@ pub(super) fn plot(dir: &Path, reference: Option<&Path>) -> Result<bool, Failure
 }
 
 /// `iziman check DIR [--json]`: `Ok(false)` when an invariant is broken.
-pub(super) fn check(dir: &Path, json: bool) -> Result<bool, Failure> {
+pub(super) fn check(dir: &Path, json: bool, partial: bool) -> Result<bool, Failure> {
+    if partial {
+        let p = crate::tools::check::check_partial(dir).map_err(|e| Failure::Input(e.into()))?;
+        if json {
+            outln!("{}", serde_json::to_string_pretty(&p).map_err(|e| Failure::Run(e.into()))?);
+        } else {
+            outln!("{}: PARTIAL: the run did not complete ({})", dir.display(), p.reason);
+            for f in &p.findings {
+                outln!("frame {:>5}  invariant {}  {}  (value {})", f.frame, f.invariant, f.what, f.value);
+            }
+            match p.findings.len() {
+                0 => outln!("frames 0 to {}: every per-frame invariant holds", p.frames.saturating_sub(1)),
+                n => outln!("{n} violations in frames 0 to {}", p.frames.saturating_sub(1)),
+            }
+        }
+        return Ok(p.findings.is_empty());
+    }
     let findings = check_dir(dir).map_err(|e| Failure::Input(e.into()))?;
     if json {
         outln!("{}", serde_json::to_string_pretty(&findings).map_err(|e| Failure::Run(e.into()))?);

@@ -325,7 +325,25 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
     let model =
         crate::model::objective::Model::new(walker.clone(), *gait, ComRule::Planned { gravity: st.gravity_m_s2 });
     match model.plan {
-        Ok(_) => Ok(()),
+        Ok(_) => match crate::model::objective::plan_outside_limits(&model) {
+            None => Ok(()),
+            // The walk commits the plan's postures: one outside a limit would stall it.
+            Some((frame, id, dof, value)) => {
+                let joint = ["hip", "knee", "ankle"][id.joint as usize];
+                let field = format!("walker.limits.{joint}_{}", if dof == 0 { "pitch" } else { "roll" });
+                let [lo, hi] = walker.limits.of(id.joint)[dof];
+                Err(invalid(
+                    &field,
+                    format!("[{:.1}, {:.1}]", lo.to_degrees(), hi.to_degrees()),
+                    format!(
+                        "must hold every posture of the planned walk: frame {frame} needs {} {} = {:.2}°",
+                        id.name(),
+                        if dof == 0 { "pitch" } else { "roll" },
+                        value.to_degrees()
+                    ),
+                ))
+            }
+        },
         Err(e) if e.too_long => Err(invalid(
             "gait.dt_s",
             gait.dt,

@@ -804,6 +804,25 @@ fn joint_limits(m: &Model, pose: &Pose, tally: &mut Tally) {
     }
 }
 
+/// The first posture of the planned walk outside a joint limit: the frame, the joint, the degree
+/// of freedom (0 pitch, 1 roll) and the angle, rad. The COM particle commits exactly these
+/// postures, so a walk whose plan needs one cannot be walked: validation refuses it.
+pub fn plan_outside_limits(m: &Model) -> Option<(usize, JointId, usize, f64)> {
+    let plan = m.plan.as_ref().ok()?;
+    let mut guess = Vec3::new(0.0, 0.0, plan.frames[0].pelvis_z);
+    for (k, pf) in plan.frames.iter().enumerate() {
+        let (pose, body, _) = onto_plan_from(&m.walker, pf, guess);
+        guess = body.pelvis;
+        let mut tally = Tally::default();
+        joint_limits(m, &pose, &mut tally);
+        if let Some(Violation { joint: Some(id), value, .. }) = tally.first {
+            let dof = usize::from(pose.joint(id)[0] != value);
+            return Some((k, id, dof, value));
+        }
+    }
+    None
+}
+
 /// The support polygon of a completed body under a task, and the root sole's alone.
 pub fn support(w: &Walker, t: &Task, body: &Body) -> (Polygon, Polygon) {
     let fb = w.foot_breadth;

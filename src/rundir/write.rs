@@ -188,11 +188,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "restarts": info.restarts,
         "prefix": info.prefix,
         "stability": {
-            "model": match cfg.stability.model {
-                StabilityModel::Static => "static",
-                StabilityModel::Zmp => "zmp",
-                StabilityModel::Planned => "planned",
-            },
+            "model": model_name(cfg),
             "gravity_m_s2": cfg.stability.gravity_m_s2,
         },
         "foot_roll": foot_roll(cfg),
@@ -221,16 +217,24 @@ pub fn write_incomplete(
     reason: &str,
     frames: usize,
     prefix: &str,
-    partial: Option<&str>,
+    partial: Option<(&str, &RunConfig)>,
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     for stale in [TRAJECTORY, SUMMARY] {
         let _ = std::fs::remove_file(dir.join(stale));
     }
-    if let Some(csv) = partial {
+    let mut doc = json!({ "complete": false, "reason": reason, "frames_committed": frames, "prefix": prefix });
+    if let Some((csv, cfg)) = partial {
         write_atomic(dir, PARTIAL, csv.as_bytes())?;
+        // What `iziman check DIR --partial` needs to judge the frames: the walker, the gait and
+        // the rule, as `summary.json` would give them.
+        doc["partial"] = json!(PARTIAL);
+        doc["dt_s"] = json!(cfg.gait.dt);
+        doc["walker"] = walker_json(&cfg.walker);
+        doc["gait"] = gait_json(cfg);
+        doc["stability"] = json!({ "model": model_name(cfg), "gravity_m_s2": cfg.stability.gravity_m_s2 });
+        doc["foot_roll"] = json!(foot_roll(cfg));
     }
-    let doc = json!({ "complete": false, "reason": reason, "frames_committed": frames, "prefix": prefix });
     write_atomic(dir, INCOMPLETE, format!("{doc:#}\n").as_bytes())
 }
 
@@ -271,6 +275,15 @@ fn walker_json(w: &Walker) -> Value {
             "ankle_roll": deg(w.limits.ankle_roll),
         },
     })
+}
+
+/// The stability rule's name as `summary.json` writes it.
+fn model_name(cfg: &RunConfig) -> &'static str {
+    match cfg.stability.model {
+        StabilityModel::Static => "static",
+        StabilityModel::Zmp => "zmp",
+        StabilityModel::Planned => "planned",
+    }
 }
 
 /// Whether a supporting foot may roll on its heel or toe edge (GAIT.md invariant 4): under the

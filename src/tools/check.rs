@@ -12,8 +12,8 @@ use serde_json::Value;
 
 use crate::model::joint::Vec3;
 use crate::rundir::{
-    ANKLE, HEEL, HIP, INCOMPLETE, KNEE, L, R, ReadError, Row, SUMMARY, TOE, read_summary, read_trajectory, summary_f64,
-    support_of,
+    ANKLE, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, ReadError, Row, SUMMARY, TOE, parse_trajectory, read_summary,
+    read_text, read_trajectory, summary_f64, support_of,
 };
 
 /// Tolerance of GAIT.md for lengths and positions, m.
@@ -139,10 +139,22 @@ fn com_of(s: &Spec, r: &Row) -> Vec3 {
 
 /// Checks a run directory; returns every finding (empty when every invariant holds).
 pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, ReadError> {
+    if !dir.join(SUMMARY).exists() && dir.join(INCOMPLETE).exists() {
+        let what = match check_partial(dir) {
+            Ok(p) => format!(
+                "the run did not complete ({}); `iziman check {} --partial` checks the {} frames it committed",
+                p.reason,
+                dir.display(),
+                p.frames
+            ),
+            Err(e) => e.to_string(),
+        };
+        return Err(ReadError::Format { path: INCOMPLETE.into(), message: what });
+    }
     let summary = read_summary(dir)?;
     let s = spec(&summary, SUMMARY)?;
     let rows = read_trajectory(dir)?;
-    let mut out = check_rows(&s, &rows);
+    let mut out = check_rows(&s, &rows, true);
     // The run directory as a whole: complete, and its summary describing these rows.
     let mut whole = Findings::default();
     if dir.join(INCOMPLETE).exists() {
@@ -160,6 +172,36 @@ pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, ReadError> {
     }
     out.extend(whole.0);
     Ok(out)
+}
+
+/// A run that did not complete, as `iziman check DIR --partial` sees it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Partial {
+    /// Why the run stopped (`incomplete.json`).
+    pub reason: String,
+    /// Frames committed and written to `trajectory.partial.csv`.
+    pub frames: usize,
+    /// Every per-frame invariant's findings over those frames (the whole-walk ones — every step
+    /// completed, ending on both feet — cannot hold and are not checked).
+    pub findings: Vec<Finding>,
+}
+
+/// Checks the frames a failed run committed (`trajectory.partial.csv`, judged by the walker and
+/// gait `incomplete.json` records).
+pub fn check_partial(dir: &Path) -> Result<Partial, ReadError> {
+    let doc: Value = serde_json::from_str(&read_text(dir, INCOMPLETE)?)
+        .map_err(|e| ReadError::Format { path: INCOMPLETE.into(), message: e.to_string() })?;
+    let reason = doc["reason"].as_str().unwrap_or("").to_string();
+    if doc["partial"].as_str().is_none() {
+        return Err(ReadError::Format {
+            path: INCOMPLETE.into(),
+            message: format!("the run stopped before committing a frame ({reason}): there is nothing to check"),
+        });
+    }
+    let s = spec(&doc, INCOMPLETE)?;
+    let rows = parse_trajectory(&read_text(dir, PARTIAL)?, PARTIAL)?;
+    let findings = check_rows(&s, &rows, false);
+    Ok(Partial { reason, frames: rows.len(), findings })
 }
 
 /// The findings of a run, as they are found.
@@ -189,7 +231,7 @@ fn supports(r: &Row, b: usize) -> bool {
     }
 }
 
-fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
+fn check_rows(s: &Spec, rows: &[Row], complete: bool) -> Vec<Finding> {
     let mut out = Findings::default();
     if rows.is_empty() {
         out.add(-1, 6, "no frames".into(), 0.0);
@@ -198,11 +240,11 @@ fn check_rows(s: &Spec, rows: &[Row]) -> Vec<Finding> {
     for i in 0..rows.len() {
         check_frame(s, rows, i, &mut out);
     }
-    check_steps(s, rows, &mut out);
+    check_steps(s, rows, complete, &mut out);
     check_zmp_columns(s, rows, &mut out);
     if let Some(m) = s.smooth {
         check_smoothness(s, &m, rows, &mut out);
-        check_swings(s, &m, rows, &mut out);
+        check_swings(s, &m, rows, complete, &mut out);
     }
     out.0
 }
@@ -231,7 +273,7 @@ fn check_smoothness(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) 
 
 /// 11: each swing sole rises at least `clearance` above the ground at some frame of its swing, and
 /// touches down with a vertical speed of at most `max_touchdown_speed`.
-fn check_swings(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) {
+fn check_swings(s: &Spec, m: &Smoothness, rows: &[Row], complete: bool, out: &mut Findings) {
     let sole_z = |r: &Row, b: usize| r.p[b + HEEL].z.min(r.p[b + TOE].z);
     let mut i = 0;
     while i < rows.len() {
@@ -245,7 +287,9 @@ fn check_swings(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) {
             i += 1;
         }
         let top = rows[start..i].iter().map(|r| sole_z(r, b)).fold(f64::MIN, f64::max);
-        if top < m.clearance - 1e-6 {
+        // A partial trajectory may end in the middle of a swing.
+        let unfinished = !complete && i == rows.len();
+        if top < m.clearance - 1e-6 && !unfinished {
             out.add(rows[start].frame, 11, format!("the swing sole rises only {top} m"), top);
         }
         // The step into contact: the first frame the sole is on the ground again.
@@ -493,7 +537,7 @@ fn check_motion(s: &Spec, q: &Row, r: &Row, out: &mut Findings) {
 
 /// 6: steps. A step is a run of single-support frames; its length is the forward distance
 /// between the ankles at the footfall that ends it.
-fn check_steps(s: &Spec, rows: &[Row], out: &mut Findings) {
+fn check_steps(s: &Spec, rows: &[Row], complete: bool, out: &mut Findings) {
     let mut lengths = Vec::new();
     for i in 1..rows.len() {
         if rows[i - 1].support != "both" && rows[i].support == "both" {
@@ -502,7 +546,7 @@ fn check_steps(s: &Spec, rows: &[Row], out: &mut Findings) {
             lengths.push((rows[i].frame, rows[i].p[swing + ANKLE].x - rows[i].p[stance + ANKLE].x));
         }
     }
-    if lengths.len() != s.steps {
+    if complete && lengths.len() != s.steps {
         out.add(-1, 6, format!("{} steps completed, {} requested", lengths.len(), s.steps), lengths.len() as f64);
     }
     let n = lengths.len();

@@ -254,3 +254,13 @@ fn a_mistyped_subcommand_gets_a_suggestion() {
         assert!(err.contains(meant), "{typed}: {err}");
     }
 }
+
+#[test]
+fn limits_the_planned_walk_cannot_keep_are_refused_before_it_starts() {
+    // The planned walk commits the plan's postures: one beyond a joint limit is known in advance.
+    let walk = std::fs::read_to_string(crate::root().join("config/walk.toml")).unwrap();
+    refused(
+        &(walk + "\n[walker.limits]\nankle_roll = [-5, 5]\n"),
+        &["walker.limits.ankle_roll", "[-5.0, 5.0]", "planned walk", "frame 73", "ankle roll"],
+    );
+}

@@ -161,4 +161,13 @@ fn a_stalled_walk_names_what_held_it() {
     assert!(r["stalled"]["diagnosis"].as_str().unwrap().contains("ankle_roll at its"), "{}", r["stalled"]);
     let text = iziman(&["inspect", out.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&text.stdout).contains("stalled: step 1 (shift)"));
+    // The frames it committed pass every per-frame invariant; a plain check says how to get there.
+    let o = iziman(&["check", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && err.contains("--partial"), "{err}");
+    let o = iziman(&["check", out.to_str().unwrap(), "--partial", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(p["frames"].as_u64().unwrap() > 10 && p["findings"].as_array().unwrap().is_empty(), "{p}");
+    assert!(p["reason"].as_str().unwrap().contains("stalled"), "{p}");
 }
