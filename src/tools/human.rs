@@ -7,8 +7,8 @@
 
 use serde::Serialize;
 
+use crate::model::normative::{Bands as Reference, RefPoint};
 use crate::rundir::{ANKLE, L, R, Row};
-use crate::tools::plot::{RefPoint, Reference};
 
 /// Points of a stride: 0 to 100 % in 1 % steps.
 pub const POINTS: usize = 101;

@@ -82,16 +82,23 @@ const RIGHT: RGBColor = RGBColor(214, 39, 40);
 fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Result<(), PlotError> {
     let name = "joint_angles";
     let e = draw_err(name);
+    // Each leg's mean stride from its own heel strikes (GAIT.md "human-likeness"), when the walk
+    // has full cycles of both; else one stride of the left leg with the right leg beside it.
+    let strides = crate::tools::human::mean_stride(rows, L).zip(crate::tools::human::mean_stride(rows, R));
     let falls = left_footfalls(rows);
-    // One full stride of the left leg, from the middle of the walk when there is one.
     let (a, b) =
         if falls.len() >= 3 { (falls[falls.len() / 2 - 1], falls[falls.len() / 2]) } else { (0, rows.len() - 1) };
     let span = (b - a).max(1) as f64;
+    let title = match &strides {
+        Some((l, r)) => format!(
+            "Mean stride of each leg, from its own heel strike ({} left and {} right cycles)",
+            l.cycles, r.cycles
+        ),
+        None => "Joint angles over one gait cycle (left heel strike to left heel strike)".to_string(),
+    };
     let root = SVGBackend::new(path, (900, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
-    let root = root
-        .titled("Joint angles over one gait cycle (left heel strike to left heel strike)", ("sans-serif", 20))
-        .map_err(|x| e(&x))?;
+    let root = root.titled(&title, ("sans-serif", 20)).map_err(|x| e(&x))?;
     for (k, (area, (joint, col))) in
         root.split_evenly((3, 1)).iter().zip([("hip", 0usize), ("knee", 2), ("ankle", 3)]).enumerate()
     {
@@ -102,7 +109,13 @@ fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Res
                 .map(move |(i, r)| (100.0 * i as f64 / span, r.angles[off + col]))
                 .collect::<Vec<_>>()
         };
-        let (ls, rs) = (series(0), series(5));
+        let mean = |s: &crate::tools::human::Stride| {
+            s.angles[k].iter().enumerate().map(|(p, v)| (p as f64, *v)).collect::<Vec<_>>()
+        };
+        let (ls, rs) = match &strides {
+            Some((l, r)) => (mean(l), mean(r)),
+            None => (series(0), series(5)),
+        };
         let band = reference.map(|r| r[k].clone()).unwrap_or_default();
         let vals = ls.iter().chain(&rs).map(|p| p.1).chain(band.iter().flat_map(|p| [p.mean - p.sd, p.mean + p.sd]));
         let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));

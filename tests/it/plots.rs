@@ -36,6 +36,8 @@ fn run_writes_four_plots_that_render_with_their_series() {
         assert!(joints.contains(label), "joint_angles.svg lacks {label:?}");
     }
     assert!(joints.matches("<polyline").count() >= 6, "two curves per joint");
+    // Each leg over its own cycle (the right one from its own heel strike, not the left's).
+    assert!(joints.contains("Mean stride of each leg, from its own heel strike"), "joint_angles.svg title");
     let com = read(&out, "com_path.svg");
     for label in ["COM projection", "left sole", "right sole", "x, forward (m)"] {
         assert!(com.contains(label), "com_path.svg lacks {label:?}");
