@@ -149,7 +149,7 @@ fn closing_summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) {
     let mid = |f: &FrameRecord| 0.5 * (f.eval.body.legs[0].ankle.x + f.eval.body.legs[1].ankle.x);
     let distance = walk.frames.last().map(mid).unwrap_or(0.0) - walk.frames.first().map(mid).unwrap_or(0.0);
     eprintln!(
-        "walked {} steps, {:.3} m, in {} frames ({:.2} s of gait); {which} {:.4} m (limit {:.4} m); {} vetoes; {} restarts; {:.2} s wall, {}",
+        "walked {} steps, the feet {:.3} m forward, in {} frames ({:.2} s of gait); {which} {:.4} m (limit {:.4} m); {} vetoes; {} restarts; {:.2} s wall, {}",
         walk.steps.len(),
         distance,
         walk.frames.len(),
