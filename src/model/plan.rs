@@ -776,16 +776,21 @@ mod tests {
 mod roll_tests {
     use super::*;
 
-    fn plan(imitation: &str) -> (crate::model::objective::Model, std::sync::Arc<Plan>) {
+    /// The imitation walk's plan at weight `imitation` (built directly: at weight 0 this timing
+    /// is one validation refuses, its plain plan asking the ankle for more than its limit).
+    fn plan(imitation: f64) -> (crate::model::objective::Model, std::sync::Arc<Plan>) {
         let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/human-imitation.toml"));
-        let m = crate::config::load_with(path, &[format!("gait.imitation={imitation}")]).unwrap().model();
+        let cfg = crate::config::load(path).unwrap();
+        let gait = GaitParams { imitation, ..cfg.gait };
+        let rule = crate::model::objective::ComRule::Planned { gravity: cfg.stability.gravity_m_s2 };
+        let m = crate::model::objective::Model::new(cfg.walker.clone(), gait, rule);
         let p = m.plan.clone().expect("the imitation gait plans");
         (m, p)
     }
 
     #[test]
     fn rolling_feet_pivot_on_their_footsteps_edges_and_keep_the_zmp_inside() {
-        let (m, p) = plan("1");
+        let (m, p) = plan(1.0);
         let w = &m.walker;
         let (mut heel, mut toe) = (0, 0);
         for (k, f) in p.frames.iter().enumerate() {
@@ -816,7 +821,7 @@ mod roll_tests {
 
     #[test]
     fn at_weight_zero_no_foot_rolls() {
-        let (_, p) = plan("0");
+        let (_, p) = plan(0.0);
         assert!(p.keep_inside.is_none());
         for f in &p.frames {
             assert_eq!(f.pitch, [0.0; 2]);
@@ -834,7 +839,7 @@ mod roll_tests {
 
     #[test]
     fn a_rolled_ankle_keeps_its_edge_where_the_flat_sole_had_it() {
-        let (m, _) = plan("1");
+        let (m, _) = plan(1.0);
         let w = &m.walker;
         let flat = Vec3::new(0.3, 0.1, w.ankle_height);
         for p in [-0.6, -0.1, 0.1, 0.3] {
