@@ -470,6 +470,16 @@ fn pitched_leg(w: &Walker, side: Side, hip: Vec3, ankle: Vec3, pitch: f64, plant
     out
 }
 
+/// Every plan frame's posture as the COM particle projects it, in order (each frame's pelvis
+/// guess the frame before's).
+fn plan_postures<'a>(w: &'a Walker, plan: &'a Plan) -> impl Iterator<Item = (Pose, Body)> + 'a {
+    plan.frames.iter().scan(Vec3::new(0.0, 0.0, plan.frames[0].pelvis_z), move |guess, pf| {
+        let (pose, body, _) = onto_plan_from(w, pf, *guess);
+        *guess = body.pelvis;
+        Some((pose, body))
+    })
+}
+
 /// How many times the plan's COM path is solved again for the multi-body ZMP of its own postures.
 pub const MULTIBODY_PASSES: usize = 3;
 
@@ -481,16 +491,7 @@ pub const MULTIBODY_PASSES: usize = 3;
 /// can hold both. Returns the corrected plan.
 fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Plan {
     for _ in 0..MULTIBODY_PASSES {
-        let mut guess = Vec3::new(0.0, 0.0, plan.frames[0].pelvis_z);
-        let segments: Vec<_> = plan
-            .frames
-            .iter()
-            .map(|pf| {
-                let (_, body, _) = onto_plan_from(w, pf, guess);
-                guess = body.pelvis;
-                segment_centres(w, &body)
-            })
-            .collect();
+        let segments: Vec<_> = plan_postures(w, &plan).map(|(_, body)| segment_centres(w, &body)).collect();
         let offsets: Vec<[f64; 2]> = (0..segments.len())
             .map(|k| {
                 if k == 0 || k + 1 == segments.len() {
@@ -809,10 +810,7 @@ fn joint_limits(m: &Model, pose: &Pose, tally: &mut Tally) {
 /// postures, so a walk whose plan needs one cannot be walked: validation refuses it.
 pub fn plan_outside_limits(m: &Model) -> Option<(usize, JointId, usize, f64)> {
     let plan = m.plan.as_ref().ok()?;
-    let mut guess = Vec3::new(0.0, 0.0, plan.frames[0].pelvis_z);
-    for (k, pf) in plan.frames.iter().enumerate() {
-        let (pose, body, _) = onto_plan_from(&m.walker, pf, guess);
-        guess = body.pelvis;
+    for (k, (pose, _)) in plan_postures(&m.walker, plan).enumerate() {
         let mut tally = Tally::default();
         joint_limits(m, &pose, &mut tally);
         if let Some(Violation { joint: Some(id), value, .. }) = tally.first {
