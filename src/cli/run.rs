@@ -54,7 +54,11 @@ pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
 
 /// One process or many, then the run directory and the closing summary.
 fn run(a: &RunArgs) -> Result<(), Failure> {
-    let mut cfg = config::load_with(a.config, a.overrides).map_err(|e| Failure::Input(e.into()))?;
+    let (given, file) = config::given_with(a.config, a.overrides).map_err(|e| Failure::Input(e.into()))?;
+    let mut cfg = config::resolve(file.clone()).map_err(|e| Failure::Input(e.into()))?;
+    for w in config::no_effect(&given, &file) {
+        eprintln!("warning: {w}");
+    }
     check_out(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
     // One run at a time writes a directory: a second is refused before it starts.
     let _lock = OutLock::take(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;

@@ -93,3 +93,20 @@ pub(super) fn sim(dir: &Path, o: &SimOptions, json: bool) -> Result<bool, Failur
     }
     Ok(r["upright"].as_bool() == Some(true))
 }
+
+/// `iziman config`: the effective configuration (or its JSON Schema) on standard output.
+pub(super) fn config(path: &Path, overrides: &[String], schema: bool) -> Result<bool, Failure> {
+    if schema {
+        let text = serde_json::to_string_pretty(&crate::config::json_schema()).unwrap_or_default();
+        outln!("{text}");
+        return Ok(true);
+    }
+    let input = |e: crate::config::ConfigError| Failure::Input(e.into());
+    let (given, file) = crate::config::given_with(path, overrides).map_err(input)?;
+    let effective = crate::config::effective(&file).map_err(input)?;
+    for w in crate::config::no_effect(&given, &effective) {
+        eprintln!("warning: {w}");
+    }
+    out!("{}", crate::config::describe(&effective, &given));
+    Ok(true)
+}

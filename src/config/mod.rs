@@ -7,41 +7,56 @@
 
 use std::path::Path;
 
+mod describe;
 mod error;
+pub mod fields;
 mod resolve;
 mod run;
 mod schema;
 
+pub use describe::{describe, json_schema, no_effect};
 pub use error::ConfigError;
-pub use resolve::resolve;
+pub use resolve::{effective, resolve};
 pub use run::{Arbitration, ControllerSpec, MAX_CONTROLLERS, RunConfig, SwarmParams};
 pub use schema::{
     ArbitrationConfig, ConfigFile, ControllerConfig, GaitConfig, JointLimitsDeg, LaunchConfig, Pinning,
     StabilityConfig, StabilityModel, SwarmConfig, WalkerConfig,
 };
 
+/// The name that stands for the built-in default walk ([`BUILTIN_WALK`]) where a path is expected:
+/// what `iziman run` uses when no `config/walk.toml` is at hand.
+pub const BUILTIN: &str = "builtin:walk.toml";
+
+/// The shipped default walk, `config/walk.toml`, built into the binary.
+pub const BUILTIN_WALK: &str = include_str!("../../config/walk.toml");
+
+/// The text of a configuration file ([`BUILTIN`] gives the built-in walk).
+fn read(path: &Path) -> Result<String, ConfigError> {
+    if path == Path::new(BUILTIN) {
+        return Ok(BUILTIN_WALK.to_string());
+    }
+    std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.display().to_string(), source })
+}
+
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> Result<RunConfig, ConfigError> {
-    let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: shown.clone(), source })?;
-    parse(&text, &shown)
+    load_with(path, &[])
 }
 
 /// Reads a configuration file, applies `--set KEY=VALUE` overrides (in order), and validates the
 /// result.
 pub fn load_with(path: &Path, overrides: &[String]) -> Result<RunConfig, ConfigError> {
-    if overrides.is_empty() {
-        return load(path);
-    }
-    let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: shown.clone(), source })?;
-    parse_with(&text, &shown, overrides)
+    parse_with(&read(path)?, &path.display().to_string(), overrides)
 }
 
-/// [`parse`] with overrides: each `KEY=VALUE` sets the dotted key (`gait.steps=4`,
-/// `walker.limits.knee_pitch=[0, 120]`, tables created as needed) to the value read as TOML, or as
-/// a string when it is not TOML (`stability.model=zmp`). The result is validated as a file would be.
-pub fn parse_with(text: &str, origin: &str, overrides: &[String]) -> Result<RunConfig, ConfigError> {
+/// The file as written, overrides applied, not yet checked against the schema: what the user
+/// set (for `iziman config`'s defaults and the no-effect warnings).
+pub fn given_with(path: &Path, overrides: &[String]) -> Result<(toml::Table, ConfigFile), ConfigError> {
+    let origin = path.display().to_string();
+    table_with(&read(path)?, &origin, overrides)
+}
+
+fn table_with(text: &str, origin: &str, overrides: &[String]) -> Result<(toml::Table, ConfigFile), ConfigError> {
     let parse_error = |path: String| {
         move |e: toml::de::Error| ConfigError::Parse { path, message: e.to_string().trim_end().to_string() }
     };
@@ -49,8 +64,20 @@ pub fn parse_with(text: &str, origin: &str, overrides: &[String]) -> Result<RunC
     for o in overrides {
         apply_override(&mut table, o)?;
     }
-    let file: ConfigFile = table.try_into().map_err(parse_error(format!("{origin} with --set")))?;
-    resolve(file)
+    // Without overrides the text itself is parsed again, so that errors point at its lines.
+    let file: ConfigFile = if overrides.is_empty() {
+        toml::from_str(text).map_err(parse_error(origin.to_string()))?
+    } else {
+        table.clone().try_into().map_err(parse_error(format!("{origin} with --set")))?
+    };
+    Ok((table, file))
+}
+
+/// [`parse`] with overrides: each `KEY=VALUE` sets the dotted key (`gait.steps=4`,
+/// `walker.limits.knee_pitch=[0, 120]`, tables created as needed) to the value read as TOML, or as
+/// a string when it is not TOML (`stability.model=zmp`). The result is validated as a file would be.
+pub fn parse_with(text: &str, origin: &str, overrides: &[String]) -> Result<RunConfig, ConfigError> {
+    resolve(table_with(text, origin, overrides)?.1)
 }
 
 fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {

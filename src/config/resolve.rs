@@ -2,6 +2,7 @@
 //! every error naming the field, the value and what was expected.
 
 use crate::config::error::{ConfigError, invalid};
+use crate::config::fields;
 use crate::config::run::{Arbitration, ControllerSpec, MAX_CONTROLLERS, RunConfig, SwarmParams};
 use crate::config::schema::{
     ConfigFile, GaitConfig, JointLimitsDeg, LaunchConfig, StabilityConfig, StabilityModel, SwarmConfig, WalkerConfig,
@@ -30,9 +31,7 @@ fn claims_of(field: &str, claims: &str) -> Result<JointMask, ConfigError> {
 
 fn controllers(file: &ConfigFile, deadline_ms: u64) -> Result<(Vec<ControllerSpec>, Arbitration), ConfigError> {
     let a = &file.arbitration;
-    if !(a.tolerance_deg.is_finite() && (0.0..=45.0).contains(&a.tolerance_deg)) {
-        return Err(invalid("arbitration.tolerance_deg", a.tolerance_deg, "must be from 0 to 45 degrees"));
-    }
+    checked("arbitration.tolerance_deg", a.tolerance_deg)?;
     if a.swarm_rank == 0 {
         return Err(invalid("arbitration.swarm_rank", a.swarm_rank, "must be 1 or more (1 is the highest rank)"));
     }
@@ -73,8 +72,12 @@ fn controllers(file: &ConfigFile, deadline_ms: u64) -> Result<(Vec<ControllerSpe
             return Err(invalid(&f("rank"), c.rank, format!("must differ from controller {:?}'s rank", o.name)));
         }
         let deadline = c.deadline_ms.unwrap_or(deadline_ms);
-        if !(10..=600_000).contains(&deadline) {
-            return Err(invalid(&f("deadline_ms"), deadline, "must be from 10 to 600000 ms"));
+        if !fields::of("controller.deadline_ms").holds(deadline as f64) {
+            return Err(invalid(
+                &f("deadline_ms"),
+                deadline,
+                format!("must be {}", fields::of("controller.deadline_ms").text()),
+            ));
         }
         out.push(ControllerSpec {
             name: c.name.clone(),
@@ -120,6 +123,18 @@ fn limit_pair(field: &str, v: [f64; 2]) -> Result<[f64; 2], ConfigError> {
     }
 }
 
+/// `v` within the range [`fields::BOUNDS`] gives `field`.
+fn checked(field: &str, v: f64) -> Result<f64, ConfigError> {
+    let b = fields::of(field);
+    within(field, v, b.lo, b.hi, b.unit)
+}
+
+/// An integer `v` within the range [`fields::BOUNDS`] gives `field`.
+fn counted(field: &str, v: usize) -> Result<usize, ConfigError> {
+    let b = fields::of(field);
+    count(field, v, b.lo as usize, b.hi as usize)
+}
+
 fn count(field: &str, v: usize, min: usize, max: usize) -> Result<usize, ConfigError> {
     if (min..=max).contains(&v) {
         Ok(v)
@@ -151,8 +166,8 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
 
 /// `[walker]`: the body, its fractions and its joint limits.
 fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
-    let height = within("walker.height_m", w.height_m, 0.05, 5.0, "m")?;
-    let mass = within("walker.mass_kg", w.mass_kg, 0.01, 1000.0, "kg")?;
+    let height = checked("walker.height_m", w.height_m)?;
+    let mass = checked("walker.mass_kg", w.mass_kg)?;
     let l = &w.lengths;
     for (name, v) in [
         ("foot_length", l.foot_length),
@@ -210,27 +225,19 @@ fn gait(
 ) -> Result<GaitParams, ConfigError> {
     let height = walker.height;
     let dynamic = st.model == StabilityModel::Planned;
-    let steps = count("gait.steps", g.steps, 1, 10_000)?;
-    // Times scale with √(h/g), speeds with √(g·h), accelerations with g (GAIT.md invariant 8).
-    // The static and the frame-by-frame ZMP rules keep the paper's fixed clock.
-    let time_scale = if dynamic { (height / REFERENCE_HEIGHT_M).sqrt() } else { 1.0 };
+    let d = GaitDefaults::of(walker, st);
+    let steps = counted("gait.steps", g.steps)?;
     // Below a millisecond a phase cannot finish within `max_phase_frames` at the joint speed limit.
-    let dt = within("gait.dt_s", g.dt_s.unwrap_or(0.02 * time_scale), 1e-3, 1.0, "s")?;
-    let max_joint_speed_deg = within(
-        "gait.max_joint_speed_deg_s",
-        g.max_joint_speed_deg_s.unwrap_or(300.0 / time_scale),
-        1.0,
-        100_000.0,
-        "degrees per second",
-    )?;
-    let stance_knee_deg = g.stance_knee_deg.unwrap_or(if dynamic { 30.0 } else { 40.0 });
+    let dt = checked("gait.dt_s", g.dt_s.unwrap_or(d.dt_s))?;
+    let max_joint_speed_deg =
+        checked("gait.max_joint_speed_deg_s", g.max_joint_speed_deg_s.unwrap_or(d.max_joint_speed_deg_s))?;
+    let stance_knee_deg = g.stance_knee_deg.unwrap_or(d.stance_knee_deg);
     stance(stance_knee_deg, limits_deg, walker, dynamic)?;
     let step_length = match g.step_length_m {
         // Shorter than 1 % of the height, and the landing tolerance (2.5 % of a step) is below
         // what the search can resolve: the swing never touches down.
         Some(v) => within("gait.step_length_m", v, 0.01 * height, f64::MAX, "m (at least 1 % of walker.height_m)")?,
-        None if dynamic => 0.15 * height,
-        None => 0.1 * height,
+        None => d.step_length_m,
     };
     let stance_knee = stance_knee_deg.to_radians();
     // The static walk swings from a pelvis held over the support foot; the planned walk is
@@ -245,27 +252,16 @@ fn gait(
             ),
         ));
     }
-    let (clearance, min_margin) = clearance_and_margin(g, walker, dynamic)?;
-    let max_phase_frames = count("gait.max_phase_frames", g.max_phase_frames, 10, 1_000_000)?;
-    let max_retries = count("gait.max_retries", g.max_retries, 0, 1000)?;
+    let (clearance, min_margin) = clearance_and_margin(g, walker, &d)?;
+    let max_phase_frames = counted("gait.max_phase_frames", g.max_phase_frames)?;
+    let max_retries = counted("gait.max_retries", g.max_retries)?;
     let gravity = st.gravity_m_s2;
     let (single_support, double_support) = phase_times(g, walker, step_length, gravity)?;
-    let max_joint_accel = within(
-        "gait.max_joint_accel_deg_s2",
-        g.max_joint_accel_deg_s2.unwrap_or(8000.0 / (time_scale * time_scale)),
-        1.0,
-        1e9,
-        "degrees per second²",
-    )?;
-    let max_com_accel =
-        within("gait.max_com_accel_m_s2", g.max_com_accel_m_s2.unwrap_or(0.5 * gravity), 1e-3, 1e4, "m/s²")?;
-    let max_touchdown_speed = within(
-        "gait.max_touchdown_speed_m_s",
-        g.max_touchdown_speed_m_s.unwrap_or(0.05 * (gravity * height).sqrt()),
-        1e-4,
-        1e3,
-        "m/s",
-    )?;
+    let max_joint_accel =
+        checked("gait.max_joint_accel_deg_s2", g.max_joint_accel_deg_s2.unwrap_or(d.max_joint_accel_deg_s2))?;
+    let max_com_accel = checked("gait.max_com_accel_m_s2", g.max_com_accel_m_s2.unwrap_or(d.max_com_accel_m_s2))?;
+    let max_touchdown_speed =
+        checked("gait.max_touchdown_speed_m_s", g.max_touchdown_speed_m_s.unwrap_or(d.max_touchdown_speed_m_s))?;
     Ok(GaitParams {
         steps,
         step_length,
@@ -283,9 +279,78 @@ fn gait(
         max_joint_accel: max_joint_accel.to_radians(),
         max_com_accel,
         max_touchdown_speed,
-        imitation: within("gait.imitation", g.imitation, 0.0, 1.0, "(0 is the plain swarm gait)")?,
+        imitation: checked("gait.imitation", g.imitation)?,
     })
 }
+
+/// The defaults of the `[gait]` fields a file may leave out, for this walker under this rule:
+/// the one place they are computed, for the validation and for `iziman config`.
+#[derive(Debug, Clone, Copy)]
+struct GaitDefaults {
+    dt_s: f64,
+    max_joint_speed_deg_s: f64,
+    max_joint_accel_deg_s2: f64,
+    max_com_accel_m_s2: f64,
+    max_touchdown_speed_m_s: f64,
+    stance_knee_deg: f64,
+    step_length_m: f64,
+    clearance_m: f64,
+    min_margin_m: f64,
+}
+
+impl GaitDefaults {
+    fn of(walker: &Walker, st: &StabilityConfig) -> Self {
+        let height = walker.height;
+        let gravity = st.gravity_m_s2;
+        let dynamic = st.model == StabilityModel::Planned;
+        // Times scale with √(h/g), speeds with √(g·h), accelerations with g (GAIT.md invariant 8).
+        // The static and the frame-by-frame ZMP rules keep the paper's fixed clock.
+        let time_scale = if dynamic { (height / REFERENCE_HEIGHT_M).sqrt() } else { 1.0 };
+        Self {
+            dt_s: 0.02 * time_scale,
+            max_joint_speed_deg_s: 300.0 / time_scale,
+            max_joint_accel_deg_s2: 8000.0 / (time_scale * time_scale),
+            max_com_accel_m_s2: 0.5 * gravity,
+            max_touchdown_speed_m_s: 0.05 * (gravity * height).sqrt(),
+            stance_knee_deg: if dynamic { 30.0 } else { 40.0 },
+            step_length_m: if dynamic { 0.15 * height } else { 0.1 * height },
+            // A flat foot lifted from behind the hip runs into the ankle's dorsiflexion limit
+            // sooner the higher it rises: the planned walk's faster swing keeps it lower.
+            clearance_m: if dynamic { 0.025 * height } else { 0.04 * height },
+            min_margin_m: 0.1 * walker.foot_breadth,
+        }
+    }
+}
+
+/// The file with every default written in: each field the file leaves out gets the value the
+/// validation would use, so that loading the result gives the same run. Validates first.
+pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
+    resolve(file.clone())?;
+    let mut out = file.clone();
+    let body = walker(&file.walker)?;
+    let d = GaitDefaults::of(&body, &file.stability);
+    let g = &mut out.gait;
+    g.dt_s.get_or_insert(d.dt_s);
+    let speed = *g.max_joint_speed_deg_s.get_or_insert(d.max_joint_speed_deg_s);
+    g.max_joint_accel_deg_s2.get_or_insert(d.max_joint_accel_deg_s2);
+    g.max_com_accel_m_s2.get_or_insert(d.max_com_accel_m_s2);
+    g.max_touchdown_speed_m_s.get_or_insert(d.max_touchdown_speed_m_s);
+    g.stance_knee_deg.get_or_insert(d.stance_knee_deg);
+    g.step_length_m.get_or_insert(d.step_length_m);
+    g.clearance_m.get_or_insert(d.clearance_m);
+    g.min_margin_m.get_or_insert(d.min_margin_m);
+    if g.speed_m_s.is_none() {
+        g.froude.get_or_insert(DEFAULT_FROUDE);
+    }
+    out.swarm.search_speed_deg_s.get_or_insert(SEARCH_SPEED_SHARE * speed);
+    for c in &mut out.controllers {
+        c.deadline_ms.get_or_insert(file.launch.deadline_ms);
+    }
+    Ok(out)
+}
+
+/// The default search speed, as a share of the joint speed limit.
+const SEARCH_SPEED_SHARE: f64 = 0.4;
 
 /// The height the default times, speeds and limits are given for; other walkers scale from it.
 pub const REFERENCE_HEIGHT_M: f64 = 1.75;
@@ -305,13 +370,13 @@ fn phase_times(g: &GaitConfig, walker: &Walker, step_length: f64, gravity: f64) 
                 "must be left out when gait.speed_m_s is given",
             ));
         }
-        (Some(v), None) => within("gait.speed_m_s", v, 1e-3, 100.0, "m/s")?,
+        (Some(v), None) => checked("gait.speed_m_s", v)?,
         (None, f) => {
-            let f = within("gait.froude", f.unwrap_or(DEFAULT_FROUDE), 1e-5, 1.0, "(v² / (g · leg length))")?;
+            let f = checked("gait.froude", f.unwrap_or(DEFAULT_FROUDE))?;
             (f * gravity * leg).sqrt()
         }
     };
-    let share = within("gait.double_support_share", g.double_support_share, 0.05, 0.6, "")?;
+    let share = checked("gait.double_support_share", g.double_support_share)?;
     let period = step_length / speed;
     Ok(((1.0 - share) * period, share * period))
 }
@@ -410,14 +475,11 @@ fn stance(
 }
 
 /// The swing clearance and the stability margin, checked against the body they apply to.
-fn clearance_and_margin(g: &GaitConfig, walker: &Walker, planned: bool) -> Result<(f64, f64), ConfigError> {
+fn clearance_and_margin(g: &GaitConfig, walker: &Walker, d: &GaitDefaults) -> Result<(f64, f64), ConfigError> {
     let height = walker.height;
     let clearance = match g.clearance_m {
         Some(v) => within("gait.clearance_m", v, 0.001 * height, f64::MAX, "m (at least 0.1 % of walker.height_m)")?,
-        // A flat foot lifted from behind the hip runs into the ankle's dorsiflexion limit sooner
-        // the higher it rises: the planned walk's faster swing keeps it lower.
-        None if planned => 0.025 * height,
-        None => 0.04 * height,
+        None => d.clearance_m,
     };
     if clearance > 0.5 * walker.shank {
         return Err(invalid(
@@ -431,7 +493,7 @@ fn clearance_and_margin(g: &GaitConfig, walker: &Walker, planned: bool) -> Resul
         Some(v) => {
             return Err(invalid("gait.min_margin_m", v, "must be a finite number >= 0"));
         }
-        None => 0.1 * walker.foot_breadth,
+        None => d.min_margin_m,
     };
     if min_margin >= 0.4 * walker.foot_breadth {
         return Err(invalid(
@@ -448,18 +510,14 @@ fn clearance_and_margin(g: &GaitConfig, walker: &Walker, planned: bool) -> Resul
 
 /// `[swarm]`; the search speed is checked against the gait's joint speed limit (degrees per second).
 fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64) -> Result<SwarmParams, ConfigError> {
-    let particles = count("swarm.particles", s.particles, 1, 100_000)?;
-    let iterations = count("swarm.iterations", s.iterations, 1, 100_000)?;
+    let particles = counted("swarm.particles", s.particles)?;
+    let iterations = counted("swarm.iterations", s.iterations)?;
     let rounds = count("swarm.rounds", s.rounds, 1, iterations)?;
     if iterations % rounds != 0 {
         return Err(invalid("swarm.rounds", rounds, format!("must divide swarm.iterations ({iterations}) evenly")));
     }
     let coef = |name: &str, v: f64| -> Result<f64, ConfigError> {
-        if v.is_finite() && (0.0..=4.0).contains(&v) {
-            Ok(v)
-        } else {
-            Err(invalid(name, v, "must be a number in [0, 4]"))
-        }
+        if fields::of(name).holds(v) { Ok(v) } else { Err(invalid(name, v, "must be a number in [0, 4]")) }
     };
     let c1 = coef("swarm.c1", s.c1)?;
     let c2 = coef("swarm.c2", s.c2)?;
@@ -473,7 +531,7 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64) -> Result<SwarmPara
     }
     let search_speed = match s.search_speed_deg_s {
         Some(v) => positive("swarm.search_speed_deg_s", v)?,
-        None => 0.4 * max_joint_speed_deg,
+        None => SEARCH_SPEED_SHARE * max_joint_speed_deg,
     };
     if search_speed > 0.5 * max_joint_speed_deg {
         return Err(invalid(
@@ -496,17 +554,18 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64) -> Result<SwarmPara
 
 /// `[launch]`: programs, deadlines, the restart policy.
 fn launch(l: &LaunchConfig) -> Result<(), ConfigError> {
-    if !(10..=600_000).contains(&l.deadline_ms) {
-        return Err(invalid("launch.deadline_ms", l.deadline_ms, "must be from 10 to 600000 ms"));
+    for (key, v) in [
+        ("launch.deadline_ms", l.deadline_ms),
+        ("launch.grace_ms", l.grace_ms),
+        ("launch.ready_timeout_ms", l.ready_timeout_ms),
+    ] {
+        // Milliseconds: exact in an f64 far beyond any accepted value.
+        if !fields::of(key).holds(v as f64) {
+            return Err(invalid(key, v, format!("must be {}", fields::of(key).text())));
+        }
     }
-    if !(l.restart_window_s.is_finite() && l.restart_window_s > 0.0 && l.restart_window_s <= 86_400.0) {
+    if !(l.restart_window_s > 0.0 && fields::of("launch.restart_window_s").holds(l.restart_window_s)) {
         return Err(invalid("launch.restart_window_s", l.restart_window_s, "must be a number > 0 and at most 86400 s"));
-    }
-    if l.grace_ms > 60_000 {
-        return Err(invalid("launch.grace_ms", l.grace_ms, "must be at most 60000 ms"));
-    }
-    if !(100..=600_000).contains(&l.ready_timeout_ms) {
-        return Err(invalid("launch.ready_timeout_ms", l.ready_timeout_ms, "must be from 100 to 600000 ms"));
     }
     for (name, cmd) in [("launch.swarm", &l.swarm), ("launch.coordinator", &l.coordinator)] {
         if cmd.is_empty() || cmd[0].is_empty() {
@@ -542,8 +601,6 @@ fn launch(l: &LaunchConfig) -> Result<(), ConfigError> {
 
 /// `[stability]`.
 fn stability(st: &StabilityConfig) -> Result<(), ConfigError> {
-    if !(st.gravity_m_s2.is_finite() && (0.1..=100.0).contains(&st.gravity_m_s2)) {
-        return Err(invalid("stability.gravity_m_s2", st.gravity_m_s2, "must be from 0.1 to 100 m/s²"));
-    }
+    checked("stability.gravity_m_s2", st.gravity_m_s2)?;
     Ok(())
 }

@@ -8,7 +8,7 @@ use crate::model::walker::{ComFractions, LengthFractions, MassFractions};
 use crate::search::pso::{PsoParams, PsoVariant, Topology};
 
 /// The TOML file as written by the user.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ConfigFile {
     /// Run seed: one seed gives one gait.
@@ -38,7 +38,7 @@ pub struct ConfigFile {
 }
 
 /// The `[stability]` section.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct StabilityConfig {
     /// `"planned"` (the default): the walk planned ahead, its zero-moment point on the feet at
@@ -56,7 +56,7 @@ impl Default for StabilityConfig {
 }
 
 /// Which stability agent judges the postures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum StabilityModel {
     /// Static stability: the COM particle (the paper's P*.0).
@@ -79,7 +79,7 @@ impl StabilityModel {
 }
 
 /// The `[arbitration]` section.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArbitrationConfig {
     /// Commands for one joint that differ by at most this much in every coordinate agree and
@@ -96,7 +96,7 @@ impl Default for ArbitrationConfig {
 }
 
 /// One `[[controller]]` entry: a controller agent in its own process.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerConfig {
     /// A name for traces and reports (letters, digits, `-`, `_`).
@@ -114,7 +114,7 @@ pub struct ControllerConfig {
 
 /// The `[launch]` section: the program (and arguments) of each role, deadlines and the restart
 /// policy. A program without a `/` is looked up beside the `iziman` executable.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LaunchConfig {
     /// A reply later than this, in milliseconds, counts as a dead agent.
@@ -161,7 +161,7 @@ impl Default for LaunchConfig {
 }
 
 /// CPU placement of the agent processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Pinning {
     /// Every agent on the core the launcher started on.
@@ -175,7 +175,7 @@ fn default_seed() -> u64 {
 }
 
 /// Walker body: height, mass and Winter's fractions (GAIT.md tables).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WalkerConfig {
     /// Body height in metres.
@@ -210,7 +210,7 @@ impl Default for WalkerConfig {
 }
 
 /// Joint limits in degrees (anatomical conventions of GAIT.md).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct JointLimitsDeg {
     /// Hip flexion (+) / extension (−).
@@ -238,7 +238,7 @@ impl Default for JointLimitsDeg {
 }
 
 /// The joint swarms' PSO parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SwarmConfig {
     /// Search particles per joint swarm (the memory particle comes on top).
@@ -285,7 +285,7 @@ impl Default for SwarmConfig {
 }
 
 /// The walking cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GaitConfig {
     /// Number of steps (swing phases), `n2` of Fig. 4a.

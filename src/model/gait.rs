@@ -96,7 +96,7 @@ impl VetoReason {
 }
 
 /// Which leg swings first.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum FirstSwing {
     /// The left foot steps first.

@@ -165,7 +165,7 @@ impl Walker {
 }
 
 /// Segment lengths as fractions of the body height (Winter; GAIT.md).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LengthFractions {
     /// Foot length, heel to toe (eq. 1).
@@ -203,7 +203,7 @@ impl Default for LengthFractions {
 }
 
 /// Segment masses as fractions of the body mass (Winter).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MassFractions {
     /// Head, arms and trunk.
@@ -224,7 +224,7 @@ impl Default for MassFractions {
 
 /// Position of each segment's centre of mass along the segment, from its proximal end (Winter).
 /// The foot's centre is the centroid of ankle, heel and toe and has no fraction.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ComFractions {
     /// Along pelvis → neck.

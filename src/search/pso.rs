@@ -55,7 +55,7 @@ impl Default for PsoParams {
 }
 
 /// Which form of the velocity update (eq. 6) the swarms use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum PsoVariant {
     /// `v ← w·v + c1·r1·(p − x) + c2·r2·(g − x)` (Shi and Eberhart).
@@ -65,7 +65,7 @@ pub enum PsoVariant {
 }
 
 /// Which particles a particle's neighbourhood best (`p_lbest` of eq. 6) is taken over.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Topology {
     /// Every particle sees the whole swarm.
