@@ -6,8 +6,14 @@ use crate::cli::failure::Failure;
 use crate::rundir::write_atomic;
 use crate::tools::inspect::{self, InspectError};
 
-/// `iziman inspect DIR [--frame N] [--json] [--chrome FILE]`.
-pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option<&Path>) -> Result<bool, Failure> {
+/// `iziman inspect DIR [--frame N [--joint J]] [--json] [--chrome FILE]`.
+pub(super) fn inspect(
+    dir: &Path,
+    frame: Option<u64>,
+    joint: Option<&str>,
+    json: bool,
+    chrome: Option<&Path>,
+) -> Result<bool, Failure> {
     let input = |e: InspectError| Failure::Input(e.into());
     if let Some(path) = chrome {
         let doc = inspect::chrome(dir).map_err(input)?;
@@ -18,12 +24,31 @@ pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option
         eprintln!("wrote {}", path.display());
         return Ok(true);
     }
-    if let Some(n) = frame {
-        let lines = inspect::frame_lines(dir, n).map_err(input)?;
+    if let (Some(n), Some(j)) = (frame, joint) {
+        let story = inspect::joint_story(dir, n, j).map_err(input)?;
         if json {
-            outln!("{}", serde_json::to_string_pretty(&lines).map_err(|e| Failure::Run(e.into()))?);
+            outln!("{}", serde_json::to_string_pretty(&story).map_err(|e| Failure::Run(e.into()))?);
         } else {
-            for l in &lines {
+            let at = match (story.step, &story.phase) {
+                (Some(s), Some(p)) => format!(" (step {s}, {p} support)"),
+                _ => String::new(),
+            };
+            outln!("{j} at frame {n}{at}:");
+            for line in &story.text {
+                outln!("  {line}");
+            }
+        }
+        return Ok(true);
+    }
+    if let Some(n) = frame {
+        let fl = inspect::frame_lines(dir, n).map_err(input)?;
+        if json {
+            outln!("{}", serde_json::to_string_pretty(&fl.lines).map_err(|e| Failure::Run(e.into()))?);
+        } else {
+            // Times from the run's first trace line; the role column as wide as its longest name.
+            let width = fl.lines.iter().map(|l| l.role.len()).max().unwrap_or(8);
+            outln!("{:>12}  {:<width$}  event", "time (ms)", "agent");
+            for l in &fl.lines {
                 let what = if l.message == "close" {
                     format!(
                         "end of {} {}",
@@ -33,9 +58,9 @@ pub(super) fn inspect(dir: &Path, frame: Option<u64>, json: bool, chrome: Option
                 } else {
                     format!("{} {}", l.message, serde_json::Value::Object(l.fields.clone()))
                 };
-                outln!("{:.6}  {:<16} {}", l.t, l.role, what);
+                outln!("{:>12.3}  {:<width$}  {}", (l.t - fl.start) * 1e3, l.role, what);
             }
-            outln!("{} lines for frame {n}", lines.len());
+            outln!("{} lines for frame {n}", fl.lines.len());
         }
         return Ok(true);
     }

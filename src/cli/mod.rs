@@ -90,6 +90,23 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
     },
+    /// Print the effective configuration as TOML: every field with the value a run would use
+    /// (defaults filled in and marked), its range and what it does. The output loads as the same
+    /// configuration. Values the chosen model never reads are warned about on stderr.
+    ///
+    /// Examples: iziman config; iziman config config/human.toml --set gait.steps=4 > mine.toml;
+    /// iziman config --schema > iziman.schema.json
+    Config {
+        /// Configuration file (TOML); defaults as for `run`.
+        #[arg(default_value = DEFAULT_CONFIG)]
+        config: PathBuf,
+        /// Override one configuration value, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Print the file's JSON Schema instead (for editors that complete and check TOML).
+        #[arg(long)]
+        schema: bool,
+    },
     /// Draw the plots of a run into `DIR/plots/` (SVG): joint angles over the gait cycle, the COM
     /// path over the footprints, side-view stick figures, the search's convergence.
     ///
@@ -180,6 +197,7 @@ pub enum Command {
     /// restarts, rejected messages (from the traces in `DIR/trace`).
     ///
     /// Examples: iziman inspect runs/walk; iziman inspect runs/walk --frame 40;
+    /// iziman inspect runs/walk --frame 40 --joint l_knee;
     /// iziman inspect runs/walk --json; iziman inspect runs/walk --chrome walk.trace.json
     Inspect {
         /// The run directory.
@@ -187,6 +205,11 @@ pub enum Command {
         /// Show everything that happened for this frame, across all agents, in order.
         #[arg(long)]
         frame: Option<u64>,
+        /// With `--frame`: the story of one joint (`l_hip`, `l_knee`, `l_ankle`, `r_hip`, …) in that
+        /// frame — its swarm's best per round, controller commands, arbitration, the frame's
+        /// vetoes, the projection onto the plan, the committed value. Needs `--trace debug` on the run.
+        #[arg(long, requires = "frame")]
+        joint: Option<String>,
         /// Print the report as one JSON document.
         #[arg(long)]
         json: bool,
@@ -249,6 +272,7 @@ pub fn main() -> ExitCode {
                 quiet: *quiet,
             })
         }
+        Command::Config { config, set, schema } => tools::config(&default_config(config), set, *schema),
         Command::Plot { dir, reference } => tools::plot(dir, reference.as_deref()),
         Command::Check { dir, json, partial } => tools::check(dir, *json, *partial),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
@@ -262,7 +286,9 @@ pub fn main() -> ExitCode {
             };
             tools::sim(dir, &o, *json)
         }
-        Command::Inspect { dir, frame, json, chrome } => inspect::inspect(dir, *frame, *json, chrome.as_deref()),
+        Command::Inspect { dir, frame, joint, json, chrome } => {
+            inspect::inspect(dir, *frame, joint.as_deref(), *json, chrome.as_deref())
+        }
         Command::Agent(_) => unreachable!("handled above"),
     };
     match result {
@@ -287,13 +313,11 @@ pub fn main() -> ExitCode {
 const DEFAULT_CONFIG: &str = "config/walk.toml";
 
 /// The configuration to load: the one given, or, for the default when the current directory has
-/// no `config/walk.toml`, the checkout's own (so that a walk needs no repository at hand).
+/// no `config/walk.toml`, the copy built into the binary (so that a walk needs no repository at
+/// hand).
 fn default_config(given: &std::path::Path) -> PathBuf {
     if given == std::path::Path::new(DEFAULT_CONFIG) && !given.exists() {
-        let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_CONFIG);
-        if shipped.exists() {
-            return shipped;
-        }
+        return PathBuf::from(crate::config::BUILTIN);
     }
     given.to_path_buf()
 }

@@ -271,6 +271,33 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
     evaluate_with(m, t, candidate, m.rule)
 }
 
+/// The posture a candidate's coordinates give by themselves: the chain closed (derived joints
+/// filled in), before the COM particle moves it onto the plan. What `inspect --joint` compares
+/// the committed posture with.
+pub fn searched_pose(m: &Model, t: &Task, candidate: &Coords) -> Pose {
+    close_chain(m, t, candidate, true).pose
+}
+
+/// Where a violation is: the joint it names, or for a sole below the ground the lowest sole
+/// point (`l_heel`, `r_toe`, …); empty when it is the whole posture's.
+pub fn violation_place(v: &Violation, body: &Body) -> String {
+    if let Some(id) = v.joint {
+        return id.name().to_string();
+    }
+    if v.reason == VetoReason::GroundPenetration {
+        let mut lowest = (f64::INFINITY, String::new());
+        for (leg, side) in body.legs.iter().zip(["l", "r"]) {
+            for (p, name) in [(leg.heel, "heel"), (leg.toe, "toe")] {
+                if p.z < lowest.0 {
+                    lowest = (p.z, format!("{side}_{name}"));
+                }
+            }
+        }
+        return lowest.1;
+    }
+    String::new()
+}
+
 /// [`evaluate`] under a COM rule.
 pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> Evaluation {
     if let (ComRule::Planned { gravity }, Ok(plan)) = (rule, &m.plan) {

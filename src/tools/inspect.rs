@@ -43,6 +43,12 @@ pub enum InspectError {
         /// Why.
         message: String,
     },
+    /// `--joint` is not a joint.
+    #[error("invalid --joint {joint:?}: must be one of l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle")]
+    NoSuchJoint {
+        /// The name given.
+        joint: String,
+    },
     /// `--frame` past the run's frames.
     #[error("invalid --frame {frame}: the run has frames 0 to {last}")]
     NoSuchFrame {
@@ -310,8 +316,17 @@ impl Report {
     }
 }
 
+/// The lines of one frame and when the run started (its first trace line), for readable times.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameLines {
+    /// Seconds since the Unix epoch of the run's first trace line.
+    pub start: f64,
+    /// Every line about the frame, in time order.
+    pub lines: Vec<Line>,
+}
+
 /// Every line about one frame, in time order.
-pub fn frame_lines(dir: &Path, frame: u64) -> Result<Vec<Line>, InspectError> {
+pub fn frame_lines(dir: &Path, frame: u64) -> Result<FrameLines, InspectError> {
     // The frames the run has: a complete run's `frames`; an incomplete one's committed frames and
     // the one it stopped at.
     let incomplete = || -> Option<Value> {
@@ -327,14 +342,170 @@ pub fn frame_lines(dir: &Path, frame: u64) -> Result<Vec<Line>, InspectError> {
     {
         return Err(InspectError::NoSuchFrame { frame, last });
     }
-    Ok(read_traces(dir)?
+    let all = read_traces(dir)?;
+    let start = all.first().map_or(0.0, |l| l.t);
+    let lines = all
         .into_iter()
         .filter(|l| {
             field_u64(l, "frame") == Some(frame)
                 || span_value(l, "frame", "frame").and_then(|v| v.as_u64()) == Some(frame)
                 || (l.message == "close" && l.span.get("frame").and_then(Value::as_u64) == Some(frame))
         })
-        .collect())
+        .collect();
+    Ok(FrameLines { start, lines })
+}
+
+/// The story of one joint in one frame (`inspect --frame N --joint J`): what its swarm found in
+/// each round, what controllers commanded, how arbitration settled it, the vetoes of the frame,
+/// the committed angles and how far the projection onto the plan moved them, and the value
+/// `trajectory.csv` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointStory {
+    /// The joint (`l_knee`, …).
+    pub joint: String,
+    /// The frame.
+    pub frame: u64,
+    /// The frame's step and phase (from its trace span), when traced.
+    pub step: Option<u64>,
+    /// `double` or `single`.
+    pub phase: Option<String>,
+    /// Each event of the story, in time order: `what` (search, command, arbitration, veto,
+    /// commit, joint committed), seconds since the run started, and the event's fields.
+    pub events: Vec<Value>,
+    /// The joint's committed pitch and roll in `trajectory.csv` (or the partial one), degrees.
+    pub csv_deg: Option<[f64; 2]>,
+    /// The story in words.
+    pub text: Vec<String>,
+}
+
+/// Why a joint's story cannot be told.
+fn no_joint(joint: &str) -> InspectError {
+    InspectError::NoSuchJoint { joint: joint.to_string() }
+}
+
+/// Builds [`JointStory`] for `joint` at `frame` of the run in `dir`.
+pub fn joint_story(dir: &Path, frame: u64, joint: &str) -> Result<JointStory, InspectError> {
+    let id =
+        crate::model::joint::JointId::ALL.into_iter().find(|j| j.name() == joint).ok_or_else(|| no_joint(joint))?;
+    let FrameLines { start, lines } = frame_lines(dir, frame)?;
+    fn mine(l: &Line) -> Option<&str> {
+        l.fields.get("joint").and_then(Value::as_str)
+    }
+    let num = |l: &Line, k: &str| l.fields.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+    let mut events = Vec::new();
+    let mut text = Vec::new();
+    let (mut step, mut phase) = (None, None);
+    for l in &lines {
+        step = step.or_else(|| span_value(l, "frame", "step").and_then(|v| v.as_u64()));
+        phase = phase.or_else(|| span_value(l, "frame", "phase").and_then(|v| v.as_str().map(String::from)));
+        let attempt = span_value(l, "search", "attempt").and_then(|v| v.as_u64()).or_else(|| field_u64(l, "attempt"));
+        let what = match (l.message.as_str(), mine(l)) {
+            ("best moves up the hierarchy", Some(j)) if j == joint => {
+                text.push(format!(
+                    "search{}: round {} — its swarm's best coordinates {}°, fitness {:.6}",
+                    attempt.map(|a| format!(" (attempt {a})")).unwrap_or_default(),
+                    field_u64(l, "round").unwrap_or(0),
+                    l.fields.get("coords_deg").and_then(Value::as_str).unwrap_or("?"),
+                    num(l, "fitness")
+                ));
+                "search"
+            }
+            ("arbitration", Some(j)) if j == joint => {
+                text.push(format!(
+                    "arbitration (attempt {}): {} ({}) — winner {}, losers {}; candidates (coordinates, rad) {}",
+                    attempt.unwrap_or(0),
+                    str_field(l, "settled"),
+                    str_field(l, "reason"),
+                    str_field(l, "winner"),
+                    if str_field(l, "losers").is_empty() { "none".into() } else { str_field(l, "losers") },
+                    str_field(l, "candidates")
+                ));
+                "arbitration"
+            }
+            (m, Some(j)) if j == joint && m.starts_with("command") => {
+                text.push(format!("controller {}: {m} ({})", str_field(l, "controller"), str_field(l, "why")));
+                "command"
+            }
+            ("veto", place) => {
+                let at = match place {
+                    Some(p) if p != "none" => format!(" at {p}"),
+                    _ => String::new(),
+                };
+                let ours = if place == Some(joint) { " (this joint)" } else { "" };
+                text.push(format!(
+                    "veto (attempt {}, candidate {}): {}{at}{ours}, value {:.6}, margin {:.6} m",
+                    attempt.unwrap_or(0),
+                    field_u64(l, "candidate").unwrap_or(0),
+                    str_field(l, "reason"),
+                    num(l, "value"),
+                    num(l, "margin")
+                ));
+                "veto"
+            }
+            ("joint committed", Some(j)) if j == joint => {
+                let (p, r) = (num(l, "pitch_deg"), num(l, "roll_deg"));
+                let (sp, sr) = (num(l, "searched_pitch_deg"), num(l, "searched_roll_deg"));
+                text.push(format!("source: {}", str_field(l, "source")));
+                if l.fields.get("projected").and_then(Value::as_bool) == Some(true) {
+                    text.push(format!(
+                        "projection: the coordinates gave pitch {sp:.4}°, roll {sr:.4}°; the COM particle moved the posture onto the plan, by {:+.4}° pitch, {:+.4}° roll",
+                        p - sp,
+                        r - sr
+                    ));
+                } else {
+                    text.push("projection: none (the posture is committed as searched)".into());
+                }
+                text.push(format!("committed: pitch {p:.4}°, roll {r:.4}°"));
+                "joint committed"
+            }
+            ("commit", _) => {
+                text.push(format!(
+                    "frame committed: margin {:.6} m{}",
+                    num(l, "margin"),
+                    if l.fields.get("held").and_then(Value::as_bool) == Some(true) { ", held" } else { "" }
+                ));
+                "commit"
+            }
+            ("search converged", _) => {
+                text.push(format!(
+                    "search converged (attempt {}): fitness by round {}",
+                    attempt.unwrap_or(0),
+                    str_field(l, "fitness_by_round")
+                ));
+                "search converged"
+            }
+            _ => continue,
+        };
+        let mut e = l.fields.clone();
+        e.insert("what".into(), json!(what));
+        e.insert("t_s".into(), json!(l.t - start));
+        e.insert("role".into(), json!(l.role));
+        events.push(Value::Object(e));
+    }
+    let csv_deg = csv_angles(dir, frame, id);
+    match csv_deg {
+        Some([p, r]) => text.push(format!("trajectory.csv: pitch {p}°, roll {r}°")),
+        None => text.push("trajectory.csv: no row for this frame".into()),
+    }
+    if events.is_empty() {
+        text.insert(0, "no trace lines for this joint: run with --trace debug to record its search and commit".into());
+    }
+    Ok(JointStory { joint: joint.to_string(), frame, step, phase, events, csv_deg, text })
+}
+
+/// The committed pitch and roll of `id` at `frame` in the run's trajectory (or the partial one).
+fn csv_angles(dir: &Path, frame: u64, id: crate::model::joint::JointId) -> Option<[f64; 2]> {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv"))
+        .or_else(|_| std::fs::read_to_string(dir.join(crate::rundir::PARTIAL)))
+        .ok()?;
+    let mut rows = text.lines();
+    let header: Vec<&str> = rows.next()?.split(',').collect();
+    let col = |name: String| header.iter().position(|h| *h == name);
+    let (pitch, roll) = (col(format!("{}_pitch", id.name())), col(format!("{}_roll", id.name())));
+    let row: Vec<&str> =
+        rows.map(|r| r.split(',').collect::<Vec<_>>()).find(|r| r.first() == Some(&frame.to_string().as_str()))?;
+    let get = |c: Option<usize>| c.and_then(|c| row.get(c)).and_then(|v| v.parse::<f64>().ok());
+    Some([get(pitch)?, get(roll).unwrap_or(0.0)])
 }
 
 /// The Chrome trace event document: a complete event per closed span and per agent phase, an
@@ -392,7 +563,21 @@ pub fn render(r: &Value) -> String {
     }
     let _ = writeln!(s, "\nvetoes: {}", r["vetoes"]);
     for v in r["veto_reasons"].as_array().into_iter().flatten() {
-        let _ = writeln!(s, "  {:<24} {}", v["reason"].as_str().unwrap_or("?"), v["count"]);
+        let reason = v["reason"].as_str().unwrap_or("?");
+        // Where: each veto's frame and the joint or sole point it names (the first dozen).
+        let events: Vec<String> = r["veto_events"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter(|e| e["reason"].as_str() == Some(reason))
+            .map(|e| match e["joint"].as_str().filter(|j| *j != "none") {
+                Some(j) => format!("{} ({j})", e["frame"]),
+                None => e["frame"].to_string(),
+            })
+            .collect();
+        let more = if events.len() > 12 { format!(", … {} more", events.len() - 12) } else { String::new() };
+        let shown = events.iter().take(12).cloned().collect::<Vec<_>>().join(", ");
+        let _ = writeln!(s, "  {:<24} {:>5}  at frames {shown}{more}", reason, v["count"]);
     }
     render_arbitration(r, &mut s);
     let _ = writeln!(s, "\ntime per agent                 working (s)  waiting (s)  messages  pids");

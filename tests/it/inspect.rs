@@ -171,3 +171,75 @@ fn a_stalled_walk_names_what_held_it() {
     assert!(p["frames"].as_u64().unwrap() > 10 && p["findings"].as_array().unwrap().is_empty(), "{p}");
     assert!(p["reason"].as_str().unwrap().contains("stalled"), "{p}");
 }
+
+fn story(dir: &Path, frame: u64, joint: &str) -> serde_json::Value {
+    let o = iziman(&["inspect", dir.to_str().unwrap(), "--frame", &frame.to_string(), "--joint", joint, "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// `--frame N --joint J` tells where a joint's committed value came from: its swarm's best per
+/// round, the controllers' commands and the arbitration, the projection onto the plan, and the
+/// value in `trajectory.csv`, which equals the committed one exactly. Vetoes name their joint or
+/// sole point.
+#[test]
+fn the_story_of_one_joint_in_one_frame() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&[
+        "run",
+        "config/plugin-demo.toml",
+        "--set",
+        "gait.steps=2",
+        "--out",
+        out.to_str().unwrap(),
+        "--trace",
+        "debug",
+        "--quiet",
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frames = summary(&out)["frames"].as_u64().unwrap();
+    let mut arbitrated = None;
+    for frame in 0..frames {
+        let s = story(&out, frame, "l_knee");
+        let committed: Vec<&serde_json::Value> =
+            s["events"].as_array().unwrap().iter().filter(|e| e["what"] == "joint committed").collect();
+        assert_eq!(committed.len(), 1, "frame {frame}: {s}");
+        // The committed value is the CSV's, to the bit.
+        assert_eq!(s["csv_deg"][0].as_f64(), committed[0]["pitch_deg"].as_f64(), "frame {frame}");
+        assert!(s["text"].as_array().unwrap().iter().any(|t| t.as_str().unwrap().starts_with("committed: pitch")));
+        if arbitrated.is_none() && s["events"].as_array().unwrap().iter().any(|e| e["what"] == "arbitration") {
+            arbitrated = Some((frame, s));
+        }
+    }
+    let (frame, s) = arbitrated.expect("the classical controller's commands are arbitrated on l_knee");
+    let events = s["events"].as_array().unwrap();
+    assert!(events.iter().any(|e| e["what"] == "search" && e["coords_deg"].is_string()), "frame {frame}: {s}");
+    let a = events.iter().find(|e| e["what"] == "arbitration").unwrap();
+    assert!(a["winner"].as_str().unwrap().contains("classical-left") || a["winner"] == "swarm", "{a}");
+    let text = iziman(&["inspect", out.to_str().unwrap(), "--frame", &frame.to_string(), "--joint", "l_knee"]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    for needle in
+        ["l_knee at frame", "search (attempt 0): round 0", "arbitration", "source: searched", "trajectory.csv: pitch"]
+    {
+        assert!(text.contains(needle), "{needle:?} missing from\n{text}");
+    }
+    // Every veto names where it is, never a number.
+    let r = inspect_json(&out);
+    for v in r["veto_events"].as_array().unwrap() {
+        let j = v["joint"].as_str().unwrap_or_else(|| panic!("{v}"));
+        assert!(j == "none" || j.starts_with("l_") || j.starts_with("r_"), "{v}");
+    }
+    // A name that is not a joint is an error naming the flag.
+    let o = iziman(&["inspect", out.to_str().unwrap(), "--frame", "3", "--joint", "l_elbow"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--joint \"l_elbow\""));
+    // Times in the frame listing count from the run's start, not the epoch.
+    let f = iziman(&["inspect", out.to_str().unwrap(), "--frame", "3"]);
+    let f = String::from_utf8_lossy(&f.stdout);
+    assert!(f.starts_with("   time (ms)"), "{f}");
+    let first: f64 = f.lines().nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    assert!((0.0..600_000.0).contains(&first), "{f}");
+}

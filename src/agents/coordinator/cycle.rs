@@ -90,12 +90,22 @@ impl Coordinator {
                     .unwrap_or(VetoReason::OutsidePolygon)
             };
             fs.vetoes[VetoReason::ALL.iter().position(|r| *r == reason).unwrap_or(0)] += 1;
+            // Where, by name: the stability agent's joint byte, else the coordinator's own
+            // evaluation of the same posture (a sole point below the ground).
+            let place = match JointId::ALL.get(verdict.joint as usize) {
+                Some(id) => id.name().to_string(),
+                None => eval
+                    .violation
+                    .filter(|v| v.reason == reason)
+                    .map(|v| crate::model::objective::violation_place(&v, &eval.body))
+                    .unwrap_or_default(),
+            };
             info!(
                 frame = task.frame,
                 attempt,
                 candidate = k,
                 reason = reason.name(),
-                joint = verdict.joint,
+                joint = if place.is_empty() { "none" } else { place.as_str() },
                 value = verdict.value,
                 margin = verdict.margin,
                 "veto"

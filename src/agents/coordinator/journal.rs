@@ -1,11 +1,12 @@
 //! Committing a frame, journaling it, and replaying a journal: what lets a restarted coordinator
 //! resume a walk, and the launcher rebuild the walk it writes.
 
-use tracing::info;
+use tracing::{debug, info};
 
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
 use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::Coords;
+use crate::model::joint::JointId;
 use crate::model::objective::{Evaluation, Model, Task, evaluate};
 use crate::model::walk::{FrameRecord, FrameStats, Support, Walk, WalkStats, steps_of};
 use crate::protocol::{Commit, Malformed, Msg, Record, decode_support, support_byte};
@@ -43,6 +44,9 @@ impl Coordinator {
             evaluations: c.stats.evaluations,
             rounds: c.stats.rounds,
         };
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            self.trace_joints(task, &c);
+        }
         self.apply(task, c.eval, c.support, c.held, &c.stats, c.rms);
         // Commits flow back top down; a swarm that misses one loses nothing (the next task
         // carries the memory), so a restart here is not an error.
@@ -53,6 +57,36 @@ impl Coordinator {
         }
         bus.record(&record)?;
         Ok(())
+    }
+
+    /// One line per joint: the committed angles, how the joint got them (searched by its swarm
+    /// or derived by closure) and how far the COM particle's projection onto the plan moved it.
+    fn trace_joints(&self, task: &Task, c: &Committed) {
+        let searched = crate::model::objective::searched_pose(&self.model, task, &c.coords);
+        let active = task.active_joints();
+        for id in JointId::ALL {
+            let (q, s) = (c.eval.pose.joint(id), searched.joint(id));
+            let moved = ((q[0] - s[0]).powi(2) + (q[1] - s[1]).powi(2)).sqrt();
+            let source = if c.held {
+                "held: the previous posture, after repeated vetoes"
+            } else if active.contains(&id) {
+                "searched: the settled coordinates of its swarm (or the arbitrated command)"
+            } else {
+                "derived: closes the chain to the planted foot"
+            };
+            let projected = moved > 1e-9;
+            debug!(
+                frame = task.frame,
+                joint = id.name(),
+                pitch_deg = q[0].to_degrees(),
+                roll_deg = q[1].to_degrees(),
+                searched_pitch_deg = s[0].to_degrees(),
+                searched_roll_deg = s[1].to_degrees(),
+                source,
+                projected,
+                "joint committed"
+            );
+        }
     }
 
     fn apply(

@@ -115,7 +115,13 @@ impl Coordinator {
                 fs.evaluations += reply.evaluations;
                 context[j.index()] = reply.best;
                 rms[j.index()] = reply.velocity_rms;
-                debug!(joint = j.name(), round, fitness = reply.fitness, "best moves up the hierarchy");
+                debug!(
+                    joint = j.name(),
+                    round,
+                    fitness = reply.fitness,
+                    coords_deg = %format_args!("[{:.4}, {:.4}]", reply.best[0].to_degrees(), reply.best[1].to_degrees()),
+                    "best moves up the hierarchy"
+                );
                 // The last swarm of a round scored the whole assembled candidate.
                 if by_round.len() == round as usize {
                     by_round.push(reply.fitness);
