@@ -119,6 +119,19 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
     },
+    /// Write the walk as a moving picture: one self-contained HTML page (no network) with the
+    /// walker's side, front and top views, the COM, the ZMP and the support polygon, play/pause
+    /// and a frame slider. Open it in any browser; `#frame=40` in the address shows frame 40,
+    /// `#play` starts playing.
+    ///
+    /// Example: iziman view runs/walk (writes runs/walk/view.html)
+    View {
+        /// The run directory.
+        dir: PathBuf,
+        /// Where to write the page (default `DIR/view.html`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Check a run directory against every invariant of a valid gait; exit 0 only when all hold.
     ///
     /// Example: iziman check runs/walk
@@ -273,6 +286,7 @@ pub fn main() -> ExitCode {
             })
         }
         Command::Config { config, set, schema } => tools::config(&default_config(config), set, *schema),
+        Command::View { dir, out } => tools::view(dir, out.as_deref()),
         Command::Plot { dir, reference } => tools::plot(dir, reference.as_deref()),
         Command::Check { dir, json, partial } => tools::check(dir, *json, *partial),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),

@@ -110,3 +110,15 @@ pub(super) fn config(path: &Path, overrides: &[String], schema: bool) -> Result<
     out!("{}", crate::config::describe(&effective, &given));
     Ok(true)
 }
+
+/// `iziman view DIR [--out FILE]`: the HTML page of the walk.
+pub(super) fn view(dir: &Path, out: Option<&Path>) -> Result<bool, Failure> {
+    let page = crate::tools::view::page(dir).map_err(|e| Failure::Input(e.into()))?;
+    let target = out.map(Path::to_path_buf).unwrap_or_else(|| dir.join("view.html"));
+    let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = target.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "view.html".into());
+    crate::rundir::write_atomic(parent, &name, page.as_bytes())
+        .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", target.display()))))?;
+    eprintln!("wrote {}", target.display());
+    Ok(true)
+}

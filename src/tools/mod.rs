@@ -9,4 +9,5 @@ pub mod human;
 pub mod inspect;
 pub mod plot;
 pub mod sim;
+pub mod view;
 pub mod zmp_report;

@@ -12,6 +12,7 @@ mod planned;
 mod plots;
 mod runtime;
 mod sim;
+mod view;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
