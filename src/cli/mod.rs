@@ -107,13 +107,17 @@ pub enum Command {
         #[arg(long)]
         schema: bool,
     },
-    /// Draw the plots of a run into `DIR/plots/` (SVG): joint angles over the gait cycle, the COM
-    /// path over the footprints, side-view stick figures, the search's convergence.
+    /// Draw the plots of a run into `DIR/plots/` (SVG, and PNG with `--png`): joint angles over the
+    /// gait cycle, the COM path over the footprints, the COM against time, side-view stick figures
+    /// per step, the search's convergence.
     ///
     /// Example: iziman plot runs/walk --reference lab/normative.csv
     Plot {
         /// The run directory.
         dir: PathBuf,
+        /// Also write each plot as PNG (twice the SVG's size), beside the SVG.
+        #[arg(long)]
+        png: bool,
         /// Normative joint angles to draw behind the joint curves: `builtin` (Schwartz et al.
         /// 2008, shipped in `data/normative/`) or a CSV file of `percent,joint,mean,sd`.
         #[arg(long, value_name = "FILE")]
@@ -287,7 +291,7 @@ pub fn main() -> ExitCode {
         }
         Command::Config { config, set, schema } => tools::config(&default_config(config), set, *schema),
         Command::View { dir, out } => tools::view(dir, out.as_deref()),
-        Command::Plot { dir, reference } => tools::plot(dir, reference.as_deref()),
+        Command::Plot { dir, reference, png } => tools::plot(dir, reference.as_deref(), *png),
         Command::Check { dir, json, partial } => tools::check(dir, *json, *partial),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
         Command::Compare { dirs, reference, json } => tools::compare(dirs, reference.as_deref(), *json),

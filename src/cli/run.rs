@@ -42,7 +42,7 @@ pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
         a.reference.map(|p| read_reference(p)).transpose().map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
     run(a)?;
     if !a.no_plots {
-        plot_run(a.out, reference.as_ref())
+        plot_run(a.out, reference.as_ref(), false)
             .map_err(|e| Failure::Run(anyhow::Error::new(e).context("cannot draw the plots")))?;
     }
     if !a.quiet {

@@ -10,9 +10,9 @@ use crate::tools::sim::{self, SimError, SimOptions};
 use crate::tools::zmp_report;
 
 /// `iziman plot DIR [--reference FILE]`.
-pub(super) fn plot(dir: &Path, reference: Option<&Path>) -> Result<bool, Failure> {
+pub(super) fn plot(dir: &Path, reference: Option<&Path>, png: bool) -> Result<bool, Failure> {
     let reference = reference.map(read_reference).transpose().map_err(|e| Failure::Input(e.into()))?;
-    let written = plot_run(dir, reference.as_ref()).map_err(|e| match e {
+    let written = plot_run(dir, reference.as_ref(), png).map_err(|e| match e {
         PlotError::Read(_) => Failure::Input(e.into()),
         e => Failure::Run(e.into()),
     })?;

@@ -3,8 +3,11 @@
 //! - `joint_angles.svg`: hip, knee and ankle pitch of both legs over one gait cycle in percent
 //!   (the paper's Fig. 6b), with an optional reference band behind the curves;
 //! - `com_path.svg`: the COM projection over the footprints, top view (Figs. 5, 6c/d);
-//! - `stick_figures.svg`: side-view stick figures of successive frames (Fig. 6a);
+//! - `stick_figures.svg`: one side-view panel per step, the walker at five instants of it (Figs. 4–5);
+//! - `com_time.svg`: the COM's x, y and z against time, with the ZMP (Fig. 6c/d);
 //! - `convergence.svg`: the search's fitness against exchange round for a few frames.
+//!
+//! `iziman plot DIR --png` renders each to PNG as well (resvg, twice the SVG's size).
 //!
 //! The reference file (`--reference FILE`) is CSV with the header `percent,joint,mean,sd`
 //! ([`crate::model::normative`] gives the format); the band drawn is mean ± sd.
@@ -78,6 +81,76 @@ fn left_footfalls(rows: &[Row]) -> Vec<usize> {
 
 const LEFT: RGBColor = RGBColor(31, 119, 180);
 const RIGHT: RGBColor = RGBColor(214, 39, 40);
+const BAND: RGBColor = RGBColor(160, 160, 160);
+const GRID: RGBColor = RGBColor(225, 225, 225);
+const ZMP: RGBColor = RGBColor(255, 140, 0);
+
+/// A tick label: the shortest text that reads back to the value (`20`, `0.25`, `-0.1`), never
+/// `20.0` or `-0`.
+fn tick(v: &f64) -> String {
+    let r = (v * 1e9).round() / 1e9;
+    if r == 0.0 { "0".into() } else { format!("{r}") }
+}
+
+/// The mesh every chart shares: major grid lines only, light; short tick labels.
+fn mesh<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    x_desc: &str,
+    y_desc: &str,
+    x_labels: usize,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_mesh()
+        .x_labels(x_labels)
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .bold_line_style(GRID)
+        .light_line_style(TRANSPARENT)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .draw()
+}
+
+/// What a key entry shows.
+#[derive(Clone, Copy)]
+enum Swatch {
+    Line(RGBColor),
+    Dashed(RGBColor),
+    Patch(RGBColor),
+}
+
+/// A key in a strip of its own (above the charts), so that it never covers a curve.
+fn key<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    items: &[(&str, Swatch)],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let style = ("sans-serif", 14).into_font().color(&BLACK);
+    let widths: Vec<i32> = items.iter().map(|(t, _)| 34 + 8 * t.chars().count() as i32 + 20).collect();
+    let total: i32 = widths.iter().sum();
+    let (w, h) = area.dim_in_pixel();
+    let mut x = ((w as i32 - total) / 2).max(4);
+    let y = h as i32 / 2;
+    for ((text, swatch), width) in items.iter().zip(widths) {
+        match *swatch {
+            Swatch::Line(c) => area.draw(&PathElement::new(vec![(x, y), (x + 26, y)], c.stroke_width(3)))?,
+            Swatch::Dashed(c) => {
+                for k in 0..3 {
+                    area.draw(&PathElement::new(vec![(x + 10 * k, y), (x + 10 * k + 6, y)], c.stroke_width(2)))?;
+                }
+            }
+            Swatch::Patch(c) => area.draw(&Rectangle::new([(x, y - 6), (x + 26, y + 6)], c.mix(0.35).filled()))?,
+        }
+        area.draw(&Text::new(text.to_string(), (x + 34, y - 8), style.clone()))?;
+        x += width;
+    }
+    Ok(())
+}
 
 fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Result<(), PlotError> {
     let name = "joint_angles";
@@ -96,11 +169,17 @@ fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Res
         ),
         None => "Joint angles over one gait cycle (left heel strike to left heel strike)".to_string(),
     };
-    let root = SVGBackend::new(path, (900, 900)).into_drawing_area();
+    let root = SVGBackend::new(path, (900, 940)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let root = root.titled(&title, ("sans-serif", 20)).map_err(|x| e(&x))?;
+    let (strip, body) = root.split_vertically(34);
+    let mut items = vec![("left leg", Swatch::Line(LEFT)), ("right leg", Swatch::Line(RIGHT))];
+    if reference.is_some() {
+        items.push(("reference (mean ± sd)", Swatch::Patch(BAND)));
+    }
+    key(&strip, &items).map_err(|x| e(&x))?;
     for (k, (area, (joint, col))) in
-        root.split_evenly((3, 1)).iter().zip([("hip", 0usize), ("knee", 2), ("ankle", 3)]).enumerate()
+        body.split_evenly((3, 1)).iter().zip([("hip", 0usize), ("knee", 2), ("ankle", 3)]).enumerate()
     {
         let series = |off: usize| {
             rows[a..=b]
@@ -123,38 +202,22 @@ fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Res
         let mut chart = ChartBuilder::on(area)
             .caption(format!("{joint} pitch"), ("sans-serif", 16))
             .margin(8)
-            .x_label_area_size(35)
+            .margin_right(24)
+            .x_label_area_size(38)
             .y_label_area_size(55)
             .build_cartesian_2d(0f64..100f64, (lo - pad)..(hi + pad))
             .map_err(|x| e(&x))?;
-        chart.configure_mesh().x_desc("gait cycle (%)").y_desc("angle (°)").draw().map_err(|x| e(&x))?;
+        mesh(&mut chart, "gait cycle (%)", "angle (°)", 11).map_err(|x| e(&x))?;
         if !band.is_empty() {
             let mut poly: Vec<(f64, f64)> = band.iter().map(|p| (p.percent, p.mean + p.sd)).collect();
             poly.extend(band.iter().rev().map(|p| (p.percent, p.mean - p.sd)));
             chart
-                .draw_series(std::iter::once(Polygon::new(poly, RGBColor(160, 160, 160).mix(0.35).filled())))
+                .draw_series(std::iter::once(Polygon::new(poly, BAND.mix(0.35).filled())))
                 .map_err(|x| e(&x))?
-                .label("reference (mean ± sd)")
-                .legend(|(x, y)| {
-                    Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(160, 160, 160).mix(0.35).filled())
-                });
+                .label("reference (mean ± sd)");
         }
-        chart
-            .draw_series(LineSeries::new(ls, LEFT.stroke_width(2)))
-            .map_err(|x| e(&x))?
-            .label("left")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], LEFT.stroke_width(2)));
-        chart
-            .draw_series(LineSeries::new(rs, RIGHT.stroke_width(2)))
-            .map_err(|x| e(&x))?
-            .label("right")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RIGHT.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|x| e(&x))?;
+        chart.draw_series(LineSeries::new(ls, LEFT.stroke_width(2))).map_err(|x| e(&x))?.label("left");
+        chart.draw_series(LineSeries::new(rs, RIGHT.stroke_width(2))).map_err(|x| e(&x))?.label("right");
     }
     root.present().map_err(|x| e(&x))
 }
@@ -194,99 +257,179 @@ fn com_path(rows: &[Row], foot_breadth: f64, path: &Path) -> Result<(), PlotErro
             }
         }
     }
+    let zmp: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.zmp.map(|z| (z[0], z[1]))).collect();
     let xs = prints.iter().flat_map(|(_, p)| p.iter().map(|q| q.0)).chain(rows.iter().map(|r| r.com.x));
     let ys = prints.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)).chain(rows.iter().map(|r| r.com.y));
     let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    let (padx, pady) = ((x1 - x0) * 0.05, (y1 - y0) * 0.15);
+    let (padx, pady) = ((x1 - x0) * 0.03, (y1 - y0) * 0.15);
     let width = 1100u32;
+    // Equal scales on both axes: the footprints keep their shape.
     let height =
-        ((width as f64 - 120.0) * (y1 - y0 + 2.0 * pady) / (x1 - x0 + 2.0 * padx) + 160.0).clamp(300.0, 900.0) as u32;
+        ((width as f64 - 110.0) * (y1 - y0 + 2.0 * pady) / (x1 - x0 + 2.0 * padx) + 150.0).clamp(260.0, 900.0) as u32;
     let root = SVGBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption("COM projection over the footprints (top view)", ("sans-serif", 20))
+    let root = root.titled("COM projection over the footprints (top view)", ("sans-serif", 20)).map_err(|x| e(&x))?;
+    let (strip, body) = root.split_vertically(30);
+    let mut items = vec![
+        ("left sole", Swatch::Patch(LEFT)),
+        ("right sole", Swatch::Patch(RIGHT)),
+        ("COM projection", Swatch::Line(BLACK)),
+    ];
+    if !zmp.is_empty() {
+        items.push(("ZMP", Swatch::Dashed(ZMP)));
+    }
+    key(&strip, &items).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&body)
         .margin(10)
+        .margin_right(24)
         .x_label_area_size(40)
         .y_label_area_size(60)
         .build_cartesian_2d((x0 - padx)..(x1 + padx), (y0 - pady)..(y1 + pady))
         .map_err(|x| e(&x))?;
-    chart.configure_mesh().x_desc("x, forward (m)").y_desc("y, left (m)").draw().map_err(|x| e(&x))?;
+    mesh(&mut chart, "x, forward (m)", "y, left (m)", 10).map_err(|x| e(&x))?;
     for (leg, label, col) in [(L, "left sole", LEFT), (R, "right sole", RIGHT)] {
         let polys: Vec<_> = prints
             .iter()
             .filter(|(l, _)| *l == leg)
             .map(|(_, p)| Polygon::new(p.clone(), col.mix(0.25).filled()))
             .collect();
-        chart
-            .draw_series(polys)
-            .map_err(|x| e(&x))?
-            .label(label)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], col.mix(0.25).filled()));
+        chart.draw_series(polys).map_err(|x| e(&x))?.label(label);
+    }
+    if !zmp.is_empty() {
+        chart.draw_series(DashedLineSeries::new(zmp, 4, 3, ZMP.stroke_width(1))).map_err(|x| e(&x))?.label("ZMP");
     }
     chart
         .draw_series(LineSeries::new(rows.iter().map(|r| (r.com.x, r.com.y)), BLACK.stroke_width(2)))
         .map_err(|x| e(&x))?
-        .label("COM projection")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|x| e(&x))?;
+        .label("COM projection");
     root.present().map_err(|x| e(&x))
 }
 
+/// The frames of each step: from the end of the previous swing (or the start) to the end of
+/// this step's swing (its single support).
+fn step_frames(rows: &[Row]) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..=rows.len() {
+        let ends = i == rows.len() || (rows[i - 1].phase == "single" && rows[i].phase != "single");
+        if ends && rows[start..i].iter().any(|r| r.phase == "single") {
+            out.push(start..i);
+            start = i;
+        }
+    }
+    out
+}
+
+/// One panel per step (the paper's Fig. 4–5): the walker at a few instants of that step, side view.
 fn stick_figures(rows: &[Row], path: &Path) -> Result<(), PlotError> {
     let name = "stick_figures";
     let e = draw_err(name);
-    let every = (rows.len() / 40).max(1);
-    let (x0, x1) = rows
-        .iter()
-        .flat_map(|r| r.p.iter().map(|p| p.x))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let steps = step_frames(rows);
+    let steps = if steps.is_empty() { std::iter::once(0..rows.len()).collect() } else { steps };
+    let cols = steps.len().min(5);
+    let lines = steps.len().div_ceil(cols);
     let z1 = rows.iter().map(|r| r.p[1].z).fold(0.0, f64::max);
-    let pad = 0.05 * (x1 - x0).max(z1);
-    let height = 700u32;
-    let width =
-        ((height as f64 - 100.0) * (x1 - x0 + 2.0 * pad) / (z1 + 2.0 * pad) + 120.0).clamp(500.0, 2000.0) as u32;
-    let root = SVGBackend::new(path, (width, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("Side view, every {every} frames"), ("sans-serif", 20))
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d((x0 - pad)..(x1 + pad), (-pad)..(z1 + pad))
-        .map_err(|x| e(&x))?;
-    chart.configure_mesh().x_desc("x, forward (m)").y_desc("z, up (m)").draw().map_err(|x| e(&x))?;
-    chart.draw_series(LineSeries::new([(x0 - pad, 0.0), (x1 + pad, 0.0)], BLACK)).map_err(|x| e(&x))?;
-    let frames: Vec<&Row> = rows.iter().step_by(every).collect();
-    let trunk: Vec<_> = frames
-        .iter()
-        .map(|r| PathElement::new(vec![(r.p[0].x, r.p[0].z), (r.p[1].x, r.p[1].z)], BLACK.mix(0.5)))
-        .collect();
-    chart
-        .draw_series(trunk)
-        .map_err(|x| e(&x))?
-        .label("trunk (pelvis to neck)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-    for (leg, label, col) in [(L, "left leg", LEFT), (R, "right leg", RIGHT)] {
-        let legs: Vec<_> = frames
+    // Every panel spans the widest step's forward extent, at one scale.
+    let extent = |r: &std::ops::Range<usize>| {
+        rows[r.clone()]
             .iter()
-            .map(|r| {
-                PathElement::new(
-                    [HIP, KNEE, ANKLE, HEEL, TOE, ANKLE]
-                        .iter()
-                        .map(|k| (r.p[leg + k].x, r.p[leg + k].z))
-                        .collect::<Vec<_>>(),
-                    col.mix(0.6),
-                )
-            })
-            .collect();
+            .flat_map(|q| q.p.iter().map(|p| p.x))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
+    };
+    let widest = steps.iter().map(|r| extent(r).1 - extent(r).0).fold(0.0, f64::max);
+    let pad = 0.06 * z1;
+    let panel_h = 330u32;
+    let panel_w = ((panel_h as f64 - 70.0) * (widest + 2.0 * pad) / (z1 + 2.0 * pad) + 70.0).clamp(200.0, 600.0) as u32;
+    let root = SVGBackend::new(path, (panel_w * cols as u32, panel_h * lines as u32 + 70)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let root = root.titled("Side view, one panel per step (darker: later)", ("sans-serif", 20)).map_err(|x| e(&x))?;
+    let (strip, body) = root.split_vertically(30);
+    key(
+        &strip,
+        &[("left leg", Swatch::Line(LEFT)), ("right leg", Swatch::Line(RIGHT)), ("trunk", Swatch::Line(BLACK))],
+    )
+    .map_err(|x| e(&x))?;
+    for (k, (area, range)) in body.split_evenly((lines, cols)).iter().zip(&steps).enumerate() {
+        let (x0, x1) = extent(range);
+        let mid = 0.5 * (x0 + x1);
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("step {}", k + 1), ("sans-serif", 15))
+            .margin(6)
+            .margin_right(14)
+            .x_label_area_size(32)
+            .y_label_area_size(45)
+            .build_cartesian_2d((mid - 0.5 * widest - pad)..(mid + 0.5 * widest + pad), (-pad)..(z1 + pad))
+            .map_err(|x| e(&x))?;
+        let (xd, yd) = if k == 0 { ("x (m)", "z (m)") } else { ("", "") };
+        mesh(&mut chart, xd, yd, 4).map_err(|x| e(&x))?;
         chart
-            .draw_series(legs)
-            .map_err(|x| e(&x))?
-            .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
+            .draw_series(LineSeries::new([(mid - widest, 0.0), (mid + widest, 0.0)], BLACK.mix(0.6)))
+            .map_err(|x| e(&x))?;
+        // Five instants from the step's first frame to its last.
+        let n = range.len();
+        let picks: Vec<usize> = (0..5).map(|i| range.start + i * (n - 1) / 4).collect();
+        for (i, &f) in picks.iter().enumerate() {
+            let r = &rows[f];
+            let fade = 0.25 + 0.75 * i as f64 / 4.0;
+            for (leg, col) in [(L, LEFT), (R, RIGHT)] {
+                let pts = [HIP, KNEE, ANKLE, HEEL, TOE, ANKLE].iter().map(|j| (r.p[leg + j].x, r.p[leg + j].z));
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        pts.collect::<Vec<_>>(),
+                        col.mix(fade).stroke_width(2),
+                    )))
+                    .map_err(|x| e(&x))?;
+            }
+            let trunk = vec![(r.p[0].x, r.p[0].z), (r.p[1].x, r.p[1].z)];
+            chart
+                .draw_series(std::iter::once(PathElement::new(trunk, BLACK.mix(fade).stroke_width(2))))
+                .map_err(|x| e(&x))?;
+        }
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))
+}
+
+/// The COM against time (the paper's Fig. 6c/d): forward, lateral and vertical, each with the
+/// ZMP where the run has it.
+fn com_time(rows: &[Row], path: &Path) -> Result<(), PlotError> {
+    let name = "com_time";
+    let e = draw_err(name);
+    let root = SVGBackend::new(path, (900, 820)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let root = root.titled("Centre of mass against time", ("sans-serif", 20)).map_err(|x| e(&x))?;
+    let (strip, body) = root.split_vertically(30);
+    let has_zmp = rows.iter().any(|r| r.zmp.is_some());
+    let mut items = vec![("COM", Swatch::Line(BLACK))];
+    if has_zmp {
+        items.push(("ZMP", Swatch::Dashed(ZMP)));
+    }
+    key(&strip, &items).map_err(|x| e(&x))?;
+    let t1 = rows.last().map_or(1.0, |r| r.t).max(1e-6);
+    for (k, area) in body.split_evenly((3, 1)).iter().enumerate() {
+        let com: Vec<(f64, f64)> = rows.iter().map(|r| (r.t, [r.com.x, r.com.y, r.com.z][k])).collect();
+        let zmp: Vec<(f64, f64)> =
+            if k < 2 { rows.iter().filter_map(|r| r.zmp.map(|z| (r.t, z[k]))).collect() } else { Vec::new() };
+        let (lo, hi) = com
+            .iter()
+            .chain(&zmp)
+            .map(|p| p.1)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        let pad = ((hi - lo) * 0.08).max(1e-3);
+        let desc = ["x, forward (m)", "y, left (m)", "z, up (m)"][k];
+        let mut chart = ChartBuilder::on(area)
+            .margin(8)
+            .margin_right(24)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..t1, (lo - pad)..(hi + pad))
+            .map_err(|x| e(&x))?;
+        mesh(&mut chart, if k == 2 { "time (s)" } else { "" }, desc, 10).map_err(|x| e(&x))?;
+        if !zmp.is_empty() {
+            chart.draw_series(DashedLineSeries::new(zmp, 4, 3, ZMP.stroke_width(1))).map_err(|x| e(&x))?;
+        }
+        chart.draw_series(LineSeries::new(com, BLACK.stroke_width(2))).map_err(|x| e(&x))?;
+    }
     root.present().map_err(|x| e(&x))
 }
 
@@ -325,41 +468,82 @@ fn convergence(dir: &Path, path: &Path) -> Result<(), PlotError> {
         .flat_map(|(_, v)| v.iter().copied())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     let (lo, hi) = if lo.is_finite() { (lo, hi.max(lo + 1e-9)) } else { (0.0, 1.0) };
-    let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
+    let root = SVGBackend::new(path, (800, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
+    let root = root
+        .titled(
             "Search convergence: fitness of the assembled posture, relative to the memory posture",
             ("sans-serif", 16),
         )
+        .map_err(|x| e(&x))?;
+    let (strip, body) = root.split_vertically(30);
+    let labels: Vec<String> = picked.iter().map(|(frame, _)| format!("frame {frame}")).collect();
+    let colours: Vec<RGBColor> = (0..picked.len())
+        .map(|k| {
+            let c = Palette99::pick(k).to_rgba();
+            RGBColor(c.0, c.1, c.2)
+        })
+        .collect();
+    let items: Vec<(&str, Swatch)> = labels.iter().zip(&colours).map(|(l, c)| (l.as_str(), Swatch::Line(*c))).collect();
+    key(&strip, &items).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&body)
         .margin(10)
+        .margin_right(24)
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(0f64..(rounds.max(1) as f64), (lo - 0.05 * (hi - lo))..(hi + 0.05 * (hi - lo)))
         .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc("exchange round (0: before the search)")
-        .y_desc("fitness / fitness before the search")
-        .draw()
+    mesh(&mut chart, "exchange round (0: before the search)", "fitness / fitness before the search", 10)
         .map_err(|x| e(&x))?;
-    for (k, (frame, v)) in picked.iter().enumerate() {
-        let col = Palette99::pick(k).to_rgba();
+    for ((_, v), col) in picked.iter().zip(&colours) {
         chart
             .draw_series(LineSeries::new(v.iter().enumerate().map(|(i, f)| (i as f64, *f)), col.stroke_width(2)))
-            .map_err(|x| e(&x))?
-            .label(format!("frame {frame}"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+            .map_err(|x| e(&x))?;
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))
 }
 
-/// Names of the four plots, as written into `DIR/plots/`.
-pub const PLOTS: [&str; 4] = ["joint_angles.svg", "com_path.svg", "stick_figures.svg", "convergence.svg"];
+/// Names of the plots, as written into `DIR/plots/`.
+pub const PLOTS: [&str; 5] =
+    ["joint_angles.svg", "com_path.svg", "com_time.svg", "stick_figures.svg", "convergence.svg"];
 
-/// Writes the four plots of a run into `DIR/plots/` (each through a temporary file and a rename).
-pub fn plot_run(dir: &Path, reference: Option<&Reference>) -> Result<Vec<std::path::PathBuf>, PlotError> {
+/// Renders an SVG file to PNG at `scale` (text with the system's fonts: a sans-serif family such
+/// as DejaVu Sans, which Debian's fonts-dejavu-core provides).
+pub fn svg_to_png(svg: &Path, png: &Path, scale: f32) -> Result<(), PlotError> {
+    use resvg::{tiny_skia, usvg};
+    let name = svg.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let e = draw_err(&name);
+    let data = std::fs::read(svg).map_err(|x| e(&x))?;
+    let mut opt = usvg::Options::default();
+    let db = opt.fontdb_mut();
+    db.load_system_fonts();
+    let families: Vec<String> = db.faces().flat_map(|f| f.families.iter().map(|(n, _)| n.clone())).collect::<Vec<_>>();
+    let Some(sans) = ["DejaVu Sans", "Liberation Sans", "Noto Sans", "FreeSans", "Arial"]
+        .iter()
+        .find(|f| families.iter().any(|n| n == *f))
+        .map(|f| f.to_string())
+        .or_else(|| families.first().cloned())
+    else {
+        return Err(PlotError::Draw {
+            name: name.clone(),
+            message: "no fonts on this system for the PNG's text (install one, e.g. Debian's fonts-dejavu-core)".into(),
+        });
+    };
+    db.set_sans_serif_family(sans);
+    let tree = usvg::Tree::from_data(&data, &opt).map_err(|x| e(&x))?;
+    let size = tree.size().to_int_size().scale_by(scale).ok_or_else(|| e(&"empty image"))?;
+    let mut pix = tiny_skia::Pixmap::new(size.width(), size.height()).ok_or_else(|| e(&"empty image"))?;
+    pix.fill(tiny_skia::Color::WHITE);
+    resvg::render(&tree, tiny_skia::Transform::from_scale(scale, scale), &mut pix.as_mut());
+    let bytes = pix.encode_png().map_err(|x| e(&x))?;
+    let parent = png.parent().unwrap_or(Path::new("."));
+    let file = png.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    crate::rundir::write_atomic(parent, &file, &bytes).map_err(|x| e(&x))
+}
+
+/// Writes the plots of a run into `DIR/plots/` (each through a temporary file and a rename).
+/// With `png`, each SVG is also rendered to a PNG beside it, at twice its size (print quality).
+pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<Vec<std::path::PathBuf>, PlotError> {
     let rows = read_trajectory(dir)?;
     let summary = read_summary(dir).unwrap_or_default();
     let breadth = summary["walker"]["foot_breadth_m"].as_f64().unwrap_or(0.055 * 0.4);
@@ -372,6 +556,7 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>) -> Result<Vec<std::pa
             "joint_angles.svg" => joint_angles(&rows, reference, &tmp),
             "com_path.svg" => com_path(&rows, breadth, &tmp),
             "stick_figures.svg" => stick_figures(&rows, &tmp),
+            "com_time.svg" => com_time(&rows, &tmp),
             _ => convergence(dir, &tmp),
         };
         if let Err(err) = r {
@@ -380,6 +565,11 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>) -> Result<Vec<std::pa
         }
         std::fs::rename(&tmp, out.join(name)).map_err(|x| draw_err(name)(&x))?;
         written.push(out.join(name));
+        if png {
+            let target = out.join(name).with_extension("png");
+            svg_to_png(&out.join(name), &target, 2.0)?;
+            written.push(target);
+        }
     }
     Ok(written)
 }

@@ -1,4 +1,6 @@
-//! The plots: four valid SVG files with the expected series, each rendering to a non-blank image.
+//! The plots: five valid SVG files with the expected series, each rendering to a non-blank image,
+//! tick labels without trailing `.0`, a key of their own, one stick-figure panel per step, and
+//! PNG versions with their text.
 
 use std::path::Path;
 
@@ -20,7 +22,7 @@ fn read(dir: &Path, name: &str) -> String {
 }
 
 #[test]
-fn run_writes_four_plots_that_render_with_their_series() {
+fn run_writes_the_plots_that_render_with_their_series() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let o = iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--in-process"]);
@@ -43,7 +45,32 @@ fn run_writes_four_plots_that_render_with_their_series() {
         assert!(com.contains(label), "com_path.svg lacks {label:?}");
     }
     assert!(com.matches("<polygon").count() >= 11, "a footprint per planted position");
-    assert!(read(&out, "stick_figures.svg").contains("z, up (m)"));
+    let sticks = read(&out, "stick_figures.svg");
+    assert!(sticks.contains("z (m)") && sticks.contains("one panel per step"));
+    for k in 1..=10 {
+        assert!(sticks.contains(&format!("\nstep {k}\n")), "no panel for step {k}");
+    }
+    assert!(!sticks.contains("\nstep 11\n"));
+    let time = read(&out, "com_time.svg");
+    for label in ["time (s)", "x, forward (m)", "y, left (m)", "z, up (m)", "\nCOM\n"] {
+        assert!(time.contains(label), "com_time.svg lacks {label:?}");
+    }
+    // Tick labels are the shortest text of their value: `20`, not `20.0`; the last one, `100`, is
+    // there whole.
+    for name in iziman::tools::plot::PLOTS {
+        let svg = read(&out, name);
+        // Text sits on a line of its own between the tags.
+        let trailing: Vec<&str> = svg
+            .lines()
+            .filter(|l| {
+                l.strip_suffix(".0")
+                    .is_some_and(|n| !n.is_empty() && n.trim_start_matches('-').chars().all(|c| c.is_ascii_digit()))
+            })
+            .collect();
+        assert!(trailing.is_empty(), "{name} has tick labels ending in .0: {trailing:?}");
+        assert!(!svg.lines().any(|l| l == "-0"), "{name} has a -0 tick");
+    }
+    assert!(joints.contains("\n100\n"), "the last tick of the gait cycle");
     let conv = read(&out, "convergence.svg");
     assert!(conv.contains("exchange round") && conv.matches("frame ").count() >= 4);
 }
@@ -116,4 +143,40 @@ fn the_builtin_reference_is_drawn_and_compared_against() {
     // A reference that is not there is bad input.
     let o = iziman(&["compare", out.to_str().unwrap(), "--reference", "no/such.csv"]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn plot_png_renders_each_plot_with_its_text() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = iziman(&[
+        "run",
+        "config/walk.toml",
+        "--set",
+        "gait.steps=2",
+        "--out",
+        out.to_str().unwrap(),
+        "--in-process",
+        "-q",
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = iziman(&["plot", out.to_str().unwrap(), "--png"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in iziman::tools::plot::PLOTS {
+        let svg = std::fs::read(out.join("plots").join(name)).unwrap();
+        let tree = resvg::usvg::Tree::from_data(&svg, &resvg::usvg::Options::default()).unwrap();
+        let png = out.join("plots").join(name.replace(".svg", ".png"));
+        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        let size = tree.size().to_int_size();
+        assert_eq!((info.width, info.height), (2 * size.width(), 2 * size.height()), "{name}");
+        // The title band (the top 20 pixels of the SVG) holds only the title's text: it is inked.
+        let channels = info.color_type.samples();
+        let band = &buf[..(40 * info.width as usize * channels)];
+        let dark = band.chunks(channels).filter(|p| p[0] < 128 && p[1] < 128 && p[2] < 128).count();
+        assert!(dark > 200, "{name}: the PNG has no title text ({dark} dark pixels)");
+    }
 }
