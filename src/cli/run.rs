@@ -127,19 +127,30 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
         Err(f) => {
             let partial =
                 walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, &cfg.walker, cfg.gait.dt));
-            let _ = write_incomplete(
-                a.out,
-                &f.error.to_string(),
-                f.journal.len(),
-                &f.prefix,
-                partial.as_deref().map(|c| (c, cfg)),
-            );
-            Err(match f.error {
-                LaunchError::Interrupted => Failure::Interrupted,
-                e => Failure::Run(anyhow::Error::new(e).context("the walk failed")),
+            // The coordinator's own reason (a stall's diagnosis), from its trace: the launcher
+            // only hears its error code.
+            let reason = match &f.error {
+                LaunchError::WalkFailed { frames, .. } => {
+                    coordinator_reason(a.out).map(|r| format!("{r} (in the coordinator, after {frames} frames)"))
+                }
+                _ => None,
+            };
+            let text = reason.clone().unwrap_or_else(|| f.error.to_string());
+            let _ = write_incomplete(a.out, &text, f.journal.len(), &f.prefix, partial.as_deref().map(|c| (c, cfg)));
+            Err(match (f.error, reason) {
+                (LaunchError::Interrupted, _) => Failure::Interrupted,
+                (_, Some(r)) => Failure::Run(anyhow::anyhow!(r)),
+                (e, None) => Failure::Run(anyhow::Error::new(e).context("the walk failed")),
             })
         }
     }
+}
+
+/// Why the coordinator failed the walk: the `error` of its last `walk failed` trace line.
+fn coordinator_reason(out: &Path) -> Option<String> {
+    let lines = crate::tools::inspect::read_traces(out).ok()?;
+    let last = lines.iter().rev().find(|l| l.role == "coordinator" && l.message == "walk failed")?;
+    last.fields.get("error")?.as_str().map(String::from)
 }
 
 /// The one line a finished run prints on stderr.

@@ -507,6 +507,15 @@ fn convergence(dir: &Path, path: &Path) -> Result<(), PlotError> {
 pub const PLOTS: [&str; 5] =
     ["joint_angles.svg", "com_path.svg", "com_time.svg", "stick_figures.svg", "convergence.svg"];
 
+/// Writes "partial walk" in red into the top left corner of a drawn SVG.
+fn mark_partial(svg: &Path, frames: usize) -> std::io::Result<()> {
+    let text = std::fs::read_to_string(svg)?;
+    let mark = format!(
+        "<text x=\"8\" y=\"18\" font-family=\"sans-serif\" font-size=\"14\" fill=\"#cc0000\">partial walk: the {frames} frames a failed run committed</text>\n</svg>"
+    );
+    std::fs::write(svg, text.replacen("</svg>", &mark, 1))
+}
+
 /// Renders an SVG file to PNG at `scale` (text with the system's fonts: a sans-serif family such
 /// as DejaVu Sans, which Debian's fonts-dejavu-core provides).
 pub fn svg_to_png(svg: &Path, png: &Path, scale: f32) -> Result<(), PlotError> {
@@ -544,8 +553,23 @@ pub fn svg_to_png(svg: &Path, png: &Path, scale: f32) -> Result<(), PlotError> {
 /// Writes the plots of a run into `DIR/plots/` (each through a temporary file and a rename).
 /// With `png`, each SVG is also rendered to a PNG beside it, at twice its size (print quality).
 pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<Vec<std::path::PathBuf>, PlotError> {
-    let rows = read_trajectory(dir)?;
-    let summary = read_summary(dir).unwrap_or_default();
+    // A failed run's committed frames (`trajectory.partial.csv`) are drawn too, each plot marked.
+    let (rows, partial) = match read_trajectory(dir) {
+        Ok(rows) => (rows, false),
+        Err(e) => {
+            if !dir.join(crate::rundir::PARTIAL).exists() {
+                return Err(e.into());
+            }
+            let text = crate::rundir::read_text(dir, crate::rundir::PARTIAL)?;
+            (crate::rundir::parse_trajectory(&text, crate::rundir::PARTIAL)?, true)
+        }
+    };
+    let summary = read_summary(dir)
+        .or_else(|_| {
+            crate::rundir::read_text(dir, crate::rundir::INCOMPLETE)
+                .map(|t| serde_json::from_str(&t).unwrap_or_default())
+        })
+        .unwrap_or_default();
     let breadth = summary["walker"]["foot_breadth_m"].as_f64().unwrap_or(0.055 * 0.4);
     let out = dir.join("plots");
     std::fs::create_dir_all(&out).map_err(|x| draw_err("plots")(&x))?;
@@ -562,6 +586,9 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
         if let Err(err) = r {
             let _ = std::fs::remove_file(&tmp);
             return Err(err);
+        }
+        if partial {
+            mark_partial(&tmp, rows.len()).map_err(|x| draw_err(name)(&x))?;
         }
         std::fs::rename(&tmp, out.join(name)).map_err(|x| draw_err(name)(&x))?;
         written.push(out.join(name));

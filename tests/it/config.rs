@@ -111,3 +111,70 @@ fn a_bad_configuration_is_refused_by_config_too() {
     assert!(err.contains("gait.imitation") && err.contains("from 0 to 1"), "{err}");
     assert!(o.stdout.is_empty());
 }
+
+/// The fenced blocks of README.md and docs/*.md: fenced blocks between "```lang" and "```".
+fn fenced_blocks() -> Vec<(String, String, String)> {
+    let mut files = vec![crate::root().join("README.md")];
+    for e in std::fs::read_dir(crate::root().join("docs")).unwrap().flatten() {
+        if e.path().extension().is_some_and(|x| x == "md") {
+            files.push(e.path());
+        }
+    }
+    let mut out = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let mut lines = text.lines();
+        while let Some(l) = lines.next() {
+            if let Some(lang) = l.trim_start().strip_prefix("```") {
+                let body: Vec<&str> = lines.by_ref().take_while(|l| !l.trim_start().starts_with("```")).collect();
+                out.push((f.display().to_string(), lang.trim().to_string(), body.join("\n")));
+            }
+        }
+    }
+    out
+}
+
+/// Every TOML block of the docs is configuration that loads (a fragment joined to the default
+/// walk), and every `iziman` command in their shell blocks is a real subcommand with real flags.
+#[test]
+fn the_docs_code_blocks_work() {
+    let blocks = fenced_blocks();
+    assert!(blocks.iter().any(|(_, l, _)| l == "toml") && blocks.iter().any(|(_, l, _)| l == "sh"));
+    for (file, lang, body) in &blocks {
+        match lang.as_str() {
+            "toml" => {
+                let text = if body.contains("[walker]") {
+                    body.clone()
+                } else {
+                    format!("{}\n{body}\n", iziman::config::BUILTIN_WALK)
+                };
+                if let Err(e) = iziman::config::parse(&text, file) {
+                    panic!("{file}: a TOML block does not load: {e}\n{body}");
+                }
+            }
+            "sh" => {
+                for line in body.lines() {
+                    let words: Vec<&str> = line.split('#').next().unwrap().split_whitespace().collect();
+                    let Some(at) = words.iter().position(|w| *w == "iziman" || w.ends_with("/iziman") || *w == "--")
+                    else {
+                        continue;
+                    };
+                    if words[at] == "--" && !line.contains("cargo run") {
+                        continue;
+                    }
+                    let Some(sub) = words.get(at + 1) else { continue };
+                    // The subcommand and its flags, with `--help` instead of running it.
+                    let flags: Vec<&str> = words[at + 2..].iter().copied().filter(|w| w.starts_with("--")).collect();
+                    let help = iziman(&[sub, "--help"]);
+                    assert!(help.status.success(), "{file}: `{line}`: no subcommand {sub}");
+                    let text = String::from_utf8_lossy(&help.stdout);
+                    for f in &flags {
+                        let name = f.split('=').next().unwrap();
+                        assert!(text.contains(name), "{file}: `{line}`: {sub} has no {name}");
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+}

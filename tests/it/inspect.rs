@@ -170,6 +170,27 @@ fn a_stalled_walk_names_what_held_it() {
     let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(p["frames"].as_u64().unwrap() > 10 && p["findings"].as_array().unwrap().is_empty(), "{p}");
     assert!(p["reason"].as_str().unwrap().contains("stalled"), "{p}");
+    // Plot and view draw the committed frames, marked as partial.
+    let o = iziman(&["plot", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let svg = std::fs::read_to_string(out.join("plots/com_path.svg")).unwrap();
+    assert!(svg.contains("partial walk: the"), "the plot is not marked partial");
+    let o = iziman(&["view", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // In many processes the launcher's error carries the coordinator's diagnosis too.
+    let out = dir.path().join("run-processes");
+    let o = iziman(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--no-plots"]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("error: the walk stalled: step 1 (shift)") && last.contains("at its lower limit -5.0°"),
+        "{err}"
+    );
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert!(inc["reason"].as_str().unwrap().contains("ankle_roll at its"), "{inc}");
 }
 
 fn story(dir: &Path, frame: u64, joint: &str) -> serde_json::Value {
