@@ -43,7 +43,7 @@ pub struct ConfigFile {
 pub struct StabilityConfig {
     /// `"planned"` (the default): the walk planned ahead, its zero-moment point on the feet at
     /// its own timing; `"static"`: the paper's rule, the COM projection inside the support
-    /// polygon (GAIT.md); `"zmp"`: the cart-table ZMP judged frame by frame, without a plan.
+    /// polygon (docs/INVARIANTS.md); `"zmp"`: the cart-table ZMP judged frame by frame, without a plan.
     pub model: StabilityModel,
     /// Gravity for the cart-table model, m/s².
     pub gravity_m_s2: f64,
@@ -174,7 +174,7 @@ fn default_seed() -> u64 {
     1
 }
 
-/// Walker body: height, mass and Winter's fractions (GAIT.md tables).
+/// Walker body: height, mass and Winter's anthropometric fractions.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WalkerConfig {
@@ -209,7 +209,7 @@ impl Default for WalkerConfig {
     }
 }
 
-/// Joint limits in degrees (anatomical conventions of GAIT.md).
+/// Joint limits in degrees (anatomical conventions: docs/RUNDIR.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct JointLimitsDeg {

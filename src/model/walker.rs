@@ -164,7 +164,7 @@ impl Walker {
     }
 }
 
-/// Segment lengths as fractions of the body height (Winter; GAIT.md).
+/// Segment lengths as fractions of the body height (Winter).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LengthFractions {

@@ -291,6 +291,7 @@ fn channel(name: &str, slot: usize) -> u32 {
 }
 
 fn config(prefix: &str) -> Result<Config, TransportError> {
+    route_logs();
     let mut config = Config::default();
     config.global.prefix = tr!(FileName::new(prefix.as_bytes()), format!("prefix {prefix:?}"))?;
     Ok(config)
@@ -369,9 +370,37 @@ pub struct Wakeup {
     listener: Listener<Ipc>,
 }
 
+/// iceoryx2's own log lines, into `tracing` (target `iceoryx2`) instead of its console logger
+/// on stderr: a peer that died mid-run makes it log "Unable to establish connection …" and such,
+/// which the runtime already handles and reports in its own words. Its errors go into the run's
+/// trace files (at info), its warnings at debug; `--log iceoryx2=debug` shows them on stderr.
+struct ToTracing;
+
+impl iceoryx2_log::Log for ToTracing {
+    fn log(&self, level: iceoryx2_log::LogLevel, origin: std::fmt::Arguments, message: std::fmt::Arguments) {
+        use iceoryx2_log::LogLevel as L;
+        match level {
+            L::Error | L::Fatal => tracing::info!(target: "iceoryx2", origin = %origin, "{message}"),
+            _ => tracing::debug!(target: "iceoryx2", origin = %origin, "{message}"),
+        }
+    }
+}
+
+static TO_TRACING: ToTracing = ToTracing;
+
+/// Installs [`ToTracing`] once per process (before the first node).
+fn route_logs() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        iceoryx2::prelude::set_logger(&TO_TRACING);
+        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
+    });
+}
+
 impl Transport {
     /// Opens a node for `slot` in the run with this prefix. Signals are left to the process.
     pub fn new(prefix: &str, slot: usize, name: &str) -> Result<Self, TransportError> {
+        route_logs();
         let config = config(prefix)?;
         let node_name = tr!(NodeName::new(name), format!("node name {name}"))?;
         let node = tr!(

@@ -54,6 +54,8 @@ fn every_field_has_its_description_range_and_default_mark() {
     ] {
         assert!(text.contains(expected), "missing {expected:?} in\n{text}");
     }
+    // Users have the project's docs, not the contract it was built to.
+    assert!(!text.contains("GAIT.md"), "the reference points at a file users do not have");
     // A default derived from the body (0.02 · √(h / 1.75 m) at 1.75 m): the value a run uses.
     assert!(text.contains("\ndt_s = 0.02  # (default)\n"), "{text}");
     let lines: Vec<&str> = text.lines().collect();
