@@ -123,6 +123,35 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         reference: Option<PathBuf>,
     },
+    /// Export the walker and its walk for a simulator or a robot.
+    ///
+    /// `--to urdf` or `mjcf`: the walker as a robot model (links with masses, centres of mass and
+    /// inertias from its anthropometry; joints in chain order with axes, limits and the gait's
+    /// speed limit; box feet). `--to csv`: the joint trajectories in radians under the models'
+    /// joint names, with the pelvis's position and orientation, at the walk's frame rate or
+    /// `--rate` ticks per second. `--to servo`: goal positions per control tick for the
+    /// configuration's `[servo]` map (AX-12 by default), refused naming the tick and the joint
+    /// where a servo cannot follow.
+    ///
+    /// Examples: iziman export runs/walk --to urdf --out walker.urdf;
+    /// iziman export runs/walk --to csv --rate 100 --out joints.csv;
+    /// iziman export runs/walk --to servo --rate 50 --config my-robot.toml
+    Export {
+        /// The run directory.
+        dir: PathBuf,
+        /// What to write: urdf, mjcf, csv or servo.
+        #[arg(long, value_name = "FORMAT")]
+        to: ExportFormat,
+        /// Where to write it (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Control rate, ticks per second (csv, servo; default: the walk's frame rate).
+        #[arg(long)]
+        rate: Option<f64>,
+        /// A configuration whose `[servo]` section maps the joints to servos (servo).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Write the walk as a moving picture: one self-contained HTML page (no network) with the
     /// walker's side, front and top views, the COM, the ZMP and the support polygon, play/pause
     /// and a frame slider. Open it in any browser; `#frame=40` in the address shows frame 40,
@@ -240,6 +269,19 @@ pub enum Command {
     Agent(crate::runtime::host::AgentArgs),
 }
 
+/// The formats of `iziman export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// URDF robot description.
+    Urdf,
+    /// MuJoCo model.
+    Mjcf,
+    /// Joint trajectories, radians.
+    Csv,
+    /// Servo goal positions.
+    Servo,
+}
+
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the
 /// exit code (0 success, 1 failure or findings, 2 bad input, 130 interrupted).
 pub fn main() -> ExitCode {
@@ -291,6 +333,9 @@ pub fn main() -> ExitCode {
         }
         Command::Config { config, set, schema } => tools::config(&default_config(config), set, *schema),
         Command::View { dir, out } => tools::view(dir, out.as_deref()),
+        Command::Export { dir, to, out, rate, config } => {
+            tools::export(dir, *to, out.as_deref(), *rate, config.as_deref())
+        }
         Command::Plot { dir, reference, png } => tools::plot(dir, reference.as_deref(), *png),
         Command::Check { dir, json, partial } => tools::check(dir, *json, *partial),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),

@@ -122,3 +122,52 @@ pub(super) fn view(dir: &Path, out: Option<&Path>) -> Result<bool, Failure> {
     eprintln!("wrote {}", target.display());
     Ok(true)
 }
+
+/// `iziman export DIR --to FORMAT [--out FILE] [--rate HZ] [--config FILE]`.
+pub(super) fn export(
+    dir: &Path,
+    to: super::ExportFormat,
+    out: Option<&Path>,
+    rate: Option<f64>,
+    config: Option<&Path>,
+) -> Result<bool, Failure> {
+    use super::ExportFormat as F;
+    use crate::export::joints::{JointTrajectory, servo_goals};
+    let input = |e: anyhow::Error| Failure::Input(e);
+    let summary = crate::rundir::read_summary(dir).map_err(|e| input(e.into()))?;
+    let walker = crate::rundir::walker_of(&summary).map_err(|e| input(e.into()))?;
+    let trajectory = || -> Result<JointTrajectory, Failure> {
+        let rows = crate::rundir::read_trajectory(dir).map_err(|e| input(e.into()))?;
+        let t = JointTrajectory::from_rows(&rows).map_err(|e| input(e.into()))?;
+        match rate {
+            Some(r) => t.resample(r).map_err(|e| input(e.into())),
+            None => Ok(t),
+        }
+    };
+    let text = match to {
+        F::Urdf => {
+            let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
+            crate::export::urdf::urdf(&walker, &crate::export::urdf::UrdfOptions::for_walker(&walker, speed))
+        }
+        F::Mjcf => crate::export::mjcf::mjcf(&walker, &crate::export::mjcf::MjcfOptions::for_walker(&walker)),
+        F::Csv => trajectory()?.csv(),
+        F::Servo => {
+            let map = match config {
+                Some(p) => crate::config::load(p).map_err(|e| input(e.into()))?.servo,
+                None => crate::config::servo::ServoMap::default(),
+            };
+            servo_goals(&map, &trajectory()?).map_err(|e| input(e.into()))?
+        }
+    };
+    match out {
+        Some(path) => {
+            let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            crate::rundir::write_atomic(parent, &name, text.as_bytes())
+                .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
+            eprintln!("wrote {}", path.display());
+        }
+        None => out!("{text}"),
+    }
+    Ok(true)
+}

@@ -54,7 +54,12 @@ impl<'a> Node<'a> {
     fn property(self, key: &str) -> Option<Self> {
         let here = self.resolved();
         let obj = if here.at.get("items").is_some() { Node { at: &here.at["items"], ..here }.resolved() } else { here };
-        obj.at.get("properties").and_then(|p| p.get(key)).map(|at| Node { schema: self.schema, at })
+        // A map (`[servo]`, `[launch.joints]`): every key has the schema of its values.
+        obj.at
+            .get("properties")
+            .and_then(|p| p.get(key))
+            .or_else(|| obj.at.get("additionalProperties").filter(|a| a.is_object()))
+            .map(|at| Node { schema: self.schema, at })
     }
 
     fn description(self) -> Option<&'a str> {

@@ -13,6 +13,7 @@ pub mod fields;
 mod resolve;
 mod run;
 mod schema;
+pub mod servo;
 
 pub use describe::{describe, json_schema, no_effect};
 pub use error::ConfigError;

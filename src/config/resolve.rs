@@ -152,6 +152,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     launch(&file.launch)?;
     planned(&walker, &gait, &file.stability)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
+    let servo = crate::config::servo::ServoMap::with(&file.servo)?;
     Ok(RunConfig {
         seed: file.seed,
         walker,
@@ -161,6 +162,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         stability: file.stability,
         arbitration,
         controllers,
+        servo,
     })
 }
 
@@ -346,6 +348,7 @@ pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
     for c in &mut out.controllers {
         c.deadline_ms.get_or_insert(file.launch.deadline_ms);
     }
+    out.servo = crate::config::servo::ServoMap::with(&file.servo)?.joints;
     Ok(out)
 }
 

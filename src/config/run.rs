@@ -72,6 +72,8 @@ pub struct RunConfig {
     pub arbitration: Arbitration,
     /// The `[[controller]]` agents, in the file's order.
     pub controllers: Vec<ControllerSpec>,
+    /// The servo of each joint (`[servo]`, AX-12 by default).
+    pub servo: crate::config::servo::ServoMap,
 }
 
 impl RunConfig {

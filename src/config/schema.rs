@@ -35,6 +35,13 @@ pub struct ConfigFile {
     /// Controller agents besides the joint swarms (`[[controller]]`).
     #[serde(default, rename = "controller")]
     pub controllers: Vec<ControllerConfig>,
+    /// The servo driving each joint on a robot (`[servo.l_knee_pitch]` …: `id`, `centre`,
+    /// `direction`, `units_per_rad`, `range`, `max_speed_deg_s`), for `iziman export --to servo`.
+    /// A joint left out gets a Dynamixel AX-12 (0–1023 over 300°, centre 512, 354°/s) with ids 1
+    /// to 10 in the order l_hip_roll, l_hip_pitch, l_knee_pitch, l_ankle_pitch, l_ankle_roll, then
+    /// the right leg.
+    #[serde(default)]
+    pub servo: std::collections::BTreeMap<String, crate::config::servo::Servo>,
 }
 
 /// The `[stability]` section.

@@ -62,22 +62,11 @@ impl MjcfOptions {
 
 /// The names of the ten joints, in `qpos` order after the floating base (left leg first, each
 /// leg hip roll, hip pitch, knee, ankle pitch, ankle roll): the names `trajectory.csv` uses.
-pub const JOINTS: [&str; 10] = [
-    "l_hip_roll",
-    "l_hip_pitch",
-    "l_knee_pitch",
-    "l_ankle_pitch",
-    "l_ankle_roll",
-    "r_hip_roll",
-    "r_hip_pitch",
-    "r_knee_pitch",
-    "r_ankle_pitch",
-    "r_ankle_roll",
-];
+pub use crate::model::joint::DOF_NAMES as JOINTS;
 
 /// The sole's thickness, as a fraction of the ankle height (the sole's underside is where the
 /// plan puts it; the box grows up from there).
-const SOLE_THICKNESS: f64 = 0.5;
+pub(crate) const SOLE_THICKNESS: f64 = 0.5;
 
 fn num(v: f64) -> String {
     crate::rundir::Num(v).to_string()
@@ -89,7 +78,7 @@ fn v3(v: [f64; 3]) -> String {
 
 /// Diagonal inertia of a segment of mass `m` and length `l` along z, radius of gyration `k · l`
 /// about its transverse axes and `radius` about its long axis.
-fn rod_inertia(m: f64, l: f64, k: f64, radius: f64) -> [f64; 3] {
+pub(crate) fn rod_inertia(m: f64, l: f64, k: f64, radius: f64) -> [f64; 3] {
     let t = m * (k * l).powi(2);
     [t, t, (0.5 * m * radius * radius).max(1e-6 * t)]
 }

@@ -1,6 +1,9 @@
-//! The walker and its gait for the tools robotics people use: a MuJoCo model (MJCF) generated
-//! from the walker's anthropometry, and the planned motion in its joint coordinates. Pure: text
-//! and numbers out, no I/O.
+//! The walker and its gait for the tools robotics people use: a MuJoCo model (MJCF) and a URDF
+//! generated from the walker's anthropometry with the same joint names, axes and signs, the
+//! planned motion in their joint coordinates (resampled to a control rate), and servo goal
+//! positions. Pure: text and numbers out, no I/O.
 
+pub mod joints;
 pub mod mjcf;
 pub mod motion;
+pub mod urdf;

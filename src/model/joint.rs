@@ -214,3 +214,19 @@ impl JointMask {
         self.joints().iter().map(|j| j.name()).collect::<Vec<_>>().join("+")
     }
 }
+
+/// The names of the ten degrees of freedom, in the robot models' order (left leg first, each leg
+/// hip roll, hip pitch, knee, ankle pitch, ankle roll): the names every export uses, and the
+/// angle columns of `trajectory.csv` (whose order is pitch before roll).
+pub const DOF_NAMES: [&str; 10] = [
+    "l_hip_roll",
+    "l_hip_pitch",
+    "l_knee_pitch",
+    "l_ankle_pitch",
+    "l_ankle_roll",
+    "r_hip_roll",
+    "r_hip_pitch",
+    "r_knee_pitch",
+    "r_ankle_pitch",
+    "r_ankle_roll",
+];

@@ -4,6 +4,7 @@ mod bad_input;
 mod check;
 mod config;
 mod controllers;
+mod export;
 mod gait;
 mod human;
 mod inspect;

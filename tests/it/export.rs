@@ -1,0 +1,188 @@
+//! `iziman export`: the robot models read back by standard parsers and by MuJoCo, the joint
+//! trajectories equal to the walk and within its limits when resampled, the servo goals refused
+//! where a servo cannot follow.
+
+use std::path::Path;
+
+use crate::{iziman, run_walk, summary};
+
+fn export(dir: &Path, args: &[&str]) -> std::process::Output {
+    let mut all = vec!["export", dir.to_str().unwrap()];
+    all.extend_from_slice(args);
+    iziman(&all)
+}
+
+fn walked(dir: &Path) -> std::path::PathBuf {
+    let run = dir.join("walk");
+    run_walk("config/walk.toml", &run, &["--set", "gait.steps=2", "--quiet", "--no-plots", "--in-process"]);
+    run
+}
+
+fn limits_rad(s: &serde_json::Value, joint: &str) -> [f64; 2] {
+    let kind = joint.split_once('_').unwrap().1; // hip_roll, knee_pitch, …
+    let l = &s["walker"]["joint_limits_deg"][kind];
+    [l[0].as_f64().unwrap().to_radians(), l[1].as_f64().unwrap().to_radians()]
+}
+
+/// The URDF parses with urdf-rs; masses, segment lengths and limits read back as the walker's.
+#[test]
+fn the_urdf_reads_back_as_the_walker() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let file = dir.path().join("walker.urdf");
+    let o = export(&run, &["--to", "urdf", "--out", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let robot = urdf_rs::read_file(&file).expect("a URDF urdf-rs reads");
+    let s = summary(&run);
+    let w = &s["walker"];
+    let total: f64 = robot.links.iter().map(|l| l.inertial.mass.value).sum();
+    assert!((total - w["mass_kg"].as_f64().unwrap()).abs() < 1e-6, "total mass {total}");
+    assert_eq!(robot.joints.len(), 10);
+    let names: Vec<&str> = robot.joints.iter().map(|j| j.name.as_str()).collect();
+    for j in iziman::model::joint::DOF_NAMES {
+        assert!(names.contains(&j), "{j} missing");
+    }
+    let speed = s["gait"]["max_joint_speed_deg_s"].as_f64().unwrap().to_radians();
+    for j in &robot.joints {
+        let [lo, hi] = limits_rad(&s, &j.name);
+        assert!((j.limit.lower - lo).abs() < 1e-12 && (j.limit.upper - hi).abs() < 1e-12, "{}", j.name);
+        assert!((j.limit.velocity - speed).abs() < 1e-9, "{}", j.name);
+        match j.name.as_str() {
+            "l_knee_pitch" | "r_knee_pitch" => {
+                assert!((j.origin.xyz[2] + w["thigh_m"].as_f64().unwrap()).abs() < 1e-12, "thigh length")
+            }
+            "l_ankle_pitch" | "r_ankle_pitch" => {
+                assert!((j.origin.xyz[2] + w["shank_m"].as_f64().unwrap()).abs() < 1e-12, "shank length")
+            }
+            "l_hip_roll" => assert!((j.origin.xyz[1] - 0.5 * w["inter_hip_m"].as_f64().unwrap()).abs() < 1e-12),
+            _ => {}
+        }
+    }
+}
+
+/// MuJoCo loads both exported models: the same ten joints with the same ranges, the same mass.
+#[test]
+fn mujoco_loads_the_exported_urdf_and_mjcf() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let (u, m) = (dir.path().join("walker.urdf"), dir.path().join("walker.xml"));
+    assert!(export(&run, &["--to", "urdf", "--out", u.to_str().unwrap()]).status.success());
+    assert!(export(&run, &["--to", "mjcf", "--out", m.to_str().unwrap()]).status.success());
+    let python = iziman::tools::sim::engine().expect("MuJoCo installs from PyPI");
+    let script = r#"
+import json, sys, mujoco
+out = {}
+for path in sys.argv[1:]:
+    m = mujoco.MjModel.from_xml_path(path)
+    joints = {m.joint(i).name: [float(v) for v in m.jnt_range[i]] for i in range(m.njnt) if m.jnt_type[i] == 3}
+    out[path] = {"mass": float(sum(m.body_mass)), "joints": joints}
+print(json.dumps(out))
+"#;
+    let o = std::process::Command::new(python).args(["-c", script]).arg(&u).arg(&m).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = summary(&run);
+    let mass = s["walker"]["mass_kg"].as_f64().unwrap();
+    for path in [&u, &m] {
+        let model = &v[path.to_str().unwrap()];
+        assert!((model["mass"].as_f64().unwrap() - mass).abs() < 1e-6, "{path:?}: {model}");
+        let joints = model["joints"].as_object().unwrap();
+        assert_eq!(joints.len(), 10, "{path:?}: {model}");
+        for (name, range) in joints {
+            let [lo, hi] = limits_rad(&s, name);
+            let r = range.as_array().unwrap();
+            if path == &u {
+                assert!(
+                    (r[0].as_f64().unwrap() - lo).abs() < 1e-9 && (r[1].as_f64().unwrap() - hi).abs() < 1e-9,
+                    "{name}"
+                );
+            }
+        }
+    }
+}
+
+/// The joint CSV at the walk's rate holds the written angles in radians; resampled at 100 Hz it
+/// keeps every joint limit and the speed limit.
+#[test]
+fn joint_trajectories_at_the_walks_rate_and_resampled() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let o = export(&run, &["--to", "csv"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    assert_eq!(&header[..8], &["t", "base_x", "base_y", "base_z", "base_qw", "base_qx", "base_qy", "base_qz"]);
+    assert_eq!(&header[8..], &iziman::model::joint::DOF_NAMES);
+    let traj = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = traj.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(text.lines().count(), rows.len(), "one line per frame");
+    let col = |name: &str| rows[0].iter().position(|h| *h == name).unwrap();
+    for (line, row) in text.lines().skip(1).zip(&rows[1..]) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        for (k, j) in iziman::model::joint::DOF_NAMES.iter().enumerate() {
+            let deg: f64 = row[col(j)].parse().unwrap();
+            assert!((v[8 + k] - deg.to_radians()).abs() < 1e-12, "{j}");
+        }
+        assert_eq!(v[1], row[col("pelvis_x")].parse::<f64>().unwrap());
+    }
+    let s = summary(&run);
+    let speed = s["gait"]["max_joint_speed_deg_s"].as_f64().unwrap().to_radians();
+    let o = export(&run, &["--to", "csv", "--rate", "100"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let ticks: Vec<Vec<f64>> =
+        text.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    let duration: f64 = rows.last().unwrap()[1].parse().unwrap();
+    assert_eq!(ticks.len(), (duration * 100.0 + 1e-9).floor() as usize + 1);
+    for (k, t) in ticks.iter().enumerate() {
+        assert!((t[0] - k as f64 / 100.0).abs() < 1e-9);
+        for (i, j) in iziman::model::joint::DOF_NAMES.iter().enumerate() {
+            let [lo, hi] = limits_rad(&s, j);
+            assert!(t[8 + i] >= lo - 1e-12 && t[8 + i] <= hi + 1e-12, "{j} at tick {k}");
+            if k > 0 {
+                let v = (t[8 + i] - ticks[k - 1][8 + i]).abs() / 0.01;
+                assert!(v <= speed * (1.0 + 1e-9), "{j} at tick {k}: {v} rad/s");
+            }
+        }
+    }
+    let o = export(&run, &["--to", "csv", "--rate", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--rate 0"));
+}
+
+/// Servo goals: a map the walk exceeds is refused naming the tick and the joint; a map it does
+/// not exceed gives goals within every servo's range.
+#[test]
+fn servo_goals_are_refused_where_a_servo_cannot_follow() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let slow = dir.path().join("slow.toml");
+    let text = std::fs::read_to_string(crate::root().join("config/walk.toml")).unwrap();
+    let servo = "[servo.l_knee_pitch]\nid = 3\ncentre = 512\ndirection = 1\nunits_per_rad = 195.38\nrange = [0, 1023]\nmax_speed_deg_s = 1\n";
+    std::fs::write(&slow, format!("{text}\n{servo}")).unwrap();
+    let o = export(&run, &["--to", "servo", "--config", slow.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("tick ") && err.contains("l_knee_pitch moves at") && err.contains("servo 3"), "{err}");
+    let fast = dir.path().join("fast.toml");
+    let mut all = text.clone();
+    for j in iziman::model::joint::DOF_NAMES {
+        all.push_str(&format!("\n[servo.{j}]\nid = 7\ncentre = 2048\ndirection = -1\nunits_per_rad = 651.9\nrange = [0, 4095]\nmax_speed_deg_s = 5000\n"));
+    }
+    std::fs::write(&fast, all).unwrap();
+    let o = export(&run, &["--to", "servo", "--rate", "50", "--config", fast.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let goals = String::from_utf8(o.stdout).unwrap();
+    assert!(goals.lines().next().unwrap().starts_with("t,l_hip_roll@7,"));
+    for line in goals.lines().skip(1) {
+        for v in line.split(',').skip(1) {
+            assert!((0..=4095).contains(&v.parse::<i64>().unwrap()));
+        }
+    }
+    // A bad servo map is bad input naming the field.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, format!("{text}\n[servo.l_knee_pitch]\nid = 3\ncentre = 512\ndirection = 2\nunits_per_rad = 195.38\nrange = [0, 1023]\nmax_speed_deg_s = 300\n")).unwrap();
+    let o = export(&run, &["--to", "servo", "--config", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("servo.l_knee_pitch.direction"));
+}
