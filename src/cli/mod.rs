@@ -39,6 +39,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use failure::Failure;
+use tools::ExportFormat;
 
 /// Statically stable biped gaits from cooperating particle swarms (IZIMAN).
 #[derive(Debug, Parser)]
@@ -131,15 +132,19 @@ pub enum Command {
     /// joint names, with the pelvis's position and orientation, at the walk's frame rate or
     /// `--rate` ticks per second. `--to servo`: goal positions per control tick for the
     /// configuration's `[servo]` map (AX-12 by default), refused naming the tick and the joint
-    /// where a servo cannot follow.
+    /// where a servo cannot follow. `--to mcap`: one MCAP file of ROS 2 messages (the URDF on
+    /// /robot_description, sensor_msgs/JointState on /joint_states, the pelvis on /tf, markers for
+    /// the COM, the ZMP, the support polygon and the footsteps on /markers), for Foxglove and
+    /// `ros2 bag`.
     ///
     /// Examples: iziman export runs/walk --to urdf --out walker.urdf;
+    /// iziman export runs/walk --to mcap --out walk.mcap;
     /// iziman export runs/walk --to csv --rate 100 --out joints.csv;
     /// iziman export runs/walk --to servo --rate 50 --config my-robot.toml
     Export {
         /// The run directory.
         dir: PathBuf,
-        /// What to write: urdf, mjcf, csv or servo.
+        /// What to write: urdf, mjcf, csv, servo or mcap.
         #[arg(long, value_name = "FORMAT")]
         to: ExportFormat,
         /// Where to write it (default: standard output).
@@ -267,19 +272,6 @@ pub enum Command {
     /// this executable).
     #[command(hide = true)]
     Agent(crate::runtime::host::AgentArgs),
-}
-
-/// The formats of `iziman export`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ExportFormat {
-    /// URDF robot description.
-    Urdf,
-    /// MuJoCo model.
-    Mjcf,
-    /// Joint trajectories, radians.
-    Csv,
-    /// Servo goal positions.
-    Servo,
 }
 
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the

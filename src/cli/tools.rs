@@ -126,13 +126,13 @@ pub(super) fn view(dir: &Path, out: Option<&Path>) -> Result<bool, Failure> {
 /// `iziman export DIR --to FORMAT [--out FILE] [--rate HZ] [--config FILE]`.
 pub(super) fn export(
     dir: &Path,
-    to: super::ExportFormat,
+    to: ExportFormat,
     out: Option<&Path>,
     rate: Option<f64>,
     config: Option<&Path>,
 ) -> Result<bool, Failure> {
-    use super::ExportFormat as F;
     use crate::export::joints::{JointTrajectory, servo_goals};
+    use ExportFormat as F;
     let input = |e: anyhow::Error| Failure::Input(e);
     let summary = crate::rundir::read_summary(dir).map_err(|e| input(e.into()))?;
     let walker = crate::rundir::walker_of(&summary).map_err(|e| input(e.into()))?;
@@ -144,6 +144,26 @@ pub(super) fn export(
             None => Ok(t),
         }
     };
+    if to == F::Mcap {
+        let Some(path) = out else {
+            return Err(input(anyhow::anyhow!("--to mcap writes a binary file: give it --out FILE")));
+        };
+        if rate.is_some() {
+            return Err(input(anyhow::anyhow!("invalid --rate: --to mcap writes the walk's own frames")));
+        }
+        let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
+        let urdf = crate::export::urdf::urdf(&walker, &crate::export::urdf::UrdfOptions::for_walker(&walker, speed));
+        let bytes = crate::tools::export::mcap_of(dir, &walker, &urdf).map_err(|e| match e {
+            crate::tools::export::McapExportError::Mcap(_) => Failure::Run(e.into()),
+            e => Failure::Input(e.into()),
+        })?;
+        let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        crate::rundir::write_atomic(parent, &name, &bytes)
+            .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
+        eprintln!("wrote {}", path.display());
+        return Ok(true);
+    }
     let text = match to {
         F::Urdf => {
             let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
@@ -158,6 +178,7 @@ pub(super) fn export(
             };
             servo_goals(&map, &trajectory()?).map_err(|e| input(e.into()))?
         }
+        F::Mcap => unreachable!("written above"),
     };
     match out {
         Some(path) => {
@@ -170,4 +191,19 @@ pub(super) fn export(
         None => out!("{text}"),
     }
     Ok(true)
+}
+
+/// The formats of `iziman export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// URDF robot description.
+    Urdf,
+    /// MuJoCo model.
+    Mjcf,
+    /// Joint trajectories, radians.
+    Csv,
+    /// Servo goal positions.
+    Servo,
+    /// ROS 2 messages in an MCAP file (needs --out).
+    Mcap,
 }

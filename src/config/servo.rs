@@ -57,7 +57,7 @@ impl Default for ServoMap {
 impl ServoMap {
     /// The default map with the configuration's `[servo.JOINT]` entries in place of its own,
     /// checked.
-    pub fn with(given: &std::collections::BTreeMap<String, Servo>) -> Result<Self, crate::config::ConfigError> {
+    pub fn with(given: &std::collections::BTreeMap<String, Servo>) -> Result<Self, crate::config::error::ConfigError> {
         let mut m = Self::default();
         for (k, v) in given {
             m.joints.insert(k.clone(), *v);
@@ -67,8 +67,8 @@ impl ServoMap {
     }
 
     /// Checks the map: every joint once, a direction of ±1, positive units and speed, a range.
-    pub fn validate(&self) -> Result<(), crate::config::ConfigError> {
-        let bad = |f: String, v: String, e: &str| crate::config::ConfigError::Invalid {
+    pub fn validate(&self) -> Result<(), crate::config::error::ConfigError> {
+        let bad = |f: String, v: String, e: &str| crate::config::error::ConfigError::Invalid {
             field: f,
             value: v,
             expected: e.into(),

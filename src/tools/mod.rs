@@ -5,6 +5,7 @@
 
 pub mod check;
 pub mod compare;
+pub mod export;
 pub mod human;
 pub mod inspect;
 pub mod plot;

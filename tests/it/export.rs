@@ -186,3 +186,148 @@ fn servo_goals_are_refused_where_a_servo_cannot_follow() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("servo.l_knee_pitch.direction"));
 }
+
+/// Reads a CDR JointState's names and positions (the layout `export::ros2` writes).
+fn joint_state(data: &[u8]) -> (Vec<String>, Vec<f64>) {
+    let body = &data[4..];
+    let mut at = 0usize;
+    let align = |at: &mut usize, n: usize| *at = at.div_ceil(n) * n;
+    let u32_ = |at: &mut usize| {
+        align(at, 4);
+        let v = u32::from_le_bytes(body[*at..*at + 4].try_into().unwrap());
+        *at += 4;
+        v
+    };
+    let string = |at: &mut usize| {
+        let n = u32_(at) as usize;
+        let s = String::from_utf8(body[*at..*at + n - 1].to_vec()).unwrap();
+        *at += n;
+        s
+    };
+    u32_(&mut at);
+    u32_(&mut at); // stamp
+    string(&mut at); // frame_id
+    let names: Vec<String> = (0..u32_(&mut at)).map(|_| string(&mut at)).collect();
+    let n = u32_(&mut at) as usize;
+    align(&mut at, 8);
+    let pos = (0..n).map(|k| f64::from_le_bytes(body[at + 8 * k..at + 8 * k + 8].try_into().unwrap())).collect();
+    (names, pos)
+}
+
+/// The MCAP reads back with the MCAP library in Rust and with the `mcap` and
+/// `mcap-ros2-support` packages from PyPI: every message decodes, a joint state, a transform
+/// and a marker array per frame, the joint values the trajectory's.
+#[test]
+fn the_mcap_reads_back_in_rust_and_python() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let file = dir.path().join("walk.mcap");
+    let o = export(&run, &["--to", "mcap", "--out", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let traj = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = traj.lines().map(|l| l.split(',').collect()).collect();
+    let frames = rows.len() - 1;
+    let col = |name: &str| rows[0].iter().position(|h| *h == name).unwrap();
+    let expected: Vec<Vec<f64>> = rows[1..]
+        .iter()
+        .map(|r| {
+            iziman::model::joint::DOF_NAMES.iter().map(|j| r[col(j)].parse::<f64>().unwrap().to_radians()).collect()
+        })
+        .collect();
+
+    let bytes = std::fs::read(&file).unwrap();
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    let mut states = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!((schema.encoding.as_str(), m.channel.message_encoding.as_str()), ("ros2msg", "cdr"));
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+        if m.channel.topic == "/joint_states" {
+            assert_eq!(schema.name, "sensor_msgs/msg/JointState");
+            states.push(joint_state(&m.data));
+        }
+    }
+    assert_eq!(counts["/robot_description"], 1);
+    for topic in ["/joint_states", "/tf", "/markers"] {
+        assert_eq!(counts[topic], frames, "{topic}");
+    }
+    for ((names, pos), want) in states.iter().zip(&expected) {
+        assert_eq!(names, &iziman::model::joint::DOF_NAMES.map(String::from).to_vec());
+        for (a, b) in pos.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    // The independent reader, from PyPI.
+    let python = iziman::tools::sim::engine().expect("a Python environment");
+    let has = std::process::Command::new(&python).args(["-c", "import mcap_ros2"]).output().unwrap();
+    if !has.status.success() {
+        let pip = std::process::Command::new(&python)
+            .args(["-m", "pip", "install", "-q", "--disable-pip-version-check", "mcap", "mcap-ros2-support"])
+            .output()
+            .unwrap();
+        assert!(pip.status.success(), "pip install mcap mcap-ros2-support: {}", String::from_utf8_lossy(&pip.stderr));
+    }
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+out = {"counts": {}, "positions": [], "markers": [], "tf": [], "description": 0}
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message, ros in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        out["counts"][channel.topic] = out["counts"].get(channel.topic, 0) + 1
+        if channel.topic == "/joint_states":
+            out["positions"].append(list(ros.position))
+        elif channel.topic == "/markers":
+            out["markers"].append(sorted(m.ns for m in ros.markers))
+        elif channel.topic == "/tf":
+            t = ros.transforms[0]
+            out["tf"].append([t.header.frame_id, t.child_frame_id, t.transform.translation.z, t.transform.rotation.w])
+        else:
+            out["description"] = len(ros.data)
+print(json.dumps(out))
+"#;
+    let o = std::process::Command::new(&python).args(["-c", script]).arg(&file).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for topic in ["/joint_states", "/tf", "/markers"] {
+        assert_eq!(v["counts"][topic].as_u64(), Some(frames as u64), "{topic}: {}", v["counts"]);
+    }
+    assert!(v["description"].as_u64().unwrap() > 1000, "the URDF is on /robot_description");
+    for (got, want) in v["positions"].as_array().unwrap().iter().zip(&expected) {
+        for (a, b) in got.as_array().unwrap().iter().zip(want) {
+            assert!((a.as_f64().unwrap() - b).abs() < 1e-12);
+        }
+    }
+    for m in v["markers"].as_array().unwrap() {
+        assert_eq!(m, &serde_json::json!(["com", "footsteps", "support", "zmp"]));
+    }
+    let pz = col("pelvis_z");
+    for (t, r) in v["tf"].as_array().unwrap().iter().zip(&rows[1..]) {
+        assert_eq!((t[0].as_str(), t[1].as_str()), (Some("world"), Some("pelvis")));
+        assert_eq!(t[2].as_f64(), Some(r[pz].parse::<f64>().unwrap()));
+        assert_eq!(t[3].as_f64(), Some(1.0));
+    }
+}
+
+/// The physics replay plays the exporter's own MJCF: the model `iziman sim` writes is, byte for
+/// byte, `iziman export --to mjcf`.
+#[test]
+fn the_physics_replay_uses_the_exported_mjcf() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let o = export(&run, &["--to", "mjcf"]);
+    assert!(o.status.success());
+    let exported = String::from_utf8(o.stdout).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_iziman"))
+        .args(["sim", run.to_str().unwrap(), "--json"])
+        .env("IZIMAN_SIM_KEEP", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let kept = err.lines().find_map(|l| l.strip_prefix("kept ")).unwrap_or_else(|| panic!("{err}"));
+    let model = std::fs::read_to_string(std::path::Path::new(kept).join("model.xml")).unwrap();
+    let _ = std::fs::remove_dir_all(kept);
+    assert_eq!(model, exported, "the replay's model differs from the exported MJCF");
+}
