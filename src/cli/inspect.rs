@@ -3,7 +3,6 @@
 use std::path::Path;
 
 use crate::cli::failure::Failure;
-use crate::rundir::write_atomic;
 use crate::tools::inspect::{self, InspectError};
 
 /// `iziman inspect DIR [--frame N [--joint J]] [--json] [--chrome FILE]`.
@@ -17,11 +16,7 @@ pub(super) fn inspect(
     let input = |e: InspectError| Failure::Input(e.into());
     if let Some(path) = chrome {
         let doc = inspect::chrome(dir).map_err(input)?;
-        let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "trace.json".into());
-        write_atomic(parent, &name, doc.to_string().as_bytes())
-            .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
-        eprintln!("wrote {}", path.display());
+        crate::cli::output::write_user_file(path, "trace.json", doc.to_string().as_bytes())?;
         return Ok(true);
     }
     if let (Some(n), Some(j)) = (frame, joint) {

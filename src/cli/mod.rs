@@ -13,6 +13,7 @@ macro_rules! out {
 
 mod failure;
 mod inspect;
+mod output;
 mod run;
 mod tools;
 

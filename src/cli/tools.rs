@@ -115,11 +115,7 @@ pub(super) fn config(path: &Path, overrides: &[String], schema: bool) -> Result<
 pub(super) fn view(dir: &Path, out: Option<&Path>) -> Result<bool, Failure> {
     let page = crate::tools::view::page(dir).map_err(|e| Failure::Input(e.into()))?;
     let target = out.map(Path::to_path_buf).unwrap_or_else(|| dir.join("view.html"));
-    let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = target.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "view.html".into());
-    crate::rundir::write_atomic(parent, &name, page.as_bytes())
-        .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", target.display()))))?;
-    eprintln!("wrote {}", target.display());
+    crate::cli::output::write_user_file(&target, "view.html", page.as_bytes())?;
     Ok(true)
 }
 
@@ -157,11 +153,7 @@ pub(super) fn export(
             crate::tools::export::McapExportError::Mcap(_) => Failure::Run(e.into()),
             e => Failure::Input(e.into()),
         })?;
-        let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-        crate::rundir::write_atomic(parent, &name, &bytes)
-            .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
-        eprintln!("wrote {}", path.display());
+        crate::cli::output::write_user_file(path, "walk.mcap", &bytes)?;
         return Ok(true);
     }
     let text = match to {
@@ -181,13 +173,7 @@ pub(super) fn export(
         F::Mcap => unreachable!("written above"),
     };
     match out {
-        Some(path) => {
-            let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-            let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-            crate::rundir::write_atomic(parent, &name, text.as_bytes())
-                .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", path.display()))))?;
-            eprintln!("wrote {}", path.display());
-        }
+        Some(path) => crate::cli::output::write_user_file(path, "export", text.as_bytes())?,
         None => out!("{text}"),
     }
     Ok(true)
