@@ -58,15 +58,58 @@ pub struct Body {
 /// Eq. 11 along one leg, top down: the leg's points for the given anatomical angles, with the
 /// hip at `hip` and a level, upright pelvis.
 pub fn leg_forward(w: &Walker, side: Side, hip: Vec3, a: &LegAngles) -> LegPoints {
+    leg_chain(w, side, a).at(hip)
+}
+
+/// One leg's segments as vectors from the joint above, for given angles: the trigonometry and the
+/// rotations of eq. 11, computed once and placed at any hip by [`LegChain::at`] (so a chain first
+/// solved from its ankle and then placed on the pelvis costs one set of rotations, not two).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegChain {
+    /// Hip to knee.
+    pub thigh: Vec3,
+    /// Knee to ankle.
+    pub shank: Vec3,
+    /// Ankle to heel.
+    pub heel: Vec3,
+    /// Ankle to toe.
+    pub toe: Vec3,
+    /// Rotation of the foot relative to the world.
+    pub foot_rotation: Rotation3<f64>,
+}
+
+impl LegChain {
+    /// The leg's points with its hip at `hip`.
+    pub fn at(&self, hip: Vec3) -> LegPoints {
+        let knee = hip + self.thigh;
+        let ankle = knee + self.shank;
+        LegPoints {
+            hip,
+            knee,
+            ankle,
+            heel: ankle + self.heel,
+            toe: ankle + self.toe,
+            foot_rotation: self.foot_rotation,
+        }
+    }
+
+    /// Hip to ankle, as [`hip_to_ankle`] gives it.
+    pub fn hip_to_ankle(&self) -> Vec3 {
+        Vec3::zeros() + self.thigh + self.shank
+    }
+}
+
+/// The segments of eq. 11 for these angles (see [`LegChain`]).
+pub fn leg_chain(w: &Walker, side: Side, a: &LegAngles) -> LegChain {
     let sg = side.sign();
     let thigh_rot = m_ft(sg * a.hip_roll) * m_sg(a.hip_pitch);
-    let knee = hip + thigh_rot * Vec3::new(0.0, 0.0, -w.thigh);
+    let thigh = thigh_rot * Vec3::new(0.0, 0.0, -w.thigh);
     let shank_rot = thigh_rot * m_sg(-a.knee);
-    let ankle = knee + shank_rot * Vec3::new(0.0, 0.0, -w.shank);
+    let shank = shank_rot * Vec3::new(0.0, 0.0, -w.shank);
     let foot_rotation = shank_rot * m_sg(a.ankle_pitch) * m_ft(sg * a.ankle_roll);
-    let heel = ankle + foot_rotation * Vec3::new(w.ankle_to_heel(), 0.0, -w.ankle_height);
-    let toe = ankle + foot_rotation * Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
-    LegPoints { hip, knee, ankle, heel, toe, foot_rotation }
+    let heel = foot_rotation * Vec3::new(w.ankle_to_heel(), 0.0, -w.ankle_height);
+    let toe = foot_rotation * Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
+    LegChain { thigh, shank, heel, toe, foot_rotation }
 }
 
 /// Heel and toe of a flat foot whose ankle is at `ankle`.
@@ -79,7 +122,7 @@ pub fn flat_foot(w: &Walker, ankle: Vec3) -> (Vec3, Vec3) {
 
 /// Offset from a hip to its ankle for the given angles.
 pub fn hip_to_ankle(w: &Walker, side: Side, a: &LegAngles) -> Vec3 {
-    leg_forward(w, side, Vec3::zeros(), a).ankle
+    leg_chain(w, side, a).hip_to_ankle()
 }
 
 /// Where the pelvis is relative to the hip of `side`.
@@ -137,7 +180,12 @@ pub fn segment_centres(w: &Walker, b: &Body) -> [(f64, Vec3); 7] {
 
 /// Builds the whole body from the pelvis position and both legs' angles, top down.
 pub fn body_from_pelvis(w: &Walker, pelvis: Vec3, pose: &Pose) -> Body {
-    let legs = Side::BOTH.map(|side| leg_forward(w, side, pelvis + hip_offset(w, side), &pose.leg(side)));
+    body_from_chains(w, pelvis, Side::BOTH.map(|side| leg_chain(w, side, &pose.leg(side))))
+}
+
+/// [`body_from_pelvis`] from the legs' chains already computed (left, right).
+pub fn body_from_chains(w: &Walker, pelvis: Vec3, chains: [LegChain; 2]) -> Body {
+    let legs = Side::BOTH.map(|side| chains[side.index()].at(pelvis + hip_offset(w, side)));
     Body { pelvis, neck: pelvis + Vec3::new(0.0, 0.0, w.hat), legs }
 }
 

@@ -19,8 +19,8 @@ use crate::model::coords::{Coords, knee_offset};
 use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
-    Body, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, hip_to_ankle, leg_forward, leg_inverse,
-    m_sg, segment_centres,
+    Body, LegPoints, body_from_chains, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, leg_chain, leg_forward,
+    leg_inverse, m_sg, segment_centres,
 };
 use crate::model::plan::{Plan, PlanError, PlanFrame};
 use crate::model::polygon::{P2, Polygon, contact_corners, sole_corners, support_polygon};
@@ -196,7 +196,7 @@ pub const OFF_PLAN: f64 = 0.03;
 /// move must not be hidden by); under the static rule [`evaluate`]'s fitness.
 pub fn search_fitness(m: &Model, t: &Task, candidate: &Coords) -> f64 {
     match (m.rule, &m.plan) {
-        (ComRule::Planned { gravity }, Ok(plan)) => evaluate_planned(m, t, candidate, (plan, gravity), false).fitness,
+        (ComRule::Planned { .. }, Ok(plan)) => planned_search_fitness(m, t, candidate, plan),
         _ => evaluate(m, t, candidate).fitness,
     }
 }
@@ -301,7 +301,7 @@ pub fn violation_place(v: &Violation, body: &Body) -> String {
 /// [`evaluate`] under a COM rule.
 pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> Evaluation {
     if let (ComRule::Planned { gravity }, Ok(plan)) = (rule, &m.plan) {
-        return evaluate_planned(m, t, candidate, (plan, gravity), true);
+        return evaluate_planned(m, t, candidate, (plan, gravity));
     }
     let Closed { pose, body, pelvis, residual, touchdown } = close_chain(m, t, candidate, true);
     let com = centre_of_mass(&m.walker, &body);
@@ -330,58 +330,32 @@ pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> 
 
 /// [`evaluate`] under the dynamic rule (see `docs/ALGORITHM.md`, "the planned walk"): the
 /// searched posture is scored by its distance from the plan's frame (the COM projection, the
-/// pelvis height, the swing ankle); with `project`, the COM particle then moves it onto the
+/// pelvis height, the swing ankle); the COM particle then moves it onto the
 /// plan — the pelvis so that the COM is the planned one to 1e-12 m, the swing ankle onto its
 /// planned point, both legs closed by inverse kinematics — and judges that posture: the ZMP of
 /// this frame (with the plan's next COM) and of the one before (with the committed history), the
 /// joint speeds and accelerations, and how far it had to be moved.
-fn evaluate_planned(
-    m: &Model,
-    t: &Task,
-    candidate: &Coords,
-    (plan, gravity): (&Plan, f64),
-    project: bool,
-) -> Evaluation {
+fn evaluate_planned(m: &Model, t: &Task, candidate: &Coords, (plan, gravity): (&Plan, f64)) -> Evaluation {
     let w = &m.walker;
     let pf = plan.frame(t.frame);
     let searched = close_chain(m, t, candidate, false);
-    let other = t.root.other().index();
-    let scale = 0.5 * w.foot_breadth;
-    let com0 = centre_of_mass(w, &searched.body);
-    let rounded = |e: f64| (e * e + SMOOTHING * SMOOTHING).sqrt();
-    let mut task = rounded(horizontal(&com0, &Vec3::new(pf.com[0], pf.com[1], 0.0)) / scale)
-        + rounded((searched.pelvis.z - pf.pelvis_z) / scale);
-    if let Some(g) = pf.swing {
-        task += rounded((searched.body.legs[other].ankle - g).norm() / scale);
-    }
-    let (pose, body, residual, projection) =
-        if project { onto_plan(m, t, pf, &searched) } else { (searched.pose, searched.body, searched.residual, 0.0) };
-    let com = if project { centre_of_mass(w, &body) } else { com0 };
+    let task = planned_task(m, t, pf, &searched);
+    let (pose, body, residual, projection) = onto_plan(m, t, pf, &searched);
+    let com = centre_of_mass(w, &body);
     let Judged { margin, root_margin, eq14, .. } = judge(m, t, &body, &com, ComRule::Static);
-    let mut motion = 0.0;
-    for j in 0..6 {
-        motion += (pose.q[j][0] - t.memory.q[j][0]).abs() + (pose.q[j][1] - t.memory.q[j][1]).abs();
+    let mut fitness = task + W_MOTION * motion(&pose, &t.memory);
+    let z = planned_zmp(m, t, plan, &body, &com, gravity);
+    let (first, mut excess) =
+        constraints(m, t, &pose, &body, (z.margin.min(z.stop_margin), VetoReason::ZmpOutside), residual);
+    let mut tally = Tally { first, excess: 0.0 };
+    accelerations(m, t, &pose, &mut tally);
+    let limit = OFF_PLAN * w.height;
+    if projection > limit {
+        let v = Violation { reason: VetoReason::OffPlan, joint: None, value: projection };
+        tally.flag(v, (projection - limit) / w.height);
     }
-    let mut fitness = task + W_MOTION * motion;
-    let (zmp, violation, excess) = if project {
-        let z = planned_zmp(m, t, plan, &body, &com, gravity);
-        let (first, mut excess) =
-            constraints(m, t, &pose, &body, (z.margin.min(z.stop_margin), VetoReason::ZmpOutside), residual);
-        let mut tally = Tally { first, excess: 0.0 };
-        accelerations(m, t, &pose, &mut tally);
-        let limit = OFF_PLAN * w.height;
-        if projection > limit {
-            let v = Violation { reason: VetoReason::OffPlan, joint: None, value: projection };
-            tally.flag(v, (projection - limit) / w.height);
-        }
-        excess += tally.excess;
-        (Some(z), tally.first, excess)
-    } else {
-        // The swarms' posture is judged where the projection does not change it: its limits, the
-        // ground, the feet, the closure.
-        let (v, e) = search_constraints(m, &pose, &searched.body, residual);
-        (None, v, e)
-    };
+    excess += tally.excess;
+    let violation = tally.first;
     if violation.is_some() {
         fitness += INFEASIBLE + excess;
     }
@@ -397,11 +371,50 @@ fn evaluate_planned(
         eq14,
         task,
         fitness,
-        zmp,
+        zmp: Some(z),
         violation,
         touchdown: pf.touchdown,
         projection,
     }
+}
+
+/// What a swarm minimises under the planned rule: the searched posture's distance from the plan's
+/// frame and its motion, with the constraints the projection does not change (its limits, the
+/// ground, the feet, the closure). The same sum as [`evaluate_planned`]'s fitness, without the
+/// projection, the margins and the ZMP a swarm's fitness does not read.
+fn planned_search_fitness(m: &Model, t: &Task, candidate: &Coords, plan: &Plan) -> f64 {
+    let pf = plan.frame(t.frame);
+    let searched = close_chain(m, t, candidate, false);
+    let task = planned_task(m, t, pf, &searched);
+    let mut fitness = task + W_MOTION * motion(&searched.pose, &t.memory);
+    let (violation, excess) = search_constraints(m, &searched.pose, &searched.body, searched.residual);
+    if violation.is_some() {
+        fitness += INFEASIBLE + excess;
+    }
+    if fitness.is_finite() { fitness } else { f64::MAX }
+}
+
+/// The planned rule's task term: how far the searched posture's COM, pelvis height and swing
+/// ankle are from the plan's frame (dimensionless, half a foot breadth as the unit).
+fn planned_task(m: &Model, t: &Task, pf: &PlanFrame, searched: &Closed) -> f64 {
+    let scale = 0.5 * m.walker.foot_breadth;
+    let com0 = centre_of_mass(&m.walker, &searched.body);
+    let rounded = |e: f64| (e * e + SMOOTHING * SMOOTHING).sqrt();
+    let mut task = rounded(horizontal(&com0, &Vec3::new(pf.com[0], pf.com[1], 0.0)) / scale)
+        + rounded((searched.pelvis.z - pf.pelvis_z) / scale);
+    if let Some(g) = pf.swing {
+        task += rounded((searched.body.legs[t.root.other().index()].ankle - g).norm() / scale);
+    }
+    task
+}
+
+/// How far a pose is from the committed one: the sum of every angle's change, rad.
+fn motion(pose: &Pose, memory: &Pose) -> f64 {
+    let mut motion = 0.0;
+    for j in 0..6 {
+        motion += (pose.q[j][0] - memory.q[j][0]).abs() + (pose.q[j][1] - memory.q[j][1]).abs();
+    }
+    motion
 }
 
 /// The COM particle's projection of a searched posture onto the plan's frame (see
@@ -634,7 +647,10 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
     let ra = candidate[JointId::new(root, Joint::Ankle).index()];
     let rk = candidate[JointId::new(root, Joint::Knee).index()][0];
     let mut root_leg = LegAngles::flat_from_hip(ra[0] + knee_offset(w, rk), -ra[1], rk);
-    let root_hip = t.root_ankle - hip_to_ankle(w, root, &root_leg);
+    // Each leg's rotations are computed once: the chain found here is placed on the pelvis below.
+    let chain = leg_chain(w, root, &root_leg);
+    let root_hip = t.root_ankle - chain.hip_to_ankle();
+    let mut root_chain = Some(chain);
     let mut pelvis = root_hip - hip_offset(w, root);
     let mut residual = 0.0;
     if t.phase == Phase::Double {
@@ -647,6 +663,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
             pelvis.z -= -(reach * reach - rxy2).sqrt() - r.z;
             let (a, res) = leg_inverse(w, root, pelvis + hip_offset(w, root), t.root_ankle);
             root_leg = a;
+            root_chain = None;
             residual += res;
         }
     }
@@ -654,6 +671,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
 
     let mut touchdown = false;
     let mut other_planted = None;
+    let mut other_chain = None;
     let other_leg = match t.phase {
         Phase::Double => {
             let (a, r) = leg_inverse(w, other, other_hip, t.other_ankle);
@@ -665,7 +683,8 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
             let h = candidate[JointId::new(other, Joint::Hip).index()];
             let k = candidate[JointId::new(other, Joint::Knee).index()][0];
             let a = LegAngles::flat_from_hip(h[0] + knee_offset(w, k), h[1], k);
-            let ankle = other_hip + hip_to_ankle(w, other, &a);
+            let chain = leg_chain(w, other, &a);
+            let ankle = other_hip + chain.hip_to_ankle();
             let near = horizontal(&ankle, &t.target) <= m.landing_xy;
             if landing && t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
                 let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
@@ -675,6 +694,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
                 other_planted = Some(down);
                 a2
             } else {
+                other_chain = Some(chain);
                 a
             }
         }
@@ -682,7 +702,11 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
     let mut pose = Pose::default();
     pose.set_leg(root, root_leg);
     pose.set_leg(other, other_leg);
-    let mut body = body_from_pelvis(w, pelvis, &pose);
+    let mut chains = [None; 2];
+    chains[root.index()] = root_chain;
+    chains[other.index()] = other_chain;
+    let chains = Side::BOTH.map(|s| chains[s.index()].unwrap_or_else(|| leg_chain(w, s, &pose.leg(s))));
+    let mut body = body_from_chains(w, pelvis, chains);
     planted(w, &mut body.legs[root.index()], t.root_ankle);
     if let Some(a) = other_planted {
         planted(w, &mut body.legs[other.index()], a);
