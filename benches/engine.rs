@@ -140,5 +140,16 @@ fn walk(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, posture, pso_core, walk);
+/// What every agent process does before it says hello: the configuration read and validated
+/// (the planned walk's postures checked against the limits), then its model (the plan) built.
+fn startup(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/walk.toml");
+    let mut g = c.benchmark_group("startup");
+    g.bench_function("load_config", |b| b.iter(|| config::load(black_box(&path)).unwrap()));
+    let cfg = config::load(&path).unwrap();
+    g.bench_function("model", |b| b.iter(|| black_box(&cfg).model()));
+    g.finish();
+}
+
+criterion_group!(benches, posture, pso_core, walk, startup);
 criterion_main!(benches);

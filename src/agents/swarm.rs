@@ -11,7 +11,7 @@ use crate::agents::{Agent, AgentError};
 use crate::config::SwarmParams;
 use crate::model::coords::{Coords, coords, coords_of};
 use crate::model::joint::{Joint, JointId, Pose};
-use crate::model::objective::{Model, Task, search_fitness};
+use crate::model::objective::{LegMemo, Model, Task, search_fitness_memo};
 use crate::protocol::{Msg, SearchReply, SearchRequest};
 use crate::search::pso::{Rng, Swarm, stream};
 
@@ -59,10 +59,11 @@ impl JointSwarm {
         id: JointId,
         context: Coords,
     ) -> impl FnMut(&[f64; 2]) -> f64 + 'a {
+        let mut memo = LegMemo::default();
         move |x: &[f64; 2]| {
             let mut c = context;
             c[id.index()] = *x;
-            search_fitness(model, task, &c)
+            search_fitness_memo(model, task, &c, &mut memo)
         }
     }
 

@@ -119,6 +119,8 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
                 restarts: o.restarts,
                 prefix: o.prefix,
                 walk_s: o.walk_s,
+                start_s: o.start_s,
+                stop_s: o.stop_s,
                 disabled_controllers: o.disabled_controllers,
                 dropped_messages: o.dropped,
             };

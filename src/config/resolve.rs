@@ -390,8 +390,7 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
     if st.model != StabilityModel::Planned {
         return Ok(());
     }
-    let model =
-        crate::model::objective::Model::new(walker.clone(), *gait, ComRule::Planned { gravity: st.gravity_m_s2 });
+    let model = crate::config::run::model_of(walker, gait, ComRule::Planned { gravity: st.gravity_m_s2 });
     match model.plan {
         Ok(_) => match crate::model::objective::plan_outside_limits(&model) {
             None => Ok(()),

@@ -79,7 +79,7 @@ pub struct RunConfig {
 impl RunConfig {
     /// The model every agent of this run builds: walker, gait and stability rule.
     pub fn model(&self) -> Model {
-        Model::new(self.walker.clone(), self.gait, self.stability.rule())
+        model_of(&self.walker, &self.gait, self.stability.rule())
     }
 
     /// Program and arguments of the stability agent.
@@ -104,4 +104,23 @@ impl StabilityConfig {
             StabilityModel::Planned => ComRule::Planned { gravity: self.gravity_m_s2 },
         }
     }
+}
+
+/// The model of a walker, gait and rule, built once per process: validating a configuration
+/// builds the plan, and every agent (and, in one process, every agent of the run) asks for the
+/// same model again. The last few models are kept, keyed by every input (compared exactly), so a
+/// configuration changed after it was resolved gets its own.
+pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
+    type Memo = Vec<(Walker, GaitParams, ComRule, Model)>;
+    static MEMO: std::sync::Mutex<Memo> = std::sync::Mutex::new(Vec::new());
+    let mut memo = MEMO.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((.., m)) = memo.iter().find(|(w, g, r, _)| w == walker && g == gait && *r == rule) {
+        return m.clone();
+    }
+    let m = Model::new(walker.clone(), *gait, rule);
+    if memo.len() >= 4 {
+        memo.remove(0);
+    }
+    memo.push((walker.clone(), *gait, rule, m.clone()));
+    m
 }

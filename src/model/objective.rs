@@ -19,8 +19,8 @@ use crate::model::coords::{Coords, knee_offset};
 use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
-    Body, LegPoints, body_from_chains, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, leg_chain, leg_forward,
-    leg_inverse, m_sg, segment_centres,
+    Body, LegChain, LegPoints, body_from_chains, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, leg_chain,
+    leg_forward, leg_inverse, m_sg, segment_centres,
 };
 use crate::model::plan::{Plan, PlanError, PlanFrame};
 use crate::model::polygon::{P2, Polygon, contact_corners, sole_corners, support_polygon};
@@ -195,9 +195,42 @@ pub const OFF_PLAN: f64 = 0.03;
 /// distance from the planned one, before the COM particle's projection (which a single swarm's
 /// move must not be hidden by); under the static rule [`evaluate`]'s fitness.
 pub fn search_fitness(m: &Model, t: &Task, candidate: &Coords) -> f64 {
+    search_fitness_memo(m, t, candidate, &mut LegMemo::default())
+}
+
+/// [`search_fitness`] for many candidates of one task, remembering each leg's closure: a swarm
+/// moves one joint, so the other leg (and, for a swing joint, the supporting one) is the same for
+/// every particle and is solved once. The memo is keyed by the exact bits of the leg's
+/// coordinates, so the values are those [`search_fitness`] gives; use one memo per task.
+pub fn search_fitness_memo(m: &Model, t: &Task, candidate: &Coords, memo: &mut LegMemo) -> f64 {
     match (m.rule, &m.plan) {
-        (ComRule::Planned { .. }, Ok(plan)) => planned_search_fitness(m, t, candidate, plan),
-        _ => evaluate(m, t, candidate).fitness,
+        (ComRule::Planned { .. }, Ok(plan)) => planned_search_fitness(m, t, candidate, plan, memo),
+        _ => evaluate_memo(m, t, candidate, m.rule, memo).fitness,
+    }
+}
+
+/// The legs [`search_fitness_memo`] has solved for one task: per leg, the coordinates' bits and
+/// the leg's angles, segments and hip-to-ankle offset.
+#[derive(Debug, Clone, Default)]
+pub struct LegMemo {
+    legs: [Option<([u64; 3], LegAngles, LegChain, Vec3)>; 2],
+}
+
+impl LegMemo {
+    /// The leg of `side` for coordinates `key` (`[axis pitch, roll, knee]`), solved with `solve`
+    /// the first time.
+    fn leg(&mut self, w: &Walker, side: Side, key: [f64; 3]) -> (LegAngles, LegChain, Vec3) {
+        let bits = key.map(f64::to_bits);
+        if let Some((k, a, c, d)) = self.legs[side.index()]
+            && k == bits
+        {
+            return (a, c, d);
+        }
+        let a = LegAngles::flat_from_hip(key[0] + knee_offset(w, key[2]), key[1], key[2]);
+        let c = leg_chain(w, side, &a);
+        let d = c.hip_to_ankle();
+        self.legs[side.index()] = Some((bits, a, c, d));
+        (a, c, d)
     }
 }
 
@@ -275,7 +308,7 @@ pub fn evaluate(m: &Model, t: &Task, candidate: &Coords) -> Evaluation {
 /// filled in), before the COM particle moves it onto the plan. What `inspect --joint` compares
 /// the committed posture with.
 pub fn searched_pose(m: &Model, t: &Task, candidate: &Coords) -> Pose {
-    close_chain(m, t, candidate, true).pose
+    close_chain(m, t, candidate, true, &mut LegMemo::default()).pose
 }
 
 /// Where a violation is: the joint it names, or for a sole below the ground the lowest sole
@@ -300,10 +333,14 @@ pub fn violation_place(v: &Violation, body: &Body) -> String {
 
 /// [`evaluate`] under a COM rule.
 pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> Evaluation {
+    evaluate_memo(m, t, candidate, rule, &mut LegMemo::default())
+}
+
+fn evaluate_memo(m: &Model, t: &Task, candidate: &Coords, rule: ComRule, memo: &mut LegMemo) -> Evaluation {
     if let (ComRule::Planned { gravity }, Ok(plan)) = (rule, &m.plan) {
         return evaluate_planned(m, t, candidate, (plan, gravity));
     }
-    let Closed { pose, body, pelvis, residual, touchdown } = close_chain(m, t, candidate, true);
+    let Closed { pose, body, pelvis, residual, touchdown } = close_chain(m, t, candidate, true, memo);
     let com = centre_of_mass(&m.walker, &body);
     let Judged { margin, root_margin, eq14, zmp } = judge(m, t, &body, &com, rule);
     let judged = match zmp {
@@ -311,14 +348,10 @@ pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> 
         Some(z) => (z.margin.min(z.stop_margin), VetoReason::ZmpOutside),
     };
     let (violation, excess) = constraints(m, t, &pose, &body, judged, residual);
-
-    let mut motion = 0.0;
-    for j in 0..6 {
-        motion += (pose.q[j][0] - t.memory.q[j][0]).abs() + (pose.q[j][1] - t.memory.q[j][1]).abs();
-    }
     let task = task_term(m, t, &body, &com, eq14, touchdown);
     let h = m.walker.height;
-    let mut fitness = task + W_HEIGHT * ((pelvis.z - m.stance_height) / (0.05 * h)).powi(2) + W_MOTION * motion;
+    let mut fitness =
+        task + W_HEIGHT * ((pelvis.z - m.stance_height) / (0.05 * h)).powi(2) + W_MOTION * motion(&pose, &t.memory);
     if violation.is_some() {
         fitness += INFEASIBLE + excess;
     }
@@ -338,7 +371,7 @@ pub fn evaluate_with(m: &Model, t: &Task, candidate: &Coords, rule: ComRule) -> 
 fn evaluate_planned(m: &Model, t: &Task, candidate: &Coords, (plan, gravity): (&Plan, f64)) -> Evaluation {
     let w = &m.walker;
     let pf = plan.frame(t.frame);
-    let searched = close_chain(m, t, candidate, false);
+    let searched = close_chain(m, t, candidate, false, &mut LegMemo::default());
     let task = planned_task(m, t, pf, &searched);
     let (pose, body, residual, projection) = onto_plan(m, t, pf, &searched);
     let com = centre_of_mass(w, &body);
@@ -382,9 +415,9 @@ fn evaluate_planned(m: &Model, t: &Task, candidate: &Coords, (plan, gravity): (&
 /// frame and its motion, with the constraints the projection does not change (its limits, the
 /// ground, the feet, the closure). The same sum as [`evaluate_planned`]'s fitness, without the
 /// projection, the margins and the ZMP a swarm's fitness does not read.
-fn planned_search_fitness(m: &Model, t: &Task, candidate: &Coords, plan: &Plan) -> f64 {
+fn planned_search_fitness(m: &Model, t: &Task, candidate: &Coords, plan: &Plan, memo: &mut LegMemo) -> f64 {
     let pf = plan.frame(t.frame);
-    let searched = close_chain(m, t, candidate, false);
+    let searched = close_chain(m, t, candidate, false, memo);
     let task = planned_task(m, t, pf, &searched);
     let mut fitness = task + W_MOTION * motion(&searched.pose, &t.memory);
     let (violation, excess) = search_constraints(m, &searched.pose, &searched.body, searched.residual);
@@ -640,16 +673,15 @@ struct Closed {
 }
 
 /// Closes the chain of a candidate (steps 1 and 2 of the module doc).
-fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed {
+fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mut LegMemo) -> Closed {
     let w = &m.walker;
     let root = t.root;
     let other = root.other();
     let ra = candidate[JointId::new(root, Joint::Ankle).index()];
     let rk = candidate[JointId::new(root, Joint::Knee).index()][0];
-    let mut root_leg = LegAngles::flat_from_hip(ra[0] + knee_offset(w, rk), -ra[1], rk);
     // Each leg's rotations are computed once: the chain found here is placed on the pelvis below.
-    let chain = leg_chain(w, root, &root_leg);
-    let root_hip = t.root_ankle - chain.hip_to_ankle();
+    let (mut root_leg, chain, to_ankle) = memo.leg(w, root, [ra[0], -ra[1], rk]);
+    let root_hip = t.root_ankle - to_ankle;
     let mut root_chain = Some(chain);
     let mut pelvis = root_hip - hip_offset(w, root);
     let mut residual = 0.0;
@@ -682,9 +714,8 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool) -> Closed
         Phase::Single => {
             let h = candidate[JointId::new(other, Joint::Hip).index()];
             let k = candidate[JointId::new(other, Joint::Knee).index()][0];
-            let a = LegAngles::flat_from_hip(h[0] + knee_offset(w, k), h[1], k);
-            let chain = leg_chain(w, other, &a);
-            let ankle = other_hip + chain.hip_to_ankle();
+            let (a, chain, to_ankle) = memo.leg(w, other, [h[0], h[1], k]);
+            let ankle = other_hip + to_ankle;
             let near = horizontal(&ankle, &t.target) <= m.landing_xy;
             if landing && t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
                 let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);

@@ -126,6 +126,12 @@ pub struct RunInfo {
     pub prefix: String,
     /// Seconds of the walk itself: `wall_s` less process start-up and stop.
     pub walk_s: f64,
+    /// Seconds before the walk: making the services, starting the processes, their hellos (0 in
+    /// one process).
+    pub start_s: f64,
+    /// Seconds after the walk: stopping and reaping every process, removing the run's files (0 in
+    /// one process).
+    pub stop_s: f64,
     /// Indices (in the configuration) of the controllers the supervisor disabled.
     pub disabled_controllers: Vec<usize>,
     /// Messages outside the hierarchy the launcher dropped.
@@ -142,6 +148,8 @@ impl RunInfo {
             restarts: 0,
             prefix: String::new(),
             walk_s: wall_s,
+            start_s: 0.0,
+            stop_s: 0.0,
             disabled_controllers: Vec::new(),
             dropped_messages: 0,
         }
@@ -182,6 +190,8 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "rounds": walk.stats.rounds,
         "wall_s": info.wall_s,
         "walk_s": info.walk_s,
+        "start_s": info.start_s,
+        "stop_s": info.stop_s,
         "frames_per_s": walk.frames.len() as f64 / info.walk_s.max(1e-9),
         "mode": info.mode,
         "processes": info.processes.iter().map(|p| json!({"role": p.role, "pid": p.pid, "peak_rss_kb": p.peak_rss_kb, "command": p.command})).collect::<Vec<_>>(),

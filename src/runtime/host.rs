@@ -76,8 +76,19 @@ pub fn role_name(cfg: &RunConfig, slot: usize) -> String {
 
 impl AgentArgs {
     /// The validated configuration, with the seed override applied.
+    /// Read once per process: the host, the agent and its role name all ask for it.
     pub fn run_config(&self) -> Result<RunConfig, config::ConfigError> {
-        let mut cfg = config::load_with(&self.config, &self.set)?;
+        type Loaded = (PathBuf, Vec<String>, RunConfig);
+        static LOADED: std::sync::Mutex<Option<Loaded>> = std::sync::Mutex::new(None);
+        let mut loaded = LOADED.lock().unwrap_or_else(|e| e.into_inner());
+        let mut cfg = match &*loaded {
+            Some((path, set, cfg)) if *path == self.config && *set == self.set => cfg.clone(),
+            _ => {
+                let cfg = config::load_with(&self.config, &self.set)?;
+                *loaded = Some((self.config.clone(), self.set.clone(), cfg.clone()));
+                cfg
+            }
+        };
         if let Some(s) = self.seed {
             cfg.seed = s;
         }

@@ -24,8 +24,9 @@ mod options;
 mod supervisor;
 
 use std::sync::Arc;
+use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use tokio::sync::mpsc;
 use tracing::info;
@@ -45,6 +46,7 @@ use supervisor::{Ports, SIGNAL_TICK, Supervisor};
 
 /// Runs a walk with every agent in its own process.
 pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
+    let clock = Clock::default();
     signals::install();
     // Whatever an agent program leaves behind (a script's background children) is re-parented to
     // the launcher rather than to init, so the sweep at the end finds and ends it.
@@ -67,17 +69,80 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
         info!(files = stale, "removed the files of earlier runs whose launcher died");
     }
     let prefix = opts.prefix.clone();
-    let result = rt.block_on(supervise(cfg, opts, &prefix)).map_err(|mut f| {
+    let result = rt.block_on(supervise(cfg, opts, &prefix, &clock)).map_err(|mut f| {
         f.prefix = prefix.clone();
         f
     });
     drop(rt);
     let removed = transport::cleanup_prefix(&prefix);
     info!(prefix, removed, "run files removed");
-    result
+    result.map(|mut o| {
+        o.start_s = clock.start_s();
+        o.stop_s = clock.stop_s();
+        clock.trace();
+        o
+    })
 }
 
-async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Result<LaunchOutcome, LaunchFailure> {
+/// When each part of a run began, for `summary.json` and the trace: where the time of a
+/// multi-process run goes besides the walk.
+#[derive(Debug)]
+struct Clock {
+    born: Instant,
+    services: OnceLock<Instant>,
+    spawned: OnceLock<Instant>,
+    walk_start: OnceLock<Instant>,
+    walk_end: OnceLock<Instant>,
+    reaped: OnceLock<Instant>,
+}
+
+impl Default for Clock {
+    fn default() -> Self {
+        let o = OnceLock::new;
+        Self { born: Instant::now(), services: o(), spawned: o(), walk_start: o(), walk_end: o(), reaped: o() }
+    }
+}
+
+impl Clock {
+    fn mark(at: &OnceLock<Instant>) {
+        let _ = at.set(Instant::now());
+    }
+
+    fn since(&self, at: &OnceLock<Instant>, from: Instant) -> f64 {
+        at.get().map_or(0.0, |t| t.saturating_duration_since(from).as_secs_f64())
+    }
+
+    fn start_s(&self) -> f64 {
+        self.since(&self.walk_start, self.born)
+    }
+
+    fn stop_s(&self) -> f64 {
+        self.walk_end.get().map_or(0.0, |t| t.elapsed().as_secs_f64())
+    }
+
+    fn trace(&self) {
+        let ms = |s: f64| (s * 1e4).round() / 10.0;
+        let after = |a: &OnceLock<Instant>, b: &OnceLock<Instant>| b.get().map_or(0.0, |b| ms(self.since(a, *b)));
+        info!(
+            services_ms = ms(self.since(&self.services, self.born)),
+            spawn_ms = after(&self.spawned, &self.services),
+            hellos_ms = after(&self.walk_start, &self.spawned),
+            walk_ms = after(&self.walk_end, &self.walk_start),
+            reap_ms = after(&self.reaped, &self.walk_end),
+            files_ms = self.reaped.get().map_or(0.0, |t| ms(t.elapsed().as_secs_f64())),
+            start_ms = ms(self.start_s()),
+            stop_ms = ms(self.stop_s()),
+            "where the run's time went"
+        );
+    }
+}
+
+async fn supervise(
+    cfg: &RunConfig,
+    opts: &LaunchOptions,
+    prefix: &str,
+    clock: &Clock,
+) -> Result<LaunchOutcome, LaunchFailure> {
     let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
     // The run's key, made here and handed to each agent on an inherited pipe; the launcher
     // creates every service before any agent starts (agents only open them).
@@ -92,14 +157,20 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
         Ok(x) => x,
         Err(e) => return Err(LaunchFailure { error: e.into(), journal: Vec::new(), prefix: prefix.into() }),
     };
+    Clock::mark(&clock.services);
     let mut children = Children::new(cfg, exit_tx, key);
     let mut bridge = WakeBridge::start(prefix);
     let mut sup = Supervisor::new(cfg, opts, prefix, &t, ports);
-    let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes).await;
+    let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes, &clock.spawned).await;
+    Clock::mark(&clock.walk_end);
+    if outcome.is_ok() {
+        let _ = clock.walk_start.set(sup.walk_start);
+    }
     let peak_rss_kb = children.peak_rss();
     stop_ladder(cfg, &mut sup.ports, &mut children, &mut exit_rx).await;
     sweep_orphans();
-    bridge.stop();
+    bridge.stop(&t);
+    Clock::mark(&clock.reaped);
     let (journal, walk_s, dropped) = (std::mem::take(&mut sup.journal), sup.walk_s, sup.dropped);
     drop(sup);
     drop(services);
@@ -124,6 +195,8 @@ async fn supervise(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str) -> Resul
                 restarts,
                 prefix: prefix.into(),
                 walk_s,
+                start_s: 0.0,
+                stop_s: 0.0,
                 disabled_controllers,
                 dropped,
             })
@@ -231,8 +304,13 @@ impl WakeBridge {
         Self { wakes, stop, thread }
     }
 
-    fn stop(self) {
+    /// Stops the bridge's thread: the flag, then a wake-up of its listener so that it sees the
+    /// flag now rather than at the end of its wait.
+    fn stop(self, t: &Transport) {
         self.stop.store(true, Ordering::Relaxed);
+        if let Ok(n) = t.notifier(LAUNCHER) {
+            let _ = n.notify();
+        }
         let _ = self.thread.join();
     }
 }

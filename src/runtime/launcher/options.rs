@@ -44,6 +44,10 @@ pub struct LaunchOutcome {
     pub prefix: String,
     /// Seconds from the coordinator's start to its last frame (no process start-up or stop).
     pub walk_s: f64,
+    /// Seconds from the launcher's start to the walk's: services, processes, hellos.
+    pub start_s: f64,
+    /// Seconds from the last frame to every process reaped and the run's files removed.
+    pub stop_s: f64,
     /// The controllers (by index in the configuration) the supervisor disabled: restarts used up,
     /// or no hello before the walk started.
     pub disabled_controllers: Vec<usize>,

@@ -2,6 +2,7 @@
 //! journal, serve the coordinator's requests (restart an agent, send a journal record), restart
 //! what exits or falls silent within the restart policy, and stop on Ctrl-C or SIGTERM.
 
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use tokio::sync::mpsc;
@@ -69,7 +70,8 @@ pub(super) struct Supervisor<'a> {
     total_restarts: u64,
     window: Duration,
     started: bool,
-    walk_start: Instant,
+    /// When the coordinator was started (meaningful once `started`).
+    pub walk_start: Instant,
     progress: Progress,
     /// Messages outside the hierarchy dropped.
     pub dropped: u64,
@@ -105,6 +107,7 @@ impl<'a> Supervisor<'a> {
         children: &mut Children,
         exit_rx: &mut mpsc::UnboundedReceiver<Exit>,
         wake_rx: &mut mpsc::UnboundedReceiver<()>,
+        spawned: &OnceLock<Instant>,
     ) -> Result<u64, LaunchError> {
         for i in 0..self.all.len() {
             if signals::interrupted() {
@@ -112,6 +115,7 @@ impl<'a> Supervisor<'a> {
             }
             children.spawn(self.cfg, self.opts, self.prefix, self.all[i])?;
         }
+        let _ = spawned.set(Instant::now());
         self.awaiting =
             (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout)).collect();
         // SIGINT and SIGTERM are counted by `signals` from the start of the run (none can be lost
