@@ -1,6 +1,6 @@
 //! The validated run configuration: SI units and radians, ready to drive a run.
 
-use crate::config::schema::{LaunchConfig, StabilityConfig, StabilityModel};
+use crate::config::schema::{LaunchConfig, Pinning, StabilityConfig, StabilityModel};
 use crate::model::gait::GaitParams;
 use crate::model::joint::JointMask;
 use crate::model::objective::{ComRule, Model};
@@ -76,7 +76,45 @@ pub struct RunConfig {
     pub servo: crate::config::servo::ServoMap,
 }
 
+/// Where a run's searches run (from `launch.pin` and the machine, [`RunConfig::placement`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    /// One core: every agent process pinned to it, one thread in one process.
+    OneCore,
+    /// One core per leg's swarms: two threads in one process.
+    Legs,
+    /// Processes where the kernel puts them; two threads in one process.
+    Kernel,
+}
+
+/// Under `launch.pin = "auto"`, the evaluations one swarm makes for one request (particles ×
+/// (iterations per round + 1)) from which the legs get a core each. Below it a stage's second
+/// request costs less than the wake-ups that would move it to the other core. Measured on the
+/// project's 2-core machine (BENCHMARKS.md, "Placement"): in one process a thread hands over in
+/// about a microsecond; across processes a wake-up on the other core costs about 70.
+pub const PARALLEL_REQUEST: [usize; 2] = [0, 0];
+
 impl RunConfig {
+    /// Evaluations of one swarm's request: its particles re-scored, then one per particle per
+    /// iteration of the round.
+    pub fn request_size(&self) -> usize {
+        self.swarm.particles * (self.swarm.iterations_per_round() + 1)
+    }
+
+    /// Where this run's searches go on a machine with `cores` usable cores, in one process
+    /// (`multi_process` false) or many.
+    pub fn placement(&self, cores: usize, multi_process: bool) -> Placement {
+        let two = cores >= 2;
+        match self.launch.pin {
+            Pinning::OneCore => Placement::OneCore,
+            Pinning::Legs if two => Placement::Legs,
+            Pinning::Legs => Placement::OneCore,
+            Pinning::None => Placement::Kernel,
+            Pinning::Auto if two && self.request_size() >= PARALLEL_REQUEST[multi_process as usize] => Placement::Legs,
+            Pinning::Auto => Placement::OneCore,
+        }
+    }
+
     /// The model every agent of this run builds: walker, gait and stability rule.
     pub fn model(&self) -> Model {
         model_of(&self.walker, &self.gait, self.stability.rule())

@@ -134,10 +134,15 @@ pub struct LaunchConfig {
     pub grace_ms: u64,
     /// How long every agent gets to say hello at start (or after a restart), ms.
     pub ready_timeout_ms: u64,
-    /// Where the agents run: `"one-core"` pins every agent to the core the launcher starts on
-    /// (the protocol asks one agent at a time, so nothing runs in parallel to lose, and a
-    /// same-core wake-up costs a few microseconds instead of about 70); `"none"` lets the kernel
-    /// place them.
+    /// Where the searches run. `"one-core"`: every agent process on the core the launcher starts
+    /// on (a same-core wake-up costs a few microseconds, one across cores about 70), and in one
+    /// process a single thread. `"legs"`: each leg's swarms on a core of their own (the
+    /// coordinator and the stability agent with the left leg's), so the two legs' chains search
+    /// at the same time; in one process, a second thread for the right leg's swarms. `"none"`:
+    /// the kernel places the processes (two threads in one process). `"auto"` (the default):
+    /// `"legs"` when there are two cores or more and a swarm's request is large enough for the
+    /// second core to pay for its wake-ups (`docs/ARCHITECTURE` of the runtime, BENCHMARKS.md),
+    /// else `"one-core"`. The walk is the same bytes in every placement.
     pub pin: Pinning,
     /// Program and arguments of the joint swarms.
     pub swarm: Vec<String>,
@@ -158,7 +163,7 @@ impl Default for LaunchConfig {
             restart_window_s: 60.0,
             grace_ms: 500,
             ready_timeout_ms: 10_000,
-            pin: Pinning::OneCore,
+            pin: Pinning::Auto,
             swarm: vec!["iziman-swarm".into()],
             stability: Vec::new(),
             coordinator: vec!["iziman-coordinator".into()],
@@ -171,8 +176,12 @@ impl Default for LaunchConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Pinning {
-    /// Every agent on the core the launcher started on.
+    /// `Legs` for large searches on two cores or more, else `OneCore`.
+    Auto,
+    /// Every agent on the core the launcher started on; one thread in one process.
     OneCore,
+    /// Each leg's swarms on a core of their own; two threads in one process.
+    Legs,
     /// Wherever the kernel puts them.
     None,
 }

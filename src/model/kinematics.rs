@@ -99,6 +99,19 @@ impl LegChain {
     }
 }
 
+/// [`leg_chain`] for a leg whose foot is flat by construction ([`LegAngles::flat_from_hip`]):
+/// the foot's rotation is then the identity (the ankle undoes the hip and knee exactly), so it is
+/// not composed from five rotations that would give it to rounding only.
+pub fn flat_leg_chain(w: &Walker, side: Side, a: &LegAngles) -> LegChain {
+    let sg = side.sign();
+    let thigh_rot = m_ft(sg * a.hip_roll) * m_sg(a.hip_pitch);
+    let thigh = thigh_rot * Vec3::new(0.0, 0.0, -w.thigh);
+    let shank = thigh_rot * (m_sg(-a.knee) * Vec3::new(0.0, 0.0, -w.shank));
+    let heel = Vec3::new(w.ankle_to_heel(), 0.0, -w.ankle_height);
+    let toe = Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
+    LegChain { thigh, shank, heel, toe, foot_rotation: Rotation3::identity() }
+}
+
 /// The segments of eq. 11 for these angles (see [`LegChain`]).
 pub fn leg_chain(w: &Walker, side: Side, a: &LegAngles) -> LegChain {
     let sg = side.sign();

@@ -19,8 +19,8 @@ use crate::model::coords::{Coords, knee_offset};
 use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
-    Body, LegChain, LegPoints, body_from_chains, body_from_pelvis, centre_of_mass, flat_foot, hip_offset, leg_chain,
-    leg_forward, leg_inverse, m_sg, segment_centres,
+    Body, LegChain, LegPoints, body_from_chains, body_from_pelvis, centre_of_mass, flat_foot, flat_leg_chain,
+    hip_offset, leg_forward, leg_inverse, m_sg, segment_centres,
 };
 use crate::model::plan::{Plan, PlanError, PlanFrame};
 use crate::model::polygon::{P2, Polygon, contact_corners, sole_corners, support_polygon};
@@ -159,6 +159,17 @@ impl Task {
         }
         v
     }
+
+    /// The searched joints of one exchange round, stage by stage: each leg's chain bottom to
+    /// top (the supporting leg's ankle then knee; the swinging leg's knee then hip), the two
+    /// chains side by side. The swarms of one stage search at the same time, each in the context
+    /// of the bests of the stages before; a stage's bests are merged before the next.
+    pub fn stages(&self) -> Vec<Vec<JointId>> {
+        let root = [JointId::new(self.root, Joint::Ankle), JointId::new(self.root, Joint::Knee)];
+        let s = self.root.other();
+        let swing = [JointId::new(s, Joint::Knee), JointId::new(s, Joint::Hip)];
+        (0..2).map(|k| if self.phase == Phase::Single { vec![root[k], swing[k]] } else { vec![root[k]] }).collect()
+    }
 }
 
 /// A constraint a candidate breaks: what the stability agent vetoes.
@@ -227,7 +238,7 @@ impl LegMemo {
             return (a, c, d);
         }
         let a = LegAngles::flat_from_hip(key[0] + knee_offset(w, key[2]), key[1], key[2]);
-        let c = leg_chain(w, side, &a);
+        let c = flat_leg_chain(w, side, &a);
         let d = c.hip_to_ankle();
         self.legs[side.index()] = Some((bits, a, c, d));
         (a, c, d)
@@ -736,7 +747,8 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
     let mut chains = [None; 2];
     chains[root.index()] = root_chain;
     chains[other.index()] = other_chain;
-    let chains = Side::BOTH.map(|s| chains[s.index()].unwrap_or_else(|| leg_chain(w, s, &pose.leg(s))));
+    // Every leg closed here has a flat foot (the supporting legs solved by inverse kinematics too).
+    let chains = Side::BOTH.map(|s| chains[s.index()].unwrap_or_else(|| flat_leg_chain(w, s, &pose.leg(s))));
     let mut body = body_from_chains(w, pelvis, chains);
     planted(w, &mut body.legs[root.index()], t.root_ankle);
     if let Some(a) = other_planted {

@@ -3,60 +3,139 @@
 //! with the same streams, as the multi-process runtime, hence the same bytes.
 
 use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 
 use crate::agents::coordinator::{Bus, BusError, Coordinator, WalkError};
 use crate::agents::registry::{self, builtin_controllers};
 use crate::agents::swarm::JointSwarm;
-use crate::agents::{Addr, Agent};
-use crate::config::RunConfig;
+use crate::agents::{Addr, Agent, AgentError};
+use crate::config::{Placement, RunConfig};
 use crate::model::joint::JointId;
 use crate::model::walk::{FrameRecord, Walk};
 use crate::protocol::{Msg, Record};
+use crate::runtime::helper::{Helper, SharedAgent};
 use crate::runtime::progress::Progress;
 use crate::runtime::signals;
 
-/// The six swarms, the stability agent and the controllers, called directly.
+/// The six swarms, the stability agent and the controllers, called directly; with a second
+/// thread ([`Helper`], under `launch.pin` "legs" or "none", or "auto" for large searches), the
+/// second swarm asked in a stage searches on it while this thread runs the first.
 pub struct LocalBus {
-    swarms: Vec<JointSwarm>,
+    swarms: Vec<Arc<Mutex<JointSwarm>>>,
     stability: Box<dyn Agent>,
     controllers: Vec<Box<dyn Agent>>,
     inbox: Vec<VecDeque<Msg>>,
     progress: Option<Progress>,
     frames: usize,
+    helper: Option<Helper>,
+    /// The swarm whose request the helper holds.
+    out: Option<usize>,
+    /// Searches sent and not yet run: they run on this thread when an answer is awaited.
+    deferred: VecDeque<(usize, Msg)>,
+    /// A failure of a deferred search, reported by the next call.
+    failed: Option<BusError>,
 }
 
 impl std::fmt::Debug for LocalBus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "LocalBus {{ controllers: {}, frames: {} }}", self.controllers.len(), self.frames)
+        write!(
+            f,
+            "LocalBus {{ controllers: {}, frames: {}, threads: {} }}",
+            self.controllers.len(),
+            self.frames,
+            1 + self.helper.is_some() as usize
+        )
     }
 }
 
 impl LocalBus {
-    /// The built-in agents of a run, with these controller agents (one per `[[controller]]`).
+    /// The built-in agents of a run, with these controller agents (one per `[[controller]]`),
+    /// on as many threads as the run's placement gives on this machine.
     pub fn new(cfg: &RunConfig, controllers: Vec<Box<dyn Agent>>) -> Self {
         let model = cfg.model();
+        let two = cfg.placement(usable_cores(), false) != Placement::OneCore;
         Self {
-            swarms: JointId::ALL.iter().map(|&j| JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed)).collect(),
+            swarms: JointId::ALL
+                .iter()
+                .map(|&j| Arc::new(Mutex::new(JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed))))
+                .collect(),
             stability: Box::new(registry::stability_agent(cfg)),
             inbox: (0..7 + controllers.len()).map(|_| VecDeque::new()).collect(),
             controllers,
             progress: None,
             frames: 0,
+            helper: if two { Helper::start() } else { None },
+            out: None,
+            deferred: VecDeque::new(),
+            failed: None,
+        }
+    }
+
+    /// Whether a second thread searches beside this one.
+    pub fn threads(&self) -> usize {
+        1 + self.helper.is_some() as usize
+    }
+
+    fn deliver(&mut self, to: usize, r: Result<Option<Msg>, AgentError>) {
+        match r {
+            Ok(Some(reply)) => self.inbox[to].push_back(reply),
+            Ok(None) => {}
+            Err(e) => {
+                let agent = Addr::Swarm(JointId::ALL[to]).name();
+                self.failed.get_or_insert(BusError::Agent { agent, message: e.to_string() });
+            }
+        }
+    }
+
+    /// Runs every deferred search here (while the helper runs its own), then collects the
+    /// helper's: afterwards every message sent has been handled, in the order sent to each agent.
+    fn settle(&mut self) -> Result<(), BusError> {
+        while let Some((i, msg)) = self.deferred.pop_front() {
+            let r = self.swarms[i].lock().unwrap_or_else(|e| e.into_inner()).handle(&msg);
+            self.deliver(i, r);
+        }
+        if let (Some(h), Some(i)) = (self.helper.as_mut(), self.out.take()) {
+            let r = h.take();
+            self.deliver(i, r);
+        }
+        match self.failed.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
         }
     }
 }
 
+/// The cores this process may run on.
+pub fn usable_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 impl Bus for LocalBus {
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
-        let agent: &mut dyn Agent = match to {
-            Addr::Swarm(j) => &mut self.swarms[j.index()],
-            Addr::Stability => self.stability.as_mut(),
+        if let (Addr::Swarm(j), Msg::Search(_)) = (to, msg) {
+            // The first search of a stage waits for its answer to be asked for; a second one
+            // goes to the helper at once.
+            let i = j.index();
+            match self.helper.as_mut() {
+                Some(h) if !self.deferred.is_empty() && !h.busy() && self.deferred.iter().all(|(k, _)| *k != i) => {
+                    let agent: SharedAgent = self.swarms[i].clone();
+                    h.give(agent, *msg);
+                    self.out = Some(i);
+                }
+                _ => self.deferred.push_back((i, *msg)),
+            }
+            return Ok(());
+        }
+        self.settle()?;
+        let r = match to {
+            Addr::Swarm(j) => self.swarms[j.index()].lock().unwrap_or_else(|e| e.into_inner()).handle(msg),
+            Addr::Stability => self.stability.handle(msg),
             Addr::Controller(i) => match self.controllers.get_mut(i as usize) {
-                Some(c) => c.as_mut(),
+                Some(c) => c.handle(msg),
                 None => return Err(BusError::Unavailable(to)),
             },
         };
-        match agent.handle(msg) {
+        match r {
             Ok(Some(reply)) => {
                 self.inbox[to.index()].push_back(reply);
                 Ok(())
@@ -78,6 +157,7 @@ impl Bus for LocalBus {
     }
 
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError> {
+        self.settle()?;
         while let Some(m) = self.inbox[from.index()].pop_front() {
             if accept(&m) {
                 return Ok(m);

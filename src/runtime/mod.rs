@@ -1,4 +1,4 @@
-//! Running the agents: in this process ([`local`]) or each in its own process over iceoryx2
+//! Running the agents: in this process ([`local`], with a second thread from [`helper`]) or each in its own process over iceoryx2
 //! shared memory ([`transport`], the only module that names iceoryx2), with the agent host loop
 //! ([`host`]), the agent binaries' `main` ([`entry`]), the coordinator's bus over the transport ([`process_bus`]), the launcher and
 //! supervisor ([`launcher`]), fault-injection support for the test agents ([`fault`]), traces
@@ -6,6 +6,7 @@
 
 pub mod entry;
 pub mod fault;
+pub mod helper;
 pub mod host;
 pub mod launcher;
 pub mod local;

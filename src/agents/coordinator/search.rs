@@ -7,9 +7,10 @@ use crate::agents::Addr;
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
 use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::{Coords, coords};
+use crate::model::joint::JointId;
 use crate::model::objective::{Evaluation, Task, evaluate, search_fitness};
 use crate::model::walk::FrameStats;
-use crate::protocol::{Msg, Proposal, SearchRequest, Verdict, decode_reason, digest};
+use crate::protocol::{Msg, Proposal, SearchReply, SearchRequest, Verdict, decode_reason, digest};
 
 impl Coordinator {
     /// Asks the stability agent to judge candidate `c` of this attempt.
@@ -71,8 +72,9 @@ impl Coordinator {
         Ok(eval)
     }
 
-    /// Searches one frame: the rounds of the hierarchy, each active swarm in turn improving its
-    /// joint in the context of the bests so far. Returns the assembled candidate.
+    /// Searches one frame: the rounds of the hierarchy, each stage of a round's swarms (one per
+    /// leg's chain, bottom to top: [`Task::stages`]) asked at once with the bests so far, their
+    /// bests merged before the next stage. Returns the assembled candidate.
     pub(super) fn search_frame(
         &mut self,
         bus: &mut dyn Bus,
@@ -84,55 +86,69 @@ impl Coordinator {
         let _span = tracing::debug_span!("search", frame = task.frame, attempt).entered();
         self.send_task(bus, task, attempt)?;
         let mut context = coords(&self.model.walker, &self.memory);
-        let active = task.active_joints();
+        let stages = task.stages();
         let mut by_round = Vec::with_capacity(self.params.rounds);
         // Where the search starts from: the memory particles in this frame's task.
         let start_fitness = search_fitness(&self.model, task, &context);
         for round in 0..self.params.rounds as u32 {
             let _r = tracing::debug_span!("round", round).entered();
             fs.rounds += 1;
-            for &j in &active {
-                let (frame, joint) = (task.frame, j.index() as u8);
-                let req = SearchRequest { frame, attempt, round, joint, reserved: [0; 3], context };
-                bus.send(Addr::Swarm(j), &Msg::Search(req))?;
-                let accept = move |m: &Msg| matches!(m, Msg::Reply(r) if r.frame == frame && r.attempt == attempt && r.round == round && r.joint == joint);
-                let reply = match bus.recv(Addr::Swarm(j), &accept)? {
-                    Msg::Reply(r) => r,
-                    other => {
-                        return Err(WalkError::Protocol {
-                            agent: Addr::Swarm(j).name(),
-                            message: format!("answered with {}", other.kind_name()),
-                        });
+            for stage in &stages {
+                // Every swarm of the stage gets the same context, so they may search at once (on
+                // other cores, or other threads); then their bests move up together.
+                for &j in stage {
+                    let (frame, joint) = (task.frame, j.index() as u8);
+                    let req = SearchRequest { frame, attempt, round, joint, reserved: [0; 3], context };
+                    bus.send(Addr::Swarm(j), &Msg::Search(req))?;
+                }
+                let mut next = context;
+                for &j in stage {
+                    let reply = self.search_reply(bus, task, (attempt, round), j)?;
+                    if !(reply.best.iter().all(|v| v.is_finite()) && reply.fitness.is_finite()) {
+                        // A broken best is not acted on: the joint keeps its context value, and
+                        // the stability agent judges the posture as usual.
+                        warn!(joint = j.name(), frame = task.frame, round, "a non-finite best was dropped");
+                        continue;
                     }
-                };
-                if !(reply.best.iter().all(|v| v.is_finite()) && reply.fitness.is_finite()) {
-                    // A broken best is not acted on: the joint keeps its context value, and the
-                    // stability agent judges the posture as usual.
-                    warn!(joint = j.name(), frame, round, "a non-finite best was dropped");
-                    continue;
+                    fs.iterations += reply.iterations as u64;
+                    fs.evaluations += reply.evaluations;
+                    next[j.index()] = reply.best;
+                    rms[j.index()] = reply.velocity_rms;
+                    debug!(
+                        joint = j.name(),
+                        round,
+                        fitness = reply.fitness,
+                        coords_deg = %format_args!("[{:.4}, {:.4}]", reply.best[0].to_degrees(), reply.best[1].to_degrees()),
+                        "best moves up the hierarchy"
+                    );
                 }
-                fs.iterations += reply.iterations as u64;
-                fs.evaluations += reply.evaluations;
-                context[j.index()] = reply.best;
-                rms[j.index()] = reply.velocity_rms;
-                debug!(
-                    joint = j.name(),
-                    round,
-                    fitness = reply.fitness,
-                    coords_deg = %format_args!("[{:.4}, {:.4}]", reply.best[0].to_degrees(), reply.best[1].to_degrees()),
-                    "best moves up the hierarchy"
-                );
-                // The last swarm of a round scored the whole assembled candidate.
-                if by_round.len() == round as usize {
-                    by_round.push(reply.fitness);
-                } else if let Some(last) = by_round.last_mut() {
-                    *last = reply.fitness;
-                }
+                context = next;
             }
+            // The round's assembled candidate, as the swarms score it.
+            by_round.push(search_fitness(&self.model, task, &context));
         }
         let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
         info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, "search converged");
         Ok(context)
+    }
+
+    /// The reply of swarm `j` to this round's request.
+    fn search_reply(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        (attempt, round): (u32, u32),
+        j: JointId,
+    ) -> Result<SearchReply, WalkError> {
+        let (frame, joint) = (task.frame, j.index() as u8);
+        let accept = move |m: &Msg| matches!(m, Msg::Reply(r) if r.frame == frame && r.attempt == attempt && r.round == round && r.joint == joint);
+        match bus.recv(Addr::Swarm(j), &accept)? {
+            Msg::Reply(r) => Ok(r),
+            other => Err(WalkError::Protocol {
+                agent: Addr::Swarm(j).name(),
+                message: format!("answered with {}", other.kind_name()),
+            }),
+        }
     }
 }
 

@@ -8,11 +8,12 @@ use tokio::sync::mpsc;
 use tracing::info;
 
 use crate::agents::registry::CLASSICAL;
-use crate::config::{Pinning, RunConfig};
-use crate::model::joint::JointId;
+use crate::config::{Placement, RunConfig};
+use crate::model::joint::{JointId, Side};
 use crate::rundir::AgentProcess;
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
+use crate::runtime::local::usable_cores;
 use crate::runtime::transport::{CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, RunKey};
 
 /// A child process exited: its slot and which start of that slot it was.
@@ -23,8 +24,12 @@ pub(super) struct Exit {
 
 /// The agent processes of a run, by slot.
 pub(super) struct Children {
-    /// The core every agent is pinned to, if any.
-    cpu: Option<usize>,
+    /// By slot: the core its agent is pinned to, if any (`launch.pin` and the machine).
+    cpus: Vec<Option<usize>>,
+    /// Whether a process started now is pinned at once: once the walk runs (a restart). Before
+    /// it, agents start wherever the kernel puts them, so their start-ups use every core, and
+    /// are pinned together when the last one is ready ([`Children::pin_all`]).
+    pin_at_spawn: bool,
     /// By slot (the launcher's own slot stays empty).
     pub pids: Vec<Option<u32>>,
     /// The process descriptor of each slot's current process, if the kernel gives one.
@@ -39,6 +44,28 @@ pub(super) struct Children {
     pub started: Vec<AgentProcess>,
     /// The run's key, written into each agent's key pipe.
     key: RunKey,
+}
+
+/// Pins process `pid` (0: this one) to `cpu`. Async-signal-safe (called between fork and exec).
+fn pin(pid: i32, cpu: usize) {
+    // SAFETY: a zeroed cpu_set_t is the empty set; sched_setaffinity reads it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+/// A core of this process's affinity other than `cpu`, the lowest.
+fn other_core(cpu: usize) -> Option<usize> {
+    // SAFETY: sched_getaffinity fills the set it is given.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return None;
+        }
+        (0..libc::CPU_SETSIZE as usize).find(|&c| c != cpu && libc::CPU_ISSET(c, &set))
+    }
 }
 
 /// A pipe holding the run's key, its read end for an agent to inherit.
@@ -117,16 +144,27 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
 }
 
 impl Children {
-    /// No process yet; every agent will be pinned to the launcher's core under `Pinning::OneCore`.
+    /// No process yet. Under the one-core placement every agent will run on the launcher's core;
+    /// under the legs placement the right leg's swarms on a second core of the launcher's, the
+    /// rest on its own.
     pub fn new(cfg: &RunConfig, exits: mpsc::UnboundedSender<Exit>, key: RunKey) -> Self {
-        let cpu = match cfg.launch.pin {
-            // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
-            Pinning::OneCore => usize::try_from(unsafe { libc::sched_getcpu() }).ok(),
-            Pinning::None => None,
-        };
         let n = CONTROLLERS + cfg.controllers.len();
+        let placement = cfg.placement(usable_cores(), true);
+        // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
+        let here = usize::try_from(unsafe { libc::sched_getcpu() }).ok();
+        let other = here.and_then(other_core);
+        let cpus = (0..n)
+            .map(|slot| match placement {
+                Placement::OneCore => here,
+                Placement::Kernel => None,
+                Placement::Legs if slot < 6 && JointId::ALL[slot].side == Side::Right => other.or(here),
+                Placement::Legs => here,
+            })
+            .collect();
+        info!(placement = ?placement, request_size = cfg.request_size(), "agent placement");
         Self {
-            cpu,
+            cpus,
+            pin_at_spawn: false,
             pids: vec![None; n],
             pidfds: (0..n).map(|_| None).collect(),
             generation: vec![0; n],
@@ -185,6 +223,17 @@ impl Children {
         }
     }
 
+    /// Pins every agent to its core (when the last hello is in: the start-ups ran on every core);
+    /// agents started from now on are pinned as they start.
+    pub fn pin_all(&mut self) {
+        self.pin_at_spawn = true;
+        for (slot, pid) in self.pids.iter().enumerate() {
+            if let (Some(pid), Some(cpu)) = (pid, self.cpus[slot]) {
+                pin(*pid as i32, cpu);
+            }
+        }
+    }
+
     /// Peak resident memory (kB) of every agent still alive, read before it goes.
     pub fn peak_rss(&self) -> BTreeMap<u32, u64> {
         self.pids.iter().flatten().filter_map(|&pid| Some((pid, peak_rss(pid)?))).collect()
@@ -204,14 +253,13 @@ impl Children {
         let pipe = key_pipe(&self.key).map_err(spawn_error)?;
         let mut cmd = tokio::process::Command::new(&program);
         cmd.args(&args).stdin(std::process::Stdio::null()).env(KEY_FD_ENV, KEY_FD.to_string()).kill_on_drop(true);
-        let (cpu, launcher, key_fd) = (self.cpu, std::process::id(), pipe.as_raw_fd());
+        let cpu = if self.pin_at_spawn { self.cpus[slot] } else { None };
+        let (launcher, key_fd) = (std::process::id(), pipe.as_raw_fd());
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
                 if let Some(cpu) = cpu {
-                    let mut set: libc::cpu_set_t = std::mem::zeroed();
-                    libc::CPU_SET(cpu, &mut set);
-                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                    pin(0, cpu);
                 }
                 // Its own process group: a Ctrl-C at the terminal reaches the launcher only, which
                 // then stops the agents in order. The parent-death signal kills the agent if the

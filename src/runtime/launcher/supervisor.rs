@@ -159,7 +159,7 @@ impl<'a> Supervisor<'a> {
                     (false, Some(_)) => self.disable(children, slot, "it did not say hello before the walk")?,
                     (true, _) => self.restart(children, slot, "it did not say hello in time")?,
                 }
-                self.start_when_ready()?;
+                self.start_when_ready(children)?;
             }
         }
         Ok(())
@@ -207,10 +207,11 @@ impl<'a> Supervisor<'a> {
         Ok(())
     }
 
-    /// Starts the walk once no agent's hello is awaited.
-    fn start_when_ready(&mut self) -> Result<(), LaunchError> {
+    /// Starts the walk once no agent's hello is awaited, the agents pinned to their cores first.
+    fn start_when_ready(&mut self, children: &mut Children) -> Result<(), LaunchError> {
         if !self.started && self.awaiting.iter().all(Option::is_none) {
             self.started = true;
+            children.pin_all();
             info!("every agent is ready; starting the walk");
             self.walk_start = Instant::now();
             self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
@@ -247,7 +248,7 @@ impl<'a> Supervisor<'a> {
     /// A control message from `slot`; `Some(restarts)` on the coordinator's `Done`.
     fn control(&mut self, children: &mut Children, slot: usize, c: &Control) -> Result<Option<u64>, LaunchError> {
         match c.kind() {
-            Ok(ControlKind::Hello) => self.hello(slot)?,
+            Ok(ControlKind::Hello) => self.hello(children, slot)?,
             Ok(ControlKind::Restart) if slot == COORDINATOR => {
                 let agent = c.agent as usize;
                 let known = agent < COORDINATOR || self.all.contains(&agent);
@@ -285,7 +286,7 @@ impl<'a> Supervisor<'a> {
     /// An agent's hello: when the last one arrives the walk starts; a restarted coordinator is
     /// started with the journal to replay; any other restarted agent is announced to the
     /// coordinator.
-    fn hello(&mut self, slot: usize) -> Result<(), LaunchError> {
+    fn hello(&mut self, children: &mut Children, slot: usize) -> Result<(), LaunchError> {
         // Only a process this launcher started (or restarted) and has not heard from says hello:
         // another one (an agent reopening its ports) would make the coordinator search a frame
         // again without spending any restart budget.
@@ -295,7 +296,7 @@ impl<'a> Supervisor<'a> {
         }
         self.awaiting[slot] = None;
         if !self.started {
-            self.start_when_ready()?;
+            self.start_when_ready(children)?;
         } else if slot == COORDINATOR {
             let n = self.journal.len() as u64;
             self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, n)))?;
