@@ -224,8 +224,11 @@ pub fn search_fitness_memo(m: &Model, t: &Task, candidate: &Coords, memo: &mut L
 /// the leg's angles, segments and hip-to-ankle offset.
 #[derive(Debug, Clone, Default)]
 pub struct LegMemo {
-    legs: [Option<([u64; 3], LegAngles, LegChain, Vec3)>; 2],
+    legs: [Option<SolvedLeg>; 2],
 }
+
+/// One leg [`LegMemo`] holds: its coordinates' bits, angles, segments and hip-to-ankle offset.
+type SolvedLeg = ([u64; 3], LegAngles, LegChain, Vec3);
 
 impl LegMemo {
     /// The leg of `side` for coordinates `key` (`[axis pitch, roll, knee]`), solved with `solve`

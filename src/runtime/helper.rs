@@ -86,7 +86,7 @@ impl Helper {
         let mut spins = 0u32;
         while self.slot.state.load(Ordering::SeqCst) != DONE {
             spins = spins.wrapping_add(1);
-            if spins % 1024 == 0 && start.elapsed() > SPIN {
+            if spins.is_multiple_of(1024) && start.elapsed() > SPIN {
                 // The helper was descheduled (a busy machine): give the core away meanwhile.
                 std::thread::yield_now();
             } else {
@@ -124,7 +124,7 @@ fn serve(slot: &Slot) {
                 _ => {}
             }
             spins = spins.wrapping_add(1);
-            if spins % 256 == 0 && since.elapsed() > SPIN {
+            if spins.is_multiple_of(256) && since.elapsed() > SPIN {
                 slot.parked.store(true, Ordering::SeqCst);
                 if slot.state.load(Ordering::SeqCst) == IDLE || slot.state.load(Ordering::SeqCst) == DONE {
                     std::thread::park_timeout(Duration::from_millis(100));
