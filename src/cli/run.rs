@@ -11,7 +11,7 @@ use crate::config::{self, RunConfig};
 use crate::model::walk::{FrameRecord, Walk, steps_of};
 use crate::rundir::{RunInfo, min_zmp_margin, trajectory_csv, write_incomplete, write_run};
 use crate::runtime::launcher::{self, LaunchError, LaunchOptions};
-use crate::runtime::local::run_in_process_with;
+use crate::runtime::local::{run_in_process_with, usable_cores};
 use crate::runtime::progress::Progress;
 use crate::runtime::signals;
 use crate::runtime::trace::{self, TraceGuard};
@@ -82,7 +82,8 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
                 Failure::Run(anyhow::Error::new(u.error).context("the walk failed"))
             }
         })?;
-        (walk, RunInfo::in_process(start.elapsed().as_secs_f64()))
+        let placement = cfg.placement(usable_cores(), false).name();
+        (walk, RunInfo { placement, ..RunInfo::in_process(start.elapsed().as_secs_f64()) })
     } else {
         run_processes(a, &cfg, start)?
     };
@@ -119,6 +120,7 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
                 restarts: o.restarts,
                 prefix: o.prefix,
                 walk_s: o.walk_s,
+                placement: cfg.placement(usable_cores(), true).name(),
                 start_s: o.start_s,
                 stop_s: o.stop_s,
                 disabled_controllers: o.disabled_controllers,

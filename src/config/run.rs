@@ -87,10 +87,21 @@ pub enum Placement {
     Kernel,
 }
 
+impl Placement {
+    /// Its name in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Placement::OneCore => "one-core",
+            Placement::Legs => "legs",
+            Placement::Kernel => "kernel",
+        }
+    }
+}
+
 /// Under `launch.pin = "auto"`, the evaluations one swarm makes for one request (particles ×
 /// (iterations per round + 1)) from which the legs get a core each. Below it a stage's second
 /// request costs less than the wake-ups that would move it to the other core. Measured on the
-/// project's 2-core machine (BENCHMARKS.md, "Placement"): in one process a thread hands over in
+/// project's 2-core machine (BENCHMARKS.md, "Both cores"): in one process a thread hands over in
 /// about a microsecond; across processes a wake-up on the other core costs about 70.
 pub const PARALLEL_REQUEST: [usize; 2] = [0, 0];
 
@@ -161,4 +172,32 @@ pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
     }
     memo.push((walker.clone(), *gait, rule, m.clone()));
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(pin: &str, particles: usize) -> RunConfig {
+        let text = format!(
+            "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[swarm]\nparticles = {particles}\n[launch]\npin = \"{pin}\"\n"
+        );
+        crate::config::parse(&text, "t").unwrap()
+    }
+
+    #[test]
+    fn the_placement_follows_the_pin_and_the_machine() {
+        for multi in [false, true] {
+            assert_eq!(with("one-core", 300).placement(2, multi), Placement::OneCore);
+            assert_eq!(with("legs", 5).placement(2, multi), Placement::Legs);
+            assert_eq!(with("legs", 300).placement(1, multi), Placement::OneCore, "one core has no second leg");
+            assert_eq!(with("none", 5).placement(1, multi), Placement::Kernel);
+            assert_eq!(with("auto", 300).placement(1, multi), Placement::OneCore);
+            let big = with("auto", 300);
+            assert!(big.request_size() >= PARALLEL_REQUEST[multi as usize]);
+            assert_eq!(big.placement(2, multi), Placement::Legs);
+            assert_eq!(big.placement(64, multi), Placement::Legs);
+        }
+        assert_eq!(with("auto", 20).request_size(), 20 * (5 + 1), "20 iterations in 4 rounds, plus the re-scoring");
+    }
 }

@@ -109,6 +109,8 @@ pub struct AgentProcess {
     pub peak_rss_kb: Option<u64>,
     /// The program and the arguments it was started with.
     pub command: String,
+    /// The core it was pinned to (`launch.pin`), `None` where the kernel placed it.
+    pub cpu: Option<usize>,
 }
 
 /// Where the run came from and what it cost, for `summary.json`.
@@ -126,6 +128,9 @@ pub struct RunInfo {
     pub prefix: String,
     /// Seconds of the walk itself: `wall_s` less process start-up and stop.
     pub walk_s: f64,
+    /// Where the searches ran: `"one-core"`, `"legs"` (a core, or a thread, per leg's swarms) or
+    /// `"kernel"`.
+    pub placement: &'static str,
     /// Seconds before the walk: making the services, starting the processes, their hellos (0 in
     /// one process).
     pub start_s: f64,
@@ -148,6 +153,7 @@ impl RunInfo {
             restarts: 0,
             prefix: String::new(),
             walk_s: wall_s,
+            placement: "one-core",
             start_s: 0.0,
             stop_s: 0.0,
             disabled_controllers: Vec::new(),
@@ -190,11 +196,12 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "rounds": walk.stats.rounds,
         "wall_s": info.wall_s,
         "walk_s": info.walk_s,
+        "placement": info.placement,
         "start_s": info.start_s,
         "stop_s": info.stop_s,
         "frames_per_s": walk.frames.len() as f64 / info.walk_s.max(1e-9),
         "mode": info.mode,
-        "processes": info.processes.iter().map(|p| json!({"role": p.role, "pid": p.pid, "peak_rss_kb": p.peak_rss_kb, "command": p.command})).collect::<Vec<_>>(),
+        "processes": info.processes.iter().map(|p| json!({"role": p.role, "pid": p.pid, "peak_rss_kb": p.peak_rss_kb, "command": p.command, "cpu": p.cpu})).collect::<Vec<_>>(),
         "restarts": info.restarts,
         "prefix": info.prefix,
         "stability": {

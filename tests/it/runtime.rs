@@ -147,6 +147,63 @@ fn eight_processes_write_the_bytes_of_one() {
     }
 }
 
+/// One process or many, one core, a core per leg or the kernel's choice: the same bytes; and
+/// the placement asked for is the one the summary reports, each leg's swarms on its own core
+/// under "legs" when the machine has two.
+#[test]
+fn every_placement_writes_the_same_bytes() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for (name, particles) in [("walk", "20"), ("walk", "60"), ("paper", "20")] {
+        let cfg = root().join(format!("config/{name}.toml"));
+        let mut first: Option<(String, Vec<u8>)> = None;
+        for pin in ["one-core", "legs", "none", "auto"] {
+            for mode in ["--in-process", "--multi-process"] {
+                let out = dir.path().join(format!("{name}-{particles}-{pin}{mode}"));
+                let pin_set = format!("launch.pin=\"{pin}\"");
+                let p_set = format!("swarm.particles={particles}");
+                let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-plots"];
+                args.extend(["--set", &pin_set, "--set", &p_set, "--set", "gait.steps=3"]);
+                if mode == "--in-process" {
+                    args.push(mode);
+                }
+                let o = iziman(&args);
+                assert!(o.status.success(), "{name} {pin} {mode}: {}", String::from_utf8_lossy(&o.stderr));
+                let bytes = trajectory(&out);
+                let label = format!("{name} ({particles} particles) pin {pin} {mode}");
+                match &first {
+                    None => first = Some((label.clone(), bytes)),
+                    Some((l, b)) => assert!(*b == bytes, "{label} differs from {l}"),
+                }
+                let s = summary(&out);
+                let expected = match pin {
+                    "one-core" => "one-core",
+                    "none" => "kernel",
+                    _ if cores >= 2 => "legs",
+                    _ => "one-core",
+                };
+                assert_eq!(s["placement"], expected, "{label}");
+                if mode == "--multi-process" {
+                    assert!(s["start_s"].as_f64().unwrap() > 0.0 && s["stop_s"].as_f64().unwrap() > 0.0, "{label}");
+                    let cpu = |role: &str| {
+                        s["processes"].as_array().unwrap().iter().find(|p| p["role"] == role).unwrap()["cpu"].clone()
+                    };
+                    if expected == "legs" {
+                        for j in ["hip", "knee", "ankle"] {
+                            assert_ne!(cpu(&format!("swarm-l_{j}")), cpu(&format!("swarm-r_{j}")), "{label}: {j}");
+                            assert_eq!(cpu(&format!("swarm-l_{j}")), cpu("coordinator"), "{label}: {j}");
+                        }
+                    }
+                    if expected == "kernel" {
+                        assert!(cpu("coordinator").is_null(), "{label}");
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn killing_any_agent_mid_walk_changes_nothing_but_the_restart_count() {
     let _g = serial();

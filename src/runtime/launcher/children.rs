@@ -290,7 +290,13 @@ impl Children {
         self.alive += 1;
         let command =
             std::iter::once(program.display().to_string()).chain(args.iter().cloned()).collect::<Vec<_>>().join(" ");
-        self.started.push(AgentProcess { role: role_name(cfg, slot), pid, peak_rss_kb: None, command });
+        self.started.push(AgentProcess {
+            role: role_name(cfg, slot),
+            pid,
+            peak_rss_kb: None,
+            command,
+            cpu: self.cpus[slot],
+        });
         let (tx, generation) = (self.exits.clone(), self.generation[slot]);
         tokio::spawn(async move {
             let _ = child.wait().await;
