@@ -99,11 +99,12 @@ impl Placement {
 }
 
 /// Under `launch.pin = "auto"`, the evaluations one swarm makes for one request (particles ×
-/// (iterations per round + 1)) from which the legs get a core each. Below it a stage's second
-/// request costs less than the wake-ups that would move it to the other core. Measured on the
-/// project's 2-core machine (BENCHMARKS.md, "Both cores"): in one process a thread hands over in
-/// about a microsecond; across processes a wake-up on the other core costs about 70.
-pub const PARALLEL_REQUEST: [usize; 2] = [0, 0];
+/// (iterations per round + 1)) from which the legs get a core each, in one process and across
+/// processes. Measured on the project's 2-core machine (BENCHMARKS.md, "Both cores"): across
+/// processes a core per leg was faster from 4 particles up (the second core pays for its
+/// wake-ups even at the smallest searches); in one process a second thread gained nothing at 10
+/// particles (60 evaluations per request) and about 15 % at 20 (120).
+pub const PARALLEL_REQUEST: [usize; 2] = [100, 0];
 
 impl RunConfig {
     /// Evaluations of one swarm's request: its particles re-scored, then one per particle per
@@ -199,5 +200,8 @@ mod tests {
             assert_eq!(big.placement(64, multi), Placement::Legs);
         }
         assert_eq!(with("auto", 20).request_size(), 20 * (5 + 1), "20 iterations in 4 rounds, plus the re-scoring");
+        // A small search stays on one thread in one process; across processes a core per leg pays.
+        assert_eq!(with("auto", 10).placement(2, false), Placement::OneCore);
+        assert_eq!(with("auto", 10).placement(2, true), Placement::Legs);
     }
 }
