@@ -3,7 +3,11 @@
 //! - `joint_swarm_iteration`: one PSO iteration of one joint swarm on the gait objective;
 //! - `pso_core/*`: the PSO core alone, 30-D, 30 particles, 30,000 evaluations, against a plain
 //!   global-best loop written without the core (the reference the issue names);
-//! - `default_walk`: the whole default walk in one process (frames per second = frames / time).
+//! - `planned_search_fitness`, `planned_evaluation`: the same under the planned rule of the default
+//!   walk (`config/walk.toml`): a swarm's score of one particle, the stability agent's judgement;
+//! - `default_walk`: whole walks in one process (frames per second = frames / time): the paper's,
+//!   and the default walk on one thread and on the automatic placement (two threads on two cores);
+//! - `startup`: what every agent process does before its hello (configuration, model).
 
 use std::hint::black_box;
 use std::path::Path;
@@ -11,17 +15,22 @@ use std::path::Path;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use iziman::config;
 use iziman::model::coords::{Coords, coords};
-use iziman::model::objective::{Model, Task, evaluate};
+use iziman::model::objective::{LegMemo, Model, Task, evaluate, search_fitness_memo};
 use iziman::search::pso::{PsoParams, PsoVariant, Swarm, Topology, functions, minimise, stream};
 use rand::RngExt;
 
-fn default_config() -> config::RunConfig {
-    config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/paper.toml")).expect("config/paper.toml")
+fn load(name: &str) -> config::RunConfig {
+    config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("config/{name}.toml"))).expect(name)
 }
 
-/// A mid-swing frame of the default walk, as the swarms see it.
-fn mid_swing() -> (Model, Task, Coords) {
-    let cfg = default_config();
+/// The paper's walk (`config/paper.toml`, static rule), the PSO benches' objective since the start.
+fn default_config() -> config::RunConfig {
+    load("paper")
+}
+
+/// A mid-swing frame of a walk, as the swarms see it.
+fn mid_swing(cfg: &config::RunConfig) -> (Model, Task, Coords) {
+    let cfg = cfg.clone();
     let walk = iziman::runtime::local::run_in_process(&cfg).expect("walk");
     let model = cfg.model();
     let i = walk.frames.iter().position(|f| f.step == 3 && f.phase == iziman::model::gait::Phase::Single).unwrap() + 5;
@@ -53,10 +62,25 @@ fn mid_swing() -> (Model, Task, Coords) {
 }
 
 fn posture(c: &mut Criterion) {
-    let (model, task, context) = mid_swing();
+    let (model, task, context) = mid_swing(&default_config());
     c.bench_function("posture_evaluation", |b| {
         b.iter(|| evaluate(black_box(&model), black_box(&task), black_box(&context)))
     });
+    // The default walk's (planned rule): what a swarm scores per particle (its leg memo warm, as
+    // in a search: one joint moves), and what the stability agent judges (projection, ZMP).
+    let (pm, pt, pc) = mid_swing(&load("walk"));
+    let hip = iziman::model::joint::JointId::new(pt.root.other(), iziman::model::joint::Joint::Hip);
+    let mut memo = LegMemo::default();
+    let mut k = 0u64;
+    c.bench_function("planned_search_fitness", |b| {
+        b.iter(|| {
+            k += 1;
+            let mut cc = pc;
+            cc[hip.index()][0] += 1e-9 * (k % 64) as f64;
+            search_fitness_memo(black_box(&pm), black_box(&pt), black_box(&cc), &mut memo)
+        })
+    });
+    c.bench_function("planned_evaluation", |b| b.iter(|| evaluate(black_box(&pm), black_box(&pt), black_box(&pc))));
     let joint = iziman::model::joint::JointId::new(task.root.other(), iziman::model::joint::Joint::Hip);
     let mut rng = stream(1, 1);
     let mut swarm = Swarm::<2>::new(20, PsoParams::default());
@@ -131,12 +155,17 @@ fn pso_core(c: &mut Criterion) {
 }
 
 fn walk(c: &mut Criterion) {
-    let cfg = default_config();
-    let frames = iziman::runtime::local::run_in_process(&cfg).unwrap().frames.len() as u64;
     let mut g = c.benchmark_group("default_walk");
     g.sample_size(10);
-    g.throughput(Throughput::Elements(frames));
-    g.bench_function("in_process", |b| b.iter(|| iziman::runtime::local::run_in_process(black_box(&cfg)).unwrap()));
+    for (name, pin) in [("paper", "auto"), ("walk", "one-core"), ("walk", "auto")] {
+        let mut cfg = load(name);
+        cfg.launch.pin = if pin == "auto" { config::Pinning::Auto } else { config::Pinning::OneCore };
+        let frames = iziman::runtime::local::run_in_process(&cfg).unwrap().frames.len() as u64;
+        g.throughput(Throughput::Elements(frames));
+        g.bench_function(format!("in_process/{name}/{pin}"), |b| {
+            b.iter(|| iziman::runtime::local::run_in_process(black_box(&cfg)).unwrap())
+        });
+    }
     g.finish();
 }
 

@@ -160,16 +160,19 @@ impl AgentPorts {
     pub fn open(prefix: &str, slot: usize) -> Result<Self, TransportError> {
         let _ = orphaned();
         let t = Transport::new(prefix, slot, &slot_name(slot))?;
-        // A dead predecessor in this slot leaves its ports behind; free them first.
-        t.cleanup_dead();
-        let mut p = Self {
-            inbox: t.own_inlet()?,
-            out: t.own_outlet()?,
-            coordinator: t.notifier(COORDINATOR)?,
-            launcher: t.notifier(LAUNCHER)?,
-            wake: t.wakeup()?,
-            t,
+        let open = |t: &Transport| -> Result<_, TransportError> {
+            Ok((t.own_inlet()?, t.own_outlet()?, t.notifier(COORDINATOR)?, t.notifier(LAUNCHER)?, t.wakeup()?))
         };
+        // A dead predecessor in this slot (a restart) may still hold its ports: then they are
+        // freed and opened again. A first start has none, and skips the scan of every node.
+        let (inbox, out, coordinator, launcher, wake) = match open(&t) {
+            Ok(ports) => ports,
+            Err(_) => {
+                t.cleanup_dead();
+                open(&t)?
+            }
+        };
+        let mut p = Self { inbox, out, coordinator, launcher, wake, t };
         let seq = p.t.next_seq();
         let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
         publish(&p.out, &[&p.launcher], slot, seq, &hello)?;

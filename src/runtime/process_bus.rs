@@ -52,16 +52,34 @@ pub const FLOOD_LIMIT: usize = 256;
 impl ProcessBus {
     fn open(prefix: &str, cfg: &RunConfig) -> Result<Self, TransportError> {
         let t = Transport::new(prefix, COORDINATOR, "coordinator")?;
-        t.cleanup_dead();
         let n = cfg.controllers.len();
         let slots: Vec<usize> = (0..7).chain(CONTROLLERS..CONTROLLERS + n).collect();
+        type Opened = (Vec<Outlet>, Vec<Inlet>, Inlet, Pub, Waker, Wakeup);
+        let open = |t: &Transport| -> Result<Opened, TransportError> {
+            Ok((
+                slots.iter().map(|&s| t.outlet(s)).collect::<Result<_, _>>()?,
+                slots.iter().map(|&s| t.inlet(s)).collect::<Result<_, _>>()?,
+                t.own_inlet()?,
+                t.own_outlet()?,
+                t.notifier(LAUNCHER)?,
+                t.wakeup()?,
+            ))
+        };
+        // As every agent: a dead predecessor's ports are freed only if they are in the way.
+        let (to, from, control, out, launcher, wake) = match open(&t) {
+            Ok(ports) => ports,
+            Err(_) => {
+                t.cleanup_dead();
+                open(&t)?
+            }
+        };
         let mut bus = Self {
-            to: slots.iter().map(|&s| t.outlet(s)).collect::<Result<_, _>>()?,
-            from: slots.iter().map(|&s| t.inlet(s)).collect::<Result<_, _>>()?,
-            control: t.own_inlet()?,
-            out: t.own_outlet()?,
-            launcher: t.notifier(LAUNCHER)?,
-            wake: t.wakeup()?,
+            to,
+            from,
+            control,
+            out,
+            launcher,
+            wake,
             deadline: Duration::from_millis(cfg.launch.deadline_ms),
             controller_deadline: cfg.controllers.iter().map(|c| Duration::from_millis(c.deadline_ms)).collect(),
             down: vec![false; n],

@@ -28,21 +28,29 @@ pub(super) struct Ports {
 }
 
 impl Ports {
-    /// An outlet to and an inlet from every agent slot of the run.
+    /// An inlet from every agent slot of the run (before any agent starts, so that no hello is
+    /// missed); the outlets come with [`Ports::open_outlets`].
     pub fn open(t: &Transport, cfg: &RunConfig) -> Result<Self, TransportError> {
         let mut ports = Ports { to: Vec::new(), from: Vec::new(), seq: 0 };
         for slot in 0..CONTROLLERS + cfg.controllers.len() {
-            let live = slot != LAUNCHER;
-            ports.to.push(if live { Some(t.outlet(slot)?) } else { None });
-            ports.from.push(if live { Some(t.inlet(slot)?) } else { None });
+            ports.from.push(if slot != LAUNCHER { Some(t.inlet(slot)?) } else { None });
         }
         Ok(ports)
+    }
+
+    /// An outlet to every agent slot: opened while the agents start (nothing is sent to them
+    /// before they are all ready).
+    pub fn open_outlets(&mut self, t: &Transport) -> Result<(), TransportError> {
+        for slot in 0..self.from.len() {
+            self.to.push(if slot != LAUNCHER { Some(t.outlet(slot)?) } else { None });
+        }
+        Ok(())
     }
 
     /// Sends `msg` to `slot` and wakes it.
     pub fn send(&mut self, slot: usize, msg: &Msg) -> Result<(), TransportError> {
         self.seq += 1;
-        match &self.to[slot] {
+        match self.to.get(slot).and_then(Option::as_ref) {
             Some(o) => o.send(LAUNCHER, self.seq, msg),
             None => Ok(()),
         }
@@ -116,6 +124,7 @@ impl<'a> Supervisor<'a> {
             children.spawn(self.cfg, self.opts, self.prefix, self.all[i])?;
         }
         let _ = spawned.set(Instant::now());
+        self.ports.open_outlets(self.t)?;
         self.awaiting =
             (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout)).collect();
         // SIGINT and SIGTERM are counted by `signals` from the start of the run (none can be lost
