@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # End-to-end benchmark (BENCHMARKS.md): frames per second of the default walk in one process and
-# in eight (pinned to one core, and placed by the kernel), then the cost per frame as particles
+# in eight (on one core, and placed by the kernel), then the cost per frame as particles
 # per swarm and iterations per frame grow. Every figure is the median of RUNS runs, all in this
 # one invocation, so compare them as ratios.
 set -euo pipefail
@@ -52,27 +52,27 @@ read -r f3 s3 _ < <(median "$(with pin none)")
 python3 -c "
 one, pinned, free = 1/$s1, 1/$s2, 1/$s3
 print(f'| in-process | {one:.0f} | 1.00 |')
-print(f'| 8 processes, one core (default) | {pinned:.0f} | {pinned/one:.2f} |')
+print(f'| 8 processes, one core | {pinned:.0f} | {pinned/one:.2f} |')
 print(f'| 8 processes, placed by the kernel | {free:.0f} | {free/one:.2f} |')"
 
-echo "## tracing at the default level (median of $runs; 8 processes, one core)"
+echo "## tracing at the default level (median of $runs; 8 processes, automatic placement)"
 read -r _ s_on _ < <(median config/paper.toml --trace info)
 read -r _ s_off _ < <(median config/paper.toml --trace off)
 python3 -c "print(f'| --trace info (default) | {1/$s_on:.0f} fps | --trace off | {1/$s_off:.0f} fps | cost {($s_on/$s_off - 1)*100:+.1f} % |')"
 
-echo "## cost per frame against particles per swarm (iterations 20, 8 processes, one core)"
+echo "## cost per frame against particles per swarm (iterations 20, 8 processes, automatic placement)"
 for p in 10 30 100 300 1000; do
   read -r f s e < <(RUNS=$(( p >= 300 ? 1 : runs )) median "$(with particles "$p")")
   printf '| %s | %s | %.3f ms | %.0f | %.2f µs |\n' "$p" "$f" "$(python3 -c "print($s*1e3)")" "$e" "$(python3 -c "print($s*1e6/$e)")"
 done
 
-echo "## cost per frame against iterations per frame (particles 20, 8 processes, one core)"
+echo "## cost per frame against iterations per frame (particles 20, 8 processes, automatic placement)"
 for it in 20 40 80 160; do
   read -r f s e < <(median "$(with iterations "$it")")
   printf '| %s | %s | %.3f ms | %.0f | %.2f µs |\n' "$it" "$f" "$(python3 -c "print($s*1e3)")" "$e" "$(python3 -c "print($s*1e6/$e)")"
 done
 
-echo "## controllers: cost per frame with arbitration (median of $runs; processes on one core)"
+echo "## controllers: cost per frame with arbitration (median of $runs; 8 to 11 processes, automatic placement)"
 read -r fw sw _ < <(median config/paper.toml)
 read -r fc sc _ < <(median config/classical.toml)
 cargo build --release --quiet --workspace

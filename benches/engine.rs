@@ -174,9 +174,13 @@ fn walk(c: &mut Criterion) {
 fn startup(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/walk.toml");
     let mut g = c.benchmark_group("startup");
-    g.bench_function("load_config", |b| b.iter(|| config::load(black_box(&path)).unwrap()));
+    // The process's model is built once and kept (`config::run::model_of`): after the first
+    // load, reading the file again costs the parse and the checks only.
+    g.bench_function("load_config_again", |b| b.iter(|| config::load(black_box(&path)).unwrap()));
     let cfg = config::load(&path).unwrap();
-    g.bench_function("model", |b| b.iter(|| black_box(&cfg).model()));
+    g.bench_function("model_build", |b| {
+        b.iter(|| Model::new(black_box(cfg.walker.clone()), cfg.gait, cfg.stability.rule()))
+    });
     g.finish();
 }
 
