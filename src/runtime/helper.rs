@@ -146,3 +146,52 @@ fn serve(slot: &Slot) {
         slot.state.store(DONE, Ordering::SeqCst);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::protocol::{Control, ControlKind};
+
+    /// Answers a control message with its value plus one; panics on value 13.
+    struct Echo {
+        seen: Vec<u64>,
+    }
+
+    impl Agent for Echo {
+        fn handle(&mut self, msg: &Msg) -> Result<Option<Msg>, AgentError> {
+            let Msg::Control(c) = msg else { return Ok(None) };
+            assert!(c.value != 13, "unlucky");
+            self.seen.push(c.value);
+            Ok(Some(Msg::Control(Control::new(ControlKind::Done, c.agent, c.value + 1))))
+        }
+    }
+
+    fn ask(h: &mut Helper, agent: &SharedAgent, value: u64) -> Outcome {
+        h.give(agent.clone(), Msg::Control(Control::new(ControlKind::Hello, 0, value)));
+        assert!(h.busy());
+        h.take()
+    }
+
+    #[test]
+    fn jobs_come_back_in_order_and_a_panic_is_an_error_not_a_hang() {
+        let mut h = Helper::start().expect("a thread");
+        let echo = Arc::new(Mutex::new(Echo { seen: Vec::new() }));
+        let agent: SharedAgent = echo.clone();
+        for v in 100..300 {
+            match ask(&mut h, &agent, v) {
+                Ok(Some(Msg::Control(c))) => assert_eq!(c.value, v + 1),
+                other => panic!("job {v}: {other:?}"),
+            }
+            if v == 200 {
+                // Long enough for the helper to park: it is woken by the next job.
+                std::thread::sleep(SPIN * 4);
+            }
+        }
+        assert_eq!(echo.lock().unwrap().seen, (100..300).collect::<Vec<_>>());
+        let err = ask(&mut h, &agent, 13).unwrap_err();
+        assert!(err.to_string().contains("panic"), "{err}");
+        // The helper goes on after a panic.
+        assert!(matches!(ask(&mut h, &agent, 14), Ok(Some(_))));
+        drop(h);
+    }
+}
