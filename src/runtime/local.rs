@@ -116,6 +116,10 @@ impl Bus for LocalBus {
             // The first search of a stage waits for its answer to be asked for; a second one
             // goes to the helper at once.
             let i = j.index();
+            if self.out == Some(i) {
+                // The helper still runs this swarm's last request: its answer comes first.
+                self.settle()?;
+            }
             match self.helper.as_mut() {
                 Some(h) if !self.deferred.is_empty() && !h.busy() && self.deferred.iter().all(|(k, _)| *k != i) => {
                     let agent: SharedAgent = self.swarms[i].clone();
