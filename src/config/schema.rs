@@ -141,7 +141,7 @@ pub struct LaunchConfig {
     /// at the same time; in one process, a second thread for the right leg's swarms. `"none"`:
     /// the kernel places the processes (two threads in one process). `"auto"` (the default):
     /// `"legs"` when there are two cores or more and a swarm's request is large enough for the
-    /// second core to pay for its wake-ups (`docs/ARCHITECTURE` of the runtime, BENCHMARKS.md),
+    /// second core to pay for its wake-ups (ARCHITECTURE.md, "Two legs, two cores"; BENCHMARKS.md),
     /// else `"one-core"`. The walk is the same bytes in every placement.
     pub pin: Pinning,
     /// Program and arguments of the joint swarms.
