@@ -151,13 +151,9 @@ impl Task {
     /// root leg ankle then knee, along the swinging leg knee then hip. The others are derived by
     /// closure.
     pub fn active_joints(&self) -> Vec<JointId> {
-        let mut v = vec![JointId::new(self.root, Joint::Ankle), JointId::new(self.root, Joint::Knee)];
-        if self.phase == Phase::Single {
-            let s = self.root.other();
-            v.push(JointId::new(s, Joint::Knee));
-            v.push(JointId::new(s, Joint::Hip));
-        }
-        v
+        // The chains of [`Task::stages`], one after the other.
+        let stages = self.stages();
+        stages.iter().map(|s| s[0]).chain(stages.iter().filter_map(|s| s.get(1).copied())).collect()
     }
 
     /// The searched joints of one exchange round, stage by stage: each leg's chain bottom to
@@ -231,8 +227,8 @@ pub struct LegMemo {
 type SolvedLeg = ([u64; 3], LegAngles, LegChain, Vec3);
 
 impl LegMemo {
-    /// The leg of `side` for coordinates `key` (`[axis pitch, roll, knee]`), solved with `solve`
-    /// the first time.
+    /// The leg of `side` for coordinates `key` (`[axis pitch, roll, knee]`), solved the first
+    /// time these exact coordinates are asked for.
     fn leg(&mut self, w: &Walker, side: Side, key: [f64; 3]) -> (LegAngles, LegChain, Vec3) {
         let bits = key.map(f64::to_bits);
         if let Some((k, a, c, d)) = self.legs[side.index()]
@@ -427,8 +423,8 @@ fn evaluate_planned(m: &Model, t: &Task, candidate: &Coords, (plan, gravity): (&
 
 /// What a swarm minimises under the planned rule: the searched posture's distance from the plan's
 /// frame and its motion, with the constraints the projection does not change (its limits, the
-/// ground, the feet, the closure). The same sum as [`evaluate_planned`]'s fitness, without the
-/// projection, the margins and the ZMP a swarm's fitness does not read.
+/// ground, the feet, the closure) — the searched posture before the COM particle projects it, so
+/// no projection, margins or ZMP ([`evaluate_planned`] judges the projected one).
 fn planned_search_fitness(m: &Model, t: &Task, candidate: &Coords, plan: &Plan, memo: &mut LegMemo) -> f64 {
     let pf = plan.frame(t.frame);
     let searched = close_chain(m, t, candidate, false, memo);

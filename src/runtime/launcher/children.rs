@@ -229,7 +229,12 @@ impl Children {
         self.pin_at_spawn = true;
         for (slot, pid) in self.pids.iter().enumerate() {
             if let (Some(pid), Some(cpu)) = (pid, self.cpus[slot]) {
-                pin(*pid as i32, cpu);
+                // Every thread the agent has by now (a trace writer, say), not only its first.
+                let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten();
+                let tids: Vec<i32> = tasks.filter_map(|t| t.file_name().to_str()?.parse().ok()).collect();
+                for tid in if tids.is_empty() { vec![*pid as i32] } else { tids } {
+                    pin(tid, cpu);
+                }
             }
         }
     }
