@@ -75,8 +75,8 @@ pub fn role_name(cfg: &RunConfig, slot: usize) -> String {
 }
 
 impl AgentArgs {
-    /// The validated configuration, with the seed override applied.
-    /// Read once per process: the host, the agent and its role name all ask for it.
+    /// The validated configuration, with the seed override applied; read once per process (the
+    /// host, the agent and its role name all ask for it).
     pub fn run_config(&self) -> Result<RunConfig, config::ConfigError> {
         type Loaded = (PathBuf, Vec<String>, RunConfig);
         static LOADED: std::sync::Mutex<Option<Loaded>> = std::sync::Mutex::new(None);
@@ -160,18 +160,9 @@ impl AgentPorts {
     pub fn open(prefix: &str, slot: usize) -> Result<Self, TransportError> {
         let _ = orphaned();
         let t = Transport::new(prefix, slot, &slot_name(slot))?;
-        let open = |t: &Transport| -> Result<_, TransportError> {
+        let (inbox, out, coordinator, launcher, wake) = t.open_clearing_dead(|t| {
             Ok((t.own_inlet()?, t.own_outlet()?, t.notifier(COORDINATOR)?, t.notifier(LAUNCHER)?, t.wakeup()?))
-        };
-        // A dead predecessor in this slot (a restart) may still hold its ports: then they are
-        // freed and opened again. A first start has none, and skips the scan of every node.
-        let (inbox, out, coordinator, launcher, wake) = match open(&t) {
-            Ok(ports) => ports,
-            Err(_) => {
-                t.cleanup_dead();
-                open(&t)?
-            }
-        };
+        })?;
         let mut p = Self { inbox, out, coordinator, launcher, wake, t };
         let seq = p.t.next_seq();
         let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));

@@ -71,11 +71,6 @@ impl LocalBus {
         }
     }
 
-    /// Whether a second thread searches beside this one.
-    pub fn threads(&self) -> usize {
-        1 + self.helper.is_some() as usize
-    }
-
     fn deliver(&mut self, to: usize, r: Result<Option<Msg>, AgentError>) {
         match r {
             Ok(Some(reply)) => self.inbox[to].push_back(reply),

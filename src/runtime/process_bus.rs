@@ -55,7 +55,7 @@ impl ProcessBus {
         let n = cfg.controllers.len();
         let slots: Vec<usize> = (0..7).chain(CONTROLLERS..CONTROLLERS + n).collect();
         type Opened = (Vec<Outlet>, Vec<Inlet>, Inlet, Pub, Waker, Wakeup);
-        let open = |t: &Transport| -> Result<Opened, TransportError> {
+        let (to, from, control, out, launcher, wake) = t.open_clearing_dead(|t| -> Result<Opened, TransportError> {
             Ok((
                 slots.iter().map(|&s| t.outlet(s)).collect::<Result<_, _>>()?,
                 slots.iter().map(|&s| t.inlet(s)).collect::<Result<_, _>>()?,
@@ -64,15 +64,7 @@ impl ProcessBus {
                 t.notifier(LAUNCHER)?,
                 t.wakeup()?,
             ))
-        };
-        // As every agent: a dead predecessor's ports are freed only if they are in the way.
-        let (to, from, control, out, launcher, wake) = match open(&t) {
-            Ok(ports) => ports,
-            Err(_) => {
-                t.cleanup_dead();
-                open(&t)?
-            }
-        };
+        })?;
         let mut bus = Self {
             to,
             from,

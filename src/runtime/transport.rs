@@ -552,6 +552,19 @@ impl Transport {
     pub fn cleanup_dead(&self) {
         let _ = self.node.try_cleanup_dead_nodes();
     }
+
+    /// Opens ports with `open`; if that fails, frees what dead processes left (a restarted
+    /// agent's predecessor may still hold its ports) and tries once more. A first start has
+    /// nothing in the way and skips the scan of every node.
+    pub fn open_clearing_dead<T>(
+        &self,
+        open: impl Fn(&Self) -> Result<T, TransportError>,
+    ) -> Result<T, TransportError> {
+        open(self).or_else(|_| {
+            self.cleanup_dead();
+            open(self)
+        })
+    }
 }
 
 impl Pub {
