@@ -511,9 +511,11 @@ impl Roll {
         let toe_offset = |p: f64| m_sg(p) * Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
         let t0 = start + toe_offset(0.0);
         let t1 = land + toe_offset(strike);
-        // A smooth max(0, sin p): the heel is the lowest point when the toe is up.
-        let lift = |x: f64| 0.5 * (x + (x * x + SMOOTH_MAX_EPS * SMOOTH_MAX_EPS).sqrt());
-        let toe = Vec3::new(t0.x + (t1.x - t0.x) * smooth(s), t0.y, top + w.foot_length * lift(pitch.sin()));
+        let toe = Vec3::new(
+            t0.x + (t1.x - t0.x) * smooth(s),
+            t0.y,
+            top + w.foot_length * smooth_max0(pitch.sin(), blend_half_width(strike)),
+        );
         toe - toe_offset(pitch)
     }
 }
@@ -526,8 +528,34 @@ pub const ROLL_SPLIT: [f64; 2] = [1.0 / 3.0, 2.0 / 3.0];
 /// Where in the swing the sole is steepest (toe down), as a share of the swing.
 pub const STEEPEST_IN_SWING: f64 = 0.25;
 
-/// The rounding of the smooth `max(0, x)` of the swing toe's height, dimensionless.
-const SMOOTH_MAX_EPS: f64 = 1e-3;
+/// The widest half width of the blend of [`smooth_max0`], dimensionless (the sine of the sole's
+/// pitch). The swing sole's pitch passes through zero at about 6° a frame; a narrow blend is a
+/// kink in the ankle's height there, an impulse of the swing leg's vertical acceleration that the
+/// support cannot carry (the physics replay's `needed_cop_*`: with a blend of 0.001 the worst
+/// needed centre of pressure was 5.9 m outside the sole, 0.64 m with this one).
+pub const SMOOTH_MAX_HALF_WIDTH: f64 = 0.25;
+
+/// The half width of the swing toe's blend for a landing at `strike` (rad): at most
+/// [`SMOOTH_MAX_HALF_WIDTH`], and within nine tenths of the landing pitch's sine, so that the heel
+/// is exactly the lowest point when the foot lands.
+pub fn blend_half_width(strike: f64) -> f64 {
+    SMOOTH_MAX_HALF_WIDTH.min(0.9 * strike.sin().abs())
+}
+
+/// `max(0, x)`, blended twice continuously differentiably over `|x| < e` and exact outside it:
+/// the swing toe's height over the sole's lowest point (the heel is the lowest point when the toe
+/// is up). Its slope is the quintic step [`smooth`], so its second derivative has no jump at
+/// either end. `e = 0` is the plain maximum.
+pub fn smooth_max0(x: f64, e: f64) -> f64 {
+    if x <= -e {
+        0.0
+    } else if x >= e {
+        x
+    } else {
+        let t = (x + e) / (2.0 * e);
+        2.0 * e * t.powi(4) * (t * t - 3.0 * t + 2.5)
+    }
+}
 
 /// The trailing sole's pitch over time, in frames from the moment its heel may rise: minimum jerk
 /// from flat to the steepest toe-down pitch (`toe`) early in the swing, then to the heel-strike
@@ -853,5 +881,44 @@ mod roll_tests {
             assert!(other.z > 1e-3, "{p}: {other:?}");
         }
         assert_eq!(rolled_ankle(w, flat, 0.0), flat);
+    }
+}
+
+#[cfg(test)]
+mod smooth_max_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The blended maximum never lies below the plain one (the swing toe keeps at least its
+        /// clearance), is exact outside the blend, and its slope is the quintic step inside it.
+        #[test]
+        fn the_blend_is_above_the_maximum_and_exact_outside(x in -1.0f64..1.0, e in 1e-3f64..0.3) {
+            let f = smooth_max0(x, e);
+            prop_assert!(f >= x.max(0.0) - 1e-15);
+            prop_assert!(f <= x.max(0.0) + e);
+            if x.abs() >= e {
+                prop_assert_eq!(f, x.max(0.0));
+            }
+            let h = 1e-6;
+            let slope = (smooth_max0(x + h, e) - smooth_max0(x - h, e)) / (2.0 * h);
+            prop_assert!((slope - smooth((x + e) / (2.0 * e))).abs() < 1e-5, "{} at {}", slope, x);
+        }
+    }
+
+    #[test]
+    fn the_blend_joins_the_maximum_with_no_jump_in_its_curvature() {
+        let (e, h) = (0.2, 1e-4);
+        let curvature = |x: f64| (smooth_max0(x + h, e) - 2.0 * smooth_max0(x, e) + smooth_max0(x - h, e)) / (h * h);
+        for end in [-e, e] {
+            // Just inside each end the curvature is near zero, as it is outside.
+            assert!(curvature(end - end.signum() * 2.0 * h).abs() < 1e-2, "{end}");
+        }
+        assert!(curvature(0.0) > 1.0);
+        // A landing pitch narrower than the widest blend narrows it: the heel lands exactly.
+        let strike = 0.1f64;
+        assert!(blend_half_width(strike) < strike.sin());
+        assert_eq!(smooth_max0(strike.sin(), blend_half_width(strike)), strike.sin());
+        assert_eq!(smooth_max0(0.0, 0.0), 0.0);
     }
 }

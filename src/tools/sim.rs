@@ -148,7 +148,7 @@ pub fn render(dir: &Path, r: &Value) -> String {
         Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
     };
     format!(
-        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded; touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n",
+        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded; touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
         dir.display(),
         r["speed"],
         r["friction"],
@@ -164,7 +164,32 @@ pub fn render(dir: &Path, r: &Value) -> String {
         f("max_touchdown_error_m"),
         f("max_touchdown_error_foot_lengths"),
         f("zmp_rms_error_m"),
+        demand(r),
     )
+}
+
+/// The plan's own feasibility line: where the planned motion needs its centre of pressure
+/// against the support the plan gives it (`needed_cop_*` of the report).
+fn demand(r: &Value) -> String {
+    let frames = r["needed_cop_outside_frames"].as_u64().unwrap_or(0);
+    let worst = r["needed_cop_max_outside_m"].as_f64();
+    let at = |k: &str| r[k].as_f64().map(|t| format!("{t:.3} s")).unwrap_or_else(|| "-".into());
+    match worst {
+        Some(w) if frames == 0 => {
+            format!("  the planned motion's centre of pressure stays inside its support (by {:.4} m or more)\n", -w)
+        }
+        _ if frames == 0 => String::new(),
+        _ => format!(
+            "  the planned motion needs its centre of pressure outside its support in {frames} frames{}: first at {}, worst {} m outside at {}\n",
+            match r["needed_cop_pull_frames"].as_u64().unwrap_or(0) {
+                0 => String::new(),
+                p => format!(" ({p} of them a pull on the ground)"),
+            },
+            at("needed_cop_first_outside_s"),
+            worst.map(|w| format!("{w:.4}")).unwrap_or_else(|| "-".into()),
+            at("needed_cop_worst_s"),
+        ),
+    }
 }
 
 /// A scratch directory for one replay, removed when dropped.
@@ -261,4 +286,31 @@ fn install(venv: &Path, ready: &Path) -> Result<(), SimError> {
     run(Command::new(venv.join("bin/python")).args(["-c", "import mujoco, numpy"]), "import mujoco")?;
     std::fs::write(ready, format!("mujoco {MUJOCO_VERSION}\n"))
         .map_err(|e| SimError::Engine(format!("cannot write {}: {e}", ready.display())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_report_says_where_the_planned_motion_needs_more_than_its_support() {
+        let inside = json!({"needed_cop_outside_frames": 0, "needed_cop_max_outside_m": -0.0192});
+        assert_eq!(
+            demand(&inside),
+            "  the planned motion's centre of pressure stays inside its support (by 0.0192 m or more)\n"
+        );
+        let outside = json!({
+            "needed_cop_outside_frames": 12, "needed_cop_pull_frames": 1, "needed_cop_max_outside_m": 0.25,
+            "needed_cop_first_outside_s": 0.5, "needed_cop_worst_s": 1.25,
+        });
+        assert_eq!(
+            demand(&outside),
+            "  the planned motion needs its centre of pressure outside its support in 12 frames (1 of them a pull on the ground): first at 0.500 s, worst 0.2500 m outside at 1.250 s\n"
+        );
+        // Every timestep a pull: no centre of pressure at all, still reported.
+        let pulls = json!({"needed_cop_outside_frames": 3, "needed_cop_pull_frames": 3, "needed_cop_max_outside_m": null, "needed_cop_first_outside_s": 0.1});
+        assert!(demand(&pulls).contains("3 frames (3 of them a pull") && demand(&pulls).contains("worst - m"));
+        // A report without the measure (an older replay) prints nothing for it.
+        assert_eq!(demand(&json!({})), "");
+    }
 }

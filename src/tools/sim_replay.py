@@ -83,6 +83,106 @@ def ground_torques(model, d, f, support, soles, feet, sites, zmp, jacp, jacr):
     return out
 
 
+def hull(points):
+    """The convex hull of 2-D points, counter-clockwise (Andrew's monotone chain)."""
+    pts = sorted(set(points))
+    if len(pts) <= 2:
+        return pts
+
+    def half(seq):
+        out = []
+        for p in seq:
+            while len(out) >= 2 and (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0]) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(reversed(pts))
+    return lower[:-1] + upper[:-1]
+
+
+def outside(poly, p):
+    """How far the point p lies outside the convex polygon poly, m (negative: inside, by that much)."""
+    if len(poly) == 1:
+        return math.dist(poly[0], p)
+    edges = list(zip(poly, poly[1:] + poly[:1])) if len(poly) > 2 else [(poly[0], poly[1]), (poly[1], poly[0])]
+    signed, nearest = -math.inf, math.inf
+    for a, b in edges:
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        length = math.hypot(ex, ey)
+        # Outward normal of a counter-clockwise edge.
+        signed = max(signed, ((p[0] - a[0]) * ey - (p[1] - a[1]) * ex) / length)
+        s = max(0.0, min(1.0, ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / (length * length)))
+        nearest = min(nearest, math.dist(p, (a[0] + s * ex, a[1] + s * ey)))
+    return nearest if signed > 0.0 else signed
+
+
+def support_polygon(soles, support, breadth):
+    """The planned support of a frame: the corners of every supporting sole's grounded ends (both
+    for a flat sole, one for a sole rolling on its heel or toe), `breadth` the half breadths."""
+    corners = []
+    for leg in range(2):
+        if not support[leg]:
+            continue
+        ends = [soles[2 * leg + end] for end in range(2) if abs(soles[2 * leg + end][2]) <= 1e-6] or [soles[2 * leg], soles[2 * leg + 1]]
+        for e in ends:
+            corners += [(e[0], e[1] - breadth[leg]), (e[0], e[1] + breadth[leg])]
+    return hull(corners)
+
+
+def needed_cop(inv_model, inv, ref):
+    """Where the ground must push for the planned motion, and how hard: the centre of pressure of
+    the wrench that the floating base needs (mj_inverse with the contacts off has just run on
+    `inv` at `ref`), and its vertical force (the ground can only push: a force below zero is a
+    pull no support can give)."""
+    f = inv.qfrc_inverse
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, ref[3:7])
+    force, moment = f[0:3], rot.reshape(3, 3) @ f[3:6]
+    o = ref[0:3]
+    if force[2] <= 0.0:
+        return None, float(force[2])
+    x = o[0] - (moment[1] + o[2] * force[0]) / force[2]
+    y = o[1] + (moment[0] - o[2] * force[1]) / force[2]
+    return (float(x), float(y)), float(force[2])
+
+
+def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
+    """The plan's own dynamic feasibility, before any simulation: at every timestep of the replay,
+    the centre of pressure the planned motion needs (from its inverse dynamics) against the support
+    the plan gives that frame. Open-loop playback cannot keep a motion whose needed centre of
+    pressure leaves its support: the soles would have to pull or push beyond their edges."""
+    n = len(q)
+    steps = int(round((n - 1) * dt / step))
+    frames_out, pulls, worst, worst_t, first_t = set(), set(), -math.inf, None, None
+    for s in range(steps + 1):
+        t = s * step
+        k = min(int(round(t / dt)), n - 1)
+        ref, vref, aref = sample(q, tangents, dt, t)
+        inv.qpos[:] = ref
+        inv.qvel[:] = to_qvel(inv_model, vref)
+        inv.qacc[:] = to_qvel(inv_model, aref)
+        mujoco.mj_inverse(inv_model, inv)
+        cop, _ = needed_cop(inv_model, inv, ref)
+        if cop is None:
+            pulls.add(k)
+            first_t = t if first_t is None else first_t
+            continue
+        d = outside(support_polygon(plan["soles"][k], plan["support"][k], breadth), cop)
+        if d > worst:
+            worst, worst_t = d, t
+        if d > 0.0:
+            frames_out.add(k)
+            first_t = t if first_t is None else first_t
+    return {
+        "needed_cop_outside_frames": len(frames_out | pulls),
+        "needed_cop_pull_frames": len(pulls),
+        "needed_cop_max_outside_m": worst if worst > -math.inf else None,
+        "needed_cop_worst_s": worst_t,
+        "needed_cop_first_outside_s": first_t,
+    }
+
+
 def to_qvel(model, v):
     """A qpos-shaped rate (base position, constant quaternion, joints) as a qvel (nv)."""
     out = np.zeros(model.nv)
@@ -135,6 +235,8 @@ def main():
                 model_error = max(model_error, d)
 
     step = model.opt.timestep
+    breadth = [float(model.geom_size[g][1]) for g in soles]
+    feasibility = demand(inv_model, inv, q, tangents, dt, plan, breadth, step)
     hold = 1.0 * math.sqrt(h / 1.75)
     t_end = (n - 1) * dt + hold
     steps = int(round(t_end / step))
@@ -227,6 +329,7 @@ def main():
         "max_touchdown_error_foot_lengths": touchdown_err / fl,
         "zmp_rms_error_m": float(np.sqrt(np.mean(np.square(zmp_err)))) if zmp_err else None,
         "torque_energy": energy,
+        **feasibility,
         "timestep_s": step,
         "kp": kp,
         "kd": kd,

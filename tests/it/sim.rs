@@ -35,6 +35,13 @@ fn the_model_reproduces_the_plan_and_todays_static_gaits_fall_at_their_own_timin
         assert_eq!(r["upright"], false);
         let fell = r["fall_time_s"].as_f64().unwrap();
         assert!(fell < r["planned_s"].as_f64().unwrap(), "{config}: {r}");
+        // And the replay says why: the planned motion itself needs a centre of pressure outside
+        // the soles (its inverse dynamics, before any simulation), which no open-loop playback
+        // can give it.
+        assert!(r["needed_cop_outside_frames"].as_u64().unwrap() > 0, "{config}: {r}");
+        assert!(r["needed_cop_max_outside_m"].as_f64().unwrap() > 0.0, "{config}: {r}");
+        let first = r["needed_cop_first_outside_s"].as_f64().unwrap();
+        assert!(first <= fell, "{config}: the motion is infeasible before the fall: {r}");
     }
 }
 
@@ -88,6 +95,11 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         assert!(r["max_touchdown_error_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
         assert!(r["final_pelvis_error_h"].as_f64().unwrap() < 0.02, "{config}: {r}");
         assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * h, "{config}: {r}");
+        // The planned motion's own inverse dynamics needs its centre of pressure inside the
+        // planned support at every timestep (measured 4.4 mm inside at 0.40 m, 19 mm at 1.75 m).
+        assert_eq!(r["needed_cop_outside_frames"].as_u64(), Some(0), "{config}: {r}");
+        assert!(r["needed_cop_max_outside_m"].as_f64().unwrap() < 0.0, "{config}: {r}");
+        assert_eq!(r["needed_cop_first_outside_s"], serde_json::Value::Null, "{config}: {r}");
     }
     // The slip measure can fail: on a slippery floor (friction 0.3) the same walk stays upright
     // but its loaded feet slide (measured 6.8 % of a foot length).
