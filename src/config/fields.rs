@@ -101,6 +101,7 @@ pub const BOUNDS: &[Bound] = &[
     b("launch.restart_window_s", 0.0, 86_400.0, "s"),
     b("launch.grace_ms", 0.0, 60_000.0, "ms"),
     b("launch.ready_timeout_ms", 100.0, 600_000.0, "ms"),
+    b("launch.spin_us", 0.0, 100_000.0, "µs"),
     b("stability.gravity_m_s2", 0.1, 100.0, "m/s²"),
     b("arbitration.tolerance_deg", 0.0, 45.0, "degrees"),
     b("arbitration.swarm_rank", 1.0, u32::MAX as f64, "(1 is the highest rank)"),
@@ -175,6 +176,7 @@ mod tests {
             "launch.deadline_ms",
             "launch.grace_ms",
             "launch.ready_timeout_ms",
+            "launch.spin_us",
             "stability.gravity_m_s2",
             "arbitration.tolerance_deg",
         ];
@@ -183,7 +185,8 @@ mod tests {
             let (table, field) = key.split_once('.').unwrap();
             let integer = ["steps", "max_phase_frames", "max_retries", "particles", "iterations", "deadline_ms"]
                 .contains(&field)
-                || field.ends_with("_ms");
+                || field.ends_with("_ms")
+                || field.ends_with("_us");
             let text = |v: f64| {
                 let v = if integer { format!("{}", v as i64) } else { format!("{v:?}") };
                 if table == "walker" {

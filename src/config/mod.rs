@@ -171,7 +171,7 @@ mod tests {
     }
 
     /// The numeric fields of the schema, by table.
-    const FIELDS: [(&str, &str); 20] = [
+    const FIELDS: [(&str, &str); 21] = [
         ("walker", "height_m"),
         ("walker", "mass_kg"),
         ("gait", "steps"),
@@ -191,6 +191,7 @@ mod tests {
         ("launch", "restart_window_s"),
         ("launch", "deadline_ms"),
         ("launch", "grace_ms"),
+        ("launch", "spin_us"),
         ("stability", "gravity_m_s2"),
     ];
 

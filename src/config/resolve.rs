@@ -560,8 +560,9 @@ fn launch(l: &LaunchConfig) -> Result<(), ConfigError> {
         ("launch.deadline_ms", l.deadline_ms),
         ("launch.grace_ms", l.grace_ms),
         ("launch.ready_timeout_ms", l.ready_timeout_ms),
+        ("launch.spin_us", l.spin_us),
     ] {
-        // Milliseconds: exact in an f64 far beyond any accepted value.
+        // Milli- and microseconds: exact in an f64 far beyond any accepted value.
         if !fields::of(key).holds(v as f64) {
             return Err(invalid(key, v, format!("must be {}", fields::of(key).text())));
         }

@@ -134,6 +134,12 @@ pub struct LaunchConfig {
     pub grace_ms: u64,
     /// How long every agent gets to say hello at start (or after a restart), ms.
     pub ready_timeout_ms: u64,
+    /// After it handled a message, how long an agent process (and the coordinator, waiting for a
+    /// reply) keeps polling its inbox before it sleeps on its listener, µs; between polls it yields
+    /// its core to whatever else may run there. A message that comes within it is seen in about
+    /// a microsecond, where a wake-up costs about 70 µs across cores here (BENCHMARKS.md, "Polling
+    /// before sleeping"). 0: sleep at once. The walk is the same bytes whatever the value.
+    pub spin_us: u64,
     /// Where the searches run. `"one-core"`: every agent process on the core the launcher starts
     /// on (a same-core wake-up costs a few microseconds, one across cores about 70), and in one
     /// process a single thread. `"legs"`: each leg's swarms on a core of their own (the
@@ -163,6 +169,7 @@ impl Default for LaunchConfig {
             restart_window_s: 60.0,
             grace_ms: 500,
             ready_timeout_ms: 10_000,
+            spin_us: 1000,
             pin: Pinning::Auto,
             swarm: vec!["iziman-swarm".into()],
             stability: Vec::new(),

@@ -3,7 +3,9 @@
 //! the transport ([`serve`]). The coordinator's side is `runtime::process_bus`; the binaries
 //! under `agents/` only call `runtime::entry::agent_main`.
 //!
-//! Every agent blocks on its wake-up listener between messages (no spinning). An agent exits on
+//! After each batch an agent polls its inbox for `launch.spin_us`, yielding its core between
+//! polls, then blocks on its wake-up listener; it stops polling for a while when a yield shows
+//! its core contended ([`Poller`]). An agent exits on
 //! a `Stop` from the launcher; it dies with the launcher (the launcher sets the parent-death
 //! signal before exec), and it exits by itself when its parent is gone (re-parented to init).
 
@@ -27,6 +29,68 @@ use crate::runtime::transport::{
 
 /// How long an agent waits on its listener before it checks that its parent is alive.
 const IDLE_CHECK: Duration = Duration::from_millis(500);
+
+/// How long a process polls its inbox after it handled a batch, yielding its core between polls,
+/// before it blocks on its listener (`launch.spin_us`): a message that comes within it is seen in
+/// about a microsecond instead of after a wake-up (about 70 µs across cores here). Yielding leaves
+/// the core to whatever else is runnable on it, so the poll costs only idle time.
+/// `launch.spin_us`: the configuration's value, or this default where an agent has none (the
+/// fault-injection agents).
+pub const SPIN_DEFAULT: Duration = Duration::from_micros(1000);
+
+/// A yield that returns later than this means another process held the core for a time slice:
+/// the core is contended, and polling would make every hand-over wait for such slices (a sleeper
+/// woken by the kernel preempts a busy process at once; a poller that yielded does not).
+const CONTENDED: Duration = Duration::from_micros(1500);
+
+/// How many waits sleep at once after contention was seen, before polling is tried again.
+const BACKOFF: u32 = 1000;
+
+/// Polling before sleeping, with its back-off: a process polls its inbox for `spin` after each
+/// batch, yielding its core between polls; when a yield shows the core contended it sleeps at
+/// once for the next [`BACKOFF`] waits. Whether it polls or sleeps changes only when a message is
+/// seen, never which.
+#[derive(Debug)]
+pub(crate) struct Poller {
+    spin: Duration,
+    backoff: u32,
+}
+
+impl Poller {
+    pub(crate) fn new(spin: Duration) -> Self {
+        Self { spin, backoff: 0 }
+    }
+
+    /// Starts a wait: until when to poll (`None`: sleep at once).
+    pub(crate) fn start(&mut self) -> Option<Instant> {
+        if self.spin.is_zero() {
+            return None;
+        }
+        if self.backoff > 0 {
+            self.backoff -= 1;
+            return None;
+        }
+        Some(Instant::now() + self.spin)
+    }
+
+    /// One poll: yields the core and says whether to look at the inbox again (`false`: the
+    /// window is over or the core is contended; sleep).
+    pub(crate) fn poll(&mut self, until: &mut Option<Instant>) -> bool {
+        let Some(end) = *until else { return false };
+        let before = Instant::now();
+        if before >= end {
+            *until = None;
+            return false;
+        }
+        std::thread::yield_now();
+        if before.elapsed() > CONTENDED {
+            self.backoff = BACKOFF;
+            *until = None;
+            return false;
+        }
+        true
+    }
+}
 
 /// The command line every agent binary takes.
 #[derive(Debug, Clone, Parser)]
@@ -148,6 +212,7 @@ pub fn init_agent_tracing(args: &AgentArgs, role: &str) -> TraceGuard {
 /// The ports of an agent: its inbox, its outbox, the coordinator's and the launcher's wake-ups.
 pub struct AgentPorts {
     t: Transport,
+    poller: Poller,
     inbox: Inlet,
     out: Pub,
     coordinator: Waker,
@@ -163,11 +228,17 @@ impl AgentPorts {
         let (inbox, out, coordinator, launcher, wake) = t.open_clearing_dead(|t| {
             Ok((t.own_inlet()?, t.own_outlet()?, t.notifier(COORDINATOR)?, t.notifier(LAUNCHER)?, t.wakeup()?))
         })?;
-        let mut p = Self { inbox, out, coordinator, launcher, wake, t };
+        let mut p = Self { inbox, out, coordinator, launcher, wake, t, poller: Poller::new(SPIN_DEFAULT) };
         let seq = p.t.next_seq();
         let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
         publish(&p.out, &[&p.launcher], slot, seq, &hello)?;
         Ok(p)
+    }
+
+    /// Polls the inbox for `spin` after each batch before sleeping (see [`SPIN_DEFAULT`]).
+    pub fn with_spin(mut self, spin: Duration) -> Self {
+        self.poller = Poller::new(spin);
+        self
     }
 
     /// Sends to the coordinator.
@@ -196,6 +267,7 @@ impl AgentPorts {
 
     /// Waits for the next batch of messages; `Ok(None)` when a `Stop` came.
     pub fn next_batch(&mut self) -> Result<Option<Vec<Msg>>, HostError> {
+        let mut polling = self.poller.start();
         loop {
             let mut batch = Vec::new();
             while let Some(w) = self.inbox.receive()? {
@@ -207,6 +279,9 @@ impl AgentPorts {
             }
             if !batch.is_empty() {
                 return Ok(Some(batch));
+            }
+            if self.poller.poll(&mut polling) {
+                continue;
             }
             if !self.wake.wait(IDLE_CHECK)? && orphaned() {
                 return Err(HostError::Orphaned);
@@ -362,6 +437,7 @@ pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
 
 /// Opens the ports of the agent's slot and serves `agent` until `Stop`.
 pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostError> {
-    let mut ports = AgentPorts::open(&args.prefix, args.slot)?;
+    let spin = Duration::from_micros(args.run_config()?.launch.spin_us);
+    let mut ports = AgentPorts::open(&args.prefix, args.slot)?.with_spin(spin);
     serve(agent, &mut ports)
 }

@@ -10,7 +10,7 @@ use crate::agents::Addr;
 use crate::agents::coordinator::{Bus, BusError, Coordinator, WalkError};
 use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg, Record};
-use crate::runtime::host::{HostError, addr_of_slot, controller_index, orphaned, role_name, slot_of};
+use crate::runtime::host::{HostError, Poller, addr_of_slot, controller_index, orphaned, role_name, slot_of};
 use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, Transport, TransportError, Waker, Wakeup, publish,
 };
@@ -26,6 +26,8 @@ pub struct ProcessBus {
     launcher: Waker,
     wake: Wakeup,
     deadline: Duration,
+    /// Polling for a reply before sleeping (`launch.spin_us`).
+    poller: Poller,
     /// Per controller: its deadline, and whether it is down (being restarted) or disabled.
     controller_deadline: Vec<Duration>,
     down: Vec<bool>,
@@ -73,6 +75,7 @@ impl ProcessBus {
             launcher,
             wake,
             deadline: Duration::from_millis(cfg.launch.deadline_ms),
+            poller: Poller::new(Duration::from_micros(cfg.launch.spin_us)),
             controller_deadline: cfg.controllers.iter().map(|c| Duration::from_millis(c.deadline_ms)).collect(),
             down: vec![false; n],
             disabled: vec![false; n],
@@ -279,6 +282,7 @@ impl Bus for ProcessBus {
         let deadline = controller.map(|i| self.controller_deadline[i]).unwrap_or(self.deadline);
         let until = Instant::now() + deadline;
         let mut dropped = 0usize;
+        let mut polling = self.poller.start();
         loop {
             self.read_control(from)?;
             // A controller disabled meanwhile (or still being restarted) is not waited for.
@@ -291,6 +295,9 @@ impl Bus for ProcessBus {
             let now = Instant::now();
             if now >= until {
                 return Err(self.missed_deadline(from, deadline));
+            }
+            if self.poller.poll(&mut polling) {
+                continue;
             }
             let blocked = Instant::now();
             self.wake.wait(until - now).map_err(transport)?;

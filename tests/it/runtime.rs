@@ -159,14 +159,19 @@ fn every_placement_writes_the_same_bytes() {
         let cfg = root().join(format!("config/{name}.toml"));
         let mut first: Option<(String, Vec<u8>)> = None;
         for pin in ["one-core", "legs", "none", "auto"] {
-            for mode in ["--in-process", "--multi-process"] {
-                let out = dir.path().join(format!("{name}-{particles}-{pin}{mode}"));
+            // Across processes, with the agents polling their inboxes before they sleep (the
+            // default) and sleeping at once: polling changes when a message is seen, never which.
+            for mode in ["--in-process", "--multi-process", "--multi-process, sleeping at once"] {
+                let out = dir.path().join(format!("{name}-{particles}-{pin}{}", mode.replace([' ', ','], "")));
                 let pin_set = format!("launch.pin=\"{pin}\"");
                 let p_set = format!("swarm.particles={particles}");
                 let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-plots"];
                 args.extend(["--set", &pin_set, "--set", &p_set, "--set", "gait.steps=3"]);
                 if mode == "--in-process" {
                     args.push(mode);
+                }
+                if mode.ends_with("at once") {
+                    args.extend(["--set", "launch.spin_us=0"]);
                 }
                 let o = iziman(&args);
                 assert!(o.status.success(), "{name} {pin} {mode}: {}", String::from_utf8_lossy(&o.stderr));
@@ -184,7 +189,7 @@ fn every_placement_writes_the_same_bytes() {
                     _ => "one-core",
                 };
                 assert_eq!(s["placement"], expected, "{label}");
-                if mode == "--multi-process" {
+                if mode != "--in-process" {
                     assert!(s["start_s"].as_f64().unwrap() > 0.0 && s["stop_s"].as_f64().unwrap() > 0.0, "{label}");
                     let cpu = |role: &str| {
                         s["processes"].as_array().unwrap().iter().find(|p| p["role"] == role).unwrap()["cpu"].clone()
