@@ -294,6 +294,15 @@ fn config(prefix: &str) -> Result<Config, TransportError> {
     route_logs();
     let mut config = Config::default();
     config.global.prefix = tr!(FileName::new(prefix.as_bytes()), format!("prefix {prefix:?}"))?;
+    // iceoryx2 scans every node of the prefix for dead ones whenever a node is created or
+    // dropped and whenever a service is opened: with nine processes opening five to thirty ports
+    // each, most of a start and of a stop. A run frees what its dead left where it matters
+    // instead: an agent whose open fails clears dead nodes and tries again
+    // (`Transport::open_clearing_dead`), the launcher removes the run's files once every process
+    // is gone, and the next run sweeps the files of a launcher that was killed.
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
     Ok(config)
 }
 
