@@ -31,11 +31,10 @@ use crate::runtime::transport::{
 const IDLE_CHECK: Duration = Duration::from_millis(500);
 
 /// How long a process polls its inbox after it handled a batch, yielding its core between polls,
-/// before it blocks on its listener (`launch.spin_us`): a message that comes within it is seen in
-/// about a microsecond instead of after a wake-up (about 70 µs across cores here). Yielding leaves
-/// the core to whatever else is runnable on it, so the poll costs only idle time.
-/// `launch.spin_us`: the configuration's value, or this default where an agent has none (the
-/// fault-injection agents).
+/// before it blocks on its listener, where it has no configuration (the fault-injection agents);
+/// the others take `launch.spin_us`, whose default this is. A message that comes within it is
+/// seen in about a microsecond instead of after a wake-up (about 70 µs across cores here);
+/// yielding leaves the core to whatever else is runnable on it.
 pub const SPIN_DEFAULT: Duration = Duration::from_micros(1000);
 
 /// A yield that returns later than this means another process held the core for a time slice:
@@ -440,4 +439,28 @@ pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostErr
     let spin = Duration::from_micros(args.run_config()?.launch.spin_us);
     let mut ports = AgentPorts::open(&args.prefix, args.slot)?.with_spin(spin);
     serve(agent, &mut ports)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_poller_polls_within_its_window_only_and_backs_off_after_contention() {
+        // Zero: sleep at once, every time.
+        let mut off = Poller::new(Duration::ZERO);
+        assert_eq!(off.start(), None);
+        assert!(!off.poll(&mut None));
+        // A window that is over: polling stops and says so.
+        let mut p = Poller::new(Duration::from_secs(3600));
+        let mut over = Some(Instant::now() - Duration::from_millis(1));
+        assert!(!p.poll(&mut over));
+        assert_eq!(over, None);
+        // After contention the next BACKOFF waits sleep at once, then polling is tried again.
+        p.backoff = BACKOFF;
+        for _ in 0..BACKOFF {
+            assert_eq!(p.start(), None);
+        }
+        assert!(p.start().is_some());
+    }
 }

@@ -296,7 +296,9 @@ impl Bus for ProcessBus {
             if now >= until {
                 return Err(self.missed_deadline(from, deadline));
             }
+            let polled = Instant::now();
             if self.poller.poll(&mut polling) {
+                self.waiting += polled.elapsed();
                 continue;
             }
             let blocked = Instant::now();

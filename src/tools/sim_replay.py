@@ -130,21 +130,31 @@ def support_polygon(soles, support, breadth):
     return hull(corners)
 
 
-def needed_cop(inv_model, inv, ref):
-    """Where the ground must push for the planned motion, and how hard: the centre of pressure of
-    the wrench that the floating base needs (mj_inverse with the contacts off has just run on
-    `inv` at `ref`), and its vertical force (the ground can only push: a force below zero is a
-    pull no support can give)."""
+def inverse_at(inv_model, inv, q, tangents, dt, t):
+    """Runs the inverse dynamics (`inv`, contacts off) along the reference at time t; returns the
+    reference position."""
+    ref, vref, aref = sample(q, tangents, dt, t)
+    inv.qpos[:] = ref
+    inv.qvel[:] = to_qvel(inv_model, vref)
+    inv.qacc[:] = to_qvel(inv_model, aref)
+    mujoco.mj_inverse(inv_model, inv)
+    return ref
+
+
+def needed_cop(inv, ref):
+    """Where the ground must push for the planned motion: the centre of pressure of the wrench
+    that the floating base needs (mj_inverse with the contacts off has just run on `inv` at
+    `ref`); None when that wrench pulls (the ground can only push)."""
     f = inv.qfrc_inverse
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, ref[3:7])
     force, moment = f[0:3], rot.reshape(3, 3) @ f[3:6]
     o = ref[0:3]
     if force[2] <= 0.0:
-        return None, float(force[2])
+        return None
     x = o[0] - (moment[1] + o[2] * force[0]) / force[2]
     y = o[1] + (moment[0] - o[2] * force[1]) / force[2]
-    return (float(x), float(y)), float(force[2])
+    return (float(x), float(y))
 
 
 def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
@@ -158,12 +168,8 @@ def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
     for s in range(steps + 1):
         t = s * step
         k = min(int(round(t / dt)), n - 1)
-        ref, vref, aref = sample(q, tangents, dt, t)
-        inv.qpos[:] = ref
-        inv.qvel[:] = to_qvel(inv_model, vref)
-        inv.qacc[:] = to_qvel(inv_model, aref)
-        mujoco.mj_inverse(inv_model, inv)
-        cop, _ = needed_cop(inv_model, inv, ref)
+        ref = inverse_at(inv_model, inv, q, tangents, dt, t)
+        cop = needed_cop(inv, ref)
         if cop is None:
             pulls.add(k)
             first_t = t if first_t is None else first_t
@@ -251,12 +257,8 @@ def main():
     for s in range(steps + 1):
         t = s * step
         k = min(int(round(t / dt)), n - 1)
-        ref, vref, aref = sample(q, tangents, dt, t)
         # Feed-forward: inverse dynamics without contacts, the base's wrench taken by the soles.
-        inv.qpos[:] = ref
-        inv.qvel[:] = to_qvel(model, vref)
-        inv.qacc[:] = to_qvel(model, aref)
-        mujoco.mj_inverse(inv_model, inv)
+        ref = inverse_at(inv_model, inv, q, tangents, dt, t)
         f = inv.qfrc_inverse.copy()
         tau_ff = f[6:] - ground_torques(inv_model, inv, f, support[k], plan["soles"][k], feet, sites, zmp_plan[k], jacp, jacr)
         data.ctrl[:] = ref[7:]
