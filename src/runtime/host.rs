@@ -30,13 +30,6 @@ use crate::runtime::transport::{
 /// How long an agent waits on its listener before it checks that its parent is alive.
 const IDLE_CHECK: Duration = Duration::from_millis(500);
 
-/// How long a process polls its inbox after it handled a batch, yielding its core between polls,
-/// before it blocks on its listener, where it has no configuration (the fault-injection agents);
-/// the others take `launch.spin_us`, whose default this is. A message that comes within it is
-/// seen in about a microsecond instead of after a wake-up (about 70 µs across cores here);
-/// yielding leaves the core to whatever else is runnable on it.
-pub const SPIN_DEFAULT: Duration = Duration::from_micros(1000);
-
 /// A yield that returns later than this means another process held the core for a time slice:
 /// the core is contended, and polling would make every hand-over wait for such slices (a sleeper
 /// woken by the kernel preempts a busy process at once; a poller that yielded does not).
@@ -45,9 +38,10 @@ const CONTENDED: Duration = Duration::from_micros(1500);
 /// How many waits sleep at once after contention was seen, before polling is tried again.
 const BACKOFF: u32 = 1000;
 
-/// Polling before sleeping, with its back-off: a process polls its inbox for `spin` after each
-/// batch, yielding its core between polls; when a yield shows the core contended it sleeps at
-/// once for the next [`BACKOFF`] waits. Whether it polls or sleeps changes only when a message is
+/// Polling before sleeping, with its back-off: a process polls its inbox for `spin`
+/// (`launch.spin_us`) after each batch, yielding its core between polls — a message that comes
+/// within it is seen in about a microsecond instead of after a wake-up, about 70 µs across cores
+/// here; when a yield shows the core contended it sleeps at once for the next [`BACKOFF`] waits. Whether it polls or sleeps changes only when a message is
 /// seen, never which.
 #[derive(Debug)]
 pub(crate) struct Poller {
@@ -227,14 +221,17 @@ impl AgentPorts {
         let (inbox, out, coordinator, launcher, wake) = t.open_clearing_dead(|t| {
             Ok((t.own_inlet()?, t.own_outlet()?, t.notifier(COORDINATOR)?, t.notifier(LAUNCHER)?, t.wakeup()?))
         })?;
-        let mut p = Self { inbox, out, coordinator, launcher, wake, t, poller: Poller::new(SPIN_DEFAULT) };
+        // Polling as `launch.spin_us` defaults to, for agents without a configuration (the
+        // fault-injection ones); `with_spin` sets the configured value.
+        let spin = Duration::from_micros(config::LaunchConfig::default().spin_us);
+        let mut p = Self { inbox, out, coordinator, launcher, wake, t, poller: Poller::new(spin) };
         let seq = p.t.next_seq();
         let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
         publish(&p.out, &[&p.launcher], slot, seq, &hello)?;
         Ok(p)
     }
 
-    /// Polls the inbox for `spin` after each batch before sleeping (see [`SPIN_DEFAULT`]).
+    /// Polls the inbox for `spin` after each batch before sleeping (`launch.spin_us`, [`Poller`]).
     pub fn with_spin(mut self, spin: Duration) -> Self {
         self.poller = Poller::new(spin);
         self

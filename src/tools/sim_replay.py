@@ -45,6 +45,12 @@ def sample(q, m, dt, t):
     return pos, vel, acc
 
 
+def grounded_ends(soles, leg):
+    """The ends (0 heel, 1 toe) of `leg`'s sole that the plan puts on the ground: both for a flat
+    sole, one for a sole rolling on its heel or toe (`soles`: the planned heel and toe points)."""
+    return [end for end in range(2) if abs(soles[2 * leg + end][2]) <= 1e-6] or [0, 1]
+
+
 def ground_torques(model, d, f, support, soles, feet, sites, zmp, jacp, jacr):
     """The joint torques of the ground wrenches that carry the floating base's share `f[:6]` of the
     inverse dynamics. One supporting sole takes the whole wrench. Two share the force by where the
@@ -54,7 +60,7 @@ def ground_torques(model, d, f, support, soles, feet, sites, zmp, jacp, jacr):
     js, centres, edge = [], [], []
     for leg in range(2):
         if support[leg]:
-            down = [end for end in range(2) if abs(soles[2 * leg + end][2]) <= 1e-6] or [0, 1]
+            down = grounded_ends(soles, leg)
             point = sum(d.site_xpos[sites[leg][end]] for end in down) / len(down)
             mujoco.mj_jac(model, d, jacp, jacr, point, feet[leg])
             js.append(np.vstack([jacp, jacr]).copy())
@@ -124,8 +130,7 @@ def support_polygon(soles, support, breadth):
     for leg in range(2):
         if not support[leg]:
             continue
-        ends = [soles[2 * leg + end] for end in range(2) if abs(soles[2 * leg + end][2]) <= 1e-6] or [soles[2 * leg], soles[2 * leg + 1]]
-        for e in ends:
+        for e in (soles[2 * leg + end] for end in grounded_ends(soles, leg)):
             corners += [(e[0], e[1] - breadth[leg]), (e[0], e[1] + breadth[leg])]
     return hull(corners)
 
@@ -165,6 +170,7 @@ def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
     n = len(q)
     steps = int(round((n - 1) * dt / step))
     frames_out, pulls, worst, worst_t, first_t = set(), set(), -math.inf, None, None
+    polygons = [support_polygon(plan["soles"][k], plan["support"][k], breadth) for k in range(n)]
     for s in range(steps + 1):
         t = s * step
         k = min(int(round(t / dt)), n - 1)
@@ -174,7 +180,7 @@ def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
             pulls.add(k)
             first_t = t if first_t is None else first_t
             continue
-        d = outside(support_polygon(plan["soles"][k], plan["support"][k], breadth), cop)
+        d = outside(polygons[k], cop)
         if d > worst:
             worst, worst_t = d, t
         if d > 0.0:
