@@ -514,7 +514,7 @@ impl Roll {
         let toe = Vec3::new(
             t0.x + (t1.x - t0.x) * smooth(s),
             t0.y,
-            top + w.foot_length * smooth_max0(pitch.sin(), blend_half_width(strike)),
+            top + w.foot_length * smooth_max0(pitch.sin(), blend_half_width(strike, s)),
         );
         toe - toe_offset(pitch)
     }
@@ -522,8 +522,12 @@ impl Roll {
 
 /// The share of a rolling double support at whose end the ZMP reference is past the trailing toe
 /// edge (the trailing heel may rise from then on), and at whose end it reaches the leading heel
-/// edge (the leading foot is flat by then).
-pub const ROLL_SPLIT: [f64; 2] = [1.0 / 3.0, 2.0 / 3.0];
+/// edge (the leading foot is flat by then). The earlier the trailing heel rises, the more time
+/// its knee has to flex before lift-off: at a third, the human-like walk's planned motion needed
+/// its centre of pressure outside its support in 110 frames, at a fifth in 95 (the physics
+/// replay's `needed_cop_*`, docs/HUMAN.md); a quarter and less than a fifth put the ZMP of the
+/// double support's second frame outside.
+pub const ROLL_SPLIT: [f64; 2] = [0.2, 2.0 / 3.0];
 
 /// Where in the swing the sole is steepest (toe down), as a share of the swing.
 pub const STEEPEST_IN_SWING: f64 = 0.25;
@@ -535,11 +539,14 @@ pub const STEEPEST_IN_SWING: f64 = 0.25;
 /// needed centre of pressure was 5.9 m outside the sole, 0.64 m with this one).
 pub const SMOOTH_MAX_HALF_WIDTH: f64 = 0.25;
 
-/// The half width of the swing toe's blend for a landing at `strike` (rad): at most
+/// The half width of the swing toe's blend at `s` of a swing landing at `strike` (rad): at most
 /// [`SMOOTH_MAX_HALF_WIDTH`], and within nine tenths of the landing pitch's sine, so that the heel
-/// is exactly the lowest point when the foot lands.
-pub fn blend_half_width(strike: f64) -> f64 {
-    SMOOTH_MAX_HALF_WIDTH.min(0.9 * strike.sin().abs())
+/// is exactly the lowest point when the foot lands; opening from zero at lift-off by the quintic
+/// step over the first [`STEEPEST_IN_SWING`] of the swing, so that a sole lifted flat (pitch zero,
+/// where the blend lies above the plain maximum) leaves the ground with zero speed instead of
+/// jumping up by a tenth of the blend in one frame.
+pub fn blend_half_width(strike: f64, s: f64) -> f64 {
+    SMOOTH_MAX_HALF_WIDTH.min(0.9 * strike.sin().abs()) * smooth(s / STEEPEST_IN_SWING)
 }
 
 /// `max(0, x)`, blended twice continuously differentiably over `|x| < e` and exact outside it:
@@ -917,8 +924,16 @@ mod smooth_max_tests {
         assert!(curvature(0.0) > 1.0);
         // A landing pitch narrower than the widest blend narrows it: the heel lands exactly.
         let strike = 0.1f64;
-        assert!(blend_half_width(strike) < strike.sin());
-        assert_eq!(smooth_max0(strike.sin(), blend_half_width(strike)), strike.sin());
+        assert!(blend_half_width(strike, 1.0) < strike.sin());
+        assert_eq!(smooth_max0(strike.sin(), blend_half_width(strike, 1.0)), strike.sin());
         assert_eq!(smooth_max0(0.0, 0.0), 0.0);
+        // The blend opens from nothing at lift-off: a sole lifted flat leaves with zero speed.
+        assert_eq!(blend_half_width(0.3, 0.0), 0.0);
+        let early = |s: f64| smooth_max0(0.0, blend_half_width(0.3, s));
+        // Zero slope at lift-off, and a tenth of the full blend's lift in the first frame of a
+        // 20-frame swing (where it was the whole of it).
+        assert!(early(1e-3) > 0.0 && early(1e-3) / 1e-3 < 1e-3);
+        assert!(early(0.05) < 0.1 * smooth_max0(0.0, blend_half_width(0.3, 1.0)));
+        assert_eq!(blend_half_width(0.3, STEEPEST_IN_SWING), blend_half_width(0.3, 1.0));
     }
 }
