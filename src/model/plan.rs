@@ -672,8 +672,11 @@ fn pelvis_heights(
     }
     let n = limit.len();
     // Rolling feet (the imitation term) let the pelvis rise over the stance leg and sink in double
-    // support, as a person's does: the window is a double support, not half a step.
-    let half = if rolls { timing.double / 2 + 1 } else { (timing.single + timing.double) / 4 + 1 };
+    // support, as a person's does: the window is a double support on either side, not a quarter
+    // step. Half as wide, the stance knee extended until the trailing heel rose and then reversed
+    // at about 280 rad/s² (the physics replay fell at 5.4 s; with this window it stays upright,
+    // docs/HUMAN.md).
+    let half = if rolls { timing.double + 1 } else { (timing.single + timing.double) / 4 + 1 };
     let eroded: Vec<f64> = (0..n)
         .map(|k| limit[k.saturating_sub(half)..(k + half + 1).min(n)].iter().copied().fold(f64::MAX, f64::min))
         .collect();

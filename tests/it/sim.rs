@@ -106,3 +106,25 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
     let (_, r) = sim(&base.path().join("walk"), &["--friction", "0.3"]);
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() > 0.01, "{r}");
 }
+
+#[test]
+fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its_feet() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("human-imitation");
+    run_walk("config/human-imitation.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    let (code, r) = sim(&dir, &[]);
+    assert!(r["model_error_m"].as_f64().unwrap() < 1e-9, "{r}");
+    // Upright at 1× (the trunk within 30°, the pelvis above 60 %) since the pelvis sinks over a
+    // double support on either side of it and the trailing heel rises at a fifth of it
+    // (docs/HUMAN.md); it fell at 4.65 s before.
+    assert_eq!(code, 0, "{r}");
+    assert_eq!(r["upright"], true, "{r}");
+    assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.1 * 1.75, "{r}");
+    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 9.0 % of a foot length),
+    // because the planned motion still needs its centre of pressure outside its support in some
+    // frames (89 of 397; the toe-off and the late swing, docs/HUMAN.md). A regression guard, not
+    // the contract: these bounds say how far from it the walk is.
+    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.15, "{r}");
+    let outside = r["needed_cop_outside_frames"].as_u64().unwrap();
+    assert!(outside > 0 && outside <= 95, "{r}");
+}
