@@ -19,8 +19,8 @@ left() { # prefix: processes or files of that run still there
   local p=$1
   [ -z "$p" ] && return 1
   pgrep -f -- "$p" >/dev/null && return 0
-  ls /dev/shm 2>/dev/null | grep -q -- "$p" && return 0
-  find /tmp/iceoryx2 -name "$p*" 2>/dev/null | grep -q . && return 0
+  # The data segments and iceoryx2's root (/dev/shm/iceoryx2-iziman/), and its default root.
+  find /dev/shm /tmp/iceoryx2 -name "$p*" 2>/dev/null | grep -q . && return 0
   return 1
 }
 prefix_of() {

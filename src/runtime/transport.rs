@@ -13,8 +13,8 @@
 //!
 //! # Isolation
 //! Every run has its own prefix (`config.global.prefix`): two runs, or two tests, never see each
-//! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` and under
-//! iceoryx2's root once every process of the run is gone.
+//! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` (iceoryx2's root,
+//! [`ROOT`], is there too) once every process of the run is gone.
 //!
 //! # The hierarchy is enforced here
 //! The prefix is on every agent's command line, so it is no secret. What gates the ports is:
@@ -303,8 +303,21 @@ fn config(prefix: &str) -> Result<Config, TransportError> {
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
+    // iceoryx2 writes a file for every node, service and port and syncs each to its disk: about
+    // 200 `fsync`s a run, 0.4 ms each on this machine's ext4 `/tmp` (13 ms at worst). Under
+    // `/dev/shm` (tmpfs) a sync costs nothing, and the files are gone at a reboot like the data
+    // segments beside them.
+    config.global.set_root_path(&tr!(Path::new(ROOT.as_bytes()), format!("root {ROOT:?}"))?);
     Ok(config)
 }
+
+/// iceoryx2's root (its node, service and port files and event sockets): in `/dev/shm`, beside
+/// the data segments, instead of iceoryx2's default `/tmp/iceoryx2/`.
+pub const ROOT: &str = "/dev/shm/iceoryx2-iziman/";
+
+/// Where a run's files are: `/dev/shm` (the data segments, and [`ROOT`] within it), and
+/// iceoryx2's default root, where runs of earlier versions left theirs.
+const FILE_ROOTS: [&str; 2] = ["/dev/shm", "/tmp/iceoryx2"];
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     tr!(ServiceName::new(name), format!("service name {name}"))
@@ -713,8 +726,8 @@ impl Wakeup {
     }
 }
 
-/// Removes every file of the run with this prefix from `/dev/shm` and iceoryx2's root
-/// (`/tmp/iceoryx2`). Call it only when no process of the run is alive.
+/// Removes every file of the run with this prefix from `/dev/shm` (iceoryx2's [`ROOT`] within
+/// it) and from iceoryx2's default root. Call it only when no process of the run is alive.
 pub fn cleanup_prefix(prefix: &str) -> usize {
     fn walk(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
         let Ok(entries) = std::fs::read_dir(dir) else { return };
@@ -732,8 +745,9 @@ pub fn cleanup_prefix(prefix: &str) -> usize {
         }
     }
     let mut removed = 0;
-    walk(std::path::Path::new("/dev/shm"), prefix, &mut removed);
-    walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut removed);
+    for root in FILE_ROOTS {
+        walk(std::path::Path::new(root), prefix, &mut removed);
+    }
     removed
 }
 
@@ -751,8 +765,9 @@ pub fn leftovers(prefix: &str) -> Vec<std::path::PathBuf> {
         }
     }
     let mut out = Vec::new();
-    walk(std::path::Path::new("/dev/shm"), prefix, &mut out);
-    walk(std::path::Path::new("/tmp/iceoryx2"), prefix, &mut out);
+    for root in FILE_ROOTS {
+        walk(std::path::Path::new(root), prefix, &mut out);
+    }
     out
 }
 
@@ -761,7 +776,7 @@ pub fn leftovers(prefix: &str) -> Vec<std::path::PathBuf> {
 /// is `iziman_<launcher pid in hex>_<time>_`; a run whose pid is alive is left alone.
 pub fn cleanup_stale_runs() -> usize {
     let mut prefixes = std::collections::BTreeSet::new();
-    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+    for root in FILE_ROOTS {
         collect_prefixes(std::path::Path::new(root), &mut prefixes);
     }
     let mut removed = 0;
@@ -772,7 +787,10 @@ pub fn cleanup_stale_runs() -> usize {
             removed += cleanup_prefix(&prefix);
         }
     }
-    removed + sweep_empty_node_dirs(std::path::Path::new("/tmp/iceoryx2/nodes"), std::time::Duration::from_secs(10))
+    let min_age = std::time::Duration::from_secs(10);
+    removed
+        + sweep_empty_node_dirs(&std::path::Path::new(ROOT).join("nodes"), min_age)
+        + sweep_empty_node_dirs(std::path::Path::new("/tmp/iceoryx2/nodes"), min_age)
 }
 
 /// Removes the empty directories a dead node leaves under iceoryx2's `nodes/` (its files are
