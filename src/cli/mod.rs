@@ -223,7 +223,8 @@ pub enum Command {
     /// Play a written walk in the MuJoCo physics engine, at its own timing, on a model generated
     /// from the walker's anthropometry: joints servoed to the plan with its inverse-dynamics
     /// torques fed forward, no balance feedback. Exit 0 when the walker stays upright, 1 when it
-    /// falls. MuJoCo is installed from PyPI on first use.
+    /// falls; the report also says whether GAIT.md invariant 12 holds (upright, and the loaded
+    /// feet slipping less than 1 % of a foot length). MuJoCo is installed from PyPI on first use.
     ///
     /// Examples: iziman sim runs/walk; iziman sim runs/walk --speed 0.1 --friction 0.6
     Sim {

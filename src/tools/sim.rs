@@ -133,6 +133,7 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     }
     let mut report: Value = serde_json::from_slice(&out.stdout)
         .map_err(|e| SimError::Engine(format!("the MuJoCo replay printed no report ({e})")))?;
+    report["holds_invariant_12"] = json!(holds_invariant_12(&report));
     report["speed"] = json!(o.speed);
     report["friction"] = json!(o.friction);
     report["mass_scale"] = json!(o.mass_scale);
@@ -140,11 +141,26 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     Ok(report)
 }
 
+/// How far a loaded foot may slip under GAIT.md invariant 12, in foot lengths.
+pub const SLIP_LIMIT: f64 = 0.01;
+
+/// GAIT.md invariant 12 on a replay's report: upright (the trunk within 30° of the plan, the
+/// pelvis above 60 % of its height: the replay's `upright`) and the loaded feet slipping less
+/// than [`SLIP_LIMIT`]. A walk can stay upright and still fail it, its feet sliding.
+pub fn holds_invariant_12(r: &Value) -> bool {
+    r["upright"] == true && r["max_slip_foot_lengths"].as_f64().is_some_and(|s| s < SLIP_LIMIT)
+}
+
 /// The report for the terminal.
 pub fn render(dir: &Path, r: &Value) -> String {
     let f = |k: &str| r[k].as_f64().map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into());
     let verdict = match r["fall_time_s"].as_f64() {
-        None => "upright".to_string(),
+        None if holds_invariant_12(r) => "upright, its loaded feet held (GAIT.md invariant 12 holds)".to_string(),
+        None => format!(
+            "upright, but its loaded feet slip {:.1} % of a foot length (GAIT.md invariant 12 allows {} %)",
+            100.0 * r["max_slip_foot_lengths"].as_f64().unwrap_or(f64::NAN),
+            100.0 * SLIP_LIMIT
+        ),
         Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
     };
     format!(
@@ -312,5 +328,28 @@ mod tests {
         assert!(demand(&pulls).contains("3 frames (3 of them a pull") && demand(&pulls).contains("worst - m"));
         // A report without the measure (an older replay) prints nothing for it.
         assert_eq!(demand(&json!({})), "");
+    }
+
+    #[test]
+    fn upright_is_not_enough_for_invariant_12_the_loaded_feet_must_hold() {
+        let held = json!({"upright": true, "fall_time_s": null, "max_slip_foot_lengths": 0.0062});
+        let sliding = json!({"upright": true, "fall_time_s": null, "max_slip_foot_lengths": 0.09});
+        let fell = json!({"upright": false, "fall_time_s": 4.2, "planned_s": 7.9, "max_slip_foot_lengths": 0.001});
+        assert!(holds_invariant_12(&held));
+        assert!(!holds_invariant_12(&sliding) && !holds_invariant_12(&fell));
+        // At the limit itself the invariant fails (less than 1 %), and a report without the
+        // measure does not pass.
+        assert!(!holds_invariant_12(&json!({"upright": true, "max_slip_foot_lengths": SLIP_LIMIT})));
+        assert!(!holds_invariant_12(&json!({"upright": true})));
+        let line = |r: &Value| render(Path::new("d"), r).lines().next().unwrap().to_string();
+        assert!(line(&held).starts_with("d: upright, its loaded feet held (GAIT.md invariant 12 holds)"));
+        assert!(
+            line(&sliding).starts_with(
+                "d: upright, but its loaded feet slip 9.0 % of a foot length (GAIT.md invariant 12 allows 1 %)"
+            ),
+            "{}",
+            line(&sliding)
+        );
+        assert!(line(&fell).starts_with("d: FELL at 4.200 s of 7.900 s"));
     }
 }

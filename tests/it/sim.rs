@@ -4,6 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
+use serde_json::json;
+
 use crate::{root, run_walk};
 
 /// `iziman sim DIR ARGS --json`: the exit code and the report.
@@ -92,6 +94,7 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         // GAIT.md invariant 12: loaded feet slip less than 1 % of the foot length (measured
         // 0.56–0.70 % over seeds 1–20, the pelvis 0.5–0.8 % of h off: docs/PHYSICS.md).
         assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.01, "{config}: {r}");
+        assert_eq!(r["holds_invariant_12"], true, "{config}: {r}");
         assert!(r["max_touchdown_error_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
         assert!(r["final_pelvis_error_h"].as_f64().unwrap() < 0.02, "{config}: {r}");
         assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * h, "{config}: {r}");
@@ -105,6 +108,7 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
     // but its loaded feet slide (measured 6.8 % of a foot length).
     let (_, r) = sim(&base.path().join("walk"), &["--friction", "0.3"]);
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() > 0.01, "{r}");
+    assert_eq!((r["upright"].clone(), r["holds_invariant_12"].clone()), (json!(true), json!(false)), "{r}");
 }
 
 #[test]
@@ -125,6 +129,7 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its
     // frames (89 of 397; the toe-off and the late swing, docs/HUMAN.md). A regression guard, not
     // the contract: these bounds say how far from it the walk is.
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.15, "{r}");
+    assert_eq!(r["holds_invariant_12"], false, "{r}");
     let outside = r["needed_cop_outside_frames"].as_u64().unwrap();
     assert!(outside > 0 && outside <= 95, "{r}");
 }
