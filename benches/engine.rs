@@ -7,7 +7,8 @@
 //!   walk (`config/walk.toml`): a swarm's score of one particle, the stability agent's judgement;
 //! - `default_walk`: whole walks in one process (frames per second = frames / time): the paper's,
 //!   and the default walk on one thread and on the automatic placement (two threads on two cores);
-//! - `startup`: what every agent process does before its hello (configuration, model).
+//! - `startup`: what every agent process does before its hello (configuration, model), and the
+//!   handed plan's decoding that replaces the model's build in a multi-process run.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -181,6 +182,9 @@ fn startup(c: &mut Criterion) {
     g.bench_function("model_build", |b| {
         b.iter(|| Model::new(black_box(cfg.walker.clone()), cfg.gait, cfg.stability.rule()))
     });
+    // What an agent does instead when the launcher hands it the plan: decode it.
+    let bytes = config::handover(&cfg).expect("a planned walk");
+    g.bench_function("plan_handover_decode", |b| b.iter(|| config::receive_handover(black_box(&bytes)).unwrap()));
     g.finish();
 }
 

@@ -29,6 +29,58 @@ pub struct JointSwarm {
     task: Option<(Task, u32)>,
     active: bool,
     last_context: Option<Coords>,
+    scored: Scored,
+}
+
+/// The fitness values this swarm has computed for its current task and context, by the
+/// candidate's exact bits: a particle that lands where one already was (held in a corner of its
+/// box, or at rest) is not scored again. The fitness is a pure function of the task, the context
+/// and the candidate, so a remembered value is the one a new evaluation would give, to the bit.
+/// Direct-mapped: a slot per hash of the bits, the newest value in it; a new context or task
+/// starts a new generation, which empties every slot at once.
+#[derive(Debug, Clone)]
+struct Scored {
+    /// The context's bits the values hold for.
+    context: Option<[[u64; 2]; 6]>,
+    generation: u32,
+    slots: Box<[([u64; 2], f64, u32); SCORED_SLOTS]>,
+}
+
+/// Slots of [`Scored`]: a power of two, several times a request's evaluations at the default size.
+const SCORED_SLOTS: usize = 256;
+
+impl Default for Scored {
+    fn default() -> Self {
+        Self { context: None, generation: 1, slots: Box::new([([0; 2], 0.0, 0); SCORED_SLOTS]) }
+    }
+}
+
+impl Scored {
+    /// Forgets every value unless they were computed in this context.
+    fn keep_for(&mut self, context: &Coords) {
+        let bits = context.map(|c| c.map(f64::to_bits));
+        if self.context != Some(bits) {
+            self.generation = self.generation.wrapping_add(1).max(1);
+            self.context = Some(bits);
+        }
+    }
+
+    fn forget(&mut self) {
+        self.context = None;
+    }
+
+    /// The value of `x`, computed by `f` unless it is remembered.
+    fn value(&mut self, x: &[f64; 2], f: impl FnOnce() -> f64) -> f64 {
+        let key = x.map(f64::to_bits);
+        let h = (key[0].rotate_left(29) ^ key[1]).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let slot = &mut self.slots[(h >> 56) as usize % SCORED_SLOTS];
+        if slot.2 == self.generation && slot.0 == key {
+            return slot.1;
+        }
+        let v = f();
+        *slot = (key, v, self.generation);
+        v
+    }
 }
 
 impl JointSwarm {
@@ -45,6 +97,7 @@ impl JointSwarm {
             task: None,
             active: false,
             last_context: None,
+            scored: Scored::default(),
         }
     }
 
@@ -58,12 +111,16 @@ impl JointSwarm {
         task: &'a Task,
         id: JointId,
         context: Coords,
+        scored: &'a mut Scored,
     ) -> impl FnMut(&[f64; 2]) -> f64 + 'a {
         let mut memo = LegMemo::default();
+        scored.keep_for(&context);
         move |x: &[f64; 2]| {
-            let mut c = context;
-            c[id.index()] = *x;
-            search_fitness_memo(model, task, &c, &mut memo)
+            scored.value(x, || {
+                let mut c = context;
+                c[id.index()] = *x;
+                search_fitness_memo(model, task, &c, &mut memo)
+            })
         }
     }
 
@@ -74,6 +131,7 @@ impl JointSwarm {
         self.active = task.active_joints().contains(&self.id);
         self.task = Some((task, attempt));
         self.last_context = None;
+        self.scored.forget();
         self.rng = stream(self.seed, Self::stream_id(self.id, task.frame, attempt));
         if !self.active {
             return;
@@ -100,7 +158,7 @@ impl JointSwarm {
         }
         let context = coords(&self.model.walker, &task.memory);
         let scale = task.velocity_scale[self.id.index()];
-        let mut f = Self::objective(&self.model, &task, self.id, context);
+        let mut f = Self::objective(&self.model, &task, self.id, context, &mut self.scored);
         self.pso.reset(&mut self.rng, lo, hi, Some(self.memory), scale, &mut f);
         self.last_context = Some(context);
     }
@@ -129,7 +187,7 @@ impl JointSwarm {
             return Err(unexpected("a context with a non-finite value".into()));
         }
         let before = self.pso.evaluations();
-        let mut f = Self::objective(&self.model, &task, self.id, req.context);
+        let mut f = Self::objective(&self.model, &task, self.id, req.context, &mut self.scored);
         if self.last_context != Some(req.context) {
             self.pso.reevaluate(&mut f);
         }
@@ -171,6 +229,52 @@ impl Agent for JointSwarm {
             other => {
                 Err(AgentError::Unexpected { agent: format!("swarm-{}", self.id.name()), what: format!("{other:?}") })
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// A remembered fitness is returned only for the same candidate bits in the same context
+        /// and task; everything else is computed, whatever shares its slot.
+        #[test]
+        fn a_fitness_is_remembered_only_for_the_same_candidate_and_context(
+            xs in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 1..600),
+            c in -1.0f64..1.0,
+        ) {
+            let f = |x: &[f64; 2]| x[0] * 3.0 + x[1].sin();
+            let mut s = Scored::default();
+            let context = [[c, 0.0]; 6];
+            s.keep_for(&context);
+            for &(a, b) in &xs {
+                let x = [a, b];
+                let v = s.value(&x, || f(&x));
+                prop_assert_eq!(v.to_bits(), f(&x).to_bits());
+                // Asked again at once, it is remembered.
+                let mut called = false;
+                let w = s.value(&x, || { called = true; f(&x) });
+                prop_assert!(!called && w.to_bits() == v.to_bits());
+            }
+            // Whatever shares a slot, every value is the function's.
+            for &(a, b) in xs.iter().rev() {
+                let x = [a, b];
+                prop_assert_eq!(s.value(&x, || f(&x)).to_bits(), f(&x).to_bits());
+            }
+            // Another context, and a new task, compute everything again.
+            let x = [xs[0].0, xs[0].1];
+            s.keep_for(&[[c, -0.0]; 6]);
+            let mut again = false;
+            s.value(&x, || { again = true; f(&x) });
+            prop_assert!(again, "a context differing in the sign of a zero is another context");
+            s.forget();
+            s.keep_for(&[[c, -0.0]; 6]);
+            let mut again = false;
+            s.value(&x, || { again = true; f(&x) });
+            prop_assert!(again, "a new task forgets");
         }
     }
 }

@@ -18,7 +18,10 @@ pub mod servo;
 pub use describe::{describe, json_schema, no_effect};
 pub use error::ConfigError;
 pub use resolve::{effective, resolve};
-pub use run::{Arbitration, ControllerSpec, MAX_CONTROLLERS, PARALLEL_REQUEST, Placement, RunConfig, SwarmParams};
+pub use run::{
+    Arbitration, ControllerSpec, Handover, MAX_CONTROLLERS, PARALLEL_REQUEST, Placement, RunConfig, SwarmParams,
+    handed_plan_taken, handed_plan_unused, handover, receive_handover,
+};
 pub use schema::{
     ArbitrationConfig, ConfigFile, ControllerConfig, GaitConfig, JointLimitsDeg, LaunchConfig, Pinning,
     StabilityConfig, StabilityModel, SwarmConfig, WalkerConfig,

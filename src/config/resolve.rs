@@ -390,9 +390,9 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
     if st.model != StabilityModel::Planned {
         return Ok(());
     }
-    let model = crate::config::run::model_of(walker, gait, ComRule::Planned { gravity: st.gravity_m_s2 });
-    match model.plan {
-        Ok(_) => match crate::model::objective::plan_outside_limits(&model) {
+    let rule = ComRule::Planned { gravity: st.gravity_m_s2 };
+    match crate::config::run::model_of(walker, gait, rule).plan {
+        Ok(_) => match crate::config::run::plan_outside_limits_of(walker, gait, rule) {
             None => Ok(()),
             // The walk commits the plan's postures: one outside a limit would stall it.
             Some((frame, id, dof, value)) => {

@@ -156,23 +156,112 @@ impl StabilityConfig {
     }
 }
 
-/// The model of a walker, gait and rule, built once per process: validating a configuration
-/// builds the plan, and every agent (and, in one process, every agent of the run) asks for the
-/// same model again. The last few models are kept, keyed by every input (compared exactly), so a
-/// configuration changed after it was resolved gets its own.
-pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
-    type Memo = Vec<(Walker, GaitParams, ComRule, Model)>;
-    static MEMO: std::sync::Mutex<Memo> = std::sync::Mutex::new(Vec::new());
+/// A planned posture outside a joint limit: frame, joint, degree of freedom (0 pitch, 1 roll)
+/// and the angle, rad ([`crate::model::objective::plan_outside_limits`]).
+pub type LimitBreach = (usize, crate::model::joint::JointId, usize, f64);
+
+/// One model this process knows: its inputs, the model and, once asked, whether every planned
+/// posture is within the joint limits.
+type Known = (Walker, GaitParams, ComRule, Model, Option<Option<LimitBreach>>);
+
+/// The models of this process, the last few (a configuration changed after it was resolved
+/// gets its own).
+static MEMO: std::sync::Mutex<Vec<Known>> = std::sync::Mutex::new(Vec::new());
+
+/// The planned model the launcher handed this process, if any ([`receive_handover`]).
+static HANDED: std::sync::Mutex<Option<Handover>> = std::sync::Mutex::new(None);
+
+static HANDED_TAKEN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether this process's planned model is the one the launcher handed it ([`receive_handover`]).
+pub fn handed_plan_taken() -> bool {
+    HANDED_TAKEN.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Whether a plan was handed to this process and not taken: no model it made had the inputs the
+/// plan was made for (its configuration is not the launcher's).
+pub fn handed_plan_unused() -> bool {
+    HANDED.lock().unwrap_or_else(|e| e.into_inner()).is_some()
+}
+
+/// A planned model made in another process of the run: the exact bytes of its inputs (walker,
+/// gait, rule), its plan and its plan's joint-limit verdict. An agent whose own configuration
+/// gives the same bytes takes the plan instead of making it again (the same code on the same
+/// inputs makes the same bits); any other configuration makes its own.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Handover {
+    key: Vec<u8>,
+    plan: crate::model::plan::Plan,
+    outside: Option<LimitBreach>,
+}
+
+/// The exact bytes of a model's inputs (every `f64` by its bits).
+fn key_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Vec<u8> {
+    postcard::to_allocvec(&(walker, gait, rule)).unwrap_or_default()
+}
+
+fn known<T>(walker: &Walker, gait: &GaitParams, rule: ComRule, f: impl FnOnce(&mut Known) -> T) -> T {
     let mut memo = MEMO.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((.., m)) = memo.iter().find(|(w, g, r, _)| w == walker && g == gait && *r == rule) {
-        return m.clone();
-    }
-    let m = Model::new(walker.clone(), *gait, rule);
-    if memo.len() >= 4 {
-        memo.remove(0);
-    }
-    memo.push((walker.clone(), *gait, rule, m.clone()));
-    m
+    let i = match memo.iter().position(|(w, g, r, ..)| w == walker && g == gait && *r == rule) {
+        Some(i) => i,
+        None => {
+            let handed =
+                HANDED.lock().unwrap_or_else(|e| e.into_inner()).take_if(|h| h.key == key_of(walker, gait, rule));
+            let (model, outside) = match handed {
+                Some(h) => {
+                    HANDED_TAKEN.store(true, std::sync::atomic::Ordering::Relaxed);
+                    (Model::with_plan(walker.clone(), *gait, rule, Ok(std::sync::Arc::new(h.plan))), Some(h.outside))
+                }
+                None => (Model::new(walker.clone(), *gait, rule), None),
+            };
+            if memo.len() >= 4 {
+                memo.remove(0);
+            }
+            memo.push((walker.clone(), *gait, rule, model, outside));
+            memo.len() - 1
+        }
+    };
+    f(&mut memo[i])
+}
+
+/// The model of a walker, gait and rule, built once per process (or taken from the launcher's
+/// [`Handover`]): validating a configuration builds the plan, and every agent (and, in one
+/// process, every agent of the run) asks for the same model again. Models are keyed by every
+/// input (compared exactly).
+pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
+    known(walker, gait, rule, |k| k.3.clone())
+}
+
+/// The first planned posture of [`model_of`]'s model outside a joint limit (`None` when every one
+/// is within them, or the rule plans nothing), found once per process.
+pub fn plan_outside_limits_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Option<LimitBreach> {
+    known(walker, gait, rule, |k| *k.4.get_or_insert_with(|| crate::model::objective::plan_outside_limits(&k.3)))
+}
+
+/// The bytes that hand this configuration's planned model to the agents it starts (`None` when
+/// it plans nothing): see [`Handover`].
+pub fn handover(cfg: &RunConfig) -> Option<Vec<u8>> {
+    let (w, g, rule) = (&cfg.walker, &cfg.gait, cfg.stability.rule());
+    let plan = model_of(w, g, rule).plan.ok()?;
+    encode(w, g, rule, &plan, plan_outside_limits_of(w, g, rule))
+}
+
+fn encode(
+    w: &Walker,
+    g: &GaitParams,
+    rule: ComRule,
+    plan: &crate::model::plan::Plan,
+    outside: Option<LimitBreach>,
+) -> Option<Vec<u8>> {
+    postcard::to_allocvec(&Handover { key: key_of(w, g, rule), plan: plan.clone(), outside }).ok()
+}
+
+/// Takes a planned model handed by the launcher ([`handover`]'s bytes), for the configuration
+/// this process is about to load. Bytes that do not decode are an error (nothing is taken).
+pub fn receive_handover(bytes: &[u8]) -> Result<(), String> {
+    let h: Handover = postcard::from_bytes(bytes).map_err(|e| format!("the handed plan does not decode: {e}"))?;
+    *HANDED.lock().unwrap_or_else(|e| e.into_inner()) = Some(h);
+    Ok(())
 }
 
 #[cfg(test)]
@@ -203,5 +292,28 @@ mod tests {
         // A small search stays on one thread in one process; across processes a core per leg pays.
         assert_eq!(with("auto", 10).placement(2, false), Placement::OneCore);
         assert_eq!(with("auto", 10).placement(2, true), Placement::Legs);
+    }
+
+    /// A handed plan is what the agent's model takes, for exactly the inputs it was made for:
+    /// any other configuration plans its own walk, and bytes that do not decode are refused.
+    #[test]
+    fn a_handed_plan_is_taken_only_by_the_configuration_it_was_made_for() {
+        // Gaits no other test asks for: this process has made no model of them yet.
+        let cfg = crate::config::parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n", "t").unwrap();
+        let (w, rule) = (&cfg.walker, cfg.stability.rule());
+        assert!(matches!(rule, ComRule::Planned { .. }));
+        let handed = GaitParams { steps: 7, ..cfg.gait };
+        let other = GaitParams { steps: 6, ..cfg.gait };
+        let mut plan = (*Model::new(w.clone(), handed, rule).plan.unwrap()).clone();
+        // Marked, to tell the handed plan from one made here.
+        plan.pelvis_z += 1e-3;
+        assert!(receive_handover(b"not a plan").is_err());
+        receive_handover(&encode(w, &handed, rule, &plan, None).unwrap()).unwrap();
+        let own = model_of(w, &other, rule);
+        assert_eq!(own.plan, Model::new(w.clone(), other, rule).plan, "another gait plans its own walk");
+        assert!(!handed_plan_taken() && handed_plan_unused());
+        assert_eq!(*model_of(w, &handed, rule).plan.unwrap(), plan);
+        assert!(handed_plan_taken() && !handed_plan_unused());
+        assert_eq!(plan_outside_limits_of(w, &handed, rule), None, "the handed verdict");
     }
 }

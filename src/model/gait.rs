@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Single or double support.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Phase {
     /// Both feet on the ground.
@@ -24,7 +24,7 @@ impl Phase {
 }
 
 /// What a frame's search is for: the phase's task term.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Goal {
     /// Double support: bring the COM over the next support sole.

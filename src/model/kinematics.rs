@@ -103,10 +103,16 @@ impl LegChain {
 /// the foot's rotation is then the identity (the ankle undoes the hip and knee exactly), so it is
 /// not composed from five rotations that would give it to rounding only.
 pub fn flat_leg_chain(w: &Walker, side: Side, a: &LegAngles) -> LegChain {
-    let sg = side.sign();
-    let thigh_rot = m_ft(sg * a.hip_roll) * m_sg(a.hip_pitch);
+    flat_leg_chain_from(w, &m_ft(side.sign() * a.hip_roll), a.hip_pitch, &m_sg(-a.knee))
+}
+
+/// [`flat_leg_chain`] from the leg's frontal rotation at the hip (`m_ft(±hip_roll)`, the side's
+/// sign applied) and its knee's rotation (`m_sg(−knee)`), computed by the caller: the same
+/// segments to the bit.
+pub fn flat_leg_chain_from(w: &Walker, roll: &Rotation3<f64>, hip_pitch: f64, knee: &Rotation3<f64>) -> LegChain {
+    let thigh_rot = roll * m_sg(hip_pitch);
     let thigh = thigh_rot * Vec3::new(0.0, 0.0, -w.thigh);
-    let shank = thigh_rot * (m_sg(-a.knee) * Vec3::new(0.0, 0.0, -w.shank));
+    let shank = thigh_rot * (knee * Vec3::new(0.0, 0.0, -w.shank));
     let heel = Vec3::new(w.ankle_to_heel(), 0.0, -w.ankle_height);
     let toe = Vec3::new(w.ankle_to_toe(), 0.0, -w.ankle_height);
     LegChain { thigh, shank, heel, toe, foot_rotation: Rotation3::identity() }
@@ -198,7 +204,9 @@ pub fn body_from_pelvis(w: &Walker, pelvis: Vec3, pose: &Pose) -> Body {
 
 /// [`body_from_pelvis`] from the legs' chains already computed (left, right).
 pub fn body_from_chains(w: &Walker, pelvis: Vec3, chains: [LegChain; 2]) -> Body {
-    let legs = Side::BOTH.map(|side| chains[side.index()].at(pelvis + hip_offset(w, side)));
+    let leg = |side: Side| chains[side.index()].at(pelvis + hip_offset(w, side));
+    // Written out: `array::map` copies each leg's points several times on the way.
+    let legs = [leg(Side::BOTH[0]), leg(Side::BOTH[1])];
     Body { pelvis, neck: pelvis + Vec3::new(0.0, 0.0, w.hat), legs }
 }
 

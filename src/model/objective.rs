@@ -15,12 +15,14 @@
 //!    A swing foot that comes within the landing tolerance of its target is projected onto the
 //!    ground (touchdown).
 
+use nalgebra::Rotation3;
+
 use crate::model::coords::{Coords, knee_offset};
 use crate::model::gait::{GaitParams, Goal, Phase, VetoReason};
 use crate::model::joint::{Joint, JointId, LegAngles, Pose, Side, Vec3};
 use crate::model::kinematics::{
-    Body, LegChain, LegPoints, body_from_chains, body_from_pelvis, centre_of_mass, flat_foot, flat_leg_chain,
-    hip_offset, leg_forward, leg_inverse, m_sg, segment_centres,
+    Body, LegChain, LegPoints, body_from_pelvis, centre_of_mass, flat_foot, flat_leg_chain, flat_leg_chain_from,
+    hip_offset, leg_forward, leg_inverse, m_ft, m_sg, segment_centres,
 };
 use crate::model::plan::{Plan, PlanError, PlanFrame};
 use crate::model::polygon::{P2, Polygon, contact_corners, sole_corners, support_polygon};
@@ -87,19 +89,33 @@ impl Model {
     /// The model of a walker walking this gait under this stability rule.
     pub fn new(walker: Walker, gait: GaitParams, rule: ComRule) -> Self {
         let (w, g) = (&walker, gait);
-        let stance_height = w.stance_height(g.stance_knee);
-        let ik_reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
         let plan = match rule {
             ComRule::Static | ComRule::Zmp { .. } => {
                 Err(PlanError { what: "only the planned rule plans ahead".into(), too_long: false })
             }
             ComRule::Planned { .. } => {
+                let stance_height = w.stance_height(g.stance_knee);
+                let ik_reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
                 let (pose, ankles) = standing(w, stance_height);
                 let com0 = centre_of_mass(w, &body_from_pelvis(w, Vec3::new(0.0, 0.0, stance_height), &pose));
                 Plan::new(w, &g, ankles, com0, stance_height, ik_reach)
                     .map(|p| std::sync::Arc::new(multibody_corrected(w, g.gravity, g.dt, p)))
             }
         };
+        Self::with_plan(walker, gait, rule, plan)
+    }
+
+    /// The model of a walker, gait and rule with its plan already made (by [`Model::new`] for the
+    /// same three, in this process or another: `config::run::Handover`).
+    pub fn with_plan(
+        walker: Walker,
+        gait: GaitParams,
+        rule: ComRule,
+        plan: Result<std::sync::Arc<Plan>, PlanError>,
+    ) -> Self {
+        let (w, g) = (&walker, gait);
+        let stance_height = w.stance_height(g.stance_knee);
+        let ik_reach = w.hip_ankle_distance(MIN_IK_KNEE.to_radians());
         Self {
             plan,
             stance_height,
@@ -221,6 +237,12 @@ pub fn search_fitness_memo(m: &Model, t: &Task, candidate: &Coords, memo: &mut L
 #[derive(Debug, Clone, Default)]
 pub struct LegMemo {
     legs: [Option<SolvedLeg>; 2],
+    /// Per leg: the last knee flexion's bits, its [`knee_offset`] and its rotation `m_sg(−knee)`
+    /// (a hip or ankle swarm moves the leg at a fixed knee).
+    knees: [Option<(u64, f64, Rotation3<f64>)>; 2],
+    /// Per leg: the last signed hip roll's bits and its rotation `m_ft` (a knee swarm moves the
+    /// leg at a fixed roll).
+    rolls: [Option<(u64, Rotation3<f64>)>; 2],
 }
 
 /// One leg [`LegMemo`] holds: its coordinates' bits, angles, segments and hip-to-ankle offset.
@@ -229,18 +251,41 @@ type SolvedLeg = ([u64; 3], LegAngles, LegChain, Vec3);
 impl LegMemo {
     /// The leg of `side` for coordinates `key` (`[axis pitch, roll, knee]`), solved the first
     /// time these exact coordinates are asked for.
-    fn leg(&mut self, w: &Walker, side: Side, key: [f64; 3]) -> (LegAngles, LegChain, Vec3) {
+    fn leg(&mut self, w: &Walker, side: Side, key: [f64; 3]) -> (LegAngles, Vec3) {
         let bits = key.map(f64::to_bits);
-        if let Some((k, a, c, d)) = self.legs[side.index()]
-            && k == bits
+        if let Some((k, a, _, d)) = &self.legs[side.index()]
+            && *k == bits
         {
-            return (a, c, d);
+            return (*a, *d);
         }
-        let a = LegAngles::flat_from_hip(key[0] + knee_offset(w, key[2]), key[1], key[2]);
-        let c = flat_leg_chain(w, side, &a);
+        let i = side.index();
+        let (offset, knee) = match self.knees[i] {
+            Some((b, o, r)) if b == bits[2] => (o, r),
+            _ => {
+                let k = (knee_offset(w, key[2]), m_sg(-key[2]));
+                self.knees[i] = Some((bits[2], k.0, k.1));
+                k
+            }
+        };
+        let a = LegAngles::flat_from_hip(key[0] + offset, key[1], key[2]);
+        let signed = side.sign() * a.hip_roll;
+        let roll = match self.rolls[i] {
+            Some((b, r)) if b == signed.to_bits() => r,
+            _ => {
+                let r = m_ft(signed);
+                self.rolls[i] = Some((signed.to_bits(), r));
+                r
+            }
+        };
+        let c = flat_leg_chain_from(w, &roll, a.hip_pitch, &knee);
         let d = c.hip_to_ankle();
-        self.legs[side.index()] = Some((bits, a, c, d));
-        (a, c, d)
+        self.legs[i] = Some((bits, a, c, d));
+        (a, d)
+    }
+
+    /// The segments of the leg of `side` last asked for ([`LegMemo::leg`]), if any.
+    fn chain(&self, side: Side) -> Option<&LegChain> {
+        self.legs[side.index()].as_ref().map(|(_, _, c, _)| c)
     }
 }
 
@@ -290,7 +335,7 @@ fn horizontal(a: &Vec3, b: &Vec3) -> f64 {
 }
 
 /// Which point must stay inside the support polygon (by `min_margin`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub enum ComRule {
     /// GAIT.md's static stability: the COM projection.
     Static,
@@ -690,9 +735,11 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
     let ra = candidate[JointId::new(root, Joint::Ankle).index()];
     let rk = candidate[JointId::new(root, Joint::Knee).index()][0];
     // Each leg's rotations are computed once: the chain found here is placed on the pelvis below.
-    let (mut root_leg, chain, to_ankle) = memo.leg(w, root, [ra[0], -ra[1], rk]);
+    let (mut root_leg, to_ankle) = memo.leg(w, root, [ra[0], -ra[1], rk]);
     let root_hip = t.root_ankle - to_ankle;
-    let mut root_chain = Some(chain);
+    // Per leg, whether its segments are the memo's (else they follow from its angles below).
+    let mut from_memo = [false; 2];
+    from_memo[root.index()] = true;
     let mut pelvis = root_hip - hip_offset(w, root);
     let mut residual = 0.0;
     if t.phase == Phase::Double {
@@ -705,7 +752,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
             pelvis.z -= -(reach * reach - rxy2).sqrt() - r.z;
             let (a, res) = leg_inverse(w, root, pelvis + hip_offset(w, root), t.root_ankle);
             root_leg = a;
-            root_chain = None;
+            from_memo[root.index()] = false;
             residual += res;
         }
     }
@@ -713,7 +760,6 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
 
     let mut touchdown = false;
     let mut other_planted = None;
-    let mut other_chain = None;
     let other_leg = match t.phase {
         Phase::Double => {
             let (a, r) = leg_inverse(w, other, other_hip, t.other_ankle);
@@ -724,7 +770,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
         Phase::Single => {
             let h = candidate[JointId::new(other, Joint::Hip).index()];
             let k = candidate[JointId::new(other, Joint::Knee).index()][0];
-            let (a, chain, to_ankle) = memo.leg(w, other, [h[0], h[1], k]);
+            let (a, to_ankle) = memo.leg(w, other, [h[0], h[1], k]);
             let ankle = other_hip + to_ankle;
             let near = horizontal(&ankle, &t.target) <= m.landing_xy;
             if landing && t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
@@ -735,7 +781,7 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
                 other_planted = Some(down);
                 a2
             } else {
-                other_chain = Some(chain);
+                from_memo[other.index()] = true;
                 a
             }
         }
@@ -743,12 +789,18 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
     let mut pose = Pose::default();
     pose.set_leg(root, root_leg);
     pose.set_leg(other, other_leg);
-    let mut chains = [None; 2];
-    chains[root.index()] = root_chain;
-    chains[other.index()] = other_chain;
     // Every leg closed here has a flat foot (the supporting legs solved by inverse kinematics too).
-    let chains = Side::BOTH.map(|s| chains[s.index()].unwrap_or_else(|| flat_leg_chain(w, s, &pose.leg(s))));
-    let mut body = body_from_chains(w, pelvis, chains);
+    // As `body_from_chains`, without copying the memo's segments.
+    let leg = |s: Side| {
+        let hip = pelvis + hip_offset(w, s);
+        match memo.chain(s).filter(|_| from_memo[s.index()]) {
+            Some(c) => c.at(hip),
+            None => flat_leg_chain(w, s, &pose.leg(s)).at(hip),
+        }
+    };
+    // Written out: `array::map` copies each leg's points several times on the way.
+    let legs = [leg(Side::BOTH[0]), leg(Side::BOTH[1])];
+    let mut body = Body { pelvis, neck: pelvis + Vec3::new(0.0, 0.0, w.hat), legs };
     planted(w, &mut body.legs[root.index()], t.root_ankle);
     if let Some(a) = other_planted {
         planted(w, &mut body.legs[other.index()], a);

@@ -1,7 +1,8 @@
 //! The walk planned ahead (the dynamic stability rule): footsteps, phase timing, the zero-moment
 //! point the walk must keep, the COM path that keeps it, and the swing foot's path. The COM
-//! particle (the stability agent) and the coordinator build the same plan from the model, so
-//! every frame of the walk is known before the first is searched.
+//! particle (the stability agent) and the coordinator have the same plan (built from the model,
+//! or in a multi-process run handed by the launcher: `config::run::Handover`), so every frame of
+//! the walk is known before the first is searched.
 //!
 //! The COM path is the exact solution of the cart-table model on the walk's own frames: with
 //! `α = z_c / (g·dt²)`, the ZMP of interior frame `k` by the central difference is
@@ -22,7 +23,7 @@ use crate::model::walker::Walker;
 pub const REST_TIME_CONSTANTS: f64 = 4.0;
 
 /// Frames of each part of the walk, derived from the gait's times and frame period.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Timing {
     /// Frames of one single-support phase.
     pub single: usize,
@@ -46,7 +47,7 @@ impl Timing {
 }
 
 /// One planned frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlanFrame {
     /// Single or double support.
     pub phase: Phase,
@@ -100,7 +101,7 @@ pub struct PlanError {
 pub const MAX_PLAN_FRAMES: u128 = 250_000;
 
 /// The whole walk, frame by frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Plan {
     /// Every frame, frame 0 the initial stance.
     pub frames: Vec<PlanFrame>,

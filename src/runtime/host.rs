@@ -131,6 +131,9 @@ pub fn role_name(cfg: &RunConfig, slot: usize) -> String {
     }
 }
 
+/// Why the plan the launcher handed this agent could not be taken, once tracing can say so.
+static HANDOVER_PROBLEM: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
 impl AgentArgs {
     /// The validated configuration, with the seed override applied; read once per process (the
     /// host, the agent and its role name all ask for it).
@@ -141,6 +144,17 @@ impl AgentArgs {
         let mut cfg = match &*loaded {
             Some((path, set, cfg)) if *path == self.config && *set == self.set => cfg.clone(),
             _ => {
+                // The launcher's planned model, if it handed one: the configuration's checks and
+                // the agent's model take it instead of planning the walk again.
+                // Tracing starts only once the configuration is known: a problem is told then.
+                let problem = match crate::runtime::transport::inherited_plan() {
+                    Some(Ok(bytes)) => config::receive_handover(&bytes).err(),
+                    Some(Err(e)) => Some(format!("the handed plan cannot be read: {e}")),
+                    None => None,
+                };
+                if let Some(p) = problem {
+                    let _ = HANDOVER_PROBLEM.set(p);
+                }
                 let cfg = config::load_with(&self.config, &self.set)?;
                 *loaded = Some((self.config.clone(), self.set.clone(), cfg.clone()));
                 cfg
@@ -379,6 +393,13 @@ pub fn run_with(args: &AgentArgs, body: impl FnOnce(&AgentArgs) -> Result<(), Ho
     let _ = orphaned();
     let role = args.run_config().map(|c| role_name(&c, args.slot)).unwrap_or_else(|_| slot_name(args.slot));
     let _trace = init_agent_tracing(args, &role);
+    if config::handed_plan_taken() {
+        tracing::info!(agent = role, "the walk's plan taken from the launcher");
+    } else if let Some(p) = HANDOVER_PROBLEM.get() {
+        tracing::warn!(agent = role, error = p, "the launcher's plan was not taken: the walk planned again");
+    } else if config::handed_plan_unused() {
+        tracing::warn!(agent = role, "the launcher's plan is for another configuration: the walk planned again");
+    }
     match body(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

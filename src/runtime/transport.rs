@@ -190,6 +190,54 @@ pub const KEY_FD_ENV: &str = "IZIMAN_KEY_FD";
 /// The descriptor number the launcher puts the key's pipe on in every agent.
 pub const KEY_FD: i32 = 3;
 
+/// The environment variable naming the inherited descriptor of the run's planned model.
+pub const PLAN_FD_ENV: &str = "IZIMAN_PLAN_FD";
+/// The descriptor number the launcher puts the planned model on in every agent.
+pub const PLAN_FD: i32 = 4;
+
+/// An in-memory file holding `bytes`, sealed against any change (`memfd_create`, then
+/// `F_SEAL_WRITE | F_SEAL_SHRINK | F_SEAL_GROW | F_SEAL_SEAL`): the launcher writes the run's
+/// planned model once and every agent inherits it read-only (`config::run::Handover`).
+pub fn sealed_memfd(bytes: &[u8]) -> std::io::Result<std::os::fd::OwnedFd> {
+    use std::io::Write;
+    use std::os::fd::{AsRawFd, FromRawFd};
+    // SAFETY: memfd_create takes a NUL-terminated name and flags; it returns a new descriptor.
+    let fd = unsafe { libc::memfd_create(c"iziman-plan".as_ptr(), libc::MFD_CLOEXEC | libc::MFD_ALLOW_SEALING) };
+    if fd < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: a descriptor the kernel just made, owned by nothing else.
+    let file = unsafe { std::fs::File::from_raw_fd(fd) };
+    (&file).write_all(bytes)?;
+    let seals = libc::F_SEAL_WRITE | libc::F_SEAL_SHRINK | libc::F_SEAL_GROW | libc::F_SEAL_SEAL;
+    // SAFETY: fcntl on a descriptor this function owns.
+    if unsafe { libc::fcntl(file.as_raw_fd(), libc::F_ADD_SEALS, seals) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(file.into())
+}
+
+/// The planned model the launcher handed this agent (the descriptor [`PLAN_FD_ENV`] names, then
+/// closed), or `None` when it handed none. Read by offset: every agent shares the file.
+pub fn inherited_plan() -> Option<std::io::Result<Vec<u8>>> {
+    use std::os::unix::fs::FileExt;
+    let (_, f) = inherited_fd(PLAN_FD_ENV)?;
+    Some(f.metadata().and_then(|m| {
+        let mut bytes = vec![0; m.len() as usize];
+        f.read_exact_at(&mut bytes, 0).map(|()| bytes)
+    }))
+}
+
+/// The descriptor the environment variable `env` names, inherited from the launcher, owned from
+/// here (closed when dropped); `None` when the variable is not set to a descriptor number.
+fn inherited_fd(env: &str) -> Option<(i32, std::fs::File)> {
+    use std::os::fd::FromRawFd;
+    let fd: i32 = std::env::var(env).ok()?.parse().ok().filter(|fd| *fd >= 0)?;
+    // SAFETY: the descriptor was inherited for this purpose and nothing else in this process
+    // uses it; the File owns it from here and closes it.
+    Some((fd, unsafe { std::fs::File::from_raw_fd(fd) }))
+}
+
 /// The run's secret: 16 random bytes, made by the launcher for each run and read once by each
 /// agent from an inherited pipe (descriptor [`KEY_FD`], named by [`KEY_FD_ENV`]). It is in no
 /// command line, no environment and no file: a process that knows only the prefix cannot seal a
@@ -224,16 +272,9 @@ impl RunKey {
     /// closed.
     fn inherited() -> Result<Self, TransportError> {
         use std::io::Read;
-        use std::os::fd::FromRawFd;
         let missing = |detail: String| TransportError { what: "the run's key".into(), detail };
-        let fd: i32 = std::env::var(KEY_FD_ENV)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .filter(|fd| *fd >= 0)
+        let (fd, mut f) = inherited_fd(KEY_FD_ENV)
             .ok_or_else(|| missing(format!("{KEY_FD_ENV} is not set: agents are started by `iziman run`")))?;
-        // SAFETY: the descriptor was inherited for this purpose and nothing else in this process
-        // uses it; the File owns it from here and closes it.
-        let mut f = unsafe { std::fs::File::from_raw_fd(fd) };
         let mut k = [0u8; 16];
         f.read_exact(&mut k).map_err(|e| missing(format!("descriptor {fd}: {e}")))?;
         Ok(Self(k))
@@ -423,6 +464,8 @@ impl Transport {
     /// Opens a node for `slot` in the run with this prefix. Signals are left to the process.
     pub fn new(prefix: &str, slot: usize, name: &str) -> Result<Self, TransportError> {
         route_logs();
+        // The key first: an agent that has none (not started by `iziman run`) creates nothing.
+        let key = run_key()?;
         let config = config(prefix)?;
         let node_name = tr!(NodeName::new(name), format!("node name {name}"))?;
         let node = tr!(
@@ -433,7 +476,7 @@ impl Transport {
                 .create::<Ipc>(),
             "node creation"
         )?;
-        Ok(Self { node, slot, seq: first_seq(), key: run_key()? })
+        Ok(Self { node, slot, seq: first_seq(), key })
     }
 
     /// Creates every service of a run whose agents have these slots (the launcher, before any

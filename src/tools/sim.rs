@@ -119,7 +119,9 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     write("model.xml", &model)?;
     write("plan.json", &plan.to_string())?;
     write("replay.py", REPLAY)?;
+    // MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory: the scratch one.
     let out = Command::new(&python)
+        .current_dir(&work.0)
         .arg(work.0.join("replay.py"))
         .arg(work.0.join("model.xml"))
         .arg(work.0.join("plan.json"))

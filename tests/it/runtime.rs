@@ -141,6 +141,12 @@ fn eight_processes_write_the_bytes_of_one() {
             let pids: std::collections::BTreeSet<u64> =
                 s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap()).collect();
             assert_eq!(pids.len(), 8, "eight agent processes");
+            // Every agent took the launcher's plan instead of planning the walk again.
+            for p in s["processes"].as_array().unwrap() {
+                let role = p["role"].as_str().unwrap();
+                let trace = std::fs::read_to_string(many.join(format!("trace/{role}.jsonl"))).unwrap();
+                assert!(trace.contains("the walk's plan taken from the launcher"), "{name}: {role} planned again");
+            }
             let prefix = s["prefix"].as_str().unwrap();
             assert!(iziman::runtime::transport::leftovers(prefix).is_empty());
         }
@@ -749,4 +755,30 @@ fn agents_die_with_their_launcher_under_a_subreaper() {
     assert!(orphans > 0, "no kill came after the agents started");
     // What the killed launchers left in shared memory goes with the next run's sweep.
     iziman::runtime::transport::cleanup_stale_runs();
+}
+
+/// An agent handed bytes that are not a plan says so in its trace and takes none (it plans the
+/// walk itself; it then fails here for want of the run's key, no launcher having started it, and
+/// leaves no shared-memory file behind).
+#[test]
+fn an_agent_handed_a_broken_plan_says_so_and_takes_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let garbage = dir.path().join("plan.bin");
+    std::fs::write(&garbage, b"not a plan").unwrap();
+    let trace = dir.path().join("trace");
+    let cfg = root().join("config/walk.toml");
+    let line = format!(
+        "exec '{}' agent --prefix iziman_broken_plan_ --config '{}' --slot 0 --trace-dir '{}' --trace-log info 4<'{}'",
+        env!("CARGO_BIN_EXE_iziman"),
+        cfg.display(),
+        trace.display(),
+        garbage.display()
+    );
+    let o = Command::new("bash").args(["-c", &line]).env("IZIMAN_PLAN_FD", "4").output().unwrap();
+    assert!(!o.status.success());
+    let text = std::fs::read_to_string(trace.join("swarm-l_hip.jsonl")).unwrap();
+    assert!(text.contains("the launcher's plan was not taken") && text.contains("does not decode"), "{text}");
+    assert!(!text.contains("plan taken from the launcher"), "{text}");
+    let left = iziman::runtime::transport::leftovers("iziman_broken_plan_");
+    assert!(left.is_empty(), "files left behind: {left:?}");
 }

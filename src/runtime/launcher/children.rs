@@ -14,7 +14,7 @@ use crate::rundir::AgentProcess;
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::local::usable_cores;
-use crate::runtime::transport::{CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, RunKey};
+use crate::runtime::transport::{CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, PLAN_FD, PLAN_FD_ENV, RunKey};
 
 /// A child process exited: its slot and which start of that slot it was.
 pub(super) struct Exit {
@@ -44,6 +44,8 @@ pub(super) struct Children {
     pub started: Vec<AgentProcess>,
     /// The run's key, written into each agent's key pipe.
     key: RunKey,
+    /// The run's planned model, sealed, inherited by every agent ([`PLAN_FD`]).
+    plan: Option<std::os::fd::OwnedFd>,
 }
 
 /// Pins process `pid` (0: this one) to `cpu`. Async-signal-safe (called between fork and exec).
@@ -162,7 +164,17 @@ impl Children {
             })
             .collect();
         info!(placement = ?placement, request_size = cfg.request_size(), "agent placement");
+        // The planned walk, made once here and handed to every agent on a sealed in-memory file;
+        // without it (no plan, or no memfd) each agent plans the walk itself, as it would alone.
+        let plan = crate::config::handover(cfg).and_then(|b| match crate::runtime::transport::sealed_memfd(&b) {
+            Ok(fd) => Some(fd),
+            Err(e) => {
+                tracing::warn!(error = %e, "the plan cannot be handed to the agents: each plans the walk itself");
+                None
+            }
+        });
         Self {
+            plan,
             cpus,
             pin_at_spawn: false,
             pids: vec![None; n],
@@ -260,6 +272,10 @@ impl Children {
         cmd.args(&args).stdin(std::process::Stdio::null()).env(KEY_FD_ENV, KEY_FD.to_string()).kill_on_drop(true);
         let cpu = if self.pin_at_spawn { self.cpus[slot] } else { None };
         let (launcher, key_fd) = (std::process::id(), pipe.as_raw_fd());
+        let plan_fd = self.plan.as_ref().map_or(-1, |f| f.as_raw_fd());
+        if plan_fd >= 0 {
+            cmd.env(PLAN_FD_ENV, PLAN_FD.to_string());
+        }
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
@@ -277,9 +293,14 @@ impl Children {
                 if libc::getppid() as u32 != launcher {
                     libc::_exit(1);
                 }
-                // The key's pipe on its agreed descriptor, kept open across exec (dup2 clears
-                // close-on-exec, but not when the descriptor already is that number).
-                if libc::dup2(key_fd, KEY_FD) < 0 || libc::fcntl(KEY_FD, libc::F_SETFD, 0) < 0 {
+                // The key's pipe and the plan's file on their agreed descriptors, kept open across
+                // exec. Each goes through a copy above both numbers first, so that placing one
+                // never closes the other (dup2 clears close-on-exec, but not when the descriptor
+                // already is that number: hence the F_SETFD).
+                let high = |fd: i32| if fd < 0 { -1 } else { libc::fcntl(fd, libc::F_DUPFD_CLOEXEC, 10) };
+                let (k, p) = (high(key_fd), high(plan_fd));
+                let place = |from: i32, to: i32| libc::dup2(from, to) >= 0 && libc::fcntl(to, libc::F_SETFD, 0) >= 0;
+                if k < 0 || !place(k, KEY_FD) || (plan_fd >= 0 && (p < 0 || !place(p, PLAN_FD))) {
                     return Err(std::io::Error::last_os_error());
                 }
                 Ok(())
