@@ -274,6 +274,14 @@ pub enum Command {
     /// this executable).
     #[command(hide = true)]
     Agent(crate::runtime::host::AgentArgs),
+    /// The janitor of a multi-process run: cleans up after its launcher if the launcher is
+    /// killed (started by `iziman run`; reads the launcher's pipe on standard input).
+    #[command(hide = true)]
+    Janitor {
+        /// The run's prefix.
+        #[arg(long)]
+        prefix: String,
+    },
 }
 
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the
@@ -296,8 +304,10 @@ pub fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
-    if let Command::Agent(args) = cli.command {
-        return crate::runtime::entry::run_agent_args(args);
+    match cli.command {
+        Command::Agent(args) => return crate::runtime::entry::run_agent_args(args),
+        Command::Janitor { prefix } => return crate::runtime::launcher::janitor(&prefix),
+        _ => {}
     }
     if !matches!(cli.command, Command::Run { .. }) {
         // `run` sets up its own tracing once it knows the run directory.
@@ -346,7 +356,7 @@ pub fn main() -> ExitCode {
         Command::Inspect { dir, frame, joint, json, chrome } => {
             inspect::inspect(dir, *frame, joint.as_deref(), *json, chrome.as_deref())
         }
-        Command::Agent(_) => unreachable!("handled above"),
+        Command::Agent(_) | Command::Janitor { .. } => unreachable!("handled above"),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -185,6 +185,15 @@ pub fn new_prefix() -> String {
     format!("iziman_{:x}_{:x}_", std::process::id(), nanos & 0xFFFF_FFFF_FFFF)
 }
 
+/// Whether `s` has the form of [`new_prefix`]'s prefixes, `iziman_<hex>_<hex>_`: a name that
+/// stands for one run's files and processes and nothing else.
+pub fn is_run_prefix(s: &str) -> bool {
+    let hex = |p: &str| !p.is_empty() && p.len() <= 16 && p.bytes().all(|b| b.is_ascii_hexdigit());
+    let parts: Option<Vec<&str>> =
+        s.strip_prefix("iziman_").and_then(|r| r.strip_suffix('_')).map(|r| r.split('_').collect());
+    matches!(parts.as_deref(), Some([pid, time]) if hex(pid) && hex(time))
+}
+
 /// The environment variable naming the inherited file descriptor the run's key is read from.
 pub const KEY_FD_ENV: &str = "IZIMAN_KEY_FD";
 /// The descriptor number the launcher puts the key's pipe on in every agent.
@@ -883,6 +892,24 @@ mod tests {
     use crate::model::joint::{Pose, Side, Vec3};
     use crate::model::objective::Task;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_run_prefix_is_recognised_and_nothing_wider() {
+        assert!(is_run_prefix(&new_prefix()));
+        assert!(is_run_prefix("iziman_1a2b_ff00_"));
+        for bad in [
+            "",
+            "iziman_",
+            "iziman__",
+            "iziman_1a2b_",
+            "iziman_1a2b_ff00",
+            "iziman_1a2b_ff00_x_",
+            "iziman_zz_1_",
+            "x_1_2_",
+        ] {
+            assert!(!is_run_prefix(bad), "{bad:?}");
+        }
+    }
 
     fn coords() -> impl Strategy<Value = [[f64; 2]; 6]> {
         proptest::array::uniform6(proptest::array::uniform2(-10.0f64..10.0))

@@ -46,7 +46,18 @@ pub fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
 }
 
 /// Live (not zombie) children of `pid`, with their command lines.
+/// The live agent processes of launcher `pid`: its children but its janitor.
 pub fn children(pid: u32) -> Vec<(u32, String)> {
+    all_children(pid).into_iter().filter(|(_, cmd)| !is_janitor(cmd)).collect()
+}
+
+/// Whether a command line is a run's janitor's (`iziman janitor --prefix P`).
+fn is_janitor(cmd: &str) -> bool {
+    cmd.contains(" janitor --prefix ")
+}
+
+/// The live children of `pid`, with their command lines.
+fn all_children(pid: u32) -> Vec<(u32, String)> {
     let mut out = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
@@ -270,8 +281,60 @@ fn interrupt_stops_everything_within_two_seconds(sig: i32) {
     assert_clean(&agents, inc["prefix"].as_str().unwrap());
 }
 
+/// A SIGKILLed launcher cannot clean up: its agents die of their parent-death signal, and its
+/// janitor kills what is left (here a launch script's background child, in the script's
+/// process group) and removes the run's files, with no other run needed.
 #[test]
-fn agents_die_with_a_sigkilled_launcher_and_the_next_run_sweeps_its_files() {
+fn the_janitor_of_a_sigkilled_launcher_ends_its_processes_and_removes_its_files() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let marker = "987653.5";
+    let script = swarm_script_with_a_background_child(dir.path(), marker);
+    let cfg = config(dir.path(), "slow.toml", 400, &format!("[launch]\nswarm = [\"{}\"]\n", script.display()));
+    let child = launch(&cfg, &dir.path().join("k"), &[]);
+    let launcher = child.id();
+    let agents = wait_for_agents(launcher);
+    let janitor: Vec<u32> = all_children(launcher).into_iter().filter(|(_, c)| is_janitor(c)).map(|(p, _)| p).collect();
+    assert_eq!(janitor.len(), 1, "{:?}", all_children(launcher));
+    std::thread::sleep(Duration::from_millis(300));
+    let prefix = format!("iziman_{launcher:x}_");
+    let stale = |p: &str| iziman::runtime::transport::leftovers(p).len();
+    assert!(stale(&prefix) > 0, "a running walk has its files");
+    assert!(!processes_naming(marker).is_empty(), "the scripts' children did not start");
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(launcher as i32, libc::SIGKILL) };
+    let _ = finish(child);
+    let gone = || {
+        agents.iter().all(|(p, _)| !alive(*p))
+            && !alive(janitor[0])
+            && processes_naming(marker).is_empty()
+            && stale(&prefix) == 0
+    };
+    let until = Instant::now() + Duration::from_secs(10);
+    while !gone() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(agents.iter().all(|(p, _)| !alive(*p)), "agents outlived their launcher");
+    assert!(processes_naming(marker).is_empty(), "a script's child outlived the launcher");
+    let left = iziman::runtime::transport::leftovers(&prefix);
+    assert!(left.is_empty(), "files left behind: {left:?}");
+    assert!(!alive(janitor[0]), "the janitor outlived its work");
+}
+
+/// The janitor refuses a prefix that is not a run's: it would name other files and processes.
+#[test]
+fn a_janitor_refuses_a_prefix_that_is_not_a_runs() {
+    for bad in ["", "iziman_", "iceoryx2", "iziman_1_2_/.."] {
+        let o = iziman(&["janitor", "--prefix", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--prefix") && err.contains("iziman_<hex>_<hex>_"), "{err}");
+    }
+}
+
+/// With its janitor killed too, a SIGKILLed launcher's files stay until the next run sweeps them.
+#[test]
+fn the_next_run_sweeps_the_files_of_a_launcher_killed_with_its_janitor() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), "slow.toml", 400, "");
@@ -279,6 +342,11 @@ fn agents_die_with_a_sigkilled_launcher_and_the_next_run_sweeps_its_files() {
     let launcher = child.id();
     let agents = wait_for_agents(launcher);
     std::thread::sleep(Duration::from_millis(300));
+    for (pid, _) in all_children(launcher).into_iter().filter(|(_, c)| is_janitor(c)) {
+        // SAFETY: kill(2) on our child's child, not yet reaped (its parent is alive).
+        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    }
+    std::thread::sleep(Duration::from_millis(50));
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(launcher as i32, libc::SIGKILL) };
     let _ = finish(child);
@@ -289,7 +357,7 @@ fn agents_die_with_a_sigkilled_launcher_and_the_next_run_sweeps_its_files() {
     assert!(agents.iter().all(|(p, _)| !alive(*p)), "agents outlived their launcher");
     let prefix = format!("iziman_{launcher:x}_");
     let stale = |p: &str| iziman::runtime::transport::leftovers(p).len();
-    assert!(stale(&prefix) > 0, "a SIGKILLed launcher cannot clean up; the test expects its files");
+    assert!(stale(&prefix) > 0, "without a janitor a SIGKILLed launcher cannot clean up; the test expects its files");
     let o = iziman(&["run", "--out", dir.path().join("next").to_str().unwrap()]);
     assert!(o.status.success());
     assert_eq!(stale(&prefix), 0, "the next run did not sweep the dead run's files");
@@ -563,17 +631,24 @@ fn ctrl_c_in_one_process_leaves_an_incomplete_run() {
     assert!(iziman(&["check", out.to_str().unwrap()]).status.code() == Some(2), "check refuses an incomplete run");
 }
 
+/// A launch program for a swarm that is a script leaving a child in the background (`sleep
+/// MARKER`, in the script's process group) and then running the swarm agent.
+fn swarm_script_with_a_background_child(dir: &Path, marker: &str) -> std::path::PathBuf {
+    let script = dir.join("swarm.sh");
+    std::fs::write(&script, format!("#!/bin/sh\nsleep {marker} &\nexec {} \"$@\"\n", bin("iziman-swarm"))).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    script
+}
+
 #[test]
 fn what_an_agent_program_leaves_behind_is_ended_with_the_run() {
     // A launch program that is a script with a background child: before the launcher became the
     // run's subreaper, the child outlived the run, holding the launcher's stderr open.
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("swarm.sh");
     let marker = "987654.5";
-    std::fs::write(&script, format!("#!/bin/sh\nsleep {marker} &\nexec {} \"$@\"\n", bin("iziman-swarm"))).unwrap();
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let script = swarm_script_with_a_background_child(dir.path(), marker);
     let cfg = config(dir.path(), "script.toml", 20, &format!("[launch]\nswarm = [\"{}\"]\n", script.display()));
     let out = dir.path().join("out");
     // No pipes: without the fix a pipe would stay open as long as the orphans live.

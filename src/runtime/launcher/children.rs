@@ -46,6 +46,8 @@ pub(super) struct Children {
     key: RunKey,
     /// The run's planned model, sealed, inherited by every agent ([`PLAN_FD`]).
     plan: Option<std::os::fd::OwnedFd>,
+    /// The janitor's pipe: told the pid of every process started ([`super::janitor`]).
+    janitor: Option<std::fs::File>,
 }
 
 /// Pins process `pid` (0: this one) to `cpu`. Async-signal-safe (called between fork and exec).
@@ -149,7 +151,12 @@ impl Children {
     /// No process yet. Under the one-core placement every agent will run on the launcher's core;
     /// under the legs placement the right leg's swarms on a second core of the launcher's, the
     /// rest on its own.
-    pub fn new(cfg: &RunConfig, exits: mpsc::UnboundedSender<Exit>, key: RunKey) -> Self {
+    pub fn new(
+        cfg: &RunConfig,
+        exits: mpsc::UnboundedSender<Exit>,
+        key: RunKey,
+        janitor: Option<std::fs::File>,
+    ) -> Self {
         let n = CONTROLLERS + cfg.controllers.len();
         let placement = cfg.placement(usable_cores(), true);
         // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
@@ -185,6 +192,7 @@ impl Children {
             alive: 0,
             started: Vec::new(),
             key,
+            janitor,
         }
     }
 
@@ -310,6 +318,7 @@ impl Children {
         drop(pipe);
         let mut child = spawned.map_err(spawn_error)?;
         let pid = child.id().unwrap_or(0);
+        super::janitor::announce(&mut self.janitor, pid);
         self.generation[slot] += 1;
         self.pids[slot] = Some(pid);
         self.pidfds[slot] = pidfd(pid);

@@ -17,9 +17,12 @@
 //!
 //! The stop ladder, here and at the end of every run: `Stop` to every agent, `launch.grace_ms`
 //! to exit, SIGTERM, the same grace again, SIGKILL, and a wait for every child (no zombies).
-//! Then the run's files are removed from `/dev/shm` and iceoryx2's root.
+//! Then the run's files are removed from `/dev/shm` and iceoryx2's root, and the run's janitor
+//! (started first, [`janitor`]) is stopped: it does that clean-up itself when the launcher dies
+//! without running the ladder.
 
 mod children;
+mod janitor;
 mod options;
 mod supervisor;
 
@@ -41,6 +44,7 @@ use crate::runtime::transport::{self, LAUNCHER, RunKey, Transport};
 
 use children::{Children, Exit};
 pub use children::{check_programs, exe_dir, slots};
+pub use janitor::serve as janitor;
 pub use options::{LaunchError, LaunchFailure, LaunchOptions, LaunchOutcome};
 use supervisor::{Ports, SIGNAL_TICK, Supervisor};
 
@@ -48,6 +52,8 @@ use supervisor::{Ports, SIGNAL_TICK, Supervisor};
 pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
     let clock = Clock::default();
     signals::install();
+    // Before any file of the run exists: whatever kills this launcher, the janitor removes them.
+    let janitor = janitor::Janitor::start(&opts.prefix);
     // Whatever an agent program leaves behind (a script's background children) is re-parented to
     // the launcher rather than to init, so the sweep at the end finds and ends it.
     // SAFETY: prctl(PR_SET_CHILD_SUBREAPER) takes a plain integer.
@@ -69,13 +75,14 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
         info!(files = stale, "removed the files of earlier runs whose launcher died");
     }
     let prefix = opts.prefix.clone();
-    let result = rt.block_on(supervise(cfg, opts, &prefix, &clock)).map_err(|mut f| {
+    let result = rt.block_on(supervise(cfg, opts, &prefix, &clock, janitor.as_ref())).map_err(|mut f| {
         f.prefix = prefix.clone();
         f
     });
     drop(rt);
     let removed = transport::cleanup_prefix(&prefix);
     info!(prefix, removed, "run files removed");
+    drop(janitor);
     result.map(|mut o| {
         o.start_s = clock.start_s();
         o.stop_s = clock.stop_s();
@@ -142,6 +149,7 @@ async fn supervise(
     opts: &LaunchOptions,
     prefix: &str,
     clock: &Clock,
+    janitor: Option<&janitor::Janitor>,
 ) -> Result<LaunchOutcome, LaunchFailure> {
     let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
     // The run's key, made here and handed to each agent on an inherited pipe; the launcher
@@ -158,7 +166,7 @@ async fn supervise(
         Err(e) => return Err(LaunchFailure { error: e.into(), journal: Vec::new(), prefix: prefix.into() }),
     };
     Clock::mark(&clock.services);
-    let mut children = Children::new(cfg, exit_tx, key);
+    let mut children = Children::new(cfg, exit_tx, key, janitor.and_then(janitor::Janitor::announcer));
     let mut bridge = WakeBridge::start(prefix);
     let mut sup = Supervisor::new(cfg, opts, prefix, &t, ports);
     let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes, &clock.spawned).await;
@@ -168,7 +176,7 @@ async fn supervise(
     }
     let peak_rss_kb = children.peak_rss();
     stop_ladder(cfg, &mut sup.ports, &mut children, &mut exit_rx).await;
-    sweep_orphans();
+    sweep_orphans(janitor.map(janitor::Janitor::pid));
     bridge.stop(&t);
     Clock::mark(&clock.reaped);
     let (journal, walk_s, dropped) = (std::mem::take(&mut sup.journal), sup.walk_s, sup.dropped);
@@ -244,8 +252,9 @@ async fn stop_ladder(
 
 /// Kills and reaps every process still parented to the launcher once the agents are gone: the
 /// descendants that agent programs left behind (re-parented here as their subreaper). They are
-/// our own children, unreaped, so their pids cannot have been reused.
-fn sweep_orphans() {
+/// our own children, unreaped, so their pids cannot have been reused. The janitor (`keep`) stays
+/// until the run's files are removed.
+fn sweep_orphans(keep: Option<u32>) {
     let me = std::process::id();
     for _ in 0..10 {
         let orphans: Vec<i32> = std::fs::read_dir("/proc")
@@ -258,6 +267,7 @@ fn sweep_orphans() {
                 let after = stat.rfind(')').map(|i| &stat[i + 2..]).unwrap_or("");
                 after.split(' ').nth(1).and_then(|p| p.parse::<u32>().ok()) == Some(me)
             })
+            .filter(|&pid| Some(pid as u32) != keep)
             .collect();
         if orphans.is_empty() {
             return;
