@@ -2,7 +2,9 @@
 # Faults at random moments, counted: N single-agent SIGKILLs mid-walk, then N signals at random
 # times (SIGINT or SIGTERM to the launcher, SIGSTOP then SIGCONT to an agent; a fifth of them in the
 # first 100 ms, some during the stop). Every trial must end in a byte-identical walk or a clean
-# interrupted run (exit 130, incomplete.json), with no process and no shared-memory file left.
+# interrupted run (exit 130, incomplete.json), with no process and no shared-memory file left;
+# then N SIGKILLs of the launcher itself at random times, after which its janitor must leave no
+# process and no file within 10 s.
 #
 #   cargo build --release && bash benches/chaos.sh [N]
 set -u
@@ -70,6 +72,22 @@ for i in $(seq 1 "$N"); do
   esac
   wait "$l"; code=$?
   o=$(judge "$d" "$code"); outcome["$kind $o"]=$(( ${outcome["$kind $o"]:-0} + 1 ))
+  rm -rf "$d"
+done
+
+for i in $(seq 1 "$N"); do
+  # The launcher itself SIGKILLed, at any moment: its janitor must leave nothing within 10 s.
+  d="$work/l$i"
+  "$BIN" run "$work/walk.toml" --out "$d" --quiet --no-plots --trace off 2>/dev/null &
+  l=$!
+  t=$(rand_ms 1500)
+  sleep "$(printf '%d.%03d' $(( t / 1000 )) $(( t % 1000 )))"
+  kill -9 "$l" 2>/dev/null
+  wait "$l" 2>/dev/null
+  p=$(printf 'iziman_%x_' "$l")
+  for _ in $(seq 1 100); do left "$p" || break; sleep 0.1; done
+  if left "$p"; then o=leftover; else o=clean; fi
+  outcome["launcher-kill $o"]=$(( ${outcome["launcher-kill $o"]:-0} + 1 ))
   rm -rf "$d"
 done
 

@@ -49,7 +49,13 @@ impl Janitor {
                 .spawn()
         });
         match started {
-            Ok(child) => Some(Self { child }),
+            Ok(child) => {
+                // Its start-up must not take a core from the agents': it has nothing to do until
+                // the launcher dies, and a nice of 19 still gets its share then.
+                // SAFETY: setpriority on our own child's pid, which it holds until reaped.
+                unsafe { libc::setpriority(libc::PRIO_PROCESS, child.id(), 19) };
+                Some(Self { child })
+            }
             Err(e) => {
                 tracing::warn!(error = %e, "no janitor: if this launcher is killed, the next run removes its files");
                 None
