@@ -9,7 +9,7 @@ use crate::agents::registry::builtin_controllers;
 use crate::cli::failure::Failure;
 use crate::config::{self, RunConfig};
 use crate::model::walk::{FrameRecord, Walk, steps_of};
-use crate::rundir::{RunInfo, min_zmp_margin, trajectory_csv, write_incomplete, write_run};
+use crate::rundir::{RunInfo, min_zmp_margin, trajectory_csv, write_incomplete, write_run, write_started};
 use crate::runtime::launcher::{self, LaunchError, LaunchOptions};
 use crate::runtime::local::{run_in_process_with, usable_cores};
 use crate::runtime::progress::Progress;
@@ -68,6 +68,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     let start = Instant::now();
     let (walk, info) = if a.in_process {
         builtin_controllers(&cfg).map_err(|e| Failure::Input(e.into()))?;
+        started(a.out)?;
         let _trace = start_trace(a.out, "iziman", "in-process", a.log, a.trace);
         let progress = Progress::new(cfg.gait.steps, !a.quiet);
         let walk = run_in_process_with(&cfg, Some(progress)).map_err(|u| {
@@ -95,6 +96,12 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Marks `out` as a run that has not ended, once the input is known to be good ([`write_started`]).
+fn started(out: &Path) -> Result<(), Failure> {
+    write_started(out)
+        .map_err(|e| Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", out.display()))))
+}
+
 /// Every agent in its own process, under the launcher. A run that does not complete leaves
 /// `incomplete.json` (and the frames committed so far) instead of a run directory.
 fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, RunInfo), Failure> {
@@ -110,6 +117,7 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
         progress: !a.quiet,
     };
     launcher::check_programs(cfg, &opts).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
+    started(a.out)?;
     let _trace = start_trace(a.out, "launcher", &opts.prefix, a.log, a.trace);
     match launcher::run(cfg, &opts) {
         Ok(o) => {

@@ -18,5 +18,6 @@ pub use read::{
     ReadError, Row, parse_trajectory, read_summary, read_text, read_trajectory, summary_f64, support_of, walker_of,
 };
 pub use write::{
-    AgentProcess, Num, RunInfo, min_zmp_margin, row, summary, trajectory_csv, write_incomplete, write_run,
+    AgentProcess, Num, RUNNING, RunInfo, min_zmp_margin, row, summary, trajectory_csv, write_incomplete, write_run,
+    write_started,
 };

@@ -255,6 +255,20 @@ pub fn write_incomplete(
     write_atomic(dir, INCOMPLETE, format!("{doc:#}\n").as_bytes())
 }
 
+/// What `incomplete.json` says while a run is going: a process killed outright (SIGKILL, the
+/// OOM killer) cannot say more, and leaves this.
+pub const RUNNING: &str = "the run did not end: it is still running, or its process was killed";
+
+/// Marks a run directory as a run that has not ended ([`RUNNING`]), before anything else is
+/// written: a run killed outright leaves it marked incomplete (and so replaceable by the next
+/// run), never the previous run's `trajectory.csv`, `summary.json` or plots beside its own traces.
+pub fn write_started(dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let _ = std::fs::remove_file(dir.join(PARTIAL));
+    let _ = std::fs::remove_dir_all(dir.join("plots"));
+    write_incomplete(dir, RUNNING, 0, "", None)
+}
+
 /// Writes the run directory (created if missing).
 pub fn write_run(dir: &Path, cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;

@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use crate::{iziman, root, summary};
+use crate::{iziman, root, run_walk, summary};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -319,6 +319,14 @@ fn the_janitor_of_a_sigkilled_launcher_ends_its_processes_and_removes_its_files(
     let left = iziman::runtime::transport::leftovers(&prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
     assert!(!alive(janitor[0]), "the janitor outlived its work");
+    // The directory says the run did not end, and the next run may replace it.
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("k/incomplete.json")).unwrap()).unwrap();
+    assert_eq!(inc["complete"], false);
+    assert!(inc["reason"].as_str().unwrap().contains("killed"), "{inc}");
+    let o = iziman(&["run", "config/paper.toml", "--out", dir.path().join("k").to_str().unwrap(), "--no-plots"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!dir.path().join("k/incomplete.json").exists());
 }
 
 /// The janitor refuses a prefix that is not a run's: it would name other files and processes.
@@ -330,6 +338,35 @@ fn a_janitor_refuses_a_prefix_that_is_not_a_runs() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains("--prefix") && err.contains("iziman_<hex>_<hex>_"), "{err}");
     }
+}
+
+/// A run killed outright in one process, over a previous run's directory: what is left says the
+/// run did not end; the previous run's trajectory, summary and plots are not left to pass for
+/// this one.
+#[test]
+fn a_run_killed_outright_leaves_its_directory_marked_incomplete() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    run_walk("config/paper.toml", &out, &["--in-process", "--quiet"]);
+    assert!(out.join("summary.json").exists() && out.join("plots").exists());
+    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let child = launch(&cfg, &out, &["--in-process", "--quiet"]);
+    let until = Instant::now() + Duration::from_secs(20);
+    while !out.join("incomplete.json").exists() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    let _ = finish(child);
+    for stale in ["summary.json", "trajectory.csv", "plots", "trajectory.partial.csv"] {
+        assert!(!out.join(stale).exists(), "{stale} left beside a killed run");
+    }
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert_eq!(inc["complete"], false);
+    assert_eq!(inc["reason"], iziman::rundir::RUNNING);
+    assert_eq!(iziman(&["check", out.to_str().unwrap()]).status.code(), Some(2), "check took a killed run");
 }
 
 /// With its janitor killed too, a SIGKILLed launcher's files stay until the next run sweeps them.
