@@ -38,7 +38,8 @@ const NONE: f64 = f64::MAX;
 pub const BOUNDS: &[Bound] = &[
     b("walker.height_m", 0.05, 5.0, "m"),
     b("walker.mass_kg", 0.01, 1000.0, "kg"),
-    frac("walker.lengths.*", "of walker.height_m"),
+    // A segment under half a percent of the height is no segment: the kinematics need lengths.
+    Bound { key: "walker.lengths.*", lo: 0.005, hi: 1.0, open: true, unit: "of walker.height_m", rule: "" },
     ruled(
         "walker.lengths.inter_hip",
         0.0,
@@ -206,6 +207,24 @@ mod tests {
                 match crate::config::parse(&text(outside), "t") {
                     Err(crate::config::ConfigError::Invalid { field, .. }) => assert_eq!(field, key, "{outside}"),
                     other => panic!("{key} = {outside}: expected a refusal naming it, got {other:?}"),
+                }
+            }
+        }
+    }
+
+    /// A segment length is refused below its bound and at it, naming the field; above, accepted.
+    #[test]
+    fn a_segment_length_has_a_lower_bound() {
+        let b = of("walker.lengths.thigh");
+        for name in ["thigh", "shank", "foot_length", "foot_breadth", "ankle_height", "hat", "ankle_from_heel"] {
+            for v in [1e-300, b.lo] {
+                let text = format!("[walker]\nheight_m = 1.75\nmass_kg = 70\n[walker.lengths]\n{name} = {v:?}\n");
+                match crate::config::parse(&text, "t") {
+                    Err(crate::config::ConfigError::Invalid { field, expected, .. }) => {
+                        assert_eq!(field, format!("walker.lengths.{name}"));
+                        assert!(expected.contains("(0.005, 1)"), "{expected}");
+                    }
+                    other => panic!("{name} = {v}: expected a refusal naming it, got {other:?}"),
                 }
             }
         }

@@ -91,7 +91,7 @@ fn controllers(file: &ConfigFile, deadline_ms: u64) -> Result<(Vec<ControllerSpe
 }
 
 fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, v, "must be a finite number > 0")) }
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, format!("{v:?}"), "must be a finite number > 0")) }
 }
 
 /// `v` in `[lo, hi]` (and finite); the error names the range in `unit`.
@@ -107,7 +107,11 @@ fn within(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, Conf
 }
 
 fn fraction(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 && v < 1.0 { Ok(v) } else { Err(invalid(field, v, "must be a fraction in (0, 1)")) }
+    if v.is_finite() && v > 0.0 && v < 1.0 {
+        Ok(v)
+    } else {
+        Err(invalid(field, format!("{v:?}"), "must be a fraction in (0, 1)"))
+    }
 }
 
 fn limit_pair(field: &str, v: [f64; 2]) -> Result<[f64; 2], ConfigError> {
@@ -121,6 +125,12 @@ fn limit_pair(field: &str, v: [f64; 2]) -> Result<[f64; 2], ConfigError> {
             "must be [min, max] in degrees with -180 <= min < max <= 180",
         ))
     }
+}
+
+/// `v` within the range, open or closed, [`fields::BOUNDS`] gives `field`.
+fn bounded(field: &str, v: f64) -> Result<f64, ConfigError> {
+    let b = fields::of(field);
+    if b.holds(v) { Ok(v) } else { Err(invalid(field, format!("{v:?}"), format!("must be {}", b.text()))) }
 }
 
 /// `v` within the range [`fields::BOUNDS`] gives `field`.
@@ -181,7 +191,7 @@ fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
         ("hat", l.hat),
         ("ankle_from_heel", l.ankle_from_heel),
     ] {
-        fraction(&format!("walker.lengths.{name}"), v)?;
+        bounded(&format!("walker.lengths.{name}"), v)?;
     }
     if l.inter_hip <= l.foot_breadth {
         return Err(invalid(

@@ -159,7 +159,8 @@ pub fn leg_inverse(w: &Walker, side: Side, hip: Vec3, ankle: Vec3) -> (LegAngles
     let rho = (r.y * r.y + r.z * r.z).sqrt();
     let chain_roll = r.y.atan2(-r.z);
     let d = (r.x * r.x + rho * rho).sqrt();
-    let d_clamped = d.clamp((t - s).abs() + 1e-12, t + s);
+    // The shortest reach never above the longest, whatever the lengths (`clamp` panics there).
+    let d_clamped = d.clamp(((t - s).abs() + 1e-12).min(t + s), t + s);
     let residual = (d - d_clamped).abs();
     let cos_k = ((d_clamped * d_clamped - t * t - s * s) / (2.0 * t * s)).clamp(-1.0, 1.0);
     let knee = cos_k.acos();
