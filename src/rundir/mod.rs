@@ -15,7 +15,8 @@ pub use layout::{
     ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, SUMMARY, TOE, TRAJECTORY, ZMP_COLUMNS, write_atomic,
 };
 pub use read::{
-    ReadError, Row, parse_trajectory, read_summary, read_text, read_trajectory, summary_f64, support_of, walker_of,
+    ReadError, Row, parse_trajectory, parse_trajectory_as_written, read_summary, read_text, read_trajectory,
+    read_trajectory_as_written, summary_f64, support_of, walker_of,
 };
 pub use write::{
     AgentProcess, Num, RUNNING, RunInfo, min_zmp_margin, row, summary, trajectory_csv, write_incomplete, write_run,

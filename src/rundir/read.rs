@@ -94,14 +94,29 @@ pub fn support_of(r: &Row, foot_breadth: f64) -> Option<Polygon> {
     Some(support_polygon(&soles))
 }
 
-/// Reads a run's `trajectory.csv`.
+/// Reads a run's `trajectory.csv`, every value a finite number (NaN and infinities parse as
+/// numbers, but a trajectory holding one is refused, naming its line and column).
 pub fn read_trajectory(dir: &Path) -> Result<Vec<Row>, ReadError> {
-    let text = read_text(dir, TRAJECTORY)?;
-    parse_trajectory(&text, TRAJECTORY)
+    parse_trajectory(&read_text(dir, TRAJECTORY)?, TRAJECTORY)
 }
 
-/// Parses the text of a `trajectory.csv`; `file` names it in errors.
+/// [`read_trajectory`], taking NaN and infinities as they are written: for `iziman check`, to
+/// which a value that is not finite is a broken invariant (GAIT.md's third), not bad input.
+pub fn read_trajectory_as_written(dir: &Path) -> Result<Vec<Row>, ReadError> {
+    parse_trajectory_as_written(&read_text(dir, TRAJECTORY)?, TRAJECTORY)
+}
+
+/// Parses the text of a `trajectory.csv`, every value a finite number; `file` names it in errors.
 pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
+    parse(text, file, true)
+}
+
+/// [`parse_trajectory`], taking NaN and infinities as they are written.
+pub fn parse_trajectory_as_written(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
+    parse(text, file, false)
+}
+
+fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
     let mut lines = text.lines();
     let header = lines.next().ok_or_else(|| ReadError::Format { path: file.into(), message: "empty file".into() })?;
     if !header.starts_with(HEADER) {
@@ -121,7 +136,11 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<Vec<Row>, ReadError> {
             return Err(bad(format!("{} columns, the header has {}", c.len(), names.len())));
         }
         let f = |k: usize| -> Result<f64, ReadError> {
-            c[k].parse::<f64>().map_err(|_| bad(format!("column {} is {:?}, not a number", k + 1, c[k])))
+            match c[k].parse::<f64>() {
+                Ok(v) if v.is_finite() || !finite => Ok(v),
+                Ok(_) => Err(bad(format!("column {} ({}) is {:?}, expected a finite number", k + 1, names[k], c[k]))),
+                Err(_) => Err(bad(format!("column {} is {:?}, not a number", k + 1, c[k]))),
+            }
         };
         let mut p = [Vec3::zeros(); 12];
         for (k, pt) in p.iter_mut().enumerate() {

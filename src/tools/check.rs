@@ -12,8 +12,8 @@ use serde_json::Value;
 
 use crate::model::joint::Vec3;
 use crate::rundir::{
-    ANKLE, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, ReadError, Row, SUMMARY, TOE, parse_trajectory, read_summary,
-    read_text, read_trajectory, summary_f64, support_of,
+    ANKLE, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, R, ReadError, Row, SUMMARY, TOE, parse_trajectory_as_written,
+    read_summary, read_text, read_trajectory_as_written, summary_f64, support_of,
 };
 
 /// Tolerance of GAIT.md for lengths and positions, m.
@@ -153,7 +153,7 @@ pub fn check_dir(dir: &Path) -> Result<Vec<Finding>, ReadError> {
     }
     let summary = read_summary(dir)?;
     let s = spec(&summary, SUMMARY)?;
-    let rows = read_trajectory(dir)?;
+    let rows = read_trajectory_as_written(dir)?;
     let mut out = check_rows(&s, &rows, true);
     // The run directory as a whole: complete, and its summary describing these rows.
     let mut whole = Findings::default();
@@ -199,7 +199,7 @@ pub fn check_partial(dir: &Path) -> Result<Partial, ReadError> {
         });
     }
     let s = spec(&doc, INCOMPLETE)?;
-    let rows = parse_trajectory(&read_text(dir, PARTIAL)?, PARTIAL)?;
+    let rows = parse_trajectory_as_written(&read_text(dir, PARTIAL)?, PARTIAL)?;
     let findings = check_rows(&s, &rows, false);
     Ok(Partial { reason, frames: rows.len(), findings })
 }

@@ -148,6 +148,32 @@ fn the_run_directory_as_a_whole_is_checked() {
         })
     });
     assert_eq!(iziman(&["check", dir.to_str().unwrap()]).status.code(), Some(2));
+    // NaN and infinities parse as numbers but are none. To `check` one is a broken invariant
+    // (3, above); every other reader refuses the file, naming the line and the column (export
+    // would otherwise send it to a robot).
+    for (what, value) in [("nan", "NaN"), ("inf", "inf"), ("neg_inf", "-inf")] {
+        let dir = variant(base.path(), &clean, what, |d: &Path| {
+            edit_csv(d, &|mut l| {
+                let mut f: Vec<String> = l[5].split(',').map(String::from).collect();
+                f[40] = value.into();
+                l[5] = f.join(",");
+                l
+            })
+        });
+        let d = dir.to_str().unwrap();
+        assert!(findings(&dir).1.contains(&3), "{what}: check did not report invariant 3");
+        for cmd in [
+            vec!["export", d, "--to", "mcap", "--out", "/dev/null"],
+            vec!["compare", d, "--reference", "builtin"],
+            vec!["zmp", d],
+            vec!["plot", d],
+        ] {
+            let o = iziman(&cmd);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{what} {cmd:?}: {err}");
+            assert!(err.contains("line 6") && err.contains("l_hip_pitch") && err.contains("finite"), "{err}");
+        }
+    }
 }
 
 #[test]
