@@ -12,6 +12,8 @@ pub const SUMMARY: &str = "summary.json";
 pub const INCOMPLETE: &str = "incomplete.json";
 /// The frames an unfinished run committed.
 pub const PARTIAL: &str = "trajectory.partial.csv";
+/// The directory of a run's plots.
+pub const PLOTS: &str = "plots";
 
 /// The CSV header: the contract's column order (further columns may only follow these).
 pub const HEADER: &str = "frame,t,phase,support,\

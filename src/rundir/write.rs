@@ -14,7 +14,7 @@ use crate::model::polygon::{Polygon, contact_corners, support_polygon};
 use crate::model::walk::{FrameRecord, Support, Walk};
 use crate::model::walker::Walker;
 use crate::model::zmp;
-use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, SUMMARY, TRAJECTORY, ZMP_COLUMNS, write_atomic};
+use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, PLOTS, SUMMARY, TRAJECTORY, ZMP_COLUMNS, write_atomic};
 
 /// The number as the shortest text that reads back to the same `f64`: plain where that is short
 /// (`0.0456`, `12.5`), with an exponent for the very small and the very large (`3.4694e-18`, not
@@ -265,7 +265,7 @@ pub const RUNNING: &str = "the run did not end: it is still running, or its proc
 pub fn write_started(dir: &Path) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     let _ = std::fs::remove_file(dir.join(PARTIAL));
-    let _ = std::fs::remove_dir_all(dir.join("plots"));
+    let _ = std::fs::remove_dir_all(dir.join(PLOTS));
     write_incomplete(dir, RUNNING, 0, "", None)
 }
 

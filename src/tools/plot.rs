@@ -571,8 +571,8 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
         })
         .unwrap_or_default();
     let breadth = summary["walker"]["foot_breadth_m"].as_f64().unwrap_or(0.055 * 0.4);
-    let out = dir.join("plots");
-    std::fs::create_dir_all(&out).map_err(|x| draw_err("plots")(&x))?;
+    let out = dir.join(crate::rundir::PLOTS);
+    std::fs::create_dir_all(&out).map_err(|x| draw_err(crate::rundir::PLOTS)(&x))?;
     let mut written = Vec::new();
     for name in PLOTS {
         let tmp = out.join(format!(".{name}.tmp-{}", std::process::id()));

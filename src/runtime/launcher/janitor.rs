@@ -63,6 +63,7 @@ impl Janitor {
         }
     }
 
+    /// The janitor's pid (the launcher's sweep of leftover children spares it).
     pub fn pid(&self) -> u32 {
         self.child.id()
     }
