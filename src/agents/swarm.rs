@@ -8,18 +8,22 @@
 //! walk therefore searches exactly as the one it replaces would have.
 
 use crate::agents::{Agent, AgentError};
+use std::sync::Arc;
+
 use crate::config::SwarmParams;
 use crate::model::coords::{Coords, coords, coords_of};
+use crate::model::gait::Phase;
 use crate::model::joint::{Joint, JointId, Pose};
 use crate::model::objective::{LegMemo, Model, Task, search_fitness_memo};
 use crate::protocol::{Msg, SearchReply, SearchRequest};
-use crate::search::pso::{Rng, Swarm, stream};
+use crate::search::pso::{Batch, Objective, Rng, Swarm, stream};
+use crate::search::team::{Evaluations, Partner, evaluate};
 
 /// The swarm of one joint.
 #[derive(Debug, Clone)]
 pub struct JointSwarm {
     id: JointId,
-    model: Model,
+    model: Arc<Model>,
     params: SwarmParams,
     pso: Swarm<2>,
     rng: Rng,
@@ -30,6 +34,54 @@ pub struct JointSwarm {
     active: bool,
     last_context: Option<Coords>,
     scored: Scored,
+    /// A second thread to share each batch of scoring with when this swarm searches alone in
+    /// its stage (double support: the other leg's swarms are idle); `None` keeps it serial.
+    team: Option<Arc<dyn Partner>>,
+}
+
+/// A batch shares its scoring with the team from this many candidates not remembered.
+const TEAM_BATCH: usize = 4;
+
+/// One batch of candidates of a swarm, in the context of its request: what a [`Partner`] shares.
+struct Candidates {
+    model: Arc<Model>,
+    task: Task,
+    id: JointId,
+    context: Coords,
+    xs: Vec<[f64; 2]>,
+}
+
+impl Evaluations for Candidates {
+    type Scratch = LegMemo;
+    fn len(&self) -> usize {
+        self.xs.len()
+    }
+    fn value(&self, i: usize, memo: &mut LegMemo) -> f64 {
+        candidate_fitness(&self.model, &self.task, self.id, &self.context, &self.xs[i], memo)
+    }
+}
+
+/// The threads a request of `task` may share its scoring with: only a swarm alone in its stage
+/// (in single support both legs' chains already search at once, one per core; sharing there
+/// too was measured slower at the default size: the batches cost more than the idle ends
+/// of the stages give back).
+fn team_for<'a>(team: &'a Option<Arc<dyn Partner>>, task: &Task) -> Option<&'a dyn Partner> {
+    if task.phase == Phase::Single { None } else { team.as_deref() }
+}
+
+/// The fitness of joint `id` at `x` in `context`: the task's search fitness of the context with
+/// this joint's coordinates replaced.
+fn candidate_fitness(
+    model: &Model,
+    task: &Task,
+    id: JointId,
+    context: &Coords,
+    x: &[f64; 2],
+    memo: &mut LegMemo,
+) -> f64 {
+    let mut c = *context;
+    c[id.index()] = *x;
+    search_fitness_memo(model, task, &c, memo)
 }
 
 /// The fitness values this swarm has computed for its current task and context, by the
@@ -69,16 +121,33 @@ impl Scored {
         self.context = None;
     }
 
-    /// The value of `x`, computed by `f` unless it is remembered.
-    fn value(&mut self, x: &[f64; 2], f: impl FnOnce() -> f64) -> f64 {
+    fn slot(x: &[f64; 2]) -> ([u64; 2], usize) {
         let key = x.map(f64::to_bits);
         let h = (key[0].rotate_left(29) ^ key[1]).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        let slot = &mut self.slots[(h >> 56) as usize % SCORED_SLOTS];
-        if slot.2 == self.generation && slot.0 == key {
-            return slot.1;
+        (key, (h >> 56) as usize % SCORED_SLOTS)
+    }
+
+    /// The remembered value of `x`, if any.
+    fn get(&self, x: &[f64; 2]) -> Option<f64> {
+        let (key, i) = Self::slot(x);
+        let slot = &self.slots[i];
+        (slot.2 == self.generation && slot.0 == key).then_some(slot.1)
+    }
+
+    /// Remembers `v` as the value of `x`.
+    fn put(&mut self, x: &[f64; 2], v: f64) {
+        let (key, i) = Self::slot(x);
+        self.slots[i] = (key, v, self.generation);
+    }
+
+    /// The value of `x`, computed by `f` unless it is remembered.
+    #[cfg(test)]
+    fn value(&mut self, x: &[f64; 2], f: impl FnOnce() -> f64) -> f64 {
+        if let Some(v) = self.get(x) {
+            return v;
         }
         let v = f();
-        *slot = (key, v, self.generation);
+        self.put(x, v);
         v
     }
 }
@@ -91,14 +160,21 @@ impl JointSwarm {
             pso: Swarm::new(params.particles, params.pso),
             rng: stream(seed, 0),
             seed,
-            model,
+            model: Arc::new(model),
             params,
             memory: [0.0; 2],
             task: None,
             active: false,
             last_context: None,
             scored: Scored::default(),
+            team: None,
         }
+    }
+
+    /// This swarm sharing its scoring with `team` when it searches alone in its stage.
+    pub fn with_team(mut self, team: Option<Arc<dyn Partner>>) -> Self {
+        self.team = team;
+        self
     }
 
     /// The stream of one frame attempt of joint `id`: distinct for every (joint, frame, attempt).
@@ -106,22 +182,45 @@ impl JointSwarm {
         ((1 + id.index() as u64) << 56) | ((frame as u64) << 20) | (attempt as u64 & 0xF_FFFF)
     }
 
+    /// The swarm's objective for one request: each batch's candidates not remembered are
+    /// scored (with the team when one is given), then remembered.
     fn objective<'a>(
-        model: &'a Model,
+        model: &'a Arc<Model>,
         task: &'a Task,
         id: JointId,
         context: Coords,
         scored: &'a mut Scored,
-    ) -> impl FnMut(&[f64; 2]) -> f64 + 'a {
+        team: Option<&'a dyn Partner>,
+    ) -> impl Objective<2> + 'a {
         let mut memo = LegMemo::default();
+        let mut misses = Vec::new();
         scored.keep_for(&context);
-        move |x: &[f64; 2]| {
-            scored.value(x, || {
-                let mut c = context;
-                c[id.index()] = *x;
-                search_fitness_memo(model, task, &c, &mut memo)
-            })
-        }
+        Batch(move |xs: &[[f64; 2]], out: &mut [f64]| {
+            misses.clear();
+            for (i, x) in xs.iter().enumerate() {
+                match scored.get(x) {
+                    Some(v) => out[i] = v,
+                    None => misses.push(i),
+                }
+            }
+            match team {
+                Some(team) if misses.len() >= TEAM_BATCH => {
+                    let xs_missed = misses.iter().map(|&i| xs[i]).collect();
+                    let work = Candidates { model: model.clone(), task: *task, id, context, xs: xs_missed };
+                    for (&i, v) in misses.iter().zip(evaluate(Some(team), work, &mut memo)) {
+                        out[i] = v;
+                    }
+                }
+                _ => {
+                    for &i in &misses {
+                        out[i] = candidate_fitness(model, task, id, &context, &xs[i], &mut memo);
+                    }
+                }
+            }
+            for &i in &misses {
+                scored.put(&xs[i], out[i]);
+            }
+        })
     }
 
     /// Starts the search of a frame: the box is the joint's reach in one frame around the memory
@@ -158,7 +257,8 @@ impl JointSwarm {
         }
         let context = coords(&self.model.walker, &task.memory);
         let scale = task.velocity_scale[self.id.index()];
-        let mut f = Self::objective(&self.model, &task, self.id, context, &mut self.scored);
+        let team = team_for(&self.team, &task);
+        let mut f = Self::objective(&self.model, &task, self.id, context, &mut self.scored, team);
         self.pso.reset(&mut self.rng, lo, hi, Some(self.memory), scale, &mut f);
         self.last_context = Some(context);
     }
@@ -187,7 +287,8 @@ impl JointSwarm {
             return Err(unexpected("a context with a non-finite value".into()));
         }
         let before = self.pso.evaluations();
-        let mut f = Self::objective(&self.model, &task, self.id, req.context, &mut self.scored);
+        let team = team_for(&self.team, &task);
+        let mut f = Self::objective(&self.model, &task, self.id, req.context, &mut self.scored, team);
         if self.last_context != Some(req.context) {
             self.pso.reevaluate(&mut f);
         }

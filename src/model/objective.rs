@@ -692,11 +692,20 @@ fn search_constraints(m: &Model, pose: &Pose, body: &Body, residual: f64) -> (Op
 
 /// Every angle and every point is a number.
 fn finite(pose: &Pose, body: &Body) -> bool {
-    let finite3 = |p: &Vec3| p.iter().all(|c| c.is_finite());
-    pose.q.iter().flatten().all(|v| v.is_finite())
-        && finite3(&body.pelvis)
-        && finite3(&body.neck)
-        && body.legs.iter().all(|l| [l.hip, l.knee, l.ankle, l.heel, l.toe].iter().all(finite3))
+    // Every value looked at, without branching or copying (it runs for every candidate).
+    let mut ok = true;
+    let mut look = |p: &Vec3| ok &= p.x.is_finite() & p.y.is_finite() & p.z.is_finite();
+    look(&body.pelvis);
+    look(&body.neck);
+    for l in &body.legs {
+        for p in [&l.hip, &l.knee, &l.ankle, &l.heel, &l.toe] {
+            look(p);
+        }
+    }
+    for q in &pose.q {
+        ok &= q[0].is_finite() & q[1].is_finite();
+    }
+    ok
 }
 
 /// Eq. 10's residual: a planted foot the chain does not reach.
@@ -1013,4 +1022,45 @@ pub fn double_centre(w: &Walker, a: &Vec3, b: &Vec3) -> Vec3 {
     let p = support_polygon(&[sole_corners(&ha, &ta, w.foot_breadth), sole_corners(&hb, &tb, w.foot_breadth)]);
     let c = p.centroid();
     Vec3::new(c[0], c[1], 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A candidate is finite only if every angle and every point is: one non-finite value
+    /// anywhere, whichever, makes it not.
+    #[test]
+    fn one_non_finite_value_anywhere_is_found() {
+        let w = crate::config::parse("[walker]\nheight_m = 0.4\nmass_kg = 1.7\n", "t").unwrap().walker;
+        let (pose, _) = standing(&w, 0.9 * w.leg_length);
+        let body = body_from_pelvis(&w, Vec3::new(0.0, 0.0, 0.3), &pose);
+        assert!(finite(&pose, &body));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for j in 0..6 {
+                for a in 0..2 {
+                    let mut p = pose;
+                    p.q[j][a] = bad;
+                    assert!(!finite(&p, &body), "angle {j} {a} = {bad}");
+                }
+            }
+            for k in 0..12 * 3 {
+                let mut b = body;
+                let (point, c) = (k / 3, k % 3);
+                let v = match point {
+                    0 => &mut b.pelvis,
+                    1 => &mut b.neck,
+                    n => {
+                        let l = &mut b.legs[(n - 2) / 5];
+                        [&mut l.hip, &mut l.knee, &mut l.ankle, &mut l.heel, &mut l.toe]
+                            .into_iter()
+                            .nth((n - 2) % 5)
+                            .unwrap()
+                    }
+                };
+                v[c] = bad;
+                assert!(!finite(&pose, &b), "point {point} axis {c} = {bad}");
+            }
+        }
+    }
 }

@@ -1,25 +1,17 @@
-//! A second thread for the in-process runtime: it handles one agent's message at a time for the
+//! The second thread of the in-process runtime running one agent's message at a time for the
 //! thread that drives the walk, so that the two swarms of a stage search at once (one on each
-//! core). The hand-over is a flag in shared memory that both threads watch while work is near
-//! (a spin of [`SPIN`] at most, about a microsecond per hand-over instead of a futex wake-up's
-//! tens), then the helper parks until it is given something.
-
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+//! core). It is the process's [`Team`] thread ([`Team::errand`]), the same thread that shares a
+//! lone swarm's scoring: one thread watching for work, never two competing for the second core.
+//! The hand-over is a flag both threads watch while work is near (about a microsecond instead
+//! of a futex wake-up's tens).
 
 use crate::agents::{Agent, AgentError};
 use crate::protocol::Msg;
-
-/// How long the helper watches for the next job before it parks.
-pub const SPIN: Duration = Duration::from_micros(500);
-
-const IDLE: u8 = 0;
-const JOB: u8 = 1;
-const DONE: u8 = 2;
-const QUIT: u8 = 3;
+pub use crate::runtime::team::SPIN;
+use crate::runtime::team::{Team, spin_until};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// An agent both threads may run (never at the same time: the walk's thread waits for the
 /// helper's result before it touches the agent again).
@@ -27,17 +19,17 @@ pub type SharedAgent = Arc<Mutex<dyn Agent + Send>>;
 
 type Outcome = Result<Option<Msg>, AgentError>;
 
+/// Where the helper leaves a job's outcome.
+#[derive(Default)]
 struct Slot {
-    state: AtomicU8,
-    parked: AtomicBool,
-    job: Mutex<Option<(SharedAgent, Msg)>>,
+    done: AtomicBool,
     result: Mutex<Option<Outcome>>,
 }
 
-/// The helper thread and its one job slot.
+/// One job at a time on the team's helper thread.
 pub struct Helper {
+    team: Arc<Team>,
     slot: Arc<Slot>,
-    thread: Option<JoinHandle<()>>,
     busy: bool,
 }
 
@@ -48,17 +40,14 @@ impl std::fmt::Debug for Helper {
 }
 
 impl Helper {
-    /// Starts the thread; `None` if the system refuses one (the walk then runs on one thread).
+    /// Jobs on `team`'s helper thread.
+    pub fn new(team: Arc<Team>) -> Self {
+        Self { team, slot: Arc::new(Slot::default()), busy: false }
+    }
+
+    /// A helper on a team of its own; `None` if the system refuses a thread.
     pub fn start() -> Option<Self> {
-        let slot = Arc::new(Slot {
-            state: AtomicU8::new(IDLE),
-            parked: AtomicBool::new(false),
-            job: Mutex::new(None),
-            result: Mutex::new(None),
-        });
-        let s = slot.clone();
-        let thread = std::thread::Builder::new().name("iziman-helper".into()).spawn(move || serve(&s)).ok()?;
-        Some(Self { slot, thread: Some(thread), busy: false })
+        Team::start().map(|t| Self::new(Arc::new(t)))
     }
 
     /// Whether a job is out.
@@ -69,33 +58,24 @@ impl Helper {
     /// Hands `msg` for `agent` to the helper (which must not be busy).
     pub fn give(&mut self, agent: SharedAgent, msg: Msg) {
         debug_assert!(!self.busy);
-        *self.slot.job.lock().unwrap_or_else(|e| e.into_inner()) = Some((agent, msg));
-        self.slot.state.store(JOB, Ordering::SeqCst);
-        if self.slot.parked.load(Ordering::SeqCst)
-            && let Some(t) = &self.thread
-        {
-            t.thread().unpark();
-        }
+        self.slot.done.store(false, Ordering::SeqCst);
+        let slot = self.slot.clone();
+        self.team.errand(Box::new(move || {
+            let outcome =
+                catch_unwind(AssertUnwindSafe(|| agent.lock().unwrap_or_else(|e| e.into_inner()).handle(&msg)))
+                    .unwrap_or_else(|_| Err(AgentError::Unexpected { agent: "helper".into(), what: "a panic".into() }));
+            *slot.result.lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
+            slot.done.store(true, Ordering::SeqCst);
+        }));
         self.busy = true;
     }
 
     /// Waits for the result of the job out.
     pub fn take(&mut self) -> Outcome {
         debug_assert!(self.busy);
-        let start = Instant::now();
-        let mut spins = 0u32;
-        while self.slot.state.load(Ordering::SeqCst) != DONE {
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(1024) && start.elapsed() > SPIN {
-                // The helper was descheduled (a busy machine): give the core away meanwhile.
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
-        }
+        spin_until(&|| self.slot.done.load(Ordering::SeqCst));
         self.busy = false;
         let r = self.slot.result.lock().unwrap_or_else(|e| e.into_inner()).take();
-        self.slot.state.store(IDLE, Ordering::SeqCst);
         r.unwrap_or_else(|| Err(AgentError::Unexpected { agent: "helper".into(), what: "no result".into() }))
     }
 }
@@ -105,45 +85,6 @@ impl Drop for Helper {
         if self.busy {
             let _ = self.take();
         }
-        self.slot.state.store(QUIT, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            t.thread().unpark();
-            let _ = t.join();
-        }
-    }
-}
-
-fn serve(slot: &Slot) {
-    loop {
-        let since = Instant::now();
-        let mut spins = 0u32;
-        loop {
-            match slot.state.load(Ordering::SeqCst) {
-                JOB => break,
-                QUIT => return,
-                _ => {}
-            }
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(256) && since.elapsed() > SPIN {
-                slot.parked.store(true, Ordering::SeqCst);
-                if slot.state.load(Ordering::SeqCst) == IDLE || slot.state.load(Ordering::SeqCst) == DONE {
-                    std::thread::park_timeout(Duration::from_millis(100));
-                }
-                slot.parked.store(false, Ordering::SeqCst);
-            } else {
-                std::hint::spin_loop();
-            }
-        }
-        let job = slot.job.lock().unwrap_or_else(|e| e.into_inner()).take();
-        let outcome = match job {
-            Some((agent, msg)) => {
-                catch_unwind(AssertUnwindSafe(|| agent.lock().unwrap_or_else(|e| e.into_inner()).handle(&msg)))
-                    .unwrap_or_else(|_| Err(AgentError::Unexpected { agent: "helper".into(), what: "a panic".into() }))
-            }
-            None => Err(AgentError::Unexpected { agent: "helper".into(), what: "an empty job".into() }),
-        };
-        *slot.result.lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
-        slot.state.store(DONE, Ordering::SeqCst);
     }
 }
 

@@ -16,6 +16,8 @@ use crate::protocol::{Msg, Record};
 use crate::runtime::helper::{Helper, SharedAgent};
 use crate::runtime::progress::Progress;
 use crate::runtime::signals;
+use crate::runtime::team::Team;
+use crate::search::team::Partner;
 
 /// The six swarms, the stability agent and the controllers, called directly; with a second
 /// thread ([`Helper`], under `launch.pin` "legs" or "none", or "auto" for large searches), the
@@ -54,17 +56,23 @@ impl LocalBus {
     pub fn new(cfg: &RunConfig, controllers: Vec<Box<dyn Agent>>) -> Self {
         let model = cfg.model();
         let two = cfg.placement(usable_cores(), false) != Placement::OneCore;
+        // A swarm searching alone in its stage shares its scoring with a second thread.
+        let team = if two { Team::start().map(Arc::new) } else { None };
         Self {
             swarms: JointId::ALL
                 .iter()
-                .map(|&j| Arc::new(Mutex::new(JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed))))
+                .map(|&j| {
+                    let partner = team.clone().map(|t| t as Arc<dyn Partner>);
+                    let swarm = JointSwarm::new(j, model.clone(), cfg.swarm, cfg.seed).with_team(partner);
+                    Arc::new(Mutex::new(swarm))
+                })
                 .collect(),
             stability: Box::new(registry::stability_agent(cfg)),
             inbox: (0..7 + controllers.len()).map(|_| VecDeque::new()).collect(),
             controllers,
             progress: None,
             frames: 0,
-            helper: if two { Helper::start() } else { None },
+            helper: team.map(Helper::new),
             out: None,
             deferred: VecDeque::new(),
             failed: None,

@@ -13,5 +13,6 @@ pub mod local;
 pub mod process_bus;
 pub mod progress;
 pub mod signals;
+pub mod team;
 pub mod trace;
 pub mod transport;

@@ -3,3 +3,4 @@
 
 pub mod arbitration;
 pub mod pso;
+pub mod team;

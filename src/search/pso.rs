@@ -74,6 +74,32 @@ pub enum Topology {
     Ring,
 }
 
+/// What a swarm minimises: the fitness of each of a batch of candidates (one iteration's
+/// positions, or the personal bests to score again), written in order into `out`. Any
+/// `FnMut(&[f64; D]) -> f64` is one, scoring the candidates one after the other; [`Batch`]
+/// wraps a function that scores a whole batch (on several threads, say).
+pub trait Objective<const D: usize> {
+    /// `out[i]` = the fitness of `xs[i]` (the slices have the same length).
+    fn score(&mut self, xs: &[[f64; D]], out: &mut [f64]);
+}
+
+impl<const D: usize, F: FnMut(&[f64; D]) -> f64> Objective<D> for F {
+    fn score(&mut self, xs: &[[f64; D]], out: &mut [f64]) {
+        for (x, o) in xs.iter().zip(out) {
+            *o = self(x);
+        }
+    }
+}
+
+/// An [`Objective`] from a function that scores a whole batch.
+pub struct Batch<G>(pub G);
+
+impl<const D: usize, G: FnMut(&[[f64; D]], &mut [f64])> Objective<D> for Batch<G> {
+    fn score(&mut self, xs: &[[f64; D]], out: &mut [f64]) {
+        (self.0)(xs, out)
+    }
+}
+
 /// A swarm of particles in a box of `D` dimensions.
 #[derive(Debug, Clone)]
 pub struct Swarm<const D: usize> {
@@ -85,6 +111,8 @@ pub struct Swarm<const D: usize> {
     /// Personal bests and their fitness.
     p: Vec<[f64; D]>,
     pf: Vec<f64>,
+    /// The fitness of each position this iteration (scratch).
+    fx: Vec<f64>,
     /// Neighbourhood best index of each particle (scratch, refreshed every iteration).
     nb: Vec<usize>,
     /// Index of the swarm's best personal best.
@@ -106,6 +134,7 @@ impl<const D: usize> Swarm<D> {
             v: vec![[0.0; D]; n],
             p: vec![[0.0; D]; n],
             pf: vec![f64::INFINITY; n],
+            fx: vec![f64::INFINITY; n],
             nb: vec![0; n],
             best: 0,
             lo: [0.0; D],
@@ -129,7 +158,7 @@ impl<const D: usize> Swarm<D> {
     /// memory particle, so the search never ends worse than where it started), gives each a
     /// velocity drawn uniformly in `±velocity_scale` per dimension (clamped to the box size), and
     /// evaluates them.
-    pub fn reset<F: FnMut(&[f64; D]) -> f64>(
+    pub fn reset<F: Objective<D>>(
         &mut self,
         rng: &mut Rng,
         lo: [f64; D],
@@ -159,18 +188,16 @@ impl<const D: usize> Swarm<D> {
             self.x[i] = xi;
             self.v[i] = vi;
             self.p[i] = xi;
-            self.pf[i] = f(&xi);
         }
+        f.score(&self.p, &mut self.pf);
         self.evaluations += self.x.len() as u64;
         self.refresh_best();
     }
 
     /// Evaluates every personal best again: the objective changed (a cooperative swarm's
     /// context moved), so yesterday's fitness values are stale.
-    pub fn reevaluate<F: FnMut(&[f64; D]) -> f64>(&mut self, f: &mut F) {
-        for i in 0..self.p.len() {
-            self.pf[i] = f(&self.p[i]);
-        }
+    pub fn reevaluate<F: Objective<D>>(&mut self, f: &mut F) {
+        f.score(&self.p, &mut self.pf);
         self.evaluations += self.p.len() as u64;
         self.refresh_best();
     }
@@ -205,10 +232,15 @@ impl<const D: usize> Swarm<D> {
         }
     }
 
-    /// One synchronous iteration: eq. 6 for every velocity, eq. 7 for every position (clamped
-    /// into the box, the clamped velocity component zeroed), then every particle evaluated and
-    /// the personal and neighbourhood bests updated.
-    pub fn iterate<F: FnMut(&[f64; D]) -> f64>(&mut self, rng: &mut Rng, f: &mut F) {
+    /// One iteration: eq. 6 for every velocity and eq. 7 for every position (clamped into the
+    /// box, the clamped velocity component zeroed), each particle scored and its personal best
+    /// updated in particle order, so a particle after its neighbourhood best moves toward that
+    /// best as already updated in this iteration. The particles are scored in batches as large as
+    /// that order allows: a batch is scored when the next particle's neighbourhood best is in it
+    /// (under the global topology, the swarm's best particle ends the first batch; under the
+    /// ring, every particle is its own). The values and the result are those of scoring each
+    /// particle the moment it moves, to the bit.
+    pub fn iterate<F: Objective<D>>(&mut self, rng: &mut Rng, f: &mut F) {
         self.refresh_neighbourhoods();
         let PsoParams { variant, inertia, chi, c1, c2, .. } = self.params;
         // Both forms of eq. 6 are `v ← a·v + b·(c1·r1·(p − x) + c2·r2·(g − x))`.
@@ -218,8 +250,15 @@ impl<const D: usize> Swarm<D> {
         };
         let (bc1, bc2) = (b * c1, b * c2);
         let (lo, hi) = (self.lo, self.hi);
+        // Particles `pending..i` have moved and are not scored yet.
+        let mut pending = 0;
         for i in 0..self.x.len() {
-            let (x, v, p, g) = (&mut self.x[i], &mut self.v[i], &self.p[i], &self.p[self.nb[i]]);
+            let g = self.nb[i];
+            if (pending..i).contains(&g) {
+                self.score(pending, i, f);
+                pending = i;
+            }
+            let (x, v, p, g) = (&mut self.x[i], &mut self.v[i], &self.p[i], &self.p[g]);
             for d in 0..D {
                 let r1: f64 = rng.random();
                 let r2: f64 = rng.random();
@@ -231,14 +270,24 @@ impl<const D: usize> Swarm<D> {
                 v[d] = if xc == xd { vd } else { 0.0 };
                 x[d] = xc;
             }
-            let fx = f(x);
-            if fx < self.pf[i] {
-                self.pf[i] = fx;
-                self.p[i] = *x;
-            }
         }
+        self.score(pending, self.x.len(), f);
         self.evaluations += self.x.len() as u64;
         self.refresh_best();
+    }
+
+    /// Scores the moved particles `from..to` as one batch and updates their personal bests.
+    fn score<F: Objective<D>>(&mut self, from: usize, to: usize, f: &mut F) {
+        if from == to {
+            return;
+        }
+        f.score(&self.x[from..to], &mut self.fx[from..to]);
+        for i in from..to {
+            if self.fx[i] < self.pf[i] {
+                self.pf[i] = self.fx[i];
+                self.p[i] = self.x[i];
+            }
+        }
     }
 
     /// The swarm's best position and its fitness.
@@ -285,7 +334,7 @@ pub mod functions {
 
 /// Minimises `f` over `[lo, hi]^D` with `n` particles for `iterations` iterations; returns the
 /// best position and fitness. The PSO core alone, for tests and benchmarks.
-pub fn minimise<const D: usize, F: FnMut(&[f64; D]) -> f64>(
+pub fn minimise<const D: usize, F: Objective<D>>(
     params: PsoParams,
     n: usize,
     iterations: usize,
@@ -344,6 +393,41 @@ mod tests {
         assert!((b[0] - 1.0).abs() < 1e-6 && (b[1] + 1.0).abs() < 1e-6, "{b:?}");
     }
 
+    /// Eqs. 6 and 7 with each particle scored the moment it moves: what [`Swarm::iterate`]
+    /// must give, whatever batches it scores in.
+    #[allow(clippy::needless_range_loop)] // the indices as eqs. 6 and 7 write them
+    fn iterate_one_by_one<const D: usize>(
+        s: &mut Swarm<D>,
+        rng: &mut super::Rng,
+        f: &mut impl FnMut(&[f64; D]) -> f64,
+    ) {
+        s.refresh_neighbourhoods();
+        let PsoParams { variant, inertia, chi, c1, c2, .. } = s.params;
+        let (a, b) = match variant {
+            PsoVariant::Inertia => (inertia, 1.0),
+            PsoVariant::Constriction => (chi, chi),
+        };
+        for i in 0..s.x.len() {
+            let g = s.p[s.nb[i]];
+            for d in 0..D {
+                let r1: f64 = rng.random();
+                let r2: f64 = rng.random();
+                let vd = a * s.v[i][d] + b * c1 * r1 * (s.p[i][d] - s.x[i][d]) + b * c2 * r2 * (g[d] - s.x[i][d]);
+                let xd = s.x[i][d] + vd;
+                let xc = xd.clamp(s.lo[d], s.hi[d]);
+                s.v[i][d] = if xc == xd { vd } else { 0.0 };
+                s.x[i][d] = xc;
+            }
+            let fx = f(&s.x[i]);
+            if fx < s.pf[i] {
+                s.pf[i] = fx;
+                s.p[i] = s.x[i];
+            }
+        }
+        s.evaluations += s.x.len() as u64;
+        s.refresh_best();
+    }
+
     proptest! {
         #[test]
         fn particles_never_leave_the_box(seed in any::<u64>(), lo in -3.0f64..0.0, w in 0.0f64..2.0, n in 1usize..12) {
@@ -361,6 +445,42 @@ mod tests {
             prop_assert!(!seen_outside);
             let (b, _) = s.best();
             prop_assert!(b.iter().all(|v| *v >= lo && *v <= hi));
+        }
+
+        /// Scoring in batches changes nothing: the same positions, bests and values, to the bit,
+        /// as scoring each particle the moment it moves, in every variant and topology; and under
+        /// the global topology an iteration needs at most two batches.
+        #[test]
+        fn batches_score_as_one_particle_at_a_time(
+            seed in any::<u64>(), n in 1usize..40, ring in any::<bool>(), inertia in any::<bool>(),
+        ) {
+            let params = PsoParams {
+                topology: if ring { Topology::Ring } else { Topology::Global },
+                variant: if inertia { PsoVariant::Inertia } else { PsoVariant::Constriction },
+                ..PsoParams::default()
+            };
+            let mut f = |x: &[f64; 3]| functions::rastrigin(x);
+            let (mut rng_a, mut rng_b) = (stream(seed, 1), stream(seed, 1));
+            let mut a = Swarm::<3>::new(n, params);
+            a.reset(&mut rng_a, [-5.0; 3], [5.0; 3], Some([1.0, 2.0, 3.0]), [1.0; 3], &mut f);
+            let mut b = a.clone();
+            rng_b.clone_from(&rng_a);
+            for _ in 0..15 {
+                let mut batches = 0;
+                let mut batched = Batch(|xs: &[[f64; 3]], out: &mut [f64]| {
+                    batches += 1;
+                    for (x, o) in xs.iter().zip(out) {
+                        *o = functions::rastrigin(x);
+                    }
+                });
+                a.iterate(&mut rng_a, &mut batched);
+                iterate_one_by_one(&mut b, &mut rng_b, &mut f);
+                let bits = |s: &Swarm<3>| (s.x.iter().chain(&s.v).chain(&s.p).flatten().map(|v| v.to_bits()).collect::<Vec<_>>(), s.pf.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), s.best);
+                prop_assert_eq!(bits(&a), bits(&b));
+                if !ring {
+                    prop_assert!(batches <= 2, "{} batches", batches);
+                }
+            }
         }
 
         #[test]

@@ -1,0 +1,289 @@
+//! The process's second thread: it takes part in swarms' batches of evaluations
+//! ([`crate::search::team::Partner`]) and runs errands, whole jobs such as the second swarm of a
+//! stage in one process ([`crate::runtime::helper`]). One thread watches for both, so two
+//! helpers never compete for the second core.
+//!
+//! It watches for work for [`SPIN`] after its last job (a hand-over of about a microsecond),
+//! then parks until work comes; giving work wakes it.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crate::search::team::{Partner, Shareable};
+
+/// How long the helper watches for the next job before it parks.
+pub const SPIN: Duration = Duration::from_micros(500);
+
+/// A job the helper runs whole.
+pub type Errand = Box<dyn FnOnce() + Send>;
+
+/// Batches on offer at once (callers beyond evaluate alone).
+const PLACES: usize = 2;
+
+struct Shared {
+    /// The batches on offer.
+    jobs: [Mutex<Option<Arc<dyn Shareable>>>; PLACES],
+    /// Which places are taken.
+    taken: [AtomicBool; PLACES],
+    /// The errand given, if any.
+    errand: Mutex<Option<Errand>>,
+    /// Counts offers and errands: the helper looks at `job` and `errand` when it changes.
+    offers: AtomicU64,
+    parked: AtomicBool,
+    quit: AtomicBool,
+}
+
+impl Shared {
+    /// Helps every batch on offer.
+    fn help(&self) {
+        for job in &self.jobs {
+            let job = job.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            if let Some(job) = job {
+                job.help();
+            }
+        }
+    }
+}
+
+/// The helper thread.
+pub struct Team {
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Team {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Team")
+    }
+}
+
+impl Team {
+    /// Starts the helper; `None` if the system refuses a thread (work then stays on the caller).
+    pub fn start() -> Option<Self> {
+        let shared = Arc::new(Shared {
+            jobs: std::array::from_fn(|_| Mutex::new(None)),
+            taken: std::array::from_fn(|_| AtomicBool::new(false)),
+            errand: Mutex::new(None),
+            offers: AtomicU64::new(0),
+            parked: AtomicBool::new(false),
+            quit: AtomicBool::new(false),
+        });
+        let s = shared.clone();
+        let thread = std::thread::Builder::new().name("iziman-team".into()).spawn(move || serve(&s)).ok()?;
+        Some(Self { shared, thread: Some(thread) })
+    }
+
+    /// Has the helper run `errand` (after the errand before it, between the values of any batch
+    /// it is sharing); the caller learns of its end from the errand itself.
+    pub fn errand(&self, errand: Errand) {
+        let before = self.shared.errand.lock().unwrap_or_else(|e| e.into_inner()).replace(errand);
+        if let Some(e) = before {
+            // Never lost (`runtime::helper` gives one at a time): the earlier one runs here.
+            e();
+        }
+        self.wake();
+    }
+
+    fn wake(&self) {
+        self.shared.offers.fetch_add(1, Ordering::SeqCst);
+        if self.shared.parked.load(Ordering::SeqCst)
+            && let Some(t) = &self.thread
+        {
+            t.thread().unpark();
+        }
+    }
+}
+
+impl Partner for Team {
+    fn offer(&self, job: Arc<dyn Shareable>) -> Option<usize> {
+        let place = (0..PLACES).find(|&i| !self.shared.taken[i].swap(true, Ordering::AcqRel))?;
+        *self.shared.jobs[place].lock().unwrap_or_else(|e| e.into_inner()) = Some(job);
+        self.wake();
+        Some(place)
+    }
+
+    fn withdraw(&self, place: usize) {
+        self.shared.jobs[place].lock().unwrap_or_else(|e| e.into_inner()).take();
+        self.shared.taken[place].store(false, Ordering::Release);
+    }
+
+    fn wait(&self, done: &dyn Fn() -> bool) {
+        spin_until(done);
+    }
+}
+
+/// Returns once `done()` holds: spinning, and after [`SPIN`] yielding the core between looks
+/// (the other thread was descheduled: a busy machine).
+pub fn spin_until(done: &dyn Fn() -> bool) {
+    let start = Instant::now();
+    let mut spins = 0u32;
+    while !done() {
+        spins = spins.wrapping_add(1);
+        if spins.is_multiple_of(256) && start.elapsed() > SPIN {
+            std::thread::yield_now();
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+impl Drop for Team {
+    fn drop(&mut self) {
+        self.shared.quit.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            t.thread().unpark();
+            // The last owner may be an errand the helper itself runs: it ends on its own.
+            if t.thread().id() != std::thread::current().id() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+fn serve(shared: &Shared) {
+    let mut seen = 0u64;
+    loop {
+        let since = Instant::now();
+        let mut spins = 0u32;
+        loop {
+            if shared.quit.load(Ordering::SeqCst) {
+                return;
+            }
+            if shared.offers.load(Ordering::SeqCst) != seen {
+                break;
+            }
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(256) && since.elapsed() > SPIN {
+                shared.parked.store(true, Ordering::SeqCst);
+                if shared.offers.load(Ordering::SeqCst) == seen && !shared.quit.load(Ordering::SeqCst) {
+                    std::thread::park_timeout(Duration::from_millis(100));
+                }
+                shared.parked.store(false, Ordering::SeqCst);
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+        seen = shared.offers.load(Ordering::SeqCst);
+        let errand = shared.errand.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(errand) = errand {
+            // An errand reports its own failure; the helper outlives it.
+            let _ = catch_unwind(AssertUnwindSafe(errand));
+        }
+        shared.help();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::search::team::{Evaluations, evaluate, serial};
+    use proptest::prelude::*;
+
+    struct Sines(Vec<f64>);
+
+    impl Evaluations for Sines {
+        type Scratch = u32;
+        fn len(&self) -> usize {
+            self.0.len()
+        }
+        fn value(&self, i: usize, calls: &mut u32) -> f64 {
+            *calls += 1;
+            (self.0[i] * 1.7).sin() * self.0[i].exp()
+        }
+    }
+
+    struct Panics(usize);
+
+    impl Evaluations for Panics {
+        type Scratch = ();
+        fn len(&self) -> usize {
+            self.0
+        }
+        fn value(&self, i: usize, _: &mut ()) -> f64 {
+            if i == self.0 - 1 {
+                panic!("value {i}");
+            }
+            i as f64
+        }
+    }
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    proptest! {
+        /// A shared batch gives the serial values, bit for bit, in order.
+        #[test]
+        fn a_shared_batch_gives_the_serial_values(xs in proptest::collection::vec(-5.0f64..5.0, 0..200)) {
+            let team = Team::start().unwrap();
+            let want = serial(&Sines(xs.clone()));
+            for _ in 0..3 {
+                let shared = evaluate(Some(&team), Sines(xs.clone()), &mut 0);
+                prop_assert_eq!(bits(&shared), bits(&want));
+            }
+        }
+    }
+
+    /// Batches offered while the helper sleeps, back to back, and from several threads at once
+    /// (one holds the helper, the others evaluate alone) all come back complete and exact; and
+    /// the helper really takes part.
+    #[test]
+    fn batches_from_many_threads_and_after_a_sleep_are_exact() {
+        let team = Team::start().unwrap();
+        let xs: Vec<f64> = (0..97).map(|i| i as f64 * 0.03 - 1.0).collect();
+        let want = bits(&serial(&Sines(xs.clone())));
+        std::thread::sleep(SPIN * 4);
+        assert_eq!(bits(&evaluate(Some(&team), Sines(xs.clone()), &mut 0)), want, "after the helper parked");
+        std::thread::scope(|s| {
+            for _ in 0..4 {
+                let (team, xs, want) = (&team, &xs, &want);
+                s.spawn(move || {
+                    for _ in 0..50 {
+                        assert_eq!(&bits(&evaluate(Some(team), Sines(xs.clone()), &mut 0)), want);
+                    }
+                });
+            }
+        });
+        // Of many batches, the caller computes only part of some: the helper took the rest.
+        let mut shared = false;
+        for _ in 0..2000 {
+            let mut mine = 0;
+            evaluate(Some(&team), Sines(xs.clone()), &mut mine);
+            shared |= mine < 97;
+        }
+        assert!(shared, "the helper never took a value in 2000 batches");
+    }
+
+    /// A panic in an evaluation reaches the caller, as it would serially, and the team still works.
+    #[test]
+    fn a_panicking_evaluation_panics_the_caller_and_leaves_the_team_working() {
+        let team = Team::start().unwrap();
+        for _ in 0..20 {
+            let r = catch_unwind(AssertUnwindSafe(|| evaluate(Some(&team), Panics(64), &mut ())));
+            assert!(r.is_err());
+        }
+        let xs = vec![0.5; 10];
+        assert_eq!(bits(&evaluate(Some(&team), Sines(xs.clone()), &mut 0)), bits(&serial(&Sines(xs))));
+    }
+
+    /// Errands run in the order given, and one that panics leaves the helper running.
+    #[test]
+    fn errands_run_and_a_panicking_one_leaves_the_helper_running() {
+        let team = Team::start().unwrap();
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        for k in 0..100 {
+            let done = Arc::new(AtomicBool::new(false));
+            let (d, s) = (done.clone(), seen.clone());
+            team.errand(Box::new(move || {
+                s.lock().unwrap().push(k);
+                d.store(true, Ordering::SeqCst);
+                assert!(k != 50, "unlucky");
+            }));
+            spin_until(&|| done.load(Ordering::SeqCst));
+        }
+        assert_eq!(*seen.lock().unwrap(), (0..100).collect::<Vec<_>>());
+    }
+}
