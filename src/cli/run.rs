@@ -59,9 +59,10 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     for w in config::no_effect(&given, &file) {
         eprintln!("warning: {w}");
     }
-    check_out(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
-    // One run at a time writes a directory: a second is refused before it starts.
+    // One run at a time writes a directory: a second is refused before it starts, and before
+    // it looks inside (what it would see there is the first run's half-written files).
     let _lock = OutLock::take(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
+    check_out(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
