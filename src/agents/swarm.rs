@@ -7,9 +7,9 @@
 //! the velocity scale in the [`crate::protocol::FrameTask`]. A swarm restarted in the middle of a
 //! walk therefore searches exactly as the one it replaces would have.
 
-use crate::agents::{Agent, AgentError};
 use std::sync::Arc;
 
+use crate::agents::{Agent, AgentError};
 use crate::config::SwarmParams;
 use crate::model::coords::{Coords, coords, coords_of};
 use crate::model::gait::Phase;

@@ -45,11 +45,6 @@ impl Helper {
         Self { team, slot: Arc::new(Slot::default()), busy: false }
     }
 
-    /// A helper on a team of its own; `None` if the system refuses a thread.
-    pub fn start() -> Option<Self> {
-        Team::start().map(|t| Self::new(Arc::new(t)))
-    }
-
     /// Whether a job is out.
     pub fn busy(&self) -> bool {
         self.busy
@@ -115,7 +110,7 @@ mod tests {
 
     #[test]
     fn jobs_come_back_in_order_and_a_panic_is_an_error_not_a_hang() {
-        let mut h = Helper::start().expect("a thread");
+        let mut h = Helper::new(Arc::new(Team::start().expect("a thread")));
         let echo = Arc::new(Mutex::new(Echo { seen: Vec::new() }));
         let agent: SharedAgent = echo.clone();
         for v in 100..300 {

@@ -238,7 +238,7 @@ impl<const D: usize> Swarm<D> {
     /// best as already updated in this iteration. The particles are scored in batches as large as
     /// that order allows: a batch is scored when the next particle's neighbourhood best is in it
     /// (under the global topology, the swarm's best particle ends the first batch; under the
-    /// ring, every particle is its own). The values and the result are those of scoring each
+    /// ring, a batch ends wherever a particle's best is the one before it). The values and the result are those of scoring each
     /// particle the moment it moves, to the bit.
     pub fn iterate<F: Objective<D>>(&mut self, rng: &mut Rng, f: &mut F) {
         self.refresh_neighbourhoods();
