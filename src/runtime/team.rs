@@ -20,32 +20,17 @@ pub const SPIN: Duration = Duration::from_micros(500);
 /// A job the helper runs whole.
 pub type Errand = Box<dyn FnOnce() + Send>;
 
-/// Batches on offer at once (callers beyond evaluate alone).
-const PLACES: usize = 2;
-
 struct Shared {
-    /// The batches on offer.
-    jobs: [Mutex<Option<Arc<dyn Shareable>>>; PLACES],
-    /// Which places are taken.
-    taken: [AtomicBool; PLACES],
+    /// The batch on offer, if any.
+    job: Mutex<Option<Arc<dyn Shareable>>>,
+    /// A caller's batch is on offer (another caller evaluates alone).
+    taken: AtomicBool,
     /// The errand given, if any.
     errand: Mutex<Option<Errand>>,
     /// Counts offers and errands: the helper looks at `job` and `errand` when it changes.
     offers: AtomicU64,
     parked: AtomicBool,
     quit: AtomicBool,
-}
-
-impl Shared {
-    /// Helps every batch on offer.
-    fn help(&self) {
-        for job in &self.jobs {
-            let job = job.lock().unwrap_or_else(|e| e.into_inner()).clone();
-            if let Some(job) = job {
-                job.help();
-            }
-        }
-    }
 }
 
 /// The helper thread.
@@ -64,8 +49,8 @@ impl Team {
     /// Starts the helper; `None` if the system refuses a thread (work then stays on the caller).
     pub fn start() -> Option<Self> {
         let shared = Arc::new(Shared {
-            jobs: std::array::from_fn(|_| Mutex::new(None)),
-            taken: std::array::from_fn(|_| AtomicBool::new(false)),
+            job: Mutex::new(None),
+            taken: AtomicBool::new(false),
             errand: Mutex::new(None),
             offers: AtomicU64::new(0),
             parked: AtomicBool::new(false),
@@ -98,16 +83,18 @@ impl Team {
 }
 
 impl Partner for Team {
-    fn offer(&self, job: Arc<dyn Shareable>) -> Option<usize> {
-        let place = (0..PLACES).find(|&i| !self.shared.taken[i].swap(true, Ordering::AcqRel))?;
-        *self.shared.jobs[place].lock().unwrap_or_else(|e| e.into_inner()) = Some(job);
+    fn offer(&self, job: Arc<dyn Shareable>) -> bool {
+        if self.shared.taken.swap(true, Ordering::AcqRel) {
+            return false;
+        }
+        *self.shared.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(job);
         self.wake();
-        Some(place)
+        true
     }
 
-    fn withdraw(&self, place: usize) {
-        self.shared.jobs[place].lock().unwrap_or_else(|e| e.into_inner()).take();
-        self.shared.taken[place].store(false, Ordering::Release);
+    fn withdraw(&self) {
+        self.shared.job.lock().unwrap_or_else(|e| e.into_inner()).take();
+        self.shared.taken.store(false, Ordering::Release);
     }
 
     fn wait(&self, done: &dyn Fn() -> bool) {
@@ -172,7 +159,10 @@ fn serve(shared: &Shared) {
             // An errand reports its own failure; the helper outlives it.
             let _ = catch_unwind(AssertUnwindSafe(errand));
         }
-        shared.help();
+        let job = shared.job.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        if let Some(job) = job {
+            job.help();
+        }
     }
 }
 

@@ -35,13 +35,13 @@ pub trait Shareable: Send + Sync {
     fn help(&self);
 }
 
-/// The threads that take part in batches (`runtime::team::Team`): whichever is idle helps.
+/// The thread that takes part in batches (`runtime::team::Team`).
 pub trait Partner: Send + Sync + std::fmt::Debug {
-    /// Offers `job` to whichever thread is idle (waking one that sleeps); returns at once, with
-    /// the offer's place, or `None` when no place is free (the caller then evaluates alone).
-    fn offer(&self, job: Arc<dyn Shareable>) -> Option<usize>;
-    /// Withdraws the offer in `place`.
-    fn withdraw(&self, place: usize);
+    /// Offers `job` to the partner (waking it if it sleeps) and returns at once: `false` when
+    /// another caller's batch is on offer (the caller then evaluates alone).
+    fn offer(&self, job: Arc<dyn Shareable>) -> bool;
+    /// Withdraws the offer.
+    fn withdraw(&self);
     /// Returns once `done()` holds: spinning, then giving the core away if it takes long.
     fn wait(&self, done: &dyn Fn() -> bool);
 }
@@ -91,16 +91,16 @@ impl<E: Evaluations> Batch<E> {
 }
 
 /// An offer out: dropping it withdraws it (also when an evaluation panics on the caller).
-struct Offered<'a>(&'a dyn Partner, usize);
+struct Offered<'a>(&'a dyn Partner);
 
 impl Drop for Offered<'_> {
     fn drop(&mut self) {
-        self.0.withdraw(self.1);
+        self.0.withdraw();
     }
 }
 
-/// The values of `work`, in its order: shared with `partner` when one is given and has room,
-/// else computed here alone. `scratch` is this thread's, kept between batches.
+/// The values of `work`, in its order: shared with `partner` when one is given and free, else
+/// computed here alone. `scratch` is this thread's, kept between batches.
 pub fn evaluate<E: Evaluations>(partner: Option<&dyn Partner>, work: E, scratch: &mut E::Scratch) -> Vec<f64> {
     let n = work.len();
     let Some(partner) = partner.filter(|_| n >= 2) else {
@@ -113,7 +113,7 @@ pub fn evaluate<E: Evaluations>(partner: Option<&dyn Partner>, work: E, scratch:
         out: (0..n).map(|_| AtomicU64::new(0)).collect(),
         failed: Mutex::new(Vec::new()),
     });
-    let offered = partner.offer(batch.clone()).map(|place| Offered(partner, place));
+    let offered = partner.offer(batch.clone()).then_some(Offered(partner));
     batch.work(false, scratch);
     // Nothing is left to claim: withdraw the offer, then wait for the values the partner claimed
     // (at most the one it is computing).
@@ -128,7 +128,8 @@ pub fn evaluate<E: Evaluations>(partner: Option<&dyn Partner>, work: E, scratch:
     out
 }
 
-/// The values of `work` computed on this thread.
+/// The values of `work` computed on this thread: what [`evaluate`] must give.
+#[cfg(test)]
 pub fn serial<E: Evaluations>(work: &E) -> Vec<f64> {
     let mut scratch = E::Scratch::default();
     (0..work.len()).map(|i| work.value(i, &mut scratch)).collect()
