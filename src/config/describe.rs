@@ -193,7 +193,7 @@ fn unread(file: &ConfigFile) -> Vec<(String, String)> {
     if model != StabilityModel::Planned {
         for key in ["speed_m_s", "froude", "double_support_share", "max_joint_accel_deg_s2", "max_com_accel_m_s2"]
             .into_iter()
-            .chain(["max_touchdown_speed_m_s", "imitation"])
+            .chain(["max_touchdown_speed_m_s", "imitation", "toe_off_share", "steepest_in_swing"])
         {
             out.push((
                 format!("gait.{key}"),
@@ -201,6 +201,11 @@ fn unread(file: &ConfigFile) -> Vec<(String, String)> {
                     "under stability.model = \"{model_name}\": only the planned rule plans a timing and its limits"
                 ),
             ));
+        }
+    }
+    if model == StabilityModel::Planned && file.gait.imitation == 0.0 {
+        for key in ["toe_off_share", "steepest_in_swing"] {
+            out.push((format!("gait.{key}"), "with gait.imitation = 0: only rolling feet push off".into()));
         }
     }
     if model == StabilityModel::Static {

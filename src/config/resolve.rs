@@ -292,6 +292,8 @@ fn gait(
         max_com_accel,
         max_touchdown_speed,
         imitation: checked("gait.imitation", g.imitation)?,
+        toe_off_share: checked("gait.toe_off_share", g.toe_off_share)?,
+        steepest_in_swing: checked("gait.steepest_in_swing", g.steepest_in_swing)?,
     })
 }
 

@@ -356,6 +356,15 @@ pub struct GaitConfig {
     /// plan's free motions — the feet rolling over heel and toe in double support, the swing
     /// foot's pitch and path — follow the normative gait. 0, the default, is the plain swarm gait.
     pub imitation: f64,
+    /// With rolling feet (`imitation` above 0): how steep the trailing sole's toe-down pitch
+    /// becomes, as a share of the normative foot's steepest pitch after toe-off (about −71°).
+    /// Steeper pushes off more like a person's ankle and asks more of the support; see
+    /// docs/HUMAN.md for the trade, measured.
+    pub toe_off_share: f64,
+    /// With rolling feet: where in the swing the trailing sole is steepest, as a share of the
+    /// swing (from lift-off). Earlier puts the ankle's plantarflexion nearer toe-off, as a
+    /// person's is.
+    pub steepest_in_swing: f64,
 }
 
 impl Default for GaitConfig {
@@ -378,6 +387,8 @@ impl Default for GaitConfig {
             max_phase_frames: 400,
             max_retries: 3,
             imitation: 0.0,
+            toe_off_share: 0.5,
+            steepest_in_swing: 0.25,
         }
     }
 }

@@ -143,6 +143,10 @@ pub struct GaitParams {
     pub max_touchdown_speed: f64,
     /// Weight of the imitation of the normative gait, 0 to 1 (the planned rule's plan).
     pub imitation: f64,
+    /// The trailing sole's steepest toe-down pitch, as a share of the normative one (rolling feet).
+    pub toe_off_share: f64,
+    /// Where in the swing that pitch is reached, as a share of the swing (rolling feet).
+    pub steepest_in_swing: f64,
 }
 
 impl GaitParams {

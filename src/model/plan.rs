@@ -393,12 +393,6 @@ pub fn rolled_ankle(w: &Walker, flat: Vec3, pitch: f64) -> Vec3 {
 /// Where in the normative cycle the foot leaves the ground, percent.
 pub const TOE_OFF_PERCENT: f64 = 60.0;
 
-/// The share of the normative toe-off pitch the trailing foot rolls to while it still supports
-/// (the rest of the pitch it takes in the air): a rigid sole pivots about its toe tip, where a
-/// person's foot bends at the toes, and the double support is too short for the whole roll
-/// within the joint speed limit.
-pub const TOE_SHARE: f64 = 0.5;
-
 /// Where the ZMP reference ends a single support with rolling feet, ahead of the ankle, in foot
 /// lengths (the sole's toe is 0.75 foot lengths ahead): far enough for a person's forward roll,
 /// short of what would ask the stance ankle for more dorsiflexion than it has.
@@ -415,8 +409,12 @@ struct Roll {
     w: f64,
     /// The sole's pitch at heel strike, rad (positive).
     strike: f64,
-    /// The sole's steepest pitch, toe down, early in the swing, rad (negative).
+    /// The sole's steepest pitch, toe down, early in the swing, rad (negative): `gait.toe_off_share`
+    /// of the normative one (a rigid sole pivots about its toe tip, where a person's foot bends
+    /// at the toes; the whole pitch asks more of the support, docs/HUMAN.md).
     toe_off: f64,
+    /// Where in the swing the sole is steepest, as a share of the swing (`gait.steepest_in_swing`).
+    steepest: f64,
     /// How far inside a supporting edge the ZMP reference must be, m.
     margin: f64,
 }
@@ -428,7 +426,10 @@ impl Roll {
         Self {
             w,
             strike: w * n.foot_pitch(0.0),
-            toe_off: w * TOE_SHARE * (0..=15).map(|p| n.foot_pitch(TOE_OFF_PERCENT + p as f64)).fold(0.0, f64::min),
+            toe_off: w
+                * gait.toe_off_share
+                * (0..=15).map(|p| n.foot_pitch(TOE_OFF_PERCENT + p as f64)).fold(0.0, f64::min),
+            steepest: gait.steepest_in_swing,
             margin: gait.min_margin + ROLL_MARGIN * walker.foot_length,
         }
     }
@@ -489,7 +490,7 @@ impl Roll {
         let lift = if rolls { (1.0 - ROLL_SPLIT[0]) * t.double as f64 } else { 0.0 };
         // The same time to the steepest pitch whether the heel rose in double support or not
         // (the first step lifts a flat foot).
-        let steepest = (1.0 - ROLL_SPLIT[0]) * t.double as f64 + STEEPEST_IN_SWING * t.single as f64;
+        let steepest = (1.0 - ROLL_SPLIT[0]) * t.double as f64 + self.steepest * t.single as f64;
         // A foot lifted flat (the first step, from standing) pitches half as steeply: its toe has
         // not pushed off.
         let toe = if rolls { self.toe_off } else { 0.5 * self.toe_off };
@@ -530,8 +531,11 @@ impl Roll {
 /// double support's second frame outside.
 pub const ROLL_SPLIT: [f64; 2] = [0.2, 2.0 / 3.0];
 
-/// Where in the swing the sole is steepest (toe down), as a share of the swing.
-pub const STEEPEST_IN_SWING: f64 = 0.25;
+/// Over which share of the swing, from lift-off, the swing toe's blend opens
+/// ([`blend_half_width`]): a quarter (with the sole steepest a quarter in, as it was when this
+/// was measured; opening it over less, with the sole steepest earlier, the walk's physics replay
+/// drifted twice as far from the plan, docs/HUMAN.md).
+pub const BLEND_OPENING: f64 = 0.25;
 
 /// The widest half width of the blend of [`smooth_max0`], dimensionless (the sine of the sole's
 /// pitch). The swing sole's pitch passes through zero at about 6° a frame; a narrow blend is a
@@ -543,11 +547,11 @@ pub const SMOOTH_MAX_HALF_WIDTH: f64 = 0.25;
 /// The half width of the swing toe's blend at `s` of a swing landing at `strike` (rad): at most
 /// [`SMOOTH_MAX_HALF_WIDTH`], and within nine tenths of the landing pitch's sine, so that the heel
 /// is exactly the lowest point when the foot lands; opening from zero at lift-off by the quintic
-/// step over the first [`STEEPEST_IN_SWING`] of the swing, so that a sole lifted flat (pitch zero,
+/// step over the first [`BLEND_OPENING`] of the swing, so that a sole lifted flat (pitch zero,
 /// where the blend lies above the plain maximum) leaves the ground with zero speed instead of
 /// jumping up by a tenth of the blend in one frame.
 pub fn blend_half_width(strike: f64, s: f64) -> f64 {
-    SMOOTH_MAX_HALF_WIDTH.min(0.9 * strike.sin().abs()) * smooth(s / STEEPEST_IN_SWING)
+    SMOOTH_MAX_HALF_WIDTH.min(0.9 * strike.sin().abs()) * smooth(s / BLEND_OPENING)
 }
 
 /// `max(0, x)`, blended twice continuously differentiably over `|x| < e` and exact outside it:
@@ -748,6 +752,8 @@ mod tests {
             max_com_accel: 4.9,
             max_touchdown_speed: 0.1,
             imitation: 0.0,
+            toe_off_share: 0.5,
+            steepest_in_swing: 0.25,
         };
         let m = Model::new(w, gait, ComRule::Planned { gravity: 9.81 });
         let plan = m.plan.clone().expect("the gait plans");
@@ -858,6 +864,33 @@ mod roll_tests {
         assert!(heel > 20 && toe > 20, "{heel} {toe}");
     }
 
+    /// The imitation walk's plan with the trailing sole's push-off set.
+    fn pushed(share: f64, steepest: f64) -> std::sync::Arc<Plan> {
+        let (m, _) = plan(1.0);
+        let gait = GaitParams { toe_off_share: share, steepest_in_swing: steepest, ..m.gait };
+        let rule = crate::model::objective::ComRule::Planned { gravity: 9.81 };
+        crate::model::objective::Model::new(m.walker.clone(), gait, rule).plan.expect("the imitation gait plans")
+    }
+
+    /// The steepest toe-down pitch of the walk's soles, rad, and the first frame reaching it.
+    fn steepest(p: &Plan) -> (f64, usize) {
+        let lowest = p.frames.iter().flat_map(|f| f.pitch).fold(0.0, f64::min);
+        (lowest, p.frames.iter().position(|f| f.pitch.contains(&lowest)).unwrap())
+    }
+
+    #[test]
+    fn the_push_off_is_the_configured_share_of_the_normative_pitch_where_configured() {
+        let normative =
+            (0..=15).map(|p| Normative::builtin().foot_pitch(TOE_OFF_PERCENT + p as f64)).fold(0.0, f64::min);
+        for share in [0.5, 0.75] {
+            let (lowest, _) = steepest(&pushed(share, 0.25));
+            assert!((lowest / (share * normative) - 1.0).abs() < 0.01, "{share}: {lowest} against {normative}");
+        }
+        // Earlier in the swing: the first steepest frame comes sooner.
+        let (early, late) = (steepest(&pushed(0.75, 0.18)).1, steepest(&pushed(0.75, 0.25)).1);
+        assert!(early < late, "{early} {late}");
+    }
+
     #[test]
     fn at_weight_zero_no_foot_rolls() {
         let (_, p) = plan(0.0);
@@ -938,6 +971,6 @@ mod smooth_max_tests {
         // 20-frame swing (where it was the whole of it).
         assert!(early(1e-3) > 0.0 && early(1e-3) / 1e-3 < 1e-3);
         assert!(early(0.05) < 0.1 * smooth_max0(0.0, blend_half_width(0.3, 1.0)));
-        assert_eq!(blend_half_width(0.3, STEEPEST_IN_SWING), blend_half_width(0.3, 1.0));
+        assert_eq!(blend_half_width(0.3, BLEND_OPENING), blend_half_width(0.3, 1.0));
     }
 }

@@ -336,6 +336,8 @@ fn gait_json(cfg: &RunConfig) -> Value {
         "stance_knee_deg": g.stance_knee.to_degrees(),
         "first_swing": g.first_swing,
         "imitation": g.imitation,
+        "toe_off_share": g.toe_off_share,
+        "steepest_in_swing": g.steepest_in_swing,
     });
     // The planned rule's timing and limits, as used (GAIT.md invariant 8).
     if cfg.stability.model == StabilityModel::Planned {

@@ -85,6 +85,11 @@ fn values_without_effect_are_warned_about() {
         "{warnings}"
     );
     assert!(text.contains("# speed_m_s = 0.3  # no effect under stability.model = \"static\""), "{text}");
+    // The push-off of rolling feet, without the imitation term that rolls them.
+    let (_, warnings) = config_text(&["config/human.toml", "--set", "gait.toe_off_share=0.7"]);
+    assert!(warnings.contains("warning: gait.toe_off_share has no effect with gait.imitation = 0"), "{warnings}");
+    let (_, warnings) = config_text(&["config/human-imitation.toml"]);
+    assert!(!warnings.contains("toe_off_share"), "{warnings}");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("w");
     let o = iziman(&[
