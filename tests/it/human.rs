@@ -1,6 +1,6 @@
 //! The imitation term (issue 12): the feet roll over heel and toe, the checker knows the contact
-//! is then an edge, the walk is the same in every process layout, it follows the normative hip
-//! and knee curves, and at weight 0 it is the plain gait.
+//! is then an edge, the walk is the same in every process layout, it follows the normative hip,
+//! knee and ankle curves, and at weight 0 it is the plain gait.
 
 use std::path::Path;
 
@@ -19,7 +19,7 @@ fn column(dir: &Path, name: &str) -> usize {
 }
 
 #[test]
-fn the_imitation_gait_rolls_over_heel_and_toe_and_follows_the_normative_hip_and_knee() {
+fn the_imitation_gait_rolls_over_heel_and_toe_and_follows_the_normative_curves() {
     let base = tempfile::tempdir().unwrap();
     let (one, many) = (base.path().join("one"), base.path().join("many"));
     run_walk(CONFIG, &one, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
@@ -65,8 +65,10 @@ fn the_imitation_gait_rolls_over_heel_and_toe_and_follows_the_normative_hip_and_
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(!o.status.success() && out.contains("invariant 4") && out.contains("not on the ground"), "{out}");
 
-    // Against the built-in normative data: hip and knee as measured (docs/HUMAN.md), the knee
-    // flexing past 50° in swing, at human walking speed.
+    // Against the built-in normative data, what issue 12 asks: hip and knee r at least 0.8, the
+    // ankle's at least 0.6, every range of motion within 25 % of the reference (measured: hip
+    // 0.93, knee 0.95, ankle 0.73; docs/HUMAN.md), the knee flexing past 50° in swing, at human
+    // walking speed.
     let o = iziman(&["compare", one.to_str().unwrap(), "--reference", "builtin", "--json"]);
     assert!(o.status.success());
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -76,9 +78,8 @@ fn the_imitation_gait_rolls_over_heel_and_toe_and_follows_the_normative_hip_and_
         for j in leg["joints"].as_array().unwrap() {
             let (name, r) = (j["joint"].as_str().unwrap(), j["r"].as_f64().unwrap());
             let rom = j["rom_deg"].as_f64().unwrap() / j["reference_rom_deg"].as_f64().unwrap();
-            if name != "ankle_pitch" {
-                assert!(r >= 0.85 && (0.75..=1.25).contains(&rom), "{name}: r {r}, ROM ratio {rom}");
-            }
+            let least = if name == "ankle_pitch" { 0.6 } else { 0.8 };
+            assert!(r >= least && (0.75..=1.25).contains(&rom), "{name}: r {r}, ROM ratio {rom}");
         }
     }
     let knee = column(&one, "l_knee_pitch");
@@ -100,6 +101,14 @@ fn imitation_weight_zero_is_the_plain_gait_and_out_of_range_is_refused() {
         std::fs::read(zero.join("trajectory.csv")).unwrap()
     );
     assert_eq!(summary(&zero)["foot_roll"], false);
+    // The push-off belongs to rolling feet: at weight 0 it changes nothing.
+    let pushed = base.path().join("pushed");
+    args.extend(["--set", "gait.toe_off_share=0.9", "--set", "gait.steepest_in_swing=0.15"]);
+    run_walk("config/human.toml", &pushed, &args);
+    assert_eq!(
+        std::fs::read(plain.join("trajectory.csv")).unwrap(),
+        std::fs::read(pushed.join("trajectory.csv")).unwrap()
+    );
     // (At weight 0 the imitation walk's plan rolls no foot: `plan::roll_tests`.)
     let o = iziman(&["check", zero.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
@@ -110,4 +119,11 @@ fn imitation_weight_zero_is_the_plain_gait_and_out_of_range_is_refused() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("gait.imitation") && err.contains("1.5"), "{err}");
     assert!(!bad.join("trajectory.csv").exists());
+    for (key, value) in [("gait.toe_off_share", "0.05"), ("gait.steepest_in_swing", "0.6")] {
+        let o = iziman(&["run", CONFIG, "--out", bad.to_str().unwrap(), "--set", &format!("{key}={value}")]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(key) && err.contains(value), "{err}");
+        assert!(!bad.exists());
+    }
 }
