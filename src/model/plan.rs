@@ -879,7 +879,7 @@ mod roll_tests {
     }
 
     #[test]
-    fn the_push_off_is_the_configured_share_of_the_normative_pitch_where_configured() {
+    fn the_push_off_is_as_steep_and_as_early_as_configured() {
         let normative =
             (0..=15).map(|p| Normative::builtin().foot_pitch(TOE_OFF_PERCENT + p as f64)).fold(0.0, f64::min);
         for share in [0.5, 0.75] {
