@@ -34,9 +34,11 @@ use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use tracing::info;
 
-use crate::agents::coordinator::walk_from_journal;
+use crate::agents::coordinator::{JournalError, walk_from_journal};
 use crate::config::RunConfig;
-use crate::protocol::{Control, ControlKind, Msg};
+use crate::model::objective::Model;
+use crate::model::walk::Walk;
+use crate::protocol::{Control, ControlKind, Msg, Record};
 use crate::rundir::AgentProcess;
 use crate::runtime::host::controller_index;
 use crate::runtime::signals;
@@ -175,6 +177,9 @@ async fn supervise(
         let _ = clock.walk_start.set(sup.walk_start);
     }
     let peak_rss_kb = children.peak_rss();
+    // The walk is rebuilt from the journal, every frame judged again, while the agents stop: the
+    // one does not need the other, and in turn the launcher would wait for both.
+    let rebuild = outcome.is_ok().then(|| Rebuild::start(cfg.model(), std::mem::take(&mut sup.journal)));
     stop_ladder(cfg, &mut sup.ports, &mut children, &mut exit_rx).await;
     sweep_orphans(janitor.map(janitor::Janitor::pid));
     bridge.stop(&t);
@@ -185,8 +190,11 @@ async fn supervise(
     drop(t);
     match outcome {
         Ok(restarts) => {
-            let walk = walk_from_journal(&cfg.model(), &journal).map_err(|e| LaunchFailure {
-                error: LaunchError::Journal(e.to_string()),
+            let (journal, walk) = rebuild.map_or_else(|| (journal, Err(None)), Rebuild::finish);
+            let walk = walk.map_err(|e| LaunchFailure {
+                error: LaunchError::Journal(
+                    e.map_or_else(|| "the journal's rebuild panicked".into(), |e| e.to_string()),
+                ),
                 journal: journal.clone(),
                 prefix: prefix.into(),
             })?;
@@ -210,6 +218,46 @@ async fn supervise(
             })
         }
         Err(error) => Err(LaunchFailure { error, journal, prefix: prefix.into() }),
+    }
+}
+
+/// The walk rebuilt from a finished run's journal ([`walk_from_journal`]) on a thread of its own.
+enum Rebuild {
+    Running(std::thread::JoinHandle<(Vec<Record>, Result<Walk, JournalError>)>),
+    /// No thread could be started: the rebuild runs when it is asked for.
+    Later(Box<Model>, Vec<Record>),
+}
+
+impl Rebuild {
+    fn start(model: Model, journal: Vec<Record>) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel::<(Model, Vec<Record>)>();
+        let spawned = std::thread::Builder::new().name("iziman-journal".into()).spawn(move || {
+            let (model, journal) = rx.recv().expect("the launcher sends the journal");
+            let walk = walk_from_journal(&model, &journal);
+            (journal, walk)
+        });
+        match spawned {
+            Ok(h) => match tx.send((model, journal)) {
+                Ok(()) => Rebuild::Running(h),
+                Err(std::sync::mpsc::SendError((model, journal))) => Rebuild::Later(Box::new(model), journal),
+            },
+            Err(_) => Rebuild::Later(Box::new(model), journal),
+        }
+    }
+
+    /// The journal and the walk it gives; `Err(None)` when the rebuild panicked (the journal is
+    /// then lost with its thread, and the run fails).
+    fn finish(self) -> (Vec<Record>, Result<Walk, Option<JournalError>>) {
+        match self {
+            Rebuild::Running(h) => match h.join() {
+                Ok((journal, walk)) => (journal, walk.map_err(Some)),
+                Err(_) => (Vec::new(), Err(None)),
+            },
+            Rebuild::Later(model, journal) => {
+                let walk = walk_from_journal(&model, &journal).map_err(Some);
+                (journal, walk)
+            }
+        }
     }
 }
 
@@ -322,5 +370,36 @@ impl WakeBridge {
             let _ = n.notify();
         }
         let _ = self.thread.join();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use zerocopy::FromZeros;
+
+    use super::*;
+
+    fn model() -> Model {
+        let cfg = crate::config::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/walk.toml")));
+        cfg.unwrap().model()
+    }
+
+    /// The rebuild on its own thread gives the journal back with the verdict a rebuild on the
+    /// caller's thread would give: a walk for a good journal, the first broken record's error for
+    /// a bad one.
+    #[test]
+    fn the_rebuild_returns_the_journal_and_its_verdict() {
+        let (journal, walk) = Rebuild::start(model(), Vec::new()).finish();
+        assert!(journal.is_empty());
+        assert_eq!(walk.expect("an empty journal is an empty walk").frames.len(), 0);
+
+        let bad = vec![Record::new_zeroed(); 3];
+        let (journal, walk) = Rebuild::start(model(), bad.clone()).finish();
+        assert_eq!(journal, bad);
+        let here = walk_from_journal(&model(), &bad).unwrap_err().to_string();
+        assert_eq!(walk.unwrap_err().expect("an error, not a panic").to_string(), here);
+
+        let (journal, walk) = Rebuild::Later(Box::new(model()), bad.clone()).finish();
+        assert_eq!((journal, walk.unwrap_err().unwrap().to_string()), (bad, here));
     }
 }
