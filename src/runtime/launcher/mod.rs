@@ -190,11 +190,16 @@ async fn supervise(
     drop(t);
     match outcome {
         Ok(restarts) => {
-            let (journal, walk) = rebuild.map_or_else(|| (journal, Err(None)), Rebuild::finish);
+            let model = cfg.model();
+            let (journal, walk) = match rebuild {
+                Some(r) => r.finish(&model),
+                None => {
+                    let walk = walk_from_journal(&model, &journal);
+                    (journal, walk)
+                }
+            };
             let walk = walk.map_err(|e| LaunchFailure {
-                error: LaunchError::Journal(
-                    e.map_or_else(|| "the journal's rebuild panicked".into(), |e| e.to_string()),
-                ),
+                error: LaunchError::Journal(e.to_string()),
                 journal: journal.clone(),
                 prefix: prefix.into(),
             })?;
@@ -221,43 +226,31 @@ async fn supervise(
     }
 }
 
-/// The walk rebuilt from a finished run's journal ([`walk_from_journal`]) on a thread of its own.
-enum Rebuild {
-    Running(std::thread::JoinHandle<(Vec<Record>, Result<Walk, JournalError>)>),
-    /// No thread could be started: the rebuild runs when it is asked for.
-    Later(Box<Model>, Vec<Record>),
+/// The walk rebuilt and judged again from a finished run's journal ([`walk_from_journal`]) on a
+/// thread of its own, the journal shared with it.
+struct Rebuild {
+    journal: Arc<Vec<Record>>,
+    thread: Option<std::thread::JoinHandle<Result<Walk, JournalError>>>,
 }
 
 impl Rebuild {
     fn start(model: Model, journal: Vec<Record>) -> Self {
-        let (tx, rx) = std::sync::mpsc::channel::<(Model, Vec<Record>)>();
-        let spawned = std::thread::Builder::new().name("iziman-journal".into()).spawn(move || {
-            let (model, journal) = rx.recv().expect("the launcher sends the journal");
-            let walk = walk_from_journal(&model, &journal);
-            (journal, walk)
-        });
-        match spawned {
-            Ok(h) => match tx.send((model, journal)) {
-                Ok(()) => Rebuild::Running(h),
-                Err(std::sync::mpsc::SendError((model, journal))) => Rebuild::Later(Box::new(model), journal),
-            },
-            Err(_) => Rebuild::Later(Box::new(model), journal),
-        }
+        let journal = Arc::new(journal);
+        let shared = journal.clone();
+        let thread = std::thread::Builder::new()
+            .name("iziman-journal".into())
+            .spawn(move || walk_from_journal(&model, &shared))
+            .ok();
+        Self { journal, thread }
     }
 
-    /// The journal and the walk it gives; `Err(None)` when the rebuild panicked (the journal is
-    /// then lost with its thread, and the run fails).
-    fn finish(self) -> (Vec<Record>, Result<Walk, Option<JournalError>>) {
-        match self {
-            Rebuild::Running(h) => match h.join() {
-                Ok((journal, walk)) => (journal, walk.map_err(Some)),
-                Err(_) => (Vec::new(), Err(None)),
-            },
-            Rebuild::Later(model, journal) => {
-                let walk = walk_from_journal(&model, &journal).map_err(Some);
-                (journal, walk)
-            }
-        }
+    /// The journal back, and the walk it gives: the thread's, or judged on this thread when none
+    /// could be started or it panicked (as it panicked here before the rebuild had a thread).
+    fn finish(self, model: &Model) -> (Vec<Record>, Result<Walk, JournalError>) {
+        let walk = self.thread.and_then(|t| t.join().ok());
+        let journal = Arc::try_unwrap(self.journal).unwrap_or_else(|shared| (*shared).clone());
+        let walk = walk.unwrap_or_else(|| walk_from_journal(model, &journal));
+        (journal, walk)
     }
 }
 
@@ -386,20 +379,20 @@ mod tests {
 
     /// The rebuild on its own thread gives the journal back with the verdict a rebuild on the
     /// caller's thread would give: a walk for a good journal, the first broken record's error for
-    /// a bad one.
+    /// a bad one; so does one whose thread is gone.
     #[test]
     fn the_rebuild_returns_the_journal_and_its_verdict() {
-        let (journal, walk) = Rebuild::start(model(), Vec::new()).finish();
+        let (journal, walk) = Rebuild::start(model(), Vec::new()).finish(&model());
         assert!(journal.is_empty());
         assert_eq!(walk.expect("an empty journal is an empty walk").frames.len(), 0);
 
         let bad = vec![Record::new_zeroed(); 3];
-        let (journal, walk) = Rebuild::start(model(), bad.clone()).finish();
-        assert_eq!(journal, bad);
         let here = walk_from_journal(&model(), &bad).unwrap_err().to_string();
-        assert_eq!(walk.unwrap_err().expect("an error, not a panic").to_string(), here);
+        let (journal, walk) = Rebuild::start(model(), bad.clone()).finish(&model());
+        assert_eq!((journal, walk.unwrap_err().to_string()), (bad.clone(), here.clone()));
 
-        let (journal, walk) = Rebuild::Later(Box::new(model()), bad.clone()).finish();
-        assert_eq!((journal, walk.unwrap_err().unwrap().to_string()), (bad, here));
+        let threadless = Rebuild { journal: Arc::new(bad.clone()), thread: None };
+        let (journal, walk) = threadless.finish(&model());
+        assert_eq!((journal, walk.unwrap_err().to_string()), (bad, here));
     }
 }
