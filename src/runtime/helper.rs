@@ -5,13 +5,14 @@
 //! The hand-over is a flag both threads watch while work is near (about a microsecond instead
 //! of a futex wake-up's tens).
 
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
 use crate::agents::{Agent, AgentError};
 use crate::protocol::Msg;
 pub use crate::runtime::team::SPIN;
 use crate::runtime::team::{Team, spin_until};
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
 
 /// An agent both threads may run (never at the same time: the walk's thread waits for the
 /// helper's result before it touches the agent again).

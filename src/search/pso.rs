@@ -238,8 +238,8 @@ impl<const D: usize> Swarm<D> {
     /// best as already updated in this iteration. The particles are scored in batches as large as
     /// that order allows: a batch is scored when the next particle's neighbourhood best is in it
     /// (under the global topology, the swarm's best particle ends the first batch; under the
-    /// ring, a batch ends wherever a particle's best is the one before it). The values and the result are those of scoring each
-    /// particle the moment it moves, to the bit.
+    /// ring, a batch ends wherever a particle's best is the one before it). The values and the
+    /// result are those of scoring each particle the moment it moves, to the bit.
     pub fn iterate<F: Objective<D>>(&mut self, rng: &mut Rng, f: &mut F) {
         self.refresh_neighbourhoods();
         let PsoParams { variant, inertia, chi, c1, c2, .. } = self.params;
@@ -475,7 +475,10 @@ mod tests {
                 });
                 a.iterate(&mut rng_a, &mut batched);
                 iterate_one_by_one(&mut b, &mut rng_b, &mut f);
-                let bits = |s: &Swarm<3>| (s.x.iter().chain(&s.v).chain(&s.p).flatten().map(|v| v.to_bits()).collect::<Vec<_>>(), s.pf.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), s.best);
+                let bits = |s: &Swarm<3>| {
+                    let points = s.x.iter().chain(&s.v).chain(&s.p).flatten().map(|v| v.to_bits());
+                    (points.collect::<Vec<_>>(), s.pf.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), s.best)
+                };
                 prop_assert_eq!(bits(&a), bits(&b));
                 if !ring {
                     prop_assert!(batches <= 2, "{} batches", batches);
