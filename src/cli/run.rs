@@ -161,8 +161,8 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
 
 /// Why the coordinator failed the walk: the `error` of its last `walk failed` trace line.
 fn coordinator_reason(out: &Path) -> Option<String> {
-    let lines = crate::tools::inspect::read_traces(out).ok()?;
-    let last = lines.iter().rev().find(|l| l.role == "coordinator" && l.message == "walk failed")?;
+    let lines = crate::tools::inspect::read_traces_saying(out, "walk failed").ok()?;
+    let last = lines.iter().rev().find(|l| l.role == "coordinator")?;
     last.fields.get("error")?.as_str().map(String::from)
 }
 

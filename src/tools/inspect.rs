@@ -88,6 +88,18 @@ pub fn parse_duration(s: &str) -> Option<f64> {
 
 /// Reads every trace file of a run, merged in time order.
 pub fn read_traces(dir: &Path) -> Result<Vec<Line>, InspectError> {
+    read_traces_where(dir, None)
+}
+
+/// The lines of [`read_traces`] whose message is `message`, in time order. A line is parsed only
+/// when its text holds the message as JSON writes it: a plot that needs one kind of line does
+/// not parse the whole trace.
+pub fn read_traces_saying(dir: &Path, message: &str) -> Result<Vec<Line>, InspectError> {
+    let lines = read_traces_where(dir, Some(&serde_json::to_string(message).unwrap_or_default()))?;
+    Ok(lines.into_iter().filter(|l| l.message == message).collect())
+}
+
+fn read_traces_where(dir: &Path, needle: Option<&str>) -> Result<Vec<Line>, InspectError> {
     let tdir = dir.join("trace");
     let entries = std::fs::read_dir(&tdir)
         .map_err(|e| InspectError::Read { path: tdir.display().to_string(), message: e.to_string() })?;
@@ -99,7 +111,7 @@ pub fn read_traces(dir: &Path) -> Result<Vec<Line>, InspectError> {
         }
         let text = std::fs::read_to_string(&path)
             .map_err(|e| InspectError::Read { path: path.display().to_string(), message: e.to_string() })?;
-        for l in text.lines() {
+        for l in text.lines().filter(|l| needle.is_none_or(|n| l.contains(n))) {
             let Ok(v) = serde_json::from_str::<Value>(l) else { continue };
             let Some(t) = v["timestamp"].as_str().and_then(parse_time) else { continue };
             let mut spans: Vec<Map<String, Value>> = v["spans"]
@@ -654,5 +666,46 @@ fn render_arbitration(r: &Value, s: &mut String) {
             .unwrap_or_else(|| "none".into());
         let disabled = if c["disabled"].as_bool() == Some(true) { "; disabled after repeated failures" } else { "" };
         let _ = writeln!(*s, "controller {name}: commands rejected: {rejected}{disabled}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lines of one message are those the whole trace holds with that message, and only
+    /// those: a line that names the message in another field, or a near miss, is not one.
+    #[test]
+    fn the_lines_saying_a_message_are_the_whole_traces_lines_with_it() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("trace")).unwrap();
+        let line = |t: u32, message: &str, error: &str| {
+            format!(
+                r#"{{"timestamp":"2026-12-21T10:00:00.{t:06}Z","level":"INFO","fields":{{"message":"{message}","error":"{error}"}},"target":"x","span":{{"name":"agent","role":"coordinator","pid":7,"run":"r"}},"spans":[{{"name":"agent","role":"coordinator","pid":7,"run":"r"}}]}}"#
+            )
+        };
+        let text = [
+            line(3, "walk failed", "a"),
+            line(1, "commit", "walk failed"),
+            line(2, "walk failed twice", "b"),
+            line(4, "walk failed", "c"),
+            "not json \"walk failed\"".to_string(),
+        ]
+        .join("\n");
+        std::fs::write(dir.path().join("trace/coordinator.jsonl"), text).unwrap();
+        let all: Vec<String> = read_traces(dir.path())
+            .unwrap()
+            .into_iter()
+            .filter(|l| l.message == "walk failed")
+            .map(|l| format!("{} {:?}", l.t, l.fields))
+            .collect();
+        let saying: Vec<String> = read_traces_saying(dir.path(), "walk failed")
+            .unwrap()
+            .into_iter()
+            .map(|l| format!("{} {:?}", l.t, l.fields))
+            .collect();
+        assert_eq!(saying, all);
+        assert_eq!(saying.len(), 2, "{saying:?}");
+        assert!(saying[0].contains("\"a\"") && saying[1].contains("\"c\""), "{saying:?}");
     }
 }

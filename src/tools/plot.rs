@@ -19,7 +19,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::rundir::{ANKLE, HEEL, HIP, KNEE, L, R, Row, TOE, read_summary, read_trajectory};
-use crate::tools::inspect::read_traces;
+use crate::tools::inspect::read_traces_saying;
 
 /// Why plots could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -436,9 +436,9 @@ fn com_time(rows: &[Row], path: &Path) -> Result<(), PlotError> {
 /// `(frame, fitness before the search and after each round, relative to before)` of the
 /// committed attempts, from the coordinator's trace.
 fn convergence_data(dir: &Path) -> Vec<(u64, Vec<f64>)> {
-    let Ok(lines) = read_traces(dir) else { return Vec::new() };
+    let Ok(lines) = read_traces_saying(dir, "search converged") else { return Vec::new() };
     let mut by_frame: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
-    for l in lines.iter().filter(|l| l.message == "search converged") {
+    for l in &lines {
         let (Some(f), Some(list)) =
             (l.fields.get("frame").and_then(|v| v.as_u64()), l.fields.get("fitness_by_round").and_then(|v| v.as_str()))
         else {
@@ -573,23 +573,42 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
     let breadth = summary["walker"]["foot_breadth_m"].as_f64().unwrap_or(0.055 * 0.4);
     let out = dir.join(crate::rundir::PLOTS);
     std::fs::create_dir_all(&out).map_err(|x| draw_err(crate::rundir::PLOTS)(&x))?;
+    // Each plot is drawn into its own temporary file, the plots at once (they read the same
+    // rows and write nothing in common), then moved into place in the order of [`PLOTS`].
+    let draw =
+        |name: &str| -> Result<(), PlotError> {
+            let tmp = out.join(format!(".{name}.tmp-{}", std::process::id()));
+            let r = match name {
+                "joint_angles.svg" => joint_angles(&rows, reference, &tmp),
+                "com_path.svg" => com_path(&rows, breadth, &tmp),
+                "stick_figures.svg" => stick_figures(&rows, &tmp),
+                "com_time.svg" => com_time(&rows, &tmp),
+                _ => convergence(dir, &tmp),
+            };
+            let r = r.and_then(|()| {
+                if partial { mark_partial(&tmp, rows.len()).map_err(|x| draw_err(name)(&x)) } else { Ok(()) }
+            });
+            if r.is_err() {
+                let _ = std::fs::remove_file(&tmp);
+            }
+            r
+        };
+    let drawn: Vec<Result<(), PlotError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = PLOTS.iter().map(|name| s.spawn(move || draw(name))).collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
+    });
+    if let Some(i) = drawn.iter().position(Result::is_err) {
+        // The first failure in plot order; the others' drawings are not left behind.
+        for (name, r) in PLOTS.iter().zip(&drawn) {
+            if r.is_ok() {
+                let _ = std::fs::remove_file(out.join(format!(".{name}.tmp-{}", std::process::id())));
+            }
+        }
+        return drawn.into_iter().nth(i).expect("a failure").map(|()| Vec::new());
+    }
     let mut written = Vec::new();
     for name in PLOTS {
         let tmp = out.join(format!(".{name}.tmp-{}", std::process::id()));
-        let r = match name {
-            "joint_angles.svg" => joint_angles(&rows, reference, &tmp),
-            "com_path.svg" => com_path(&rows, breadth, &tmp),
-            "stick_figures.svg" => stick_figures(&rows, &tmp),
-            "com_time.svg" => com_time(&rows, &tmp),
-            _ => convergence(dir, &tmp),
-        };
-        if let Err(err) = r {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(err);
-        }
-        if partial {
-            mark_partial(&tmp, rows.len()).map_err(|x| draw_err(name)(&x))?;
-        }
         std::fs::rename(&tmp, out.join(name)).map_err(|x| draw_err(name)(&x))?;
         written.push(out.join(name));
         if png {
