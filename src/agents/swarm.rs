@@ -292,10 +292,8 @@ impl JointSwarm {
         if self.last_context != Some(req.context) {
             self.pso.reevaluate(&mut f);
         }
-        let iterations = self.params.iterations_per_round();
-        for _ in 0..iterations {
-            self.pso.iterate(&mut self.rng, &mut f);
-        }
+        let per_round = self.params.iterations_per_round();
+        let iterations = self.pso.iterate_until_stall(&mut self.rng, &mut f, per_round, self.params.stall_iterations);
         self.last_context = Some(req.context);
         let (best, fitness) = self.pso.best();
         Ok(SearchReply {

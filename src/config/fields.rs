@@ -100,6 +100,8 @@ pub const BOUNDS: &[Bound] = &[
         "degrees per second",
         "above 0, at most half gait.max_joint_speed_deg_s",
     ),
+    b("swarm.stall_iterations", 0.0, 100_000.0, "iterations (0: never stop early)"),
+    b("swarm.settle_deg", 0.0, 1.0, "degrees (0: every round runs)"),
     b("launch.deadline_ms", 10.0, 600_000.0, "ms"),
     b("launch.restart_window_s", 0.0, 86_400.0, "s"),
     b("launch.grace_ms", 0.0, 60_000.0, "ms"),

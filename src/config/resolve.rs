@@ -158,7 +158,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     let walker = walker(&file.walker)?;
     stability(&file.stability)?;
     let gait = gait(&file.gait, &file.walker.limits, &walker, &file.stability)?;
-    let swarm = swarm(&file.swarm, gait.max_joint_speed.to_degrees(), gait.dt)?;
+    let swarm = swarm(&file.swarm, gait.max_joint_speed.to_degrees(), gait.dt, &file.stability)?;
     launch(&file.launch)?;
     planned(&walker, &gait, &file.stability)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
@@ -357,6 +357,9 @@ pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
         g.froude.get_or_insert(DEFAULT_FROUDE);
     }
     out.swarm.search_speed_deg_s.get_or_insert(SEARCH_SPEED_SHARE * speed);
+    let (stall, settle) = SearchEnd::of(&file.stability);
+    out.swarm.stall_iterations.get_or_insert(stall);
+    out.swarm.settle_deg.get_or_insert(settle);
     for c in &mut out.controllers {
         c.deadline_ms.get_or_insert(file.launch.deadline_ms);
     }
@@ -523,7 +526,7 @@ fn clearance_and_margin(g: &GaitConfig, walker: &Walker, d: &GaitDefaults) -> Re
 }
 
 /// `[swarm]`; the search speed is checked against the gait's joint speed limit (degrees per second).
-fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64) -> Result<SwarmParams, ConfigError> {
+fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfig) -> Result<SwarmParams, ConfigError> {
     let particles = counted("swarm.particles", s.particles)?;
     let iterations = counted("swarm.iterations", s.iterations)?;
     let rounds = count("swarm.rounds", s.rounds, 1, iterations)?;
@@ -557,13 +560,34 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64) -> Result<SwarmPara
             ),
         ));
     }
+    let (stall_default, settle_default) = SearchEnd::of(st);
+    let stall_iterations = counted("swarm.stall_iterations", s.stall_iterations.unwrap_or(stall_default))?;
+    let settle = s.settle_deg.unwrap_or(settle_default);
+    if !fields::of("swarm.settle_deg").holds(settle) {
+        return Err(invalid("swarm.settle_deg", settle, format!("must be {}", fields::of("swarm.settle_deg").text())));
+    }
     Ok(SwarmParams {
         particles,
         iterations,
         rounds,
         pso: PsoParams { variant: s.variant, inertia, chi, c1, c2, topology: s.topology },
         search_step_rad: (search_speed * dt).to_radians(),
+        stall_iterations,
+        settle_rad: settle.to_radians(),
     })
+}
+
+/// Where a frame's search ends by default: under the planned rule once it has stalled or
+/// settled (the stability agent moves the searched posture onto the plan: the committed walk is
+/// the same to 1e-9 rad as with every iteration run, `docs/ALGORITHM.md`), under the others after
+/// every iteration and round, as the paper runs them.
+struct SearchEnd;
+
+impl SearchEnd {
+    /// `(swarm.stall_iterations, swarm.settle_deg)` by default under `st`.
+    fn of(st: &StabilityConfig) -> (usize, f64) {
+        if st.model == StabilityModel::Planned { (1, 1e-6) } else { (0, 0.0) }
+    }
 }
 
 /// `[launch]`: programs, deadlines, the restart policy.

@@ -44,6 +44,11 @@ pub struct SwarmParams {
     pub pso: PsoParams,
     /// Search box half-width per frame, radians.
     pub search_step_rad: f64,
+    /// Iterations in a row without a better best that end a swarm's share of a round (0: none).
+    pub stall_iterations: usize,
+    /// A frame's search ends after a round that moved no joint of the completed posture by this
+    /// much or more, radians (0: every round runs).
+    pub settle_rad: f64,
 }
 
 impl SwarmParams {

@@ -287,6 +287,15 @@ pub struct SwarmConfig {
     /// is `search_speed_deg_s · dt`. Defaults to 0.4 · `gait.max_joint_speed_deg_s`, which keeps
     /// the joints derived by closure within the speed limit too.
     pub search_speed_deg_s: Option<f64>,
+    /// Iterations in a row that find no better best and end a swarm's share of a round early
+    /// (0: every iteration runs). Defaults to 1 under the planned rule (where the stability
+    /// agent moves the searched posture onto the plan, so the search's last digits never reach
+    /// the committed one) and to 0 under the others (the paper's `n1` iterations).
+    pub stall_iterations: Option<usize>,
+    /// A frame's search ends after a round that moved no joint of the completed posture (as the
+    /// stability rule completes it) by this many degrees or more since the round before (0:
+    /// every round runs). Defaults to 1e-6 under the planned rule and to 0 under the others.
+    pub settle_deg: Option<f64>,
 }
 
 impl Default for SwarmConfig {
@@ -303,6 +312,8 @@ impl Default for SwarmConfig {
             c2: p.c2,
             topology: p.topology,
             search_speed_deg_s: None,
+            stall_iterations: None,
+            settle_deg: None,
         }
     }
 }

@@ -368,6 +368,8 @@ fn swarm_json(cfg: &RunConfig) -> Value {
         "c2": cfg.swarm.pso.c2,
         "topology": cfg.swarm.pso.topology,
         "search_step_deg": cfg.swarm.search_step_rad.to_degrees(),
+        "stall_iterations": cfg.swarm.stall_iterations,
+        "settle_deg": cfg.swarm.settle_rad.to_degrees(),
     })
 }
 

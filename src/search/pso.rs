@@ -290,6 +290,28 @@ impl<const D: usize> Swarm<D> {
         }
     }
 
+    /// Up to `iterations` iterations, ending early after `stall` iterations in a row that found
+    /// no better best (`stall` 0: all of them); returns how many ran. The iterations that run
+    /// are those [`Swarm::iterate`] gives, so a run that does not stall is theirs to the bit.
+    pub fn iterate_until_stall<F: Objective<D>>(
+        &mut self,
+        rng: &mut Rng,
+        f: &mut F,
+        iterations: usize,
+        stall: usize,
+    ) -> usize {
+        let mut without = 0;
+        for ran in 1..=iterations {
+            let before = self.best().1;
+            self.iterate(rng, f);
+            without = if self.best().1 < before { 0 } else { without + 1 };
+            if stall > 0 && without >= stall {
+                return ran;
+            }
+        }
+        iterations
+    }
+
     /// The swarm's best position and its fitness.
     pub fn best(&self) -> ([f64; D], f64) {
         (self.p[self.best], self.pf[self.best])
@@ -429,6 +451,42 @@ mod tests {
     }
 
     proptest! {
+        /// A run that stalls stops exactly `stall` iterations after its best last improved, and
+        /// is, up to there, the plain iterations to the bit; without a stall bound every
+        /// iteration runs.
+        #[test]
+        fn a_swarm_stops_after_its_stall_and_only_then(
+            seed in any::<u64>(), n in 1usize..12, iterations in 1usize..30, stall in 0usize..4,
+        ) {
+            let mut f = |x: &[f64; 2]| functions::rastrigin(x);
+            let mut s = Swarm::<2>::new(n, PsoParams::default());
+            let mut rng = stream(seed, 5);
+            s.reset(&mut rng, [-5.0; 2], [5.0; 2], None, [1.0; 2], &mut f);
+            let (mut plain, mut plain_rng) = (s.clone(), rng.clone());
+            let ran = s.iterate_until_stall(&mut rng, &mut f, iterations, stall);
+            prop_assert!((1..=iterations).contains(&ran));
+            // The plain iterations, with the bests they reach.
+            let mut bests = vec![plain.best().1];
+            for _ in 0..ran {
+                plain.iterate(&mut plain_rng, &mut f);
+                bests.push(plain.best().1);
+            }
+            prop_assert_eq!(plain.best().0.map(f64::to_bits), s.best().0.map(f64::to_bits));
+            prop_assert_eq!(plain.evaluations(), s.evaluations());
+            let improved = |k: usize| bests[k] < bests[k - 1];
+            if stall == 0 || ran < stall {
+                prop_assert_eq!(ran, iterations);
+            } else if ran < iterations {
+                // The last `stall` iterations found nothing better, and the one before did (or
+                // was the start).
+                prop_assert!((ran + 1 - stall..=ran).all(|k| !improved(k)));
+                prop_assert!(ran == stall || improved(ran - stall));
+            } else {
+                // Every window of `stall` iterations before the last found something better.
+                prop_assert!((stall..ran).all(|end| (end + 1 - stall..=end).any(improved)));
+            }
+        }
+
         #[test]
         fn particles_never_leave_the_box(seed in any::<u64>(), lo in -3.0f64..0.0, w in 0.0f64..2.0, n in 1usize..12) {
             let hi = lo + w;

@@ -150,6 +150,9 @@ fn values_outside_their_physical_range_are_refused_before_anything_runs() {
     refused(&format!("{WALKER}[gait]\ndt_s = 1e-9\n"), &["gait.dt_s", "1e-9", "from 0.001 to 1 s"]);
     refused(&format!("{WALKER}[gait]\nstep_length_m = 1e-300\n"), &["gait.step_length_m", "1e-300", "at least"]);
     refused(&format!("{WALKER}[gait]\nclearance_m = 1e-300\n"), &["gait.clearance_m", "1e-300", "at least"]);
+    refused(&format!("{WALKER}[swarm]\nsettle_deg = 2\n"), &["swarm.settle_deg", "2", "from 0 to 1 degrees"]);
+    refused(&format!("{WALKER}[swarm]\nsettle_deg = nan\n"), &["swarm.settle_deg", "NaN"]);
+    refused(&format!("{WALKER}[swarm]\nstall_iterations = -1\n"), &["stall_iterations = -1", "expected usize"]);
 }
 
 #[test]

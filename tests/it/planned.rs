@@ -95,3 +95,50 @@ fn a_step_the_legs_cannot_reach_is_refused_before_the_walk() {
     assert!(err.contains("gait.step_length_m") && err.contains("reach"), "{err}");
     assert!(!out.join("trajectory.csv").exists());
 }
+
+/// Under the planned rule a frame's search ends once it has stalled or settled: the committed
+/// walk is the one every iteration and round gives, to 1e-9 (the stability agent moves the
+/// searched posture onto the plan), for well under two thirds of the evaluations; and both walks
+/// keep every invariant. Under the static rule every iteration runs, as the paper has it.
+#[test]
+fn the_search_ends_once_the_committed_posture_has_settled() {
+    let base = tempfile::tempdir().unwrap();
+    let (ended, full) = (base.path().join("ended"), base.path().join("full"));
+    let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.steps=4"];
+    run_walk("config/walk.toml", &ended, &quiet);
+    let every = ["--set", "swarm.stall_iterations=0", "--set", "swarm.settle_deg=0"];
+    run_walk("config/walk.toml", &full, &[&quiet[..], &every[..]].concat());
+    for dir in [&ended, &full] {
+        let o = iziman(&["check", dir.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    }
+    let (a, b) = (rows(&ended), rows(&full));
+    assert_eq!(a.len(), b.len());
+    let mut largest = 0.0f64;
+    for (ra, rb) in a.iter().zip(&b) {
+        for (k, v) in ra {
+            if let (Ok(x), Ok(y)) = (v.parse::<f64>(), rb[k].parse::<f64>()) {
+                largest = largest.max((x - y).abs());
+            } else {
+                assert_eq!(v, &rb[k], "{k}");
+            }
+        }
+    }
+    assert!(largest < 1e-9, "the walks differ by {largest}");
+    let (se, sf) = (summary(&ended), summary(&full));
+    assert_eq!((se["swarm"]["stall_iterations"].as_u64(), se["swarm"]["settle_deg"].as_f64()), (Some(1), Some(1e-6)));
+    let evaluations = |s: &serde_json::Value| s["evaluations"].as_f64().unwrap();
+    assert!(evaluations(&se) < 0.6 * evaluations(&sf), "{} of {}", evaluations(&se), evaluations(&sf));
+    assert!(se["rounds"].as_u64() < sf["rounds"].as_u64());
+
+    // The static rule runs every iteration and round unless told otherwise.
+    let (plain, told) = (base.path().join("plain"), base.path().join("told"));
+    let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.steps=2"];
+    run_walk("config/paper.toml", &plain, &quiet);
+    run_walk("config/paper.toml", &told, &[&quiet[..], &every[..]].concat());
+    assert_eq!(
+        std::fs::read(plain.join("trajectory.csv")).unwrap(),
+        std::fs::read(told.join("trajectory.csv")).unwrap()
+    );
+    assert_eq!(summary(&plain)["swarm"]["stall_iterations"], 0);
+}

@@ -7,8 +7,8 @@ use crate::agents::Addr;
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
 use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::{Coords, coords};
-use crate::model::joint::JointId;
-use crate::model::objective::{Evaluation, Task, evaluate, search_fitness};
+use crate::model::joint::{JointId, Pose};
+use crate::model::objective::{Evaluation, Model, Task, evaluate, search_fitness};
 use crate::model::walk::FrameStats;
 use crate::protocol::{Msg, Proposal, SearchReply, SearchRequest, Verdict, decode_reason, digest};
 
@@ -88,6 +88,9 @@ impl Coordinator {
         let mut context = coords(&self.model.walker, &self.memory);
         let stages = task.stages();
         let mut by_round = Vec::with_capacity(self.params.rounds);
+        // The completed posture of the round before, while the search may still settle.
+        let mut settling: Option<Pose> = None;
+        let mut settled = false;
         // Where the search starts from: the memory particles in this frame's task.
         let start_fitness = search_fitness(&self.model, task, &context);
         for round in 0..self.params.rounds as u32 {
@@ -126,9 +129,21 @@ impl Coordinator {
             }
             // The round's assembled candidate, as the swarms score it.
             by_round.push(search_fitness(&self.model, task, &context));
+            if self.params.settle_rad > 0.0 && round + 1 < self.params.rounds as u32 {
+                let now = completed(&self.model, task, &context);
+                if let (Some(before), Some(now)) = (settling, now) {
+                    let moved = largest_move(&before, &now);
+                    if moved < self.params.settle_rad {
+                        debug!(round, moved_deg = moved.to_degrees(), "the completed posture settled");
+                        settled = true;
+                        break;
+                    }
+                }
+                settling = now;
+            }
         }
         let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
-        info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, "search converged");
+        info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, settled, "search converged");
         Ok(context)
     }
 
@@ -150,6 +165,18 @@ impl Coordinator {
             }),
         }
     }
+}
+
+/// The joint angles of candidate `c` as the stability rule completes it (the planned rule moves
+/// it onto the plan), or `None` when it breaks a constraint (nothing to settle on).
+fn completed(m: &Model, task: &Task, c: &Coords) -> Option<Pose> {
+    let e = evaluate(m, task, c);
+    e.violation.is_none().then_some(e.pose)
+}
+
+/// The largest change of any joint angle between two postures, radians.
+fn largest_move(a: &Pose, b: &Pose) -> f64 {
+    a.q.iter().flatten().zip(b.q.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
 /// The stability agent and the coordinator computed the same COM from the same posture; if not,
