@@ -2,7 +2,10 @@
 # Cost per frame of the default walk (config/walk.toml) against the size of the search
 # (BENCHMARKS.md, "Cost per frame against the size of the search"): particles per swarm, then
 # iterations per frame, in one process (MODE=in-process, the default) or in eight (MODE=processes);
-# medians of RUNS runs, `walk_s` and `evaluations` from summary.json. Prints markdown rows.
+# medians of RUNS runs, `walk_s` and `evaluations` from summary.json. Prints markdown rows. The
+# search runs in full (every iteration and round, SEARCH=full, the default): the planned rule's
+# default ends it once it has stalled or settled (SEARCH=ended), and then the evaluations per
+# frame no longer follow particles × iterations.
 #
 #   RUNS=3 MODE=in-process bash benches/linear.sh
 set -euo pipefail
@@ -16,6 +19,11 @@ case $mode in
   processes) how=() ;;
   *) echo "MODE must be in-process or processes, not $mode" >&2; exit 2 ;;
 esac
+case ${SEARCH:-full} in
+  full) search=(--set swarm.stall_iterations=0 --set swarm.settle_deg=0) ;;
+  ended) search=() ;;
+  *) echo "SEARCH must be full or ended, not $SEARCH" >&2; exit 2 ;;
+esac
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
@@ -24,7 +32,7 @@ row() {
   local label=$1; shift
   for _ in $(seq "$runs"); do
     rm -rf "$tmp/out"
-    "$bin" run config/walk.toml --out "$tmp/out" --quiet --no-plots --trace off "${how[@]}" "$@" 2>/dev/null
+    "$bin" run config/walk.toml --out "$tmp/out" --quiet --no-plots --trace off "${how[@]}" "${search[@]}" "$@" 2>/dev/null
     python3 -c 'import json,sys; s=json.load(open(sys.argv[1])); print(s["frames"], s["walk_s"], s["evaluations"])' "$tmp/out/summary.json"
   done | python3 -c '
 import sys, statistics

@@ -2,7 +2,10 @@
 # Frames per second of the default walk (config/walk.toml) as the search grows, in one process
 # and in many, in every placement (BENCHMARKS.md, "Both cores"). With BASE=/path/to/iziman (a build
 # of an earlier commit, its agent binaries beside it) the same runs of that build are interleaved
-# with this one's, so the ratios compare two builds within one invocation.
+# with this one's, so the ratios compare two builds within one invocation. This build runs the
+# full search (every iteration and round: SEARCH=full, the default), as builds before 2026-12-21
+# did, so that the frames compared are the same work; SEARCH=ended measures the planned rule's
+# default, which ends a frame's search once it has stalled or settled.
 #
 #   RUNS=5 PARTICLES="20 100 300" BASE=/tmp/base-target/release/iziman bash benches/parallel.sh
 set -euo pipefail
@@ -12,6 +15,11 @@ bin=target/release/iziman
 runs=${RUNS:-5}
 particles=${PARTICLES:-20 100 300}
 base=${BASE:-}
+case ${SEARCH:-full} in
+  full) search=(--set swarm.stall_iterations=0 --set swarm.settle_deg=0) ;;
+  ended) search=() ;;
+  *) echo "SEARCH must be full or ended, not $SEARCH" >&2; exit 2 ;;
+esac
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
@@ -35,11 +43,11 @@ for p in $particles; do
   add "this, 8 processes, auto"; add "this, 8 processes, one-core"; add "this, 8 processes, legs"
   if [ -n "$base" ]; then add "base, one process"; add "base, 8 processes (one-core)"; fi
   for _ in $(seq "$runs"); do
-    rows["this, one process, auto"]+="$(one "$bin" --in-process --set swarm.particles="$p")"$'\n'
-    rows["this, one process, one-core"]+="$(one "$bin" --in-process --set swarm.particles="$p" --set 'launch.pin="one-core"')"$'\n'
-    rows["this, 8 processes, auto"]+="$(one "$bin" --set swarm.particles="$p")"$'\n'
-    rows["this, 8 processes, one-core"]+="$(one "$bin" --set swarm.particles="$p" --set 'launch.pin="one-core"')"$'\n'
-    rows["this, 8 processes, legs"]+="$(one "$bin" --set swarm.particles="$p" --set 'launch.pin="legs"')"$'\n'
+    rows["this, one process, auto"]+="$(one "$bin" --in-process "${search[@]}" --set swarm.particles="$p")"$'\n'
+    rows["this, one process, one-core"]+="$(one "$bin" --in-process "${search[@]}" --set swarm.particles="$p" --set 'launch.pin="one-core"')"$'\n'
+    rows["this, 8 processes, auto"]+="$(one "$bin" "${search[@]}" --set swarm.particles="$p")"$'\n'
+    rows["this, 8 processes, one-core"]+="$(one "$bin" "${search[@]}" --set swarm.particles="$p" --set 'launch.pin="one-core"')"$'\n'
+    rows["this, 8 processes, legs"]+="$(one "$bin" "${search[@]}" --set swarm.particles="$p" --set 'launch.pin="legs"')"$'\n'
     if [ -n "$base" ]; then
       rows["base, one process"]+="$(one "$base" --in-process --set swarm.particles="$p")"$'\n'
       rows["base, 8 processes (one-core)"]+="$(one "$base" --set swarm.particles="$p")"$'\n'
