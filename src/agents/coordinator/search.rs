@@ -88,8 +88,10 @@ impl Coordinator {
         let mut context = coords(&self.model.walker, &self.memory);
         let stages = task.stages();
         let mut by_round = Vec::with_capacity(self.params.rounds);
-        // The completed posture of the round before, while the search may still settle.
-        let mut settling: Option<Pose> = None;
+        // The completed posture of the round before (before the first round, of the start: the
+        // committed posture completed under this frame's task), while the search may settle.
+        let settles = self.params.settle_rad > 0.0 && self.params.rounds > 1;
+        let mut settling = if settles { completed(&self.model, task, &context) } else { None };
         let mut settled = false;
         // Where the search starts from: the memory particles in this frame's task.
         let start_fitness = search_fitness(&self.model, task, &context);
@@ -129,7 +131,7 @@ impl Coordinator {
             }
             // The round's assembled candidate, as the swarms score it.
             by_round.push(search_fitness(&self.model, task, &context));
-            if self.params.settle_rad > 0.0 && round + 1 < self.params.rounds as u32 {
+            if settles && round + 1 < self.params.rounds as u32 {
                 let now = completed(&self.model, task, &context);
                 if let (Some(before), Some(now)) = (settling, now) {
                     let moved = largest_move(&before, &now);
