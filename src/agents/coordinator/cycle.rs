@@ -64,7 +64,7 @@ impl Coordinator {
         let decisions = self.decisions(task, &swarm, &commands);
         for (k, (c, choices)) in postures(&swarm, &decisions).iter().enumerate() {
             let verdict = self.ask_verdict(bus, task, (attempt, k as u32), c)?;
-            let eval = evaluate(&self.model, task, c);
+            let eval = self.evaluation_of(task, c);
             let reason = if verdict.accepted() {
                 check_agreement(&eval, &verdict)?;
                 // The coordinator's own evaluation has the last word: an acceptance of a posture

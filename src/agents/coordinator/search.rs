@@ -91,6 +91,7 @@ impl Coordinator {
         // The completed posture of the round before (before the first round, of the start: the
         // committed posture completed under this frame's task), while the search may settle.
         let settles = self.params.settle_rad > 0.0 && self.params.rounds > 1;
+        self.assembled = None;
         let mut settling = if settles { completed(&self.model, task, &context) } else { None };
         let mut settled = false;
         // Where the search starts from: the memory particles in this frame's task.
@@ -133,8 +134,9 @@ impl Coordinator {
             by_round.push(search_fitness(&self.model, task, &context));
             if settles && round + 1 < self.params.rounds as u32 {
                 let now = completed(&self.model, task, &context);
+                self.assembled = now.map(|e| (context, e));
                 if let (Some(before), Some(now)) = (settling, now) {
-                    let moved = largest_move(&before, &now);
+                    let moved = largest_move(&before.pose, &now.pose);
                     if moved < self.params.settle_rad {
                         debug!(round, moved_deg = moved.to_degrees(), "the completed posture settled");
                         settled = true;
@@ -169,11 +171,23 @@ impl Coordinator {
     }
 }
 
-/// The joint angles of candidate `c` as the stability rule completes it (the planned rule moves
-/// it onto the plan), or `None` when it breaks a constraint (nothing to settle on).
-fn completed(m: &Model, task: &Task, c: &Coords) -> Option<Pose> {
+/// Candidate `c` as the stability rule completes it (the planned rule moves it onto the plan),
+/// or `None` when it breaks a constraint (nothing to settle on).
+fn completed(m: &Model, task: &Task, c: &Coords) -> Option<Evaluation> {
     let e = evaluate(m, task, c);
-    e.violation.is_none().then_some(e.pose)
+    e.violation.is_none().then_some(e)
+}
+
+impl Coordinator {
+    /// [`evaluate`] of candidate `c` under this frame's task: the search's own evaluation of the
+    /// candidate it assembled when it has one (the same bits), else computed.
+    pub(super) fn evaluation_of(&self, task: &Task, c: &Coords) -> Evaluation {
+        let same = |a: &Coords| a.iter().flatten().zip(c.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits());
+        match &self.assembled {
+            Some((a, e)) if same(a) => *e,
+            _ => evaluate(&self.model, task, c),
+        }
+    }
 }
 
 /// The largest change of any joint angle between two postures, radians.
