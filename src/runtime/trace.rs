@@ -1,17 +1,25 @@
 //! Tracing set-up for every process of a run: human-readable lines on stderr (filtered by
 //! `--log` or `RUST_LOG`, default `warn`), and, when a run directory is given, JSON lines in
 //! `DIR/trace/<role>.jsonl` (default level `info`, with span closes, so `iziman inspect` can
-//! rebuild the timeline and the time each agent spent working).
+//! rebuild the timeline and the time each agent spent working). The lines are tracing-subscriber's
+//! JSON format to the byte, written by `JsonLines`, which builds each span's JSON once.
 //!
 //! Every line of a process sits inside one root span, `agent{run, role, pid}`, so lines from
 //! different processes (and from a restarted process, which appends to the same file) can be
 //! told apart and merged; timestamps are wall-clock UTC with microseconds, comparable across
 //! processes of one machine.
 
+use std::fmt::Write as _;
 use std::path::Path;
 
-use tracing_subscriber::fmt::format::FmtSpan;
+use tracing::{Event, Subscriber};
+use tracing_serde::AsSerde;
+use tracing_serde::fields::AsMap;
+use tracing_subscriber::fmt::format::{FmtSpan, FormatEvent, FormatFields, JsonFields, Writer};
+use tracing_subscriber::fmt::time::{FormatTime, SystemTime};
+use tracing_subscriber::fmt::{FmtContext, FormattedFields};
 use tracing_subscriber::prelude::*;
+use tracing_subscriber::registry::{LookupSpan, SpanRef};
 use tracing_subscriber::{EnvFilter, Layer};
 
 /// The file-trace filter when none is given: every event `inspect` reads.
@@ -51,14 +59,166 @@ pub fn init(
         Some(
             tracing_subscriber::fmt::layer()
                 .json()
-                .with_writer(std::sync::Mutex::new(f))
                 .with_span_events(FmtSpan::CLOSE)
-                .with_current_span(true)
-                .with_span_list(true)
+                .event_format(JsonLines)
+                .with_writer(std::sync::Mutex::new(f))
                 .with_filter(EnvFilter::new(trace_filter.unwrap_or(DEFAULT_TRACE_FILTER))),
         )
     });
     let _ = tracing_subscriber::registry().with(stderr).with(file).try_init();
     let root = tracing::info_span!("agent", run, role, pid = std::process::id());
     TraceGuard { _entered: root.entered() }
+}
+
+/// The file trace's lines: tracing-subscriber's JSON format with the current span and the span
+/// list (`.json().with_current_span(true).with_span_list(true)`), the same bytes, but each span's
+/// JSON is built once and kept with the span, where that format parses the span's stored fields
+/// again for every line and for every span on it (most of a line's cost: about 12 µs a line, a
+/// fifth of the default walk, before).
+struct JsonLines;
+
+/// A span's JSON as a line holds it (its fields, then its name), built once.
+struct SpanJson(String);
+
+impl JsonLines {
+    /// Appends `span`'s JSON to `line`, building and keeping it the first time.
+    fn push_span<S: for<'a> LookupSpan<'a>>(line: &mut String, span: &SpanRef<'_, S>) {
+        if let Some(j) = span.extensions().get::<SpanJson>() {
+            line.push_str(&j.0);
+            return;
+        }
+        // As the JSON format does it: the stored fields read into a map (sorted by key), then
+        // the name.
+        let fields = span
+            .extensions()
+            .get::<FormattedFields<JsonFields>>()
+            .and_then(|f| serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(f).ok())
+            .unwrap_or_default();
+        let mut j = serde_json::to_string(&fields).unwrap_or_else(|_| "{}".into());
+        j.pop();
+        if !fields.is_empty() {
+            j.push(',');
+        }
+        let _ = write!(j, "\"name\":{}}}", serde_json::Value::from(span.metadata().name()));
+        line.push_str(&j);
+        span.extensions_mut().insert(SpanJson(j));
+    }
+}
+
+impl<S, N> FormatEvent<S, N> for JsonLines
+where
+    S: Subscriber + for<'a> LookupSpan<'a>,
+    N: for<'w> FormatFields<'w> + 'static,
+{
+    fn format_event(&self, ctx: &FmtContext<'_, S, N>, mut w: Writer<'_>, event: &Event<'_>) -> std::fmt::Result {
+        let json = |v: &dyn erased::Json| v.json().map_err(|_| std::fmt::Error);
+        let mut timestamp = String::new();
+        SystemTime.format_time(&mut Writer::new(&mut timestamp))?;
+        let meta = event.metadata();
+        let mut line = String::with_capacity(512);
+        line.push_str("{\"timestamp\":");
+        line.push_str(&json(&timestamp)?);
+        line.push_str(",\"level\":");
+        line.push_str(&json(&meta.level().as_serde())?);
+        line.push_str(",\"fields\":");
+        line.push_str(&json(&event.field_map())?);
+        line.push_str(",\"target\":");
+        line.push_str(&json(&meta.target())?);
+        // The span of the event (for a span's close, that span), and the entered spans from the
+        // root, as the JSON format chooses them.
+        if let Some(span) = event.parent().and_then(|id| ctx.span(id)).or_else(|| ctx.lookup_current()) {
+            line.push_str(",\"span\":");
+            Self::push_span(&mut line, &span);
+            line.push_str(",\"spans\":[");
+            if let Some(leaf) = ctx.lookup_current() {
+                for (k, s) in leaf.scope().from_root().enumerate() {
+                    if k > 0 {
+                        line.push(',');
+                    }
+                    Self::push_span(&mut line, &s);
+                }
+            }
+            line.push(']');
+        }
+        line.push('}');
+        writeln!(w, "{line}")
+    }
+}
+
+/// Values written as compact JSON.
+mod erased {
+    pub trait Json {
+        fn json(&self) -> serde_json::Result<String>;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> serde_json::Result<String> {
+            serde_json::to_string(self)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::{Arc, Mutex};
+
+    /// The lines a JSON layer writes for the same events: nested spans with fields of every
+    /// kind, an event outside any span, events inside, a span's close, the timestamps and the
+    /// close's durations taken out.
+    fn lines(ours: bool) -> Vec<String> {
+        let out = Arc::new(Mutex::new(Vec::<u8>::new()));
+        let sink = out.clone();
+        let writer = move || Sink(sink.clone());
+        let base = tracing_subscriber::fmt::layer().json().with_span_events(FmtSpan::CLOSE);
+        let dispatch = if ours {
+            tracing::Dispatch::new(
+                tracing_subscriber::registry().with(base.event_format(JsonLines).with_writer(writer)),
+            )
+        } else {
+            let stock = base.with_current_span(true).with_span_list(true).with_writer(writer);
+            tracing::Dispatch::new(tracing_subscriber::registry().with(stock))
+        };
+        tracing::dispatcher::with_default(&dispatch, || {
+            tracing::info!(x = 1.5e-19, "outside \"any\" span");
+            let root = tracing::info_span!("agent", run = "r", role = "coordinator", pid = 7u32);
+            let _r = root.enter();
+            tracing::warn!(n = -3i64, ok = true, what = ?Some("x"), "in the root");
+            for frame in 0..3u32 {
+                let span = tracing::info_span!("frame", frame, phase = "double", empty = tracing::field::Empty);
+                let _f = span.enter();
+                tracing::info!(frame, list = %format_args!("{},{}", 1, 2), "commit");
+                let quiet = tracing::info_span!("quiet");
+                let _q = quiet.enter();
+                tracing::error!("no fields");
+            }
+        });
+        let text = String::from_utf8(out.lock().unwrap().clone()).unwrap();
+        let cut = |l: &str, key: &str| match l.find(key) {
+            Some(a) => {
+                let b = a + key.len() + l[a + key.len()..].find('"').unwrap() + 1;
+                format!("{}{}", &l[..a], &l[b..])
+            }
+            None => l.to_string(),
+        };
+        text.lines().map(|l| cut(&cut(&cut(l, "\"timestamp\":\""), "\"time.busy\":\""), "\"time.idle\":\"")).collect()
+    }
+
+    struct Sink(Arc<Mutex<Vec<u8>>>);
+
+    impl std::io::Write for Sink {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_trace_lines_are_the_json_formats_to_the_byte() {
+        let (ours, stock) = (lines(true), lines(false));
+        assert!(stock.len() >= 12 && stock.iter().any(|l| l.contains("\"close\"")), "{stock:#?}");
+        assert_eq!(ours, stock);
+    }
 }
