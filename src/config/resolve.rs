@@ -357,7 +357,7 @@ pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
         g.froude.get_or_insert(DEFAULT_FROUDE);
     }
     out.swarm.search_speed_deg_s.get_or_insert(SEARCH_SPEED_SHARE * speed);
-    let (stall, settle) = SearchEnd::of(&file.stability);
+    let (stall, settle) = search_end(&file.stability);
     out.swarm.stall_iterations.get_or_insert(stall);
     out.swarm.settle_deg.get_or_insert(settle);
     for c in &mut out.controllers {
@@ -560,7 +560,7 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfi
             ),
         ));
     }
-    let (stall_default, settle_default) = SearchEnd::of(st);
+    let (stall_default, settle_default) = search_end(st);
     let stall_iterations = counted("swarm.stall_iterations", s.stall_iterations.unwrap_or(stall_default))?;
     let settle = s.settle_deg.unwrap_or(settle_default);
     if !fields::of("swarm.settle_deg").holds(settle) {
@@ -577,17 +577,13 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfi
     })
 }
 
-/// Where a frame's search ends by default: under the planned rule once it has stalled or
-/// settled (the stability agent moves the searched posture onto the plan: the committed walk is
-/// the same to 1e-9 rad as with every iteration run, `docs/ALGORITHM.md`), under the others after
-/// every iteration and round, as the paper runs them.
-struct SearchEnd;
-
-impl SearchEnd {
-    /// `(swarm.stall_iterations, swarm.settle_deg)` by default under `st`.
-    fn of(st: &StabilityConfig) -> (usize, f64) {
-        if st.model == StabilityModel::Planned { (1, 1e-6) } else { (0, 0.0) }
-    }
+/// `(swarm.stall_iterations, swarm.settle_deg)` by default under `st`: where a frame's search
+/// ends. Under the planned rule once it has stalled or settled (the stability agent moves the
+/// searched posture onto the plan: the committed walk is the same to 1e-9 rad as with every
+/// iteration run, `docs/ALGORITHM.md`), under the others after every iteration and round, as the
+/// paper runs them.
+fn search_end(st: &StabilityConfig) -> (usize, f64) {
+    if st.model == StabilityModel::Planned { (1, 1e-6) } else { (0, 0.0) }
 }
 
 /// `[launch]`: programs, deadlines, the restart policy.

@@ -293,8 +293,9 @@ pub struct SwarmConfig {
     /// the committed one) and to 0 under the others (the paper's `n1` iterations).
     pub stall_iterations: Option<usize>,
     /// A frame's search ends after a round that moved no joint of the completed posture (as the
-    /// stability rule completes it) by this many degrees or more since the round before (0:
-    /// every round runs). Defaults to 1e-6 under the planned rule and to 0 under the others.
+    /// stability rule completes it) by this many degrees or more since the round before, the
+    /// round before the first being the start (0: every round runs). Defaults to 1e-6 under the
+    /// planned rule and to 0 under the others.
     pub settle_deg: Option<f64>,
 }
 

@@ -575,40 +575,32 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
     std::fs::create_dir_all(&out).map_err(|x| draw_err(crate::rundir::PLOTS)(&x))?;
     // Each plot is drawn into its own temporary file, the plots at once (they read the same
     // rows and write nothing in common), then moved into place in the order of [`PLOTS`].
-    let draw =
-        |name: &str| -> Result<(), PlotError> {
-            let tmp = out.join(format!(".{name}.tmp-{}", std::process::id()));
-            let r = match name {
-                "joint_angles.svg" => joint_angles(&rows, reference, &tmp),
-                "com_path.svg" => com_path(&rows, breadth, &tmp),
-                "stick_figures.svg" => stick_figures(&rows, &tmp),
-                "com_time.svg" => com_time(&rows, &tmp),
-                _ => convergence(dir, &tmp),
-            };
-            let r = r.and_then(|()| {
-                if partial { mark_partial(&tmp, rows.len()).map_err(|x| draw_err(name)(&x)) } else { Ok(()) }
-            });
-            if r.is_err() {
-                let _ = std::fs::remove_file(&tmp);
-            }
-            r
+    let tmp_of = |name: &str| out.join(format!(".{name}.tmp-{}", std::process::id()));
+    let draw = |name: &str| -> Result<(), PlotError> {
+        let tmp = tmp_of(name);
+        let r = match name {
+            "joint_angles.svg" => joint_angles(&rows, reference, &tmp),
+            "com_path.svg" => com_path(&rows, breadth, &tmp),
+            "stick_figures.svg" => stick_figures(&rows, &tmp),
+            "com_time.svg" => com_time(&rows, &tmp),
+            _ => convergence(dir, &tmp),
         };
+        r.and_then(|()| if partial { mark_partial(&tmp, rows.len()).map_err(|x| draw_err(name)(&x)) } else { Ok(()) })
+    };
     let drawn: Vec<Result<(), PlotError>> = std::thread::scope(|s| {
         let handles: Vec<_> = PLOTS.iter().map(|name| s.spawn(move || draw(name))).collect();
         handles.into_iter().map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
     });
-    if let Some(i) = drawn.iter().position(Result::is_err) {
-        // The first failure in plot order; the others' drawings are not left behind.
-        for (name, r) in PLOTS.iter().zip(&drawn) {
-            if r.is_ok() {
-                let _ = std::fs::remove_file(out.join(format!(".{name}.tmp-{}", std::process::id())));
-            }
+    if let Some(failure) = drawn.into_iter().find_map(Result::err) {
+        // The first failure in plot order; no drawing is left behind.
+        for name in PLOTS {
+            let _ = std::fs::remove_file(tmp_of(name));
         }
-        return drawn.into_iter().nth(i).expect("a failure").map(|()| Vec::new());
+        return Err(failure);
     }
     let mut written = Vec::new();
     for name in PLOTS {
-        let tmp = out.join(format!(".{name}.tmp-{}", std::process::id()));
+        let tmp = tmp_of(name);
         std::fs::rename(&tmp, out.join(name)).map_err(|x| draw_err(name)(&x))?;
         written.push(out.join(name));
         if png {
