@@ -19,11 +19,7 @@ case $mode in
   processes) how=() ;;
   *) echo "MODE must be in-process or processes, not $mode" >&2; exit 2 ;;
 esac
-case ${SEARCH:-full} in
-  full) search=(--set swarm.stall_iterations=0 --set swarm.settle_deg=0) ;;
-  ended) search=() ;;
-  *) echo "SEARCH must be full or ended, not $SEARCH" >&2; exit 2 ;;
-esac
+. benches/search.sh
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 

@@ -15,11 +15,7 @@ bin=target/release/iziman
 runs=${RUNS:-5}
 particles=${PARTICLES:-20 100 300}
 base=${BASE:-}
-case ${SEARCH:-full} in
-  full) search=(--set swarm.stall_iterations=0 --set swarm.settle_deg=0) ;;
-  ended) search=() ;;
-  *) echo "SEARCH must be full or ended, not $SEARCH" >&2; exit 2 ;;
-esac
+. benches/search.sh
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
