@@ -111,7 +111,6 @@ where
     N: for<'w> FormatFields<'w> + 'static,
 {
     fn format_event(&self, ctx: &FmtContext<'_, S, N>, mut w: Writer<'_>, event: &Event<'_>) -> std::fmt::Result {
-        let json = |v: &dyn erased::Json| v.json().map_err(|_| std::fmt::Error);
         let mut timestamp = String::new();
         SystemTime.format_time(&mut Writer::new(&mut timestamp))?;
         let meta = event.metadata();
@@ -123,7 +122,7 @@ where
         line.push_str(",\"fields\":");
         line.push_str(&json(&event.field_map())?);
         line.push_str(",\"target\":");
-        line.push_str(&json(&meta.target())?);
+        line.push_str(&json(meta.target())?);
         // The span of the event (for a span's close, that span), and the entered spans from the
         // root, as the JSON format chooses them.
         if let Some(span) = event.parent().and_then(|id| ctx.span(id)).or_else(|| ctx.lookup_current()) {
@@ -145,16 +144,9 @@ where
     }
 }
 
-/// Values written as compact JSON.
-mod erased {
-    pub trait Json {
-        fn json(&self) -> serde_json::Result<String>;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn json(&self) -> serde_json::Result<String> {
-            serde_json::to_string(self)
-        }
-    }
+/// `v` as compact JSON.
+fn json<T: serde::Serialize + ?Sized>(v: &T) -> Result<String, std::fmt::Error> {
+    serde_json::to_string(v).map_err(|_| std::fmt::Error)
 }
 
 #[cfg(test)]
