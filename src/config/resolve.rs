@@ -562,10 +562,7 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfi
     }
     let (stall_default, settle_default) = search_end(st);
     let stall_iterations = counted("swarm.stall_iterations", s.stall_iterations.unwrap_or(stall_default))?;
-    let settle = s.settle_deg.unwrap_or(settle_default);
-    if !fields::of("swarm.settle_deg").holds(settle) {
-        return Err(invalid("swarm.settle_deg", settle, format!("must be {}", fields::of("swarm.settle_deg").text())));
-    }
+    let settle = bounded("swarm.settle_deg", s.settle_deg.unwrap_or(settle_default))?;
     Ok(SwarmParams {
         particles,
         iterations,

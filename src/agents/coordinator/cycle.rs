@@ -59,12 +59,18 @@ impl Coordinator {
         fs: &mut FrameStats,
     ) -> Result<Option<Evaluation>, WalkError> {
         let mut rms = self.rms;
-        let swarm = self.search_frame(bus, task, attempt, fs, &mut rms)?;
+        let (swarm, settled) = self.search_frame(bus, task, attempt, fs, &mut rms)?;
         let commands = if self.controllers.is_empty() { Vec::new() } else { self.gather(bus, task, attempt, &swarm)? };
         let decisions = self.decisions(task, &swarm, &commands);
         for (k, (c, choices)) in postures(&swarm, &decisions).iter().enumerate() {
             let verdict = self.ask_verdict(bus, task, (attempt, k as u32), c)?;
-            let eval = self.evaluation_of(task, c);
+            // The search's own evaluation of its candidate when it has one (the same pure
+            // function of the same task and bits), else computed.
+            let same = c.iter().flatten().zip(swarm.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits());
+            let eval = match settled {
+                Some(e) if same => e,
+                _ => evaluate(&self.model, task, c),
+            };
             let reason = if verdict.accepted() {
                 check_agreement(&eval, &verdict)?;
                 // The coordinator's own evaluation has the last word: an acceptance of a posture

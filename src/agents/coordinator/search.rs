@@ -74,7 +74,8 @@ impl Coordinator {
 
     /// Searches one frame: the rounds of the hierarchy, each stage of a round's swarms (one per
     /// leg's chain, bottom to top: [`Task::stages`]) asked at once with the bests so far, their
-    /// bests merged before the next stage. Returns the assembled candidate.
+    /// bests merged before the next stage. Returns the assembled candidate, with its evaluation
+    /// when the search settled (the settling computed it).
     pub(super) fn search_frame(
         &mut self,
         bus: &mut dyn Bus,
@@ -82,7 +83,7 @@ impl Coordinator {
         attempt: u32,
         fs: &mut FrameStats,
         rms: &mut [[f64; 2]; 6],
-    ) -> Result<Coords, WalkError> {
+    ) -> Result<(Coords, Option<Evaluation>), WalkError> {
         let _span = tracing::debug_span!("search", frame = task.frame, attempt).entered();
         self.send_task(bus, task, attempt)?;
         let mut context = coords(&self.model.walker, &self.memory);
@@ -91,9 +92,8 @@ impl Coordinator {
         // The completed posture of the round before (before the first round, of the start: the
         // committed posture completed under this frame's task), while the search may settle.
         let settles = self.params.settle_rad > 0.0 && self.params.rounds > 1;
-        self.assembled = None;
         let mut settling = if settles { completed(&self.model, task, &context) } else { None };
-        let mut settled = false;
+        let mut settled = None;
         // Where the search starts from: the memory particles in this frame's task.
         let start_fitness = search_fitness(&self.model, task, &context);
         for round in 0..self.params.rounds as u32 {
@@ -134,12 +134,11 @@ impl Coordinator {
             by_round.push(search_fitness(&self.model, task, &context));
             if settles && round + 1 < self.params.rounds as u32 {
                 let now = completed(&self.model, task, &context);
-                self.assembled = now.map(|e| (context, e));
                 if let (Some(before), Some(now)) = (settling, now) {
                     let moved = largest_move(&before.pose, &now.pose);
                     if moved < self.params.settle_rad {
                         debug!(round, moved_deg = moved.to_degrees(), "the completed posture settled");
-                        settled = true;
+                        settled = Some(now);
                         break;
                     }
                 }
@@ -147,8 +146,8 @@ impl Coordinator {
             }
         }
         let list = by_round.iter().map(|f| format!("{f:.6e}")).collect::<Vec<_>>().join(",");
-        info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, settled, "search converged");
-        Ok(context)
+        info!(frame = task.frame, attempt, start_fitness, fitness_by_round = %list, settled = settled.is_some(), "search converged");
+        Ok((context, settled))
     }
 
     /// The reply of swarm `j` to this round's request.
@@ -176,18 +175,6 @@ impl Coordinator {
 fn completed(m: &Model, task: &Task, c: &Coords) -> Option<Evaluation> {
     let e = evaluate(m, task, c);
     e.violation.is_none().then_some(e)
-}
-
-impl Coordinator {
-    /// [`evaluate`] of candidate `c` under this frame's task: the search's own evaluation of the
-    /// candidate it assembled when it has one (the same bits), else computed.
-    pub(super) fn evaluation_of(&self, task: &Task, c: &Coords) -> Evaluation {
-        let same = |a: &Coords| a.iter().flatten().zip(c.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits());
-        match &self.assembled {
-            Some((a, e)) if same(a) => *e,
-            _ => evaluate(&self.model, task, c),
-        }
-    }
 }
 
 /// The largest change of any joint angle between two postures, radians.

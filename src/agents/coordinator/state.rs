@@ -4,9 +4,8 @@
 use crate::agents::Addr;
 use crate::agents::coordinator::bus::{Bus, WalkError};
 use crate::config::{Arbitration, ControllerSpec, SwarmParams};
-use crate::model::coords::Coords;
 use crate::model::joint::{Pose, Vec3};
-use crate::model::objective::{Evaluation, Model, Task};
+use crate::model::objective::{Model, Task};
 use crate::model::walk::{FrameRecord, WalkStats};
 use crate::protocol::{FrameTask, Msg};
 
@@ -28,9 +27,6 @@ pub struct Coordinator {
     pub(super) warned: std::collections::BTreeSet<(usize, &'static str)>,
     /// The last proposal's nonce.
     pub(super) nonce: u64,
-    /// The evaluation of the candidate the last search assembled, when its settling computed
-    /// it: the same pure function of the same task and candidate, not computed twice.
-    pub(super) assembled: Option<(Coords, Evaluation)>,
 }
 
 impl Coordinator {
@@ -49,7 +45,6 @@ impl Coordinator {
             arbitration: Arbitration { tolerance: 0.0, swarm_rank: 1 },
             warned: Default::default(),
             nonce: 0,
-            assembled: None,
         }
     }
 
