@@ -3,12 +3,12 @@
 # from the launcher's trace line "where the run's time went", for the default walk. With
 # BASE=/path/to/iziman (a build of an earlier commit, its agent binaries beside it) the runs of
 # that build are interleaved with this one's, pair by pair, and the medians and the paired ratio
-# of start plus stop compare the two builds within one invocation.
+# of start plus stop compare the two builds within one invocation. NOBUILD=1 skips the build.
 #
 #   RUNS=11 BASE=/tmp/base-target/release/iziman bash benches/startstop.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
+[ -n "${NOBUILD:-}" ] || cargo build --release --quiet
 runs=${RUNS:-11}
 base=${BASE:-}
 tmp=$(mktemp -d)
@@ -21,7 +21,7 @@ one() {
   python3 - "$1" "$tmp/out/trace/launcher.jsonl" >>"$tmp/log" <<'PY'
 import json, sys
 line = [json.loads(l) for l in open(sys.argv[2]) if "time went" in l][-1]["fields"]
-keys = ["services", "spawn", "hellos", "walk", "reap", "files", "start", "stop"]
+keys = ["spawn", "services", "hellos", "walk", "reap", "files", "start", "stop"]
 print(sys.argv[1], " ".join(f"{k}={line[k + '_ms']}" for k in keys))
 PY
 }
@@ -36,7 +36,7 @@ runs = collections.defaultdict(list)
 for line in open(sys.argv[1]):
     label, *kv = line.split()
     runs[label].append({k: float(v) for k, v in (x.split("=") for x in kv)})
-keys = ["services", "spawn", "hellos", "walk", "reap", "files", "start", "stop"]
+keys = ["spawn", "services", "hellos", "walk", "reap", "files", "start", "stop"]
 print("ms, medians of", len(runs["new"]), "runs")
 print(f"{'':9}" + "".join(f"{l:>8}" for l in runs))
 for k in keys:

@@ -456,7 +456,18 @@ pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
 pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostError> {
     let spin = Duration::from_micros(args.run_config()?.launch.spin_us);
     let mut ports = AgentPorts::open(&args.prefix, args.slot)?.with_spin(spin);
-    serve(agent, &mut ports)
+    serve(agent, &mut ports)?;
+    exit_leaving_ports(ports);
+    Ok(())
+}
+
+/// Lets an agent stopped by the launcher exit without taking its iceoryx2 node and ports down
+/// one file at a time (a few hundred unlinks and unmaps for the coordinator): the launcher removes
+/// every file of the run once its processes are gone (`transport::cleanup_prefix`), and the
+/// kernel frees the rest with the process. Only after `Stop`: an agent that ends any other way
+/// takes its ports down as it always did.
+pub fn exit_leaving_ports<T>(ports: T) {
+    std::mem::forget(ports);
 }
 
 #[cfg(test)]

@@ -10,7 +10,9 @@ use crate::agents::Addr;
 use crate::agents::coordinator::{Bus, BusError, Coordinator, WalkError};
 use crate::config::RunConfig;
 use crate::protocol::{Control, ControlKind, Msg, Record};
-use crate::runtime::host::{HostError, Poller, addr_of_slot, controller_index, orphaned, role_name, slot_of};
+use crate::runtime::host::{
+    HostError, Poller, addr_of_slot, controller_index, exit_leaving_ports, orphaned, role_name, slot_of,
+};
 use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, Transport, TransportError, Waker, Wakeup, publish,
 };
@@ -46,6 +48,9 @@ pub struct ProcessBus {
 fn transport(e: TransportError) -> BusError {
     BusError::Transport(e.to_string())
 }
+
+/// Why a walk or a wait ended when the launcher sent `Stop`.
+const STOPPED: &str = "stopped by the launcher";
 
 /// A controller that sends more than this many messages outside the protocol while one request is
 /// pending floods the coordinator.
@@ -141,7 +146,7 @@ impl ProcessBus {
             while let Some(w) = self.control.receive().map_err(transport)? {
                 match w.decode() {
                     Some(Msg::Control(c)) if c.kind() == Ok(ControlKind::Stop) => {
-                        return Err(BusError::Aborted("stopped by the launcher".into()));
+                        return Err(BusError::Aborted(STOPPED.into()));
                     }
                     Some(m) => {
                         if let Some(v) = pick(&m) {
@@ -171,7 +176,7 @@ impl ProcessBus {
             let Some(m @ Msg::Control(c)) = w.decode() else { continue };
             let agent = c.agent as usize;
             if c.kind() == Ok(ControlKind::Stop) {
-                return Err(BusError::Aborted("stopped by the launcher".into()));
+                return Err(BusError::Aborted(STOPPED.into()));
             }
             self.note_controller(&m);
             if c.kind() == Ok(ControlKind::Restarted) {
@@ -367,8 +372,13 @@ pub fn coordinator_process(prefix: &str, cfg: &RunConfig) -> Result<(), HostErro
     }
     // Stay until the launcher says stop, so it decides when the run's services go away.
     loop {
-        if bus.await_launcher(Duration::from_secs(3600), |_| None::<()>).is_err() {
-            return Ok(());
+        match bus.await_launcher(Duration::from_secs(3600), |_| None::<()>) {
+            Ok(()) => {}
+            Err(BusError::Aborted(why)) if why == STOPPED => {
+                exit_leaving_ports(bus);
+                return Ok(());
+            }
+            Err(_) => return Ok(()),
         }
     }
 }

@@ -19,7 +19,7 @@
 //! # The hierarchy is enforced here
 //! The prefix is on every agent's command line, so it is no secret. What gates the ports is:
 //! - **The launcher creates every service** ([`Transport::create_services`]) before any agent
-//!   starts; agents only open them. An `out` service admits one publisher (its owner), an `in`
+//!   has the run's key (the agents start meanwhile and wait for it); agents only open them. An `out` service admits one publisher (its owner), an `in`
 //!   service two (the coordinator and the launcher): a process that arrives later cannot publish.
 //! - **Every sample is sealed** with the run's key ([`RunKey`], 16 random bytes the launcher
 //!   makes per run and hands each agent on an inherited pipe, never on a command line or in the
@@ -82,6 +82,11 @@ const MAX_NODES: usize = 40;
 const MAX_NOTIFIERS: usize = 64;
 const MAX_LISTENERS: usize = 4;
 const BUFFER: usize = 1024;
+/// Connections to departed publishers a subscriber keeps while they hold samples it has not read
+/// (a restarted agent's predecessor, say). iceoryx2's default, 128, makes every subscriber build
+/// a table of 130 connections up front, about a megabyte written per port: most of an agent's
+/// start-up.
+const EXPIRED_CONNECTIONS: usize = 4;
 
 /// A transport failure.
 #[derive(Debug, thiserror::Error)]
@@ -358,6 +363,7 @@ fn config(prefix: &str) -> Result<Config, TransportError> {
     // `/dev/shm` (tmpfs) a sync costs nothing, and the files are gone at a reboot like the data
     // segments beside them.
     config.global.set_root_path(&tr!(Path::new(ROOT.as_bytes()), format!("root {ROOT:?}"))?);
+    config.defaults.publish_subscribe.subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
     Ok(config)
 }
 
@@ -779,26 +785,33 @@ impl Wakeup {
 }
 
 /// Removes every file of the run with this prefix from `/dev/shm` (iceoryx2's [`ROOT`] within
-/// it) and from iceoryx2's default root. Call it only when no process of the run is alive.
+/// it) and from iceoryx2's default root, and the directories of the run's nodes under `nodes/`
+/// that this leaves empty (a node dropped in order removes its own; the agents stopped by the
+/// launcher leave theirs, `host::exit_leaving_ports`). Call it only when no process of the run
+/// is alive.
 pub fn cleanup_prefix(prefix: &str) -> usize {
-    fn walk(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
-        for e in entries.flatten() {
-            let path = e.path();
-            let name = e.file_name().to_string_lossy().to_string();
-            let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
-            if name.starts_with(prefix) {
-                let ok =
-                    if is_dir { std::fs::remove_dir_all(&path).is_ok() } else { std::fs::remove_file(&path).is_ok() };
-                *removed += ok as usize;
-            } else if is_dir {
-                walk(&path, prefix, removed);
-            }
-        }
-    }
+    FILE_ROOTS.iter().map(|root| remove_run_files(std::path::Path::new(root), prefix)).sum()
+}
+
+/// [`cleanup_prefix`] under one root: how many files and directories it removed.
+fn remove_run_files(dir: &std::path::Path, prefix: &str) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
     let mut removed = 0;
-    for root in FILE_ROOTS {
-        walk(std::path::Path::new(root), prefix, &mut removed);
+    for e in entries.flatten() {
+        let path = e.path();
+        let name = e.file_name().to_string_lossy().to_string();
+        let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
+        if name.starts_with(prefix) {
+            let ok = if is_dir { std::fs::remove_dir_all(&path).is_ok() } else { std::fs::remove_file(&path).is_ok() };
+            removed += ok as usize;
+        } else if is_dir {
+            let inside = remove_run_files(&path, prefix);
+            // A node's directory that held files of this run and holds nothing now (`rmdir`
+            // refuses one that is not empty; the shared `nodes/` itself is never removed).
+            let emptied =
+                inside > 0 && dir.file_name().is_some_and(|d| d == "nodes") && std::fs::remove_dir(&path).is_ok();
+            removed += inside + emptied as usize;
+        }
     }
     removed
 }
@@ -887,6 +900,34 @@ fn collect_prefixes(dir: &std::path::Path, out: &mut std::collections::BTreeSet<
 
 #[cfg(test)]
 mod tests {
+    /// A run's files go wherever they are, and so do its nodes' directories once they are empty;
+    /// another run's files, a node directory holding another's, and the shared directories stay.
+    #[test]
+    fn a_runs_clean_up_removes_its_files_and_its_emptied_node_directories() {
+        let root = std::env::temp_dir().join(format!("iziman-cleanup-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let file = |p: &str| {
+            let p = root.join(p);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, b"x").unwrap();
+        };
+        file("mine_data");
+        file("nodes/1/mine_node");
+        file("nodes/1/mine_port_tag");
+        file("nodes/2/mine_node");
+        file("nodes/2/theirs_node");
+        file("nodes/3/theirs_node");
+        file("services/mine_service");
+        file("services/theirs_service");
+        std::fs::create_dir_all(root.join("nodes/4")).unwrap();
+        assert_eq!(super::remove_run_files(&root, "mine_"), 6, "five files and one directory");
+        let left = |p: &str| root.join(p).exists();
+        assert!(!left("mine_data") && !left("nodes/1") && !left("nodes/2/mine_node") && !left("services/mine_service"));
+        assert!(left("nodes/2/theirs_node") && left("nodes/3/theirs_node") && left("services/theirs_service"));
+        assert!(left("nodes/4"), "an empty directory that held none of the run's files is not the run's");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
     use super::*;
     use crate::model::gait::{Goal, Phase};
     use crate::model::joint::{Pose, Side, Vec3};

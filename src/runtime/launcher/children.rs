@@ -14,7 +14,9 @@ use crate::rundir::AgentProcess;
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::local::usable_cores;
-use crate::runtime::transport::{CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, PLAN_FD, PLAN_FD_ENV, RunKey};
+use crate::runtime::transport::{
+    CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, PLAN_FD, PLAN_FD_ENV, RunKey, STABILITY,
+};
 
 /// A child process exited: its slot and which start of that slot it was.
 pub(super) struct Exit {
@@ -44,6 +46,10 @@ pub(super) struct Children {
     pub started: Vec<AgentProcess>,
     /// The run's key, written into each agent's key pipe.
     key: RunKey,
+    /// The write ends of the key pipes of agents started before the run's services existed
+    /// ([`Children::release_keys`]); `None` once the keys are released, and from then on every
+    /// agent gets its key as it starts.
+    withheld: Option<Vec<std::fs::File>>,
     /// The run's planned model, sealed, inherited by every agent ([`PLAN_FD`]).
     plan: Option<std::os::fd::OwnedFd>,
     /// The janitor's pipe: told the pid of every process started ([`super::janitor`]).
@@ -72,9 +78,8 @@ fn other_core(cpu: usize) -> Option<usize> {
     }
 }
 
-/// A pipe holding the run's key, its read end for an agent to inherit.
-fn key_pipe(key: &RunKey) -> std::io::Result<std::os::fd::OwnedFd> {
-    use std::io::Write;
+/// A pipe for the run's key: its read end for an agent to inherit, its write end for the key.
+fn key_pipe() -> std::io::Result<(std::os::fd::OwnedFd, std::fs::File)> {
     use std::os::fd::FromRawFd;
     let mut fds = [0i32; 2];
     // SAFETY: pipe2 writes two descriptors into the array it is given.
@@ -82,10 +87,15 @@ fn key_pipe(key: &RunKey) -> std::io::Result<std::os::fd::OwnedFd> {
         return Err(std::io::Error::last_os_error());
     }
     // SAFETY: both descriptors were just made and are owned by nothing else.
-    let (read, write) = unsafe { (std::os::fd::OwnedFd::from_raw_fd(fds[0]), std::fs::File::from_raw_fd(fds[1])) };
-    // 16 bytes fit in any pipe's buffer: this never blocks. The write end closes here.
-    (&write).write_all(&key.bytes())?;
-    Ok(read)
+    Ok(unsafe { (std::os::fd::OwnedFd::from_raw_fd(fds[0]), std::fs::File::from_raw_fd(fds[1])) })
+}
+
+/// Writes the run's key into a key pipe and closes it. 16 bytes fit in any pipe's buffer: this
+/// never blocks, whether the agent reads yet or not.
+fn write_key(key: &RunKey, write: std::fs::File) {
+    use std::io::Write;
+    // An agent that died before reading its key is seen by the supervisor as an exit.
+    let _ = (&write).write_all(&key.bytes());
 }
 
 /// A process descriptor of `pid` (`pidfd_open`): it names that process and no other, even once
@@ -101,6 +111,20 @@ fn pidfd(pid: u32) -> Option<std::os::fd::OwnedFd> {
 /// Every agent slot of a run: the built-in agents, then the controllers.
 pub fn slots(cfg: &RunConfig) -> Vec<usize> {
     (0..LAUNCHER).chain(CONTROLLERS..CONTROLLERS + cfg.controllers.len()).collect()
+}
+
+/// The order the agents of a run are started in: the longest start-ups first, since the walk
+/// waits for the last hello — the coordinator (a port to and from every agent), the controllers
+/// (programs of the user's, of unknown weight), the stability agent, then the swarms.
+pub fn start_order(cfg: &RunConfig) -> Vec<usize> {
+    let mut order = slots(cfg);
+    order.sort_by_key(|&s| match s {
+        COORDINATOR => 0,
+        s if s >= CONTROLLERS => 1,
+        STABILITY => 2,
+        _ => 3,
+    });
+    order
 }
 
 fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> (PathBuf, Vec<String>) {
@@ -150,7 +174,8 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
 impl Children {
     /// No process yet. Under the one-core placement every agent will run on the launcher's core;
     /// under the legs placement the right leg's swarms on a second core of the launcher's, the
-    /// rest on its own.
+    /// rest on its own. The keys of the agents started are withheld until
+    /// [`Children::release_keys`].
     pub fn new(
         cfg: &RunConfig,
         exits: mpsc::UnboundedSender<Exit>,
@@ -192,7 +217,17 @@ impl Children {
             alive: 0,
             started: Vec::new(),
             key,
+            withheld: Some(Vec::new()),
             janitor,
+        }
+    }
+
+    /// Writes the run's key to every agent started so far (the run's services exist now: each
+    /// agent waits for its key before it opens any), and to every agent started from now on as
+    /// it starts.
+    pub fn release_keys(&mut self) {
+        for write in self.withheld.take().into_iter().flatten() {
+            write_key(&self.key, write);
         }
     }
 
@@ -275,7 +310,7 @@ impl Children {
         use std::os::fd::AsRawFd;
         let (program, args) = command(cfg, opts, prefix, slot);
         let spawn_error = |error| LaunchError::Spawn { program: program.display().to_string(), error };
-        let pipe = key_pipe(&self.key).map_err(spawn_error)?;
+        let (pipe, key_end) = key_pipe().map_err(spawn_error)?;
         let mut cmd = tokio::process::Command::new(&program);
         cmd.args(&args).stdin(std::process::Stdio::null()).env(KEY_FD_ENV, KEY_FD.to_string()).kill_on_drop(true);
         let cpu = if self.pin_at_spawn { self.cpus[slot] } else { None };
@@ -317,6 +352,10 @@ impl Children {
         let spawned = cmd.spawn();
         drop(pipe);
         let mut child = spawned.map_err(spawn_error)?;
+        match &mut self.withheld {
+            Some(withheld) => withheld.push(key_end),
+            None => write_key(&self.key, key_end),
+        }
         let pid = child.id().unwrap_or(0);
         super::janitor::announce(&mut self.janitor, pid);
         self.generation[slot] += 1;
@@ -387,4 +426,26 @@ fn peak_rss(pid: u32) -> Option<u64> {
 /// The directory of the running executable (where the agent binaries are).
 pub fn exe_dir() -> PathBuf {
     std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every slot is started once: the coordinator first, the controllers next, the swarms last.
+    #[test]
+    fn the_longest_start_ups_begin_first() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/plugin-demo.toml");
+        let cfg = crate::config::load(Path::new(path)).expect("the shipped configuration loads");
+        let order = start_order(&cfg);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, slots(&cfg), "each slot once");
+        let n = cfg.controllers.len();
+        assert!(n > 0);
+        assert_eq!(order[0], COORDINATOR);
+        assert!(order[1..=n].iter().all(|&s| s >= CONTROLLERS));
+        assert_eq!(order[n + 1], STABILITY);
+        assert_eq!(order[n + 2..], [0, 1, 2, 3, 4, 5]);
+    }
 }

@@ -45,7 +45,7 @@ use crate::runtime::signals;
 use crate::runtime::transport::{self, LAUNCHER, RunKey, Transport};
 
 use children::{Children, Exit};
-pub use children::{check_programs, exe_dir, slots};
+pub use children::{check_programs, exe_dir, slots, start_order};
 pub use janitor::serve as janitor;
 pub use options::{LaunchError, LaunchFailure, LaunchOptions, LaunchOutcome};
 use supervisor::{Ports, SIGNAL_TICK, Supervisor};
@@ -133,9 +133,9 @@ impl Clock {
         let ms = |s: f64| (s * 1e4).round() / 10.0;
         let after = |a: &OnceLock<Instant>, b: &OnceLock<Instant>| b.get().map_or(0.0, |b| ms(self.since(a, *b)));
         info!(
-            services_ms = ms(self.since(&self.services, self.born)),
-            spawn_ms = after(&self.spawned, &self.services),
-            hellos_ms = after(&self.walk_start, &self.spawned),
+            spawn_ms = ms(self.since(&self.spawned, self.born)),
+            services_ms = after(&self.services, &self.spawned),
+            hellos_ms = after(&self.walk_start, &self.services),
             walk_ms = after(&self.walk_end, &self.walk_start),
             reap_ms = after(&self.reaped, &self.walk_end),
             files_ms = self.reaped.get().map_or(0.0, |t| ms(t.elapsed().as_secs_f64())),
@@ -154,24 +154,34 @@ async fn supervise(
     janitor: Option<&janitor::Janitor>,
 ) -> Result<LaunchOutcome, LaunchFailure> {
     let (exit_tx, mut exit_rx) = mpsc::unbounded_channel();
-    // The run's key, made here and handed to each agent on an inherited pipe; the launcher
-    // creates every service before any agent starts (agents only open them).
+    let failure = |error: LaunchError| LaunchFailure { error, journal: Vec::new(), prefix: prefix.into() };
+    // The run's key, made here and handed to each agent on an inherited pipe.
     let opened = RunKey::fresh().and_then(|key| {
         transport::install_key(key);
-        let t = Transport::new(prefix, LAUNCHER, "launcher")?;
-        let services = t.create_services(&slots(cfg))?;
-        let ports = Ports::open(&t, cfg)?;
-        Ok((key, t, services, ports))
+        Ok((key, Transport::new(prefix, LAUNCHER, "launcher")?))
     });
-    let (key, t, services, ports) = match opened {
-        Ok(x) => x,
-        Err(e) => return Err(LaunchFailure { error: e.into(), journal: Vec::new(), prefix: prefix.into() }),
-    };
-    Clock::mark(&clock.services);
+    let (key, t) = opened.map_err(|e| failure(e.into()))?;
     let mut children = Children::new(cfg, exit_tx, key, janitor.and_then(janitor::Janitor::announcer));
+    // The agents start while the launcher creates every service (agents only open them): each
+    // loads its configuration and plan, then waits for its key, written once the services exist
+    // and the launcher's inlets are open (no hello can come before).
+    let made = spawn_all(cfg, opts, prefix, &mut children).and_then(|()| {
+        Clock::mark(&clock.spawned);
+        let services = t.create_services(&slots(cfg))?;
+        Ok((services, Ports::open(&t, cfg)?))
+    });
+    let (services, ports) = match made {
+        Ok(x) => x,
+        Err(e) => {
+            kill_and_reap(&mut children, &mut exit_rx).await;
+            return Err(failure(e));
+        }
+    };
+    children.release_keys();
+    Clock::mark(&clock.services);
     let mut bridge = WakeBridge::start(prefix);
     let mut sup = Supervisor::new(cfg, opts, prefix, &t, ports);
-    let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes, &clock.spawned).await;
+    let outcome = sup.drive(&mut children, &mut exit_rx, &mut bridge.wakes).await;
     Clock::mark(&clock.walk_end);
     if outcome.is_ok() {
         let _ = clock.walk_start.set(sup.walk_start);
@@ -251,6 +261,33 @@ impl Rebuild {
         let journal = Arc::try_unwrap(self.journal).unwrap_or_else(|shared| (*shared).clone());
         let walk = walk.unwrap_or_else(|| walk_from_journal(model, &journal));
         (journal, walk)
+    }
+}
+
+/// Starts every agent of the run, [`start_order`]; stops at a Ctrl-C.
+fn spawn_all(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, children: &mut Children) -> Result<(), LaunchError> {
+    for slot in start_order(cfg) {
+        if signals::interrupted() {
+            return Err(LaunchError::Interrupted);
+        }
+        children.spawn(cfg, opts, prefix, slot)?;
+    }
+    Ok(())
+}
+
+/// Kills and reaps every agent started before the run could begin (no agent has its key, so none
+/// has made anything to clean up).
+async fn kill_and_reap(children: &mut Children, exit_rx: &mut mpsc::UnboundedReceiver<Exit>) {
+    for slot in 0..children.pids.len() {
+        children.signal(slot, libc::SIGKILL, false);
+    }
+    while children.alive > 0 {
+        match exit_rx.recv().await {
+            Some(e) => {
+                children.reaped(&e);
+            }
+            None => break,
+        }
     }
 }
 

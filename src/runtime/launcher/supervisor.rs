@@ -2,7 +2,6 @@
 //! journal, serve the coordinator's requests (restart an agent, send a journal record), restart
 //! what exits or falls silent within the restart policy, and stop on Ctrl-C or SIGTERM.
 
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use tokio::sync::mpsc;
@@ -28,8 +27,8 @@ pub(super) struct Ports {
 }
 
 impl Ports {
-    /// An inlet from every agent slot of the run (before any agent starts, so that no hello is
-    /// missed); the outlets come with [`Ports::open_outlets`].
+    /// An inlet from every agent slot of the run (before any agent has the run's key, so that no
+    /// hello is missed); the outlets come with [`Ports::open_outlets`].
     pub fn open(t: &Transport, cfg: &RunConfig) -> Result<Self, TransportError> {
         let mut ports = Ports { to: Vec::new(), from: Vec::new(), seq: 0 };
         for slot in 0..CONTROLLERS + cfg.controllers.len() {
@@ -115,15 +114,7 @@ impl<'a> Supervisor<'a> {
         children: &mut Children,
         exit_rx: &mut mpsc::UnboundedReceiver<Exit>,
         wake_rx: &mut mpsc::UnboundedReceiver<()>,
-        spawned: &OnceLock<Instant>,
     ) -> Result<u64, LaunchError> {
-        for i in 0..self.all.len() {
-            if signals::interrupted() {
-                return Err(LaunchError::Interrupted);
-            }
-            children.spawn(self.cfg, self.opts, self.prefix, self.all[i])?;
-        }
-        let _ = spawned.set(Instant::now());
         self.ports.open_outlets(self.t)?;
         self.awaiting =
             (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout)).collect();
