@@ -237,14 +237,20 @@ mod tests {
                 });
             }
         });
-        // Of many batches, the caller computes only part of some: the helper took the rest.
-        let mut shared = false;
-        for _ in 0..2000 {
+        // Of many batches, the caller computes only part of some: the helper took the rest. How
+        // soon depends on when the kernel runs the helper (on a busy machine, after thousands of
+        // batches): batches until it does, for at most a minute.
+        let since = Instant::now();
+        let mut batches = 0u64;
+        loop {
             let mut mine = 0;
             evaluate(Some(&team), Sines(xs.clone()), &mut mine);
-            shared |= mine < 97;
+            batches += 1;
+            if mine < 97 {
+                break;
+            }
+            assert!(since.elapsed() < Duration::from_secs(60), "the helper never took a value in {batches} batches");
         }
-        assert!(shared, "the helper never took a value in 2000 batches");
     }
 
     /// A panic in an evaluation reaches the caller, as it would serially, and the team still works.
