@@ -101,7 +101,7 @@ impl<C: Controller> Agent for ControllerAgent<C> {
                     coords: c.coords,
                 })))
             }
-            Msg::Task(_) | Msg::Commit(_) => Ok(None),
+            Msg::Task(_) => Ok(None),
             other => Err(AgentError::Unexpected { agent: self.name.clone(), what: format!("{other:?}") }),
         }
     }

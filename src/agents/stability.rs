@@ -108,7 +108,6 @@ impl Agent for StabilityAgent {
                 Ok(None)
             }
             Msg::Proposal(p) => Ok(Some(Msg::Verdict(self.judge(p)?))),
-            Msg::Commit(_) => Ok(None),
             other => Err(AgentError::Unexpected { agent: self.name().into(), what: format!("{other:?}") }),
         }
     }

@@ -13,7 +13,7 @@ use crate::agents::{Agent, AgentError};
 use crate::config::SwarmParams;
 use crate::model::coords::{Coords, coords, coords_of};
 use crate::model::gait::Phase;
-use crate::model::joint::{Joint, JointId, Pose};
+use crate::model::joint::{Joint, JointId};
 use crate::model::objective::{LegMemo, Model, Task, search_fitness_memo};
 use crate::protocol::{Msg, SearchReply, SearchRequest};
 use crate::search::pso::{Batch, Objective, Rng, Swarm, stream};
@@ -321,10 +321,6 @@ impl Agent for JointSwarm {
                 Ok(None)
             }
             Msg::Search(req) => Ok(Some(Msg::Reply(self.search(req)?))),
-            Msg::Commit(c) => {
-                self.memory = coords_of(&self.model.walker, &Pose { q: c.pose }, self.id);
-                Ok(None)
-            }
             other => {
                 Err(AgentError::Unexpected { agent: format!("swarm-{}", self.id.name()), what: format!("{other:?}") })
             }

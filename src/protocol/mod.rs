@@ -2,7 +2,8 @@
 //! can place them in shared memory as they are. This is the one place that defines them.
 //!
 //! Direction is in each type's name or doc: the coordinator talks to the swarms
-//! ([`FrameTask`], [`SearchRequest`], [`Commit`]) and to the stability agent ([`FrameTask`],
+//! ([`FrameTask`], [`SearchRequest`]; a task carries the committed pose, so the memory particles
+//! move with the next one) and to the stability agent ([`FrameTask`],
 //! [`Proposal`]); the swarms and the stability agent answer only the coordinator
 //! ([`SearchReply`], [`Verdict`]). [`Control`] and [`Record`] run between the launcher, the
 //! coordinator and the agents: lifecycle, supervision and the journal of committed frames.
@@ -26,7 +27,7 @@ pub use decode::{
     Malformed, decode_goal, decode_joint, decode_phase, decode_reason, decode_side, decode_support, support_byte,
 };
 pub use from_agent::{Command, SearchReply, Verdict};
-pub use to_agent::{CommandRequest, Commit, FrameTask, Proposal, SearchRequest, digest};
+pub use to_agent::{CommandRequest, FrameTask, Proposal, SearchRequest, digest};
 
 /// Every message, for the routers that carry more than one type. Variants are unboxed on
 /// purpose: a message is copied into shared memory as it is, never through the heap.
@@ -43,8 +44,6 @@ pub enum Msg {
     Proposal(Proposal),
     /// See [`Verdict`].
     Verdict(Verdict),
-    /// See [`Commit`].
-    Commit(Commit),
     /// See [`Control`].
     Control(Control),
     /// See [`Record`].
@@ -64,7 +63,6 @@ impl Msg {
             Msg::Reply(_) => "a search reply",
             Msg::Proposal(_) => "a proposal",
             Msg::Verdict(_) => "a verdict",
-            Msg::Commit(_) => "a commit",
             Msg::Control(_) => "a control message",
             Msg::Record(_) => "a record",
             Msg::Request(_) => "a command request",

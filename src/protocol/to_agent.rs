@@ -148,18 +148,6 @@ pub fn digest(task: &FrameTask, coords: &[[f64; 2]; 6]) -> u64 {
     h
 }
 
-/// Coordinator → every swarm: this pose is committed; move the memory particles.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
-#[repr(C)]
-pub struct Commit {
-    /// Frame committed.
-    pub frame: u32,
-    /// Padding, zero.
-    pub reserved: u32,
-    /// The complete pose, joints derived by closure included.
-    pub pose: [[f64; 2]; 6],
-}
-
 /// Coordinator → one controller: the frame being searched and the swarms' candidate for it; answer
 /// with a [`Command`](crate::protocol::Command). The request carries the whole task, so a controller keeps no state between
 /// requests (a restarted controller answers as the one it replaces).

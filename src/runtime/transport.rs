@@ -53,8 +53,8 @@ use tracing::{info, warn};
 use zerocopy::{FromBytes, IntoBytes};
 
 use crate::protocol::{
-    Command, CommandRequest, Commit, Control, ControlKind, FrameTask, Msg, Proposal, Record, SearchReply,
-    SearchRequest, Verdict,
+    Command, CommandRequest, Control, ControlKind, FrameTask, Msg, Proposal, Record, SearchReply, SearchRequest,
+    Verdict,
 };
 
 /// The iceoryx2 service flavour: inter-process, ports stay on the thread that made them.
@@ -171,13 +171,14 @@ macro_rules! wire_kinds {
     };
 }
 
+// Kind 6 carried `Commit` until 2026-12-21 (the next task carries the committed pose); it stays
+// unused, so a sample of that kind is refused as unknown.
 wire_kinds! {
     1 => Task(FrameTask),
     2 => Search(SearchRequest),
     3 => Reply(SearchReply),
     4 => Proposal(Proposal),
     5 => Verdict(Verdict),
-    6 => Commit(Commit),
     7 => Control(Control),
     8 => Record(Record),
     9 => Request(CommandRequest),
@@ -1009,7 +1010,6 @@ mod tests {
                     frame, attempt, candidate: 2, reason: 3, joint: 1, reserved: [0; 2], value: x, margin: -x,
                     fitness: x, com: [x, 0.0, 1.0], nonce: 9, digest: 11,
                 }),
-                Msg::Commit(Commit { frame, reserved: 0, pose: c }),
                 Msg::Control(Control::new(ControlKind::Journal, 7, frame as u64)),
                 Msg::Record(Record {
                     task: ft, coords: c, rms: c, support: 2, held: 1, reserved: [0; 6], vetoes: [frame; 10],
@@ -1028,12 +1028,13 @@ mod tests {
         }
 
         /// Any bytes at all decode, for every kind, to some message or to nothing: never a panic.
+        /// Kind 6 (the retired commit) is unknown like any kind outside the table.
         #[test]
         fn any_bytes_decode(kind in 0u32..12, words in proptest::collection::vec(any::<u64>(), BODY_WORDS)) {
             let mut w = Wire::new(0, 0, &Msg::Control(Control::new(ControlKind::Stop, 0, 0)));
             w.kind = kind;
             w.body.copy_from_slice(&words);
-            prop_assert_eq!(w.decode().is_some(), (1..=10).contains(&kind));
+            prop_assert_eq!(w.decode().is_some(), (1..=10).contains(&kind) && kind != 6);
         }
     }
 

@@ -3,13 +3,13 @@
 
 use tracing::{debug, info};
 
-use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
+use crate::agents::coordinator::bus::{Bus, WalkError};
 use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::Coords;
 use crate::model::joint::JointId;
 use crate::model::objective::{Evaluation, Model, Task, evaluate};
 use crate::model::walk::{FrameRecord, FrameStats, Support, Walk, WalkStats, steps_of};
-use crate::protocol::{Commit, Malformed, Msg, Record, decode_support, support_byte};
+use crate::protocol::{Malformed, Record, decode_support, support_byte};
 
 /// A posture about to be committed: its coordinates, its evaluation, who supports the walker,
 /// whether it holds the previous posture, and the frame's counters and swarm dynamics.
@@ -48,13 +48,7 @@ impl Coordinator {
             self.trace_joints(task, &c);
         }
         self.apply(task, c.eval, c.support, c.held, &c.stats, c.rms);
-        // Commits flow back top down; a swarm that misses one loses nothing (the next task
-        // carries the memory), so a restart here is not an error.
-        let pose = c.eval.pose.q;
-        match self.broadcast(bus, &Msg::Commit(Commit { frame: task.frame, reserved: 0, pose })) {
-            Ok(()) | Err(WalkError::Bus(BusError::Restarted(_))) => {}
-            Err(e) => return Err(e),
-        }
+        // The memory particles move with the next task, which carries this pose.
         bus.record(&record)?;
         Ok(())
     }

@@ -1,6 +1,6 @@
 //! The hierarchy coordinator: it owns the walking cycle of Fig. 4(a) and routes every message.
 //!
-//! Per frame: broadcast the [`FrameTask`](crate::protocol::FrameTask); for each exchange round, ask the active swarms in
+//! Per frame: post the [`FrameTask`](crate::protocol::FrameTask) to the swarms it asks and the stability agent; for each exchange round, ask the active swarms in
 //! hierarchy order (root leg ankle → knee, swinging leg knee → hip) to search in the context of
 //! the bests so far, each reply updating the context; hand the assembled posture to the stability
 //! agent; on acceptance commit it (memory particles move), on a veto search the frame again, and

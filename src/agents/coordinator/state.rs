@@ -89,17 +89,18 @@ impl Coordinator {
         &self.frames
     }
 
-    /// Posts `msg` to every agent: tasks and commits wake nobody; each agent reads them first
-    /// when the request that concerns it arrives.
-    pub(super) fn broadcast(&mut self, bus: &mut dyn Bus, msg: &Msg) -> Result<(), WalkError> {
-        for a in Addr::all() {
-            bus.post(a, msg)?;
-        }
-        Ok(())
-    }
-
+    /// Posts the frame's task to the swarms it asks to search and to the stability agent: it wakes
+    /// nobody; each agent reads it first when the request that concerns it arrives. A swarm whose
+    /// joint this frame derives by closure is not asked, so it is not told: the task it gets next
+    /// carries the committed pose, its memory particle (a swarm's search depends only on the task
+    /// it begins and the requests that follow, so the walk is the one of a swarm told every frame).
     pub(super) fn send_task(&mut self, bus: &mut dyn Bus, task: &Task, attempt: u32) -> Result<(), WalkError> {
         let t = self.task_message(task, attempt);
-        self.broadcast(bus, &Msg::Task(t))
+        let msg = Msg::Task(t);
+        for j in task.active_joints() {
+            bus.post(Addr::Swarm(j), &msg)?;
+        }
+        bus.post(Addr::Stability, &msg)?;
+        Ok(())
     }
 }
