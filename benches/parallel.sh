@@ -10,7 +10,7 @@
 #   RUNS=5 PARTICLES="20 100 300" BASE=/tmp/base-target/release/iziman bash benches/parallel.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
+[ -n "${NOBUILD:-}" ] || cargo build --release --quiet
 bin=target/release/iziman
 runs=${RUNS:-5}
 particles=${PARTICLES:-20 100 300}
