@@ -174,6 +174,7 @@ async fn supervise(
         Ok(x) => x,
         Err(e) => {
             kill_and_reap(&mut children, &mut exit_rx).await;
+            sweep_orphans(janitor.map(janitor::Janitor::pid));
             return Err(failure(e));
         }
     };
