@@ -452,7 +452,8 @@ pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
         .ok_or_else(|| HostError::Usage(format!("invalid --slot {}: {kind:?} does not run there", args.slot)))
 }
 
-/// Opens the ports of the agent's slot and serves `agent` until `Stop`.
+/// Opens the ports of the agent's slot and serves `agent` until `Stop`. After `Stop` its ports are
+/// left for the launcher to remove ([`exit_leaving_ports`]): the process is expected to exit.
 pub fn serve_slot(args: &AgentArgs, agent: &mut dyn Agent) -> Result<(), HostError> {
     let spin = Duration::from_micros(args.run_config()?.launch.spin_us);
     let mut ports = AgentPorts::open(&args.prefix, args.slot)?.with_spin(spin);
