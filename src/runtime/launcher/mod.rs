@@ -1,9 +1,10 @@
 //! The launcher and supervisor of a multi-process run (tokio).
 //!
-//! It makes a fresh iceoryx2 prefix, opens its own ports, spawns the eight agent processes named
-//! by the `[launch]` section and one per `[[controller]]` (each in its own process group, with the parent-death signal set to
-//! SIGKILL so that none outlives the launcher, even when the launcher is SIGKILLed), waits until
-//! each says hello, starts the coordinator, keeps the journal of committed frames it streams, and
+//! It makes a fresh iceoryx2 prefix, spawns the eight agent processes named by the `[launch]`
+//! section and one per `[[controller]]` (each in its own process group, with the parent-death
+//! signal set to SIGKILL so that none outlives the launcher, even when the launcher is
+//! SIGKILLed), creates the run's services and opens its own ports while they start, then hands
+//! each its key, waits until each says hello, starts the coordinator, keeps the journal of committed frames it streams, and
 //! supervises:
 //! - an agent that exits, or that the coordinator reports silent past `launch.deadline_ms`, is
 //!   killed if need be and started again, at most `launch.max_restarts` times within

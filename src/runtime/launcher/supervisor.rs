@@ -1,4 +1,4 @@
-//! The supervisor's loop: start every agent, wait for their hellos, start the walk, keep the
+//! The supervisor's loop, once the agents are started: wait for their hellos, start the walk, keep the
 //! journal, serve the coordinator's requests (restart an agent, send a journal record), restart
 //! what exits or falls silent within the restart policy, and stop on Ctrl-C or SIGTERM.
 
