@@ -19,8 +19,9 @@
 //! # The hierarchy is enforced here
 //! The prefix is on every agent's command line, so it is no secret. What gates the ports is:
 //! - **The launcher creates every service** ([`Transport::create_services`]) before any agent
-//!   has the run's key (the agents start meanwhile and wait for it); agents only open them. An `out` service admits one publisher (its owner), an `in`
-//!   service two (the coordinator and the launcher): a process that arrives later cannot publish.
+//!   has the run's key (the agents start meanwhile and wait for it); agents only open them. An
+//!   `out` service admits one publisher (its owner), an `in` service two (the coordinator and
+//!   the launcher): a process that arrives later cannot publish.
 //! - **Every sample is sealed** with the run's key ([`RunKey`], 16 random bytes the launcher
 //!   makes per run and hands each agent on an inherited pipe, never on a command line or in the
 //!   environment): a SipHash-2-4 MAC over the service, the kind, the sender, the sequence
@@ -83,9 +84,10 @@ const MAX_NOTIFIERS: usize = 64;
 const MAX_LISTENERS: usize = 4;
 const BUFFER: usize = 1024;
 /// Connections to departed publishers a subscriber keeps while they hold samples it has not read
-/// (a restarted agent's predecessor, say). iceoryx2's default, 128, makes every subscriber build
-/// a table of 130 connections up front, about a megabyte written per port: most of an agent's
-/// start-up.
+/// (a restarted agent's predecessor, say; no subscriber here has more than two publishers, and
+/// receivers copy each sample out at once). iceoryx2's default, 128, makes every subscriber fill
+/// a table of 130 connections as it is made: most of the samples under port opening in a profile
+/// of a run's start (BENCHMARKS.md, "Start, stop and posts of a multi-process run").
 const EXPIRED_CONNECTIONS: usize = 4;
 
 /// A transport failure.
@@ -901,6 +903,12 @@ fn collect_prefixes(dir: &std::path::Path, out: &mut std::collections::BTreeSet<
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::model::gait::{Goal, Phase};
+    use crate::model::joint::{Pose, Side, Vec3};
+    use crate::model::objective::Task;
+    use proptest::prelude::*;
+
     /// A run's files go wherever they are, and so do its nodes' directories once they are empty;
     /// another run's files, a node directory holding another's, and the shared directories stay.
     #[test]
@@ -921,19 +929,13 @@ mod tests {
         file("services/mine_service");
         file("services/theirs_service");
         std::fs::create_dir_all(root.join("nodes/4")).unwrap();
-        assert_eq!(super::remove_run_files(&root, "mine_"), 6, "five files and one directory");
+        assert_eq!(remove_run_files(&root, "mine_"), 6, "five files and one directory");
         let left = |p: &str| root.join(p).exists();
         assert!(!left("mine_data") && !left("nodes/1") && !left("nodes/2/mine_node") && !left("services/mine_service"));
         assert!(left("nodes/2/theirs_node") && left("nodes/3/theirs_node") && left("services/theirs_service"));
         assert!(left("nodes/4"), "an empty directory that held none of the run's files is not the run's");
         std::fs::remove_dir_all(&root).unwrap();
     }
-
-    use super::*;
-    use crate::model::gait::{Goal, Phase};
-    use crate::model::joint::{Pose, Side, Vec3};
-    use crate::model::objective::Task;
-    use proptest::prelude::*;
 
     #[test]
     fn a_run_prefix_is_recognised_and_nothing_wider() {
