@@ -5,7 +5,7 @@
 //!
 //! After each batch an agent polls its inbox for `launch.spin_us`, yielding its core between
 //! polls, then blocks on its wake-up listener; it stops polling for a while when a yield shows
-//! its core contended ([`Poller`]). An agent exits on
+//! its core contended ([`Poller`]), and it polls only from its first batch on. An agent exits on
 //! a `Stop` from the launcher; it dies with the launcher (the launcher sets the parent-death
 //! signal before exec), and it exits by itself when its parent is gone (re-parented to init).
 
@@ -220,6 +220,10 @@ pub fn init_agent_tracing(args: &AgentArgs, role: &str) -> TraceGuard {
 pub struct AgentPorts {
     t: Transport,
     poller: Poller,
+    /// Whether a batch has come yet. Until the first, the agent sleeps at once: the other agents
+    /// are still starting, and a poll would take their start-ups for contention and back off
+    /// for most of the walk.
+    served: bool,
     inbox: Inlet,
     out: Pub,
     coordinator: Waker,
@@ -238,7 +242,7 @@ impl AgentPorts {
         // Polling as `launch.spin_us` defaults to, for agents without a configuration (the
         // fault-injection ones); `with_spin` sets the configured value.
         let spin = Duration::from_micros(config::LaunchConfig::default().spin_us);
-        let mut p = Self { inbox, out, coordinator, launcher, wake, t, poller: Poller::new(spin) };
+        let mut p = Self { inbox, out, coordinator, launcher, wake, t, poller: Poller::new(spin), served: false };
         let seq = p.t.next_seq();
         let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
         publish(&p.out, &[&p.launcher], slot, seq, &hello)?;
@@ -277,7 +281,7 @@ impl AgentPorts {
 
     /// Waits for the next batch of messages; `Ok(None)` when a `Stop` came.
     pub fn next_batch(&mut self) -> Result<Option<Vec<Msg>>, HostError> {
-        let mut polling = self.poller.start();
+        let mut polling = if self.served { self.poller.start() } else { None };
         loop {
             let mut batch = Vec::new();
             while let Some(w) = self.inbox.receive()? {
@@ -288,6 +292,7 @@ impl AgentPorts {
                 }
             }
             if !batch.is_empty() {
+                self.served = true;
                 return Ok(Some(batch));
             }
             if self.poller.poll(&mut polling) {
