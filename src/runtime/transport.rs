@@ -25,7 +25,7 @@
 //! - **Every sample is sealed** with the run's key ([`RunKey`], 16 random bytes the launcher
 //!   makes per run and hands each agent on an inherited pipe, never on a command line or in the
 //!   environment): a SipHash-2-4 MAC over the service, the kind, the sender, the sequence
-//!   number and the body.
+//!   number and the message's bytes (the part of the body its kind's decoding reads).
 //! - **Every inlet admits only its senders**: `out/<s>` only slot `s`, `in/<s>` only the
 //!   coordinator and the launcher (the coordinator's own `in` only the launcher), each with a
 //!   sequence number above the last it admitted from that sender (sequence numbers start at the
@@ -128,7 +128,7 @@ pub struct Wire {
     pub from: u32,
     /// The sender's sequence number.
     pub seq: u64,
-    /// The seal: the MAC of the service, kind, sender, sequence number and body under the run's
+    /// The seal: the MAC of the service, kind, sender, sequence number and message under the run's
     /// key ([`RunKey::seal`]); zero until sealed.
     pub mac: [u64; 2],
     /// The message's bytes, zero past its end.
@@ -159,6 +159,14 @@ macro_rules! wire_kinds {
                     })*
                 };
                 w
+            }
+
+            /// How many bytes of the body its kind's message takes: all of them for an unknown kind.
+            pub fn message_len(&self) -> usize {
+                match self.kind {
+                    $($kind => std::mem::size_of::<$ty>(),)*
+                    _ => BODY_WORDS * 8,
+                }
             }
 
             /// The message, or `None` for an unknown kind.
@@ -297,7 +305,8 @@ impl RunKey {
         Ok(Self(k))
     }
 
-    /// The MAC of `w` (its `mac` field aside) on the service `channel`.
+    /// The MAC of `w` (its `mac` field aside) on the service `channel`: of its message's bytes,
+    /// the part of the body [`Wire::decode`] reads (all of it for an unknown kind).
     pub fn seal(&self, channel: u32, w: &Wire) -> [u64; 2] {
         use std::hash::Hasher;
         let mut h = SipHasher24::new_with_key(&self.0);
@@ -305,7 +314,7 @@ impl RunKey {
         h.write_u32(w.kind);
         h.write_u32(w.from);
         h.write_u64(w.seq);
-        h.write(w.body.as_bytes());
+        h.write(&w.body.as_bytes()[..w.message_len()]);
         let m = h.finish128();
         [m.h1, m.h2]
     }
@@ -1079,6 +1088,39 @@ mod tests {
         assert_eq!(inlet.refused(), 6);
         drop((out, inlet, owner, services, t));
         cleanup_prefix(&prefix);
+    }
+
+    /// The seal covers exactly the bytes a sample's decoding reads: a byte changed in the message
+    /// changes the seal, one changed past its end (where nothing is read) does not, and decoding
+    /// gives the same message.
+    #[test]
+    fn the_seal_covers_what_is_decoded() {
+        let key = RunKey([3; 16]);
+        let msgs = [
+            Msg::Control(Control::new(ControlKind::Journal, 7, 42)),
+            Msg::Search(SearchRequest {
+                frame: 5,
+                attempt: 1,
+                round: 0,
+                joint: 2,
+                reserved: [0; 3],
+                context: [[0.25; 2]; 6],
+            }),
+        ];
+        for msg in msgs {
+            let w = Wire::new(2, 10, &msg);
+            let len = w.message_len();
+            assert!(len < BODY_WORDS * 8);
+            let (mut inside, mut past) = (w, w);
+            inside.body.as_mut_bytes()[len - 1] ^= 1;
+            past.body.as_mut_bytes()[len] ^= 1;
+            assert_ne!(key.seal(1, &inside), key.seal(1, &w));
+            assert_eq!(key.seal(1, &past), key.seal(1, &w));
+            assert_eq!(past.decode(), Some(msg));
+        }
+        let mut unknown = Wire::new(2, 10, &msgs[0]);
+        unknown.kind = 0xDEAD;
+        assert_eq!(unknown.message_len(), BODY_WORDS * 8, "an unknown kind is sealed whole");
     }
 
     #[test]
