@@ -140,6 +140,11 @@ pub struct LaunchConfig {
     /// a microsecond, where a wake-up costs about 70 µs across cores here (BENCHMARKS.md, "Polling
     /// before sleeping"). 0: sleep at once. The walk is the same bytes whatever the value.
     pub spin_us: u64,
+    /// Across processes, whether the coordinator asks the next frame's first stage of swarms while
+    /// the stability agent judges the frame before (their work overlaps; a veto throws the early
+    /// answers away), instead of after its verdict (docs/ALGORITHM.md, "Asking ahead"). Nothing is
+    /// committed before its verdict either way, and the walk is the same bytes.
+    pub ask_ahead: bool,
     /// Where the searches run. `"one-core"`: every agent process on the core the launcher starts
     /// on (a same-core wake-up costs a few microseconds, one across cores about 70), and in one
     /// process a single thread. `"legs"`: each leg's swarms on a core of their own (the
@@ -170,6 +175,7 @@ impl Default for LaunchConfig {
             grace_ms: 500,
             ready_timeout_ms: 10_000,
             spin_us: 1000,
+            ask_ahead: true,
             pin: Pinning::Auto,
             swarm: vec!["iziman-swarm".into()],
             stability: Vec::new(),

@@ -27,7 +27,7 @@ pub use decode::{
     Malformed, decode_goal, decode_joint, decode_phase, decode_reason, decode_side, decode_support, support_byte,
 };
 pub use from_agent::{Command, SearchReply, Verdict};
-pub use to_agent::{CommandRequest, FrameTask, Proposal, SearchRequest, digest};
+pub use to_agent::{AHEAD, CommandRequest, FrameTask, Proposal, SearchRequest, digest};
 
 /// Every message, for the routers that carry more than one type. Variants are unboxed on
 /// purpose: a message is copied into shared memory as it is, never through the heap.

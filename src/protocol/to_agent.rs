@@ -95,6 +95,13 @@ impl TryFrom<&FrameTask> for Task {
     }
 }
 
+/// The bit of [`SearchRequest::round`] that marks a request asked ahead: the next frame's first
+/// stage, sent while the stability agent judges the candidate of the frame before it, under the
+/// task that frame's commit would give (docs/ALGORITHM.md, "Asking ahead"). Its reply is used
+/// only once that candidate is committed and the task is the one the coordinator then has;
+/// otherwise it is read and thrown away.
+pub const AHEAD: u32 = 1 << 31;
+
 /// Coordinator → one swarm: run one round of search in this context.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, IntoBytes, FromBytes, KnownLayout, Immutable)]
 #[repr(C)]
@@ -103,7 +110,9 @@ pub struct SearchRequest {
     pub frame: u32,
     /// Attempt.
     pub attempt: u32,
-    /// Round within the frame.
+    /// Round within the frame; with [`AHEAD`] set, the first stage of the next frame asked ahead
+    /// (the rest of the bits tell one such request from another), which a swarm answers as it
+    /// would round 0.
     pub round: u32,
     /// Which swarm ([`JointId::index`](crate::model::joint::JointId::index)).
     pub joint: u8,

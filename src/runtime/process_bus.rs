@@ -30,6 +30,8 @@ pub struct ProcessBus {
     deadline: Duration,
     /// Polling for a reply before sleeping (`launch.spin_us`).
     poller: Poller,
+    /// `launch.ask_ahead`.
+    ask_ahead: bool,
     /// Per controller: its deadline, and whether it is down (being restarted) or disabled.
     controller_deadline: Vec<Duration>,
     down: Vec<bool>,
@@ -81,6 +83,7 @@ impl ProcessBus {
             wake,
             deadline: Duration::from_millis(cfg.launch.deadline_ms),
             poller: Poller::new(Duration::from_micros(cfg.launch.spin_us)),
+            ask_ahead: cfg.launch.ask_ahead,
             controller_deadline: cfg.controllers.iter().map(|c| Duration::from_millis(c.deadline_ms)).collect(),
             down: vec![false; n],
             disabled: vec![false; n],
@@ -263,6 +266,10 @@ impl ProcessBus {
 }
 
 impl Bus for ProcessBus {
+    fn asks_ahead(&self) -> bool {
+        self.ask_ahead
+    }
+
     fn send(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
         if !self.available(to) {
             return Err(BusError::Unavailable(to));

@@ -142,3 +142,41 @@ fn the_search_ends_once_the_committed_posture_has_settled() {
     );
     assert_eq!(summary(&plain)["swarm"]["stall_iterations"], 0);
 }
+
+/// Across processes the next frame's first stage is asked while the stability agent judges
+/// (`launch.ask_ahead`): the walk is the same bytes as asked in turn, in one process and in many,
+/// also when vetoes throw what was asked ahead away — and a vetoed candidate is never committed.
+#[test]
+fn asking_ahead_changes_nothing_also_when_the_stability_agent_vetoes() {
+    let _g = crate::runtime::serial();
+    let base = tempfile::tempdir().unwrap();
+    let dir = |n: &str| base.path().join(n);
+    let quiet = ["--quiet", "--no-plots", "--set", "gait.steps=3"];
+    run_walk("config/walk.toml", &dir("one"), &[&quiet[..], &["--in-process"]].concat());
+    run_walk("config/walk.toml", &dir("ahead"), &[&quiet[..], &["--trace", "debug"]].concat());
+    run_walk("config/walk.toml", &dir("in-turn"), &[&quiet[..], &["--set", "launch.ask_ahead=false"]].concat());
+    let csv = |n: &str| std::fs::read(dir(n).join("trajectory.csv")).unwrap();
+    assert_eq!(csv("ahead"), csv("one"));
+    assert_eq!(csv("in-turn"), csv("one"));
+    let trace = |n: &str| std::fs::read_to_string(dir(n).join("trace/coordinator.jsonl")).unwrap();
+    let frames = summary(&dir("one"))["frames"].as_u64().unwrap() as usize;
+    // Every frame but the first and the last was asked ahead, and nothing was thrown away.
+    assert_eq!(trace("ahead").matches("the next frame's first stage asked ahead").count(), frames - 2);
+    assert_eq!(trace("ahead").matches("thrown away").count(), 0);
+
+    // A stability agent that vetoes every fifth posture it would accept.
+    let veto = format!("launch.stability=[{:?},\"--every\",\"5\"]", crate::runtime::bin("iziman-fault-veto"));
+    let vetoed = [&quiet[..], &["--set", &veto]].concat();
+    run_walk("config/walk.toml", &dir("v-ahead"), &[&vetoed[..], &["--trace", "debug"]].concat());
+    run_walk("config/walk.toml", &dir("v-in-turn"), &[&vetoed[..], &["--set", "launch.ask_ahead=false"]].concat());
+    assert_eq!(csv("v-ahead"), csv("v-in-turn"));
+    let vetoes = summary(&dir("v-ahead"))["vetoes"].as_u64().unwrap();
+    assert!(vetoes > 10, "{vetoes} vetoes");
+    assert_eq!(summary(&dir("v-in-turn"))["vetoes"].as_u64(), Some(vetoes));
+    let thrown = trace("v-ahead").matches("thrown away").count() as u64;
+    assert!(thrown > 0 && thrown <= vetoes, "{thrown} thrown away for {vetoes} vetoes");
+    for n in ["ahead", "v-ahead"] {
+        let o = iziman(&["check", dir(n).to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    }
+}

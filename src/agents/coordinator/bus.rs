@@ -47,6 +47,11 @@ pub trait Bus {
     fn post(&mut self, to: Addr, msg: &Msg) -> Result<(), BusError> {
         self.send(to, msg)
     }
+    /// Whether the coordinator asks the next frame's first stage while the stability agent judges
+    /// (`launch.ask_ahead`): worth it where they run at the same time, in other processes.
+    fn asks_ahead(&self) -> bool {
+        false
+    }
     /// Waits for the next message from `from` that `accept` takes. Anything else `from` sends
     /// meanwhile is outside the protocol: the bus drops it and traces it, and never returns it.
     fn recv(&mut self, from: Addr, accept: &dyn Fn(&Msg) -> bool) -> Result<Msg, BusError>;

@@ -3,6 +3,7 @@
 
 use tracing::{debug, info, info_span, warn};
 
+use crate::agents::coordinator::ahead::{Next, transferred};
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
 use crate::agents::coordinator::journal::Committed;
 use crate::agents::coordinator::search::check_agreement;
@@ -32,6 +33,9 @@ impl Coordinator {
                 Ok(None) => attempt += 1,
                 // A restarted agent missed this attempt's task: search it again.
                 Err(WalkError::Bus(BusError::Restarted(a))) => {
+                    // What was asked ahead may have been lost with the agent; its replies, if
+                    // any come, answer no request of the frame searched again.
+                    self.ahead = None;
                     info!(agent = a.name(), frame = task.frame, attempt, "agent restarted; searching the frame again");
                 }
                 Err(e) => return Err(e),
@@ -63,7 +67,6 @@ impl Coordinator {
         let commands = if self.controllers.is_empty() { Vec::new() } else { self.gather(bus, task, attempt, &swarm)? };
         let decisions = self.decisions(task, &swarm, &commands);
         for (k, (c, choices)) in postures(&swarm, &decisions).iter().enumerate() {
-            let verdict = self.ask_verdict(bus, task, (attempt, k as u32), c)?;
             // The search's own evaluation of its candidate when it has one (the same pure
             // function of the same task and bits), else computed.
             let same = c.iter().flatten().zip(swarm.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits());
@@ -71,6 +74,9 @@ impl Coordinator {
                 Some(e) if same => e,
                 _ => evaluate(&self.model, task, c),
             };
+            // A candidate that may be committed lets the next frame begin while it is judged.
+            let ahead = eval.violation.is_none().then_some((&eval, &rms));
+            let verdict = self.ask_verdict(bus, task, (attempt, k as u32), c, ahead)?;
             let reason = if verdict.accepted() {
                 check_agreement(&eval, &verdict)?;
                 // The coordinator's own evaluation has the last word: an acceptance of a posture
@@ -199,9 +205,9 @@ impl Coordinator {
     /// At a change of support the swing swarms of the leg that just landed hand their particle
     /// dynamics (RMS velocities of their last search) to the same joints of the other leg.
     fn transfer_dynamics(&mut self, from: Side) {
+        self.scales = transferred(self.scales, &self.rms, from);
         for joint in [Joint::Hip, Joint::Knee] {
             let (src, dst) = (JointId::new(from, joint), JointId::new(from.other(), joint));
-            self.scales[dst.index()] = self.rms[src.index()];
             debug!(
                 from = src.name(),
                 to = dst.name(),
@@ -265,33 +271,27 @@ impl Coordinator {
         self.start(pose0);
         let first = plan.frames[0];
         self.stance(bus, pose0, &first.feet, first.root.other())?;
-        let support_of = |pf: &PlanFrame| if pf.phase == Phase::Single { Support::One(pf.root) } else { Support::Both };
         let mut support = support_of(&first);
         for (n, pf) in plan.frames.iter().enumerate().skip(1) {
             let now = support_of(pf);
-            if now != support {
-                if let (Support::Both, Support::One(s)) = (now, support) {
-                    info!(step = pf.step, support = pf.root.name(), "change of support");
-                    if pf.step > 1 {
-                        self.transfer_dynamics(s.other());
-                    }
+            if let Some(from) = transfer_at(support, pf) {
+                info!(step = pf.step, support = pf.root.name(), "change of support");
+                if pf.step > 1 {
+                    self.transfer_dynamics(from);
                 }
-                support = now;
             }
+            support = now;
             let task = Task {
-                frame: n as u32,
-                step: pf.step,
-                phase: pf.phase,
-                goal: pf.goal,
-                root: pf.root,
-                root_ankle: pf.ankles[pf.root.index()],
-                other_ankle: pf.ankles[pf.root.other().index()],
-                target: pf.swing.unwrap_or(Vec3::new(pf.com[0], pf.com[1], 0.0)),
                 memory: self.memory,
                 velocity_scale: self.scales,
                 com_history: self.com_history(),
                 memory_prev: self.memory_prev(),
+                ..planned_task(n, pf)
             };
+            self.next = plan.frames.get(n + 1).map(|after| Next {
+                task: planned_task(n + 1, after),
+                transfer: transfer_at(now, after).filter(|_| after.step > 1),
+            });
             let e = self.frame(bus, &task, now)?;
             if pf.touchdown {
                 info!(
@@ -301,6 +301,7 @@ impl Coordinator {
                 );
             }
         }
+        self.next = None;
         let frames = std::mem::take(&mut self.frames);
         Ok(Walk { steps: steps_of(&frames, g.steps), frames, stats: self.stats.clone() })
     }
@@ -365,6 +366,39 @@ impl Coordinator {
         info!(step, length = landed.x - feet[support.index()].x, swing_frames, shift_frames, "footfall");
         feet[swing.index()] = landed;
         Ok(())
+    }
+}
+
+/// Who supports the walker in a planned frame.
+fn support_of(pf: &PlanFrame) -> Support {
+    if pf.phase == Phase::Single { Support::One(pf.root) } else { Support::Both }
+}
+
+/// The leg whose swing swarms hand their dynamics to the other leg's as planned frame `pf`
+/// follows a frame with support `before`: at a landing (one foot, then both).
+fn transfer_at(before: Support, pf: &PlanFrame) -> Option<Side> {
+    match (before, support_of(pf)) {
+        (Support::One(s), Support::Both) => Some(s.other()),
+        _ => None,
+    }
+}
+
+/// Planned frame `pf` (number `n`) as a task, before the committed state (memory, dynamics, COM
+/// history) fills it in.
+fn planned_task(n: usize, pf: &PlanFrame) -> Task {
+    Task {
+        frame: n as u32,
+        step: pf.step,
+        phase: pf.phase,
+        goal: pf.goal,
+        root: pf.root,
+        root_ankle: pf.ankles[pf.root.index()],
+        other_ankle: pf.ankles[pf.root.other().index()],
+        target: pf.swing.unwrap_or(Vec3::new(pf.com[0], pf.com[1], 0.0)),
+        memory: Pose::default(),
+        velocity_scale: [[0.0; 2]; 6],
+        com_history: [Vec3::zeros(); 2],
+        memory_prev: Pose::default(),
     }
 }
 

@@ -11,6 +11,7 @@
 //! The coordinator talks to the agents only through a [`Bus`], so the same code drives agents
 //! in this process or in others.
 
+mod ahead;
 mod bus;
 mod controllers;
 mod cycle;

@@ -3,23 +3,29 @@
 
 use tracing::{debug, info, warn};
 
+use zerocopy::IntoBytes;
+
 use crate::agents::Addr;
+use crate::agents::coordinator::ahead::{Ahead, task_after};
 use crate::agents::coordinator::bus::{Bus, BusError, WalkError};
 use crate::agents::coordinator::state::Coordinator;
 use crate::model::coords::{Coords, coords};
 use crate::model::joint::{JointId, Pose};
 use crate::model::objective::{Evaluation, Model, Task, evaluate, search_fitness};
 use crate::model::walk::FrameStats;
-use crate::protocol::{Msg, Proposal, SearchReply, SearchRequest, Verdict, decode_reason, digest};
+use crate::protocol::{AHEAD, Msg, Proposal, SearchReply, SearchRequest, Verdict, decode_reason, digest};
 
 impl Coordinator {
-    /// Asks the stability agent to judge candidate `c` of this attempt.
+    /// Asks the stability agent to judge candidate `c` of this attempt; with `ahead` (the
+    /// candidate's own evaluation and dynamics, when it would commit), the next frame's first
+    /// stage is asked while the agent judges.
     pub(super) fn ask_verdict(
         &mut self,
         bus: &mut dyn Bus,
         task: &Task,
         (attempt, candidate): (u32, u32),
         c: &Coords,
+        ahead: Option<(&Evaluation, &[[f64; 2]; 6])>,
     ) -> Result<Verdict, WalkError> {
         let frame = task.frame;
         let digest = digest(&self.task_message(task, attempt), c);
@@ -27,6 +33,9 @@ impl Coordinator {
         let nonce = self.nonce;
         let p = Proposal { frame, attempt, candidate, reserved: 0, coords: *c, nonce, digest };
         bus.send(Addr::Stability, &Msg::Proposal(p))?;
+        if let Some((eval, rms)) = ahead {
+            self.ask_ahead(bus, eval, rms)?;
+        }
         // A verdict answers this proposal only: a late one, a repeated one or one for another
         // candidate or task is dropped (and traced by the bus).
         let accept = move |m: &Msg| {
@@ -53,7 +62,10 @@ impl Coordinator {
         c: &Coords,
     ) -> Result<Evaluation, WalkError> {
         let verdict = loop {
-            let r = self.send_task(bus, task, attempt).and_then(|_| self.ask_verdict(bus, task, (attempt, 0), c));
+            let r = self
+                .discard_ahead(bus)
+                .and_then(|_| self.send_task(bus, task, attempt, &[]))
+                .and_then(|_| self.ask_verdict(bus, task, (attempt, 0), c, None));
             match r {
                 Err(WalkError::Bus(BusError::Restarted(_))) => continue,
                 other => break other?,
@@ -85,7 +97,8 @@ impl Coordinator {
         rms: &mut [[f64; 2]; 6],
     ) -> Result<(Coords, Option<Evaluation>), WalkError> {
         let _span = tracing::debug_span!("search", frame = task.frame, attempt).entered();
-        self.send_task(bus, task, attempt)?;
+        let mut ahead = self.take_ahead(bus, task, attempt)?;
+        self.send_task(bus, task, attempt, ahead.as_ref().map_or(&[], |a| a.joints()))?;
         let mut context = coords(&self.model.walker, &self.memory);
         let stages = task.stages();
         let mut by_round = Vec::with_capacity(self.params.rounds);
@@ -100,16 +113,29 @@ impl Coordinator {
             let _r = tracing::debug_span!("round", round).entered();
             fs.rounds += 1;
             for stage in &stages {
+                // The first stage may have been asked ahead, in this context.
+                let asked = match ahead.take() {
+                    Some(a) => match a.round_for(stage, &context) {
+                        Some(r) => Some(r),
+                        None => {
+                            self.redo_ahead(bus, task, attempt, a)?;
+                            None
+                        }
+                    },
+                    None => None,
+                };
                 // Every swarm of the stage gets the same context, so they may search at once (on
                 // other cores, or other threads); then their bests move up together.
-                for &j in stage {
-                    let (frame, joint) = (task.frame, j.index() as u8);
-                    let req = SearchRequest { frame, attempt, round, joint, reserved: [0; 3], context };
-                    bus.send(Addr::Swarm(j), &Msg::Search(req))?;
+                if asked.is_none() {
+                    for &j in stage {
+                        let (frame, joint) = (task.frame, j.index() as u8);
+                        let req = SearchRequest { frame, attempt, round, joint, reserved: [0; 3], context };
+                        bus.send(Addr::Swarm(j), &Msg::Search(req))?;
+                    }
                 }
                 let mut next = context;
                 for &j in stage {
-                    let reply = self.search_reply(bus, task, (attempt, round), j)?;
+                    let reply = self.search_reply(bus, task, (attempt, asked.unwrap_or(round)), j)?;
                     if !(reply.best.iter().all(|v| v.is_finite()) && reply.fitness.is_finite()) {
                         // A broken best is not acted on: the joint keeps its context value, and
                         // the stability agent judges the posture as usual.
@@ -199,5 +225,100 @@ pub(super) fn check_agreement(e: &Evaluation, v: &Verdict) -> Result<(), WalkErr
                 [e.com.x, e.com.y, e.com.z]
             ),
         })
+    }
+}
+
+/// Asking ahead (`ahead.rs`): the coordinator's side.
+impl Coordinator {
+    /// Asks the next frame's first stage ahead, as if `eval` (with the dynamics `rms`) were
+    /// committed, when the bus runs agents at the same time, the plan has a next frame and nothing
+    /// asked ahead is still awaited.
+    pub(super) fn ask_ahead(
+        &mut self,
+        bus: &mut dyn Bus,
+        eval: &Evaluation,
+        rms: &[[f64; 2]; 6],
+    ) -> Result<(), WalkError> {
+        let Some(next) = self.next else { return Ok(()) };
+        if !bus.asks_ahead() || self.ahead.is_some() {
+            return Ok(());
+        }
+        let task = task_after(&next, eval, rms, self.scales, self.frames.last().map(|f| &f.eval));
+        let context = coords(&self.model.walker, &eval.pose);
+        let joints = next.task.stages().into_iter().next().unwrap_or_default();
+        self.ahead_seq = self.ahead_seq.wrapping_add(1);
+        let round = AHEAD | (self.ahead_seq & !AHEAD);
+        let msg = Msg::Task(task);
+        for &j in &joints {
+            bus.post(Addr::Swarm(j), &msg)?;
+        }
+        for &j in &joints {
+            let req = SearchRequest {
+                frame: task.frame,
+                attempt: 0,
+                round,
+                joint: j.index() as u8,
+                reserved: [0; 3],
+                context,
+            };
+            bus.send(Addr::Swarm(j), &Msg::Search(req))?;
+        }
+        debug!(frame = task.frame, joints = joints.len(), "the next frame's first stage asked ahead");
+        self.ahead = Some(Ahead::new(task, context, joints, round));
+        Ok(())
+    }
+
+    /// What was asked ahead for `task` at `attempt`, if anything was and its task message is the
+    /// one this frame posts; anything else asked ahead is read and thrown away first.
+    pub(super) fn take_ahead(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+    ) -> Result<Option<Ahead>, WalkError> {
+        let Some(a) = self.ahead.take() else { return Ok(None) };
+        if a.task().as_bytes() == self.task_message(task, attempt).as_bytes() {
+            return Ok(Some(a));
+        }
+        self.drop_ahead(bus, a)?;
+        Ok(None)
+    }
+
+    /// Throws away whatever was asked ahead.
+    pub(super) fn discard_ahead(&mut self, bus: &mut dyn Bus) -> Result<(), WalkError> {
+        match self.ahead.take() {
+            Some(a) => self.drop_ahead(bus, a),
+            None => Ok(()),
+        }
+    }
+
+    /// Throws away a stage asked ahead under this frame's task but not in the context its first
+    /// stage has, and tells its swarms the task again, so that they search as if never asked.
+    pub(super) fn redo_ahead(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+        a: Ahead,
+    ) -> Result<(), WalkError> {
+        let joints = a.joints().to_vec();
+        self.drop_ahead(bus, a)?;
+        let msg = Msg::Task(self.task_message(task, attempt));
+        for j in joints {
+            bus.post(Addr::Swarm(j), &msg)?;
+        }
+        Ok(())
+    }
+
+    /// Reads the replies to what was asked ahead and throws them away.
+    pub(super) fn drop_ahead(&mut self, bus: &mut dyn Bus, a: Ahead) -> Result<(), WalkError> {
+        debug!(frame = a.task().frame, "what was asked ahead is not this frame's: thrown away");
+        for &j in a.joints() {
+            let (frame, round, joint) = (a.task().frame, a.round(), j.index() as u8);
+            let accept =
+                move |m: &Msg| matches!(m, Msg::Reply(r) if r.frame == frame && r.round == round && r.joint == joint);
+            bus.recv(Addr::Swarm(j), &accept)?;
+        }
+        Ok(())
     }
 }

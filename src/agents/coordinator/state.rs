@@ -2,8 +2,10 @@
 //! handed between the legs, the controllers it asks, and the messages that carry its state.
 
 use crate::agents::Addr;
+use crate::agents::coordinator::ahead::{Ahead, Next};
 use crate::agents::coordinator::bus::{Bus, WalkError};
 use crate::config::{Arbitration, ControllerSpec, SwarmParams};
+use crate::model::joint::JointId;
 use crate::model::joint::{Pose, Vec3};
 use crate::model::objective::{Model, Task};
 use crate::model::walk::{FrameRecord, WalkStats};
@@ -27,6 +29,12 @@ pub struct Coordinator {
     pub(super) warned: std::collections::BTreeSet<(usize, &'static str)>,
     /// The last proposal's nonce.
     pub(super) nonce: u64,
+    /// The frame after the one being searched, when the plan knows it (`ahead`).
+    pub(super) next: Option<Next>,
+    /// The next frame's first stage, asked while the stability agent judged.
+    pub(super) ahead: Option<Ahead>,
+    /// Tells the requests asked ahead apart.
+    pub(super) ahead_seq: u32,
 }
 
 impl Coordinator {
@@ -45,6 +53,9 @@ impl Coordinator {
             arbitration: Arbitration { tolerance: 0.0, swarm_rank: 1 },
             warned: Default::default(),
             nonce: 0,
+            next: None,
+            ahead: None,
+            ahead_seq: 0,
         }
     }
 
@@ -94,11 +105,20 @@ impl Coordinator {
     /// joint this frame derives by closure is not asked, so it is not told: the task it gets next
     /// carries the committed pose, its memory particle (a swarm's search depends only on the task
     /// it begins and the requests that follow, so the walk is the one of a swarm told every frame).
-    pub(super) fn send_task(&mut self, bus: &mut dyn Bus, task: &Task, attempt: u32) -> Result<(), WalkError> {
+    /// The swarms in `told` have it already (asked ahead).
+    pub(super) fn send_task(
+        &mut self,
+        bus: &mut dyn Bus,
+        task: &Task,
+        attempt: u32,
+        told: &[JointId],
+    ) -> Result<(), WalkError> {
         let t = self.task_message(task, attempt);
         let msg = Msg::Task(t);
         for j in task.active_joints() {
-            bus.post(Addr::Swarm(j), &msg)?;
+            if !told.contains(&j) {
+                bus.post(Addr::Swarm(j), &msg)?;
+            }
         }
         bus.post(Addr::Stability, &msg)?;
         Ok(())
