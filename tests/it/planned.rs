@@ -180,3 +180,34 @@ fn asking_ahead_changes_nothing_also_when_the_stability_agent_vetoes() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
     }
 }
+
+/// A swarm killed in the middle of a planned walk — while the next frame's first stage may be
+/// asked ahead of it — is restarted, and the walk is the same bytes as in one process.
+#[test]
+fn a_swarm_killed_while_asked_ahead_is_restarted_and_the_walk_is_the_same() {
+    use crate::runtime::{finish, launch, serial, slot_pid, wait_for_agents};
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(crate::root().join("config/walk.toml")).unwrap();
+    let cfg = dir.path().join("long.toml");
+    std::fs::write(&cfg, text.replace("particles = 20", "particles = 100").replace("steps = 10", "steps = 40"))
+        .unwrap();
+    let (one, many) = (dir.path().join("one"), dir.path().join("many"));
+    run_walk(cfg.to_str().unwrap(), &one, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    let child = launch(&cfg, &many, &[]);
+    let agents = wait_for_agents(child.id());
+    // Once a hundred frames are committed (of about 1,800), whatever the machine's speed.
+    let trace = many.join("trace/coordinator.jsonl");
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while std::fs::read_to_string(&trace).map_or(0, |t| t.matches("\"message\":\"commit\"").count()) < 100 {
+        assert!(std::time::Instant::now() < until, "no hundred frames committed");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on a pid just read: the left ankle's swarm, asked ahead whenever the left
+    // leg roots the chain.
+    unsafe { libc::kill(slot_pid(&agents, 2) as i32, libc::SIGKILL) };
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(summary(&many)["restarts"], 1, "the kill came after the walk");
+    assert_eq!(std::fs::read(many.join("trajectory.csv")).unwrap(), std::fs::read(one.join("trajectory.csv")).unwrap());
+}
