@@ -10,11 +10,15 @@
 //! processes of one machine.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::Path;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
 
 use tracing::{Event, Subscriber};
 use tracing_serde::AsSerde;
 use tracing_serde::fields::AsMap;
+use tracing_subscriber::fmt::MakeWriter;
 use tracing_subscriber::fmt::format::{FmtSpan, FormatEvent, FormatFields, JsonFields, Writer};
 use tracing_subscriber::fmt::time::{FormatTime, SystemTime};
 use tracing_subscriber::fmt::{FmtContext, FormattedFields};
@@ -25,11 +29,109 @@ use tracing_subscriber::{EnvFilter, Layer};
 /// The file-trace filter when none is given: every event `inspect` reads.
 pub const DEFAULT_TRACE_FILTER: &str = "info";
 
-/// Keeps the root span entered for the life of the process.
+/// Keeps the root span entered for the life of the process; dropped, it writes out what the
+/// file trace still holds.
 #[derive(Debug)]
 pub struct TraceGuard {
-    _entered: tracing::span::EnteredSpan,
+    entered: Option<tracing::span::EnteredSpan>,
 }
+
+impl Drop for TraceGuard {
+    fn drop(&mut self) {
+        // The root span's close is the process's last line.
+        drop(self.entered.take());
+        flush();
+    }
+}
+
+/// Lines the file trace holds before it writes them, at most: about a hundred.
+const BATCH_BYTES: usize = 48 * 1024;
+
+/// How long the file trace holds a line while the process is busy, at most. A process writes out
+/// what it holds before it sleeps ([`flush`]), at exit, and with every warning or error line, so
+/// only a process killed while busy loses lines, at most this long's worth.
+const BATCH_AGE: Duration = Duration::from_millis(2);
+
+/// The file trace's lines, gathered and written a batch at a time: one `write` for many lines
+/// instead of one for each (on ext4 each append costs about 10 µs here, three lines a frame:
+/// BENCHMARKS.md, "The trace written in batches").
+struct Batched(Mutex<Pending>);
+
+struct Pending {
+    file: std::fs::File,
+    buf: Vec<u8>,
+    /// When the oldest line held was written.
+    since: Option<Instant>,
+}
+
+impl Pending {
+    fn write_out(&mut self) {
+        if !self.buf.is_empty() {
+            // A trace that cannot be written is not worth stopping a walk for.
+            let _ = self.file.write_all(&self.buf);
+            self.buf.clear();
+        }
+        self.since = None;
+    }
+}
+
+/// This process's file trace, once installed.
+static FILE_TRACE: OnceLock<Arc<Batched>> = OnceLock::new();
+
+impl Batched {
+    fn write_out(&self) {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).write_out();
+    }
+}
+
+/// Writes out every line the file trace holds: before the process sleeps, and at exit.
+pub fn flush() {
+    if let Some(b) = FILE_TRACE.get() {
+        b.write_out();
+    }
+}
+
+/// One line of the file trace, handed over when dropped (tracing-subscriber writes each line
+/// with one `write_all` on a writer of its own).
+struct Line<'a> {
+    batch: &'a Batched,
+    line: Vec<u8>,
+    urgent: bool,
+}
+
+impl std::io::Write for Line<'_> {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.line.extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Drop for Line<'_> {
+    fn drop(&mut self) {
+        let mut p = self.batch.0.lock().unwrap_or_else(|e| e.into_inner());
+        p.buf.extend_from_slice(&self.line);
+        let since = *p.since.get_or_insert_with(Instant::now);
+        if self.urgent || p.buf.len() >= BATCH_BYTES || since.elapsed() >= BATCH_AGE {
+            p.write_out();
+        }
+    }
+}
+
+impl<'a> MakeWriter<'a> for ArcBatched {
+    type Writer = Line<'a>;
+    fn make_writer(&'a self) -> Line<'a> {
+        Line { batch: &self.0, line: Vec::new(), urgent: false }
+    }
+    fn make_writer_for(&'a self, meta: &tracing::Metadata<'_>) -> Line<'a> {
+        Line { batch: &self.0, line: Vec::with_capacity(512), urgent: *meta.level() <= tracing::Level::WARN }
+    }
+}
+
+/// The installed [`Batched`], shared with [`flush`].
+struct ArcBatched(Arc<Batched>);
 
 /// Installs the subscriber of one process. `trace_dir` is `DIR/trace`; `filter` overrides
 /// `RUST_LOG` for stderr; `trace_filter` sets the file level.
@@ -56,18 +158,21 @@ pub fn init(
     let file = trace_dir.and_then(|dir| {
         std::fs::create_dir_all(dir).ok()?;
         let f = std::fs::OpenOptions::new().create(true).append(true).open(dir.join(format!("{role}.jsonl"))).ok()?;
+        let batch = Arc::new(Batched(Mutex::new(Pending { file: f, buf: Vec::new(), since: None })));
+        // The first subscriber of a process is its only one (`try_init` below).
+        let batch = FILE_TRACE.get_or_init(|| batch).clone();
         Some(
             tracing_subscriber::fmt::layer()
                 .json()
                 .with_span_events(FmtSpan::CLOSE)
                 .event_format(JsonLines)
-                .with_writer(std::sync::Mutex::new(f))
+                .with_writer(ArcBatched(batch))
                 .with_filter(EnvFilter::new(trace_filter.unwrap_or(DEFAULT_TRACE_FILTER))),
         )
     });
     let _ = tracing_subscriber::registry().with(stderr).with(file).try_init();
     let root = tracing::info_span!("agent", run, role, pid = std::process::id());
-    TraceGuard { _entered: root.entered() }
+    TraceGuard { entered: Some(root.entered()) }
 }
 
 /// The file trace's lines: tracing-subscriber's JSON format with the current span and the span
@@ -205,6 +310,35 @@ mod tests {
         fn flush(&mut self) -> std::io::Result<()> {
             Ok(())
         }
+    }
+
+    #[test]
+    fn the_file_trace_writes_lines_in_batches_in_order_and_at_once_when_urgent_old_or_flushed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.jsonl");
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(&path).unwrap();
+        let b = Batched(Mutex::new(Pending { file, buf: Vec::new(), since: None }));
+        let line = |text: &str, urgent: bool| {
+            let mut l = Line { batch: &b, line: Vec::new(), urgent };
+            writeln!(l, "{text}").unwrap();
+        };
+        let written = || std::fs::read_to_string(&path).unwrap();
+        line("a", false);
+        line("b", false);
+        assert_eq!(written(), "", "held while busy");
+        line("warn", true);
+        assert_eq!(written(), "a\nb\nwarn\n", "a warning writes what is held, in order");
+        line("c", false);
+        std::thread::sleep(BATCH_AGE + Duration::from_millis(1));
+        line("d", false);
+        assert_eq!(written(), "a\nb\nwarn\nc\nd\n", "a line held longer than the age is written with the next");
+        line("e", false);
+        assert!(!written().ends_with("e\n"));
+        b.write_out();
+        assert!(written().ends_with("d\ne\n"), "a flush writes the rest");
+        let big = "x".repeat(BATCH_BYTES);
+        line(&big, false);
+        assert!(written().ends_with(&format!("{big}\n")), "a full batch is written at once");
     }
 
     #[test]

@@ -782,6 +782,8 @@ impl Wakeup {
     /// control or a busy host) is a spurious wake-up, not an error: it returns `true`, and the
     /// caller drains its inbox and waits again.
     pub fn wait(&self, timeout: Duration) -> Result<bool, TransportError> {
+        // What the file trace holds is written before the process sleeps.
+        crate::runtime::trace::flush();
         let n = match self.listener.timed_wait(|_| {}, timeout) {
             Ok(n) => n,
             Err(ListenerWaitError::InterruptSignal) => return Ok(true),
