@@ -142,7 +142,7 @@ pub struct LaunchConfig {
     pub spin_us: u64,
     /// Across processes, whether the coordinator asks the next frame's first stage of swarms while
     /// the stability agent judges the frame before (their work overlaps; a veto throws the early
-    /// answers away), instead of after its verdict (docs/ALGORITHM.md, "Asking ahead"). Nothing is
+    /// answers away), instead of after its verdict (docs/ALGORITHM.md item 11, "Asking ahead"). Nothing is
     /// committed before its verdict either way, and the walk is the same bytes.
     pub ask_ahead: bool,
     /// Where the searches run. `"one-core"`: every agent process on the core the launcher starts

@@ -97,7 +97,7 @@ impl TryFrom<&FrameTask> for Task {
 
 /// The bit of [`SearchRequest::round`] that marks a request asked ahead: the next frame's first
 /// stage, sent while the stability agent judges the candidate of the frame before it, under the
-/// task that frame's commit would give (docs/ALGORITHM.md, "Asking ahead"). Its reply is used
+/// task that frame's commit would give (docs/ALGORITHM.md item 11, "Asking ahead"). Its reply is used
 /// only once that candidate is committed and the task is the one the coordinator then has;
 /// otherwise it is read and thrown away.
 pub const AHEAD: u32 = 1 << 31;

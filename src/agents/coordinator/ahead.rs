@@ -3,7 +3,8 @@
 //! verdict still comes before anything is committed; its answers are used only once the candidate
 //! is committed and the coordinator's own next task is that one, bit for bit, and are otherwise
 //! read and thrown away. A swarm's search depends only on the task it began and the requests that
-//! followed, so the walk is the one asked in turn (docs/ALGORITHM.md, "Asking ahead"). The coordinator's side of it is in `search.rs`.
+//! followed, so the walk is the one asked in turn (docs/ALGORITHM.md item 11, "Asking ahead").
+//! The coordinator's side of it is in `search.rs`.
 
 use zerocopy::IntoBytes;
 
@@ -27,8 +28,9 @@ pub(super) struct Ahead {
     task: FrameTask,
     /// The context its swarms search in: the candidate's coordinates.
     context: Coords,
-    /// The swarms asked, and the round number of their requests.
+    /// The swarms asked.
     joints: Vec<JointId>,
+    /// The round number of their requests: [`crate::protocol::AHEAD`] and a sequence number.
     round: u32,
 }
 
