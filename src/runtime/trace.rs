@@ -53,8 +53,9 @@ const BATCH_BYTES: usize = 48 * 1024;
 const BATCH_AGE: Duration = Duration::from_millis(2);
 
 /// The file trace's lines, gathered and written a batch at a time: one `write` for many lines
-/// instead of one for each (on ext4 each append costs about 10 µs here, three lines a frame:
-/// BENCHMARKS.md, "The trace written in batches").
+/// instead of one for each, three lines a frame (with its run directory on ext4 the default walk
+/// took 1.1 times as long as on tmpfs in one process, 1.16 in eight: BENCHMARKS.md, "Asking
+/// ahead and the trace written in batches").
 struct Batched(Mutex<Pending>);
 
 struct Pending {

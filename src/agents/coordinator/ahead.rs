@@ -50,10 +50,9 @@ impl Ahead {
         self.round
     }
 
-    /// The round its replies carry, if it is the stage `joints` asked in `context`.
-    pub fn round_for(&self, joints: &[JointId], context: &Coords) -> Option<u32> {
-        let same = self.joints == joints && self.context.as_bytes() == context.as_bytes();
-        same.then_some(self.round)
+    /// Whether it is the stage `joints` asked in `context`.
+    pub fn is_stage(&self, joints: &[JointId], context: &Coords) -> bool {
+        self.joints == joints && self.context.as_bytes() == context.as_bytes()
     }
 
     /// The swarms asked.

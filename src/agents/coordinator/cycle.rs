@@ -274,11 +274,11 @@ impl Coordinator {
         let mut support = support_of(&first);
         for (n, pf) in plan.frames.iter().enumerate().skip(1) {
             let now = support_of(pf);
-            if let Some(from) = transfer_at(support, pf) {
+            if landing(support, pf).is_some() {
                 info!(step = pf.step, support = pf.root.name(), "change of support");
-                if pf.step > 1 {
-                    self.transfer_dynamics(from);
-                }
+            }
+            if let Some(from) = transfer_at(support, pf) {
+                self.transfer_dynamics(from);
             }
             support = now;
             let task = Task {
@@ -288,10 +288,10 @@ impl Coordinator {
                 memory_prev: self.memory_prev(),
                 ..planned_task(n, pf)
             };
-            self.next = plan.frames.get(n + 1).map(|after| Next {
-                task: planned_task(n + 1, after),
-                transfer: transfer_at(now, after).filter(|_| after.step > 1),
-            });
+            self.next = plan
+                .frames
+                .get(n + 1)
+                .map(|after| Next { task: planned_task(n + 1, after), transfer: transfer_at(now, after) });
             let e = self.frame(bus, &task, now)?;
             if pf.touchdown {
                 info!(
@@ -374,13 +374,19 @@ fn support_of(pf: &PlanFrame) -> Support {
     if pf.phase == Phase::Single { Support::One(pf.root) } else { Support::Both }
 }
 
-/// The leg whose swing swarms hand their dynamics to the other leg's as planned frame `pf`
-/// follows a frame with support `before`: at a landing (one foot, then both).
-fn transfer_at(before: Support, pf: &PlanFrame) -> Option<Side> {
+/// The leg that lands as planned frame `pf` follows a frame with support `before` (one foot,
+/// then both).
+fn landing(before: Support, pf: &PlanFrame) -> Option<Side> {
     match (before, support_of(pf)) {
         (Support::One(s), Support::Both) => Some(s.other()),
         _ => None,
     }
+}
+
+/// The leg whose swing swarms hand their dynamics to the other leg's as planned frame `pf`
+/// follows a frame with support `before`: the leg that lands, from the second step on.
+fn transfer_at(before: Support, pf: &PlanFrame) -> Option<Side> {
+    landing(before, pf).filter(|_| pf.step > 1)
 }
 
 /// Planned frame `pf` (number `n`) as a task, before the committed state (memory, dynamics, COM

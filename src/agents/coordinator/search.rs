@@ -113,17 +113,13 @@ impl Coordinator {
             let _r = tracing::debug_span!("round", round).entered();
             fs.rounds += 1;
             for stage in &stages {
-                // The first stage may have been asked ahead, in this context.
-                let asked = match ahead.take() {
-                    Some(a) => match a.round_for(stage, &context) {
-                        Some(r) => Some(r),
-                        None => {
-                            self.redo_ahead(bus, task, attempt, a)?;
-                            None
-                        }
-                    },
-                    None => None,
-                };
+                // The first stage may have been asked ahead: under this very task message, so in
+                // this context (the coordinates of the task's memory) and of these swarms (the
+                // task's first stage).
+                let asked = ahead.take().map(|a| {
+                    debug_assert!(a.is_stage(stage, &context));
+                    a.round()
+                });
                 // Every swarm of the stage gets the same context, so they may search at once (on
                 // other cores, or other threads); then their bests move up together.
                 if asked.is_none() {
@@ -290,24 +286,6 @@ impl Coordinator {
             Some(a) => self.drop_ahead(bus, a),
             None => Ok(()),
         }
-    }
-
-    /// Throws away a stage asked ahead under this frame's task but not in the context its first
-    /// stage has, and tells its swarms the task again, so that they search as if never asked.
-    pub(super) fn redo_ahead(
-        &mut self,
-        bus: &mut dyn Bus,
-        task: &Task,
-        attempt: u32,
-        a: Ahead,
-    ) -> Result<(), WalkError> {
-        let joints = a.joints().to_vec();
-        self.drop_ahead(bus, a)?;
-        let msg = Msg::Task(self.task_message(task, attempt));
-        for j in joints {
-            bus.post(Addr::Swarm(j), &msg)?;
-        }
-        Ok(())
     }
 
     /// Reads the replies to what was asked ahead and throws them away.
