@@ -145,7 +145,8 @@ fn the_search_ends_once_the_committed_posture_has_settled() {
 
 /// Across processes the next frame's first stage is asked while the stability agent judges
 /// (`launch.ask_ahead`): the walk is the same bytes as asked in turn, in one process and in many,
-/// also when vetoes throw what was asked ahead away — and a vetoed candidate is never committed.
+/// also when vetoes throw what was asked ahead away (the vetoed walk the same bytes as the one
+/// asked in turn, and valid).
 #[test]
 fn asking_ahead_changes_nothing_also_when_the_stability_agent_vetoes() {
     let _g = crate::runtime::serial();

@@ -6,9 +6,6 @@
 //! followed, so the walk is the one asked in turn (docs/ALGORITHM.md item 11, "Asking ahead").
 //! The coordinator's side of it is in `search.rs`.
 
-use zerocopy::IntoBytes;
-
-use crate::model::coords::Coords;
 use crate::model::joint::{Joint, JointId, Side};
 use crate::model::objective::{Evaluation, Task};
 use crate::protocol::FrameTask;
@@ -24,10 +21,9 @@ pub(super) struct Next {
 /// A first stage asked ahead, awaiting its frame.
 #[derive(Debug, Clone)]
 pub(super) struct Ahead {
-    /// The task message it was asked under (attempt 0 of the next frame).
+    /// The task message it was asked under (attempt 0 of the next frame); the stage's context
+    /// (the coordinates of its memory) and its swarms (its first stage) follow from it.
     task: FrameTask,
-    /// The context its swarms search in: the candidate's coordinates.
-    context: Coords,
     /// The swarms asked.
     joints: Vec<JointId>,
     /// The round number of their requests: [`crate::protocol::AHEAD`] and a sequence number.
@@ -35,9 +31,9 @@ pub(super) struct Ahead {
 }
 
 impl Ahead {
-    /// A stage asked ahead: under `task`, in `context`, of `joints`, with requests of `round`.
-    pub fn new(task: FrameTask, context: Coords, joints: Vec<JointId>, round: u32) -> Self {
-        Self { task, context, joints, round }
+    /// A stage asked ahead: under `task`, of `joints`, with requests of `round`.
+    pub fn new(task: FrameTask, joints: Vec<JointId>, round: u32) -> Self {
+        Self { task, joints, round }
     }
 
     /// The task message it was asked under.
@@ -48,11 +44,6 @@ impl Ahead {
     /// The round number its requests carry.
     pub fn round(&self) -> u32 {
         self.round
-    }
-
-    /// Whether it is the stage `joints` asked in `context`.
-    pub fn is_stage(&self, joints: &[JointId], context: &Coords) -> bool {
-        self.joints == joints && self.context.as_bytes() == context.as_bytes()
     }
 
     /// The swarms asked.

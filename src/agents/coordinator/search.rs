@@ -116,10 +116,7 @@ impl Coordinator {
                 // The first stage may have been asked ahead: under this very task message, so in
                 // this context (the coordinates of the task's memory) and of these swarms (the
                 // task's first stage).
-                let asked = ahead.take().map(|a| {
-                    debug_assert!(a.is_stage(stage, &context));
-                    a.round()
-                });
+                let asked = ahead.take().map(|a| a.round());
                 // Every swarm of the stage gets the same context, so they may search at once (on
                 // other cores, or other threads); then their bests move up together.
                 if asked.is_none() {
@@ -260,7 +257,7 @@ impl Coordinator {
             bus.send(Addr::Swarm(j), &Msg::Search(req))?;
         }
         debug!(frame = task.frame, joints = joints.len(), "the next frame's first stage asked ahead");
-        self.ahead = Some(Ahead::new(task, context, joints, round));
+        self.ahead = Some(Ahead::new(task, joints, round));
         Ok(())
     }
 
