@@ -158,7 +158,12 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     let walker = walker(&file.walker)?;
     stability(&file.stability)?;
     let gait = gait(&file.gait, &file.walker.limits, &walker, &file.stability)?;
-    let swarm = swarm(&file.swarm, gait.max_joint_speed.to_degrees(), gait.dt, &file.stability)?;
+    // The joint speed limit in degrees as the file (or its default) gives it, not converted to
+    // radians and back: `effective` prints the default search speed from that value, and the
+    // printed file must give the same search (500 °/s comes back 6e-14 °/s larger).
+    let speed_deg =
+        file.gait.max_joint_speed_deg_s.unwrap_or(GaitDefaults::of(&walker, &file.stability).max_joint_speed_deg_s);
+    let swarm = swarm(&file.swarm, speed_deg, gait.dt, &file.stability)?;
     launch(&file.launch)?;
     planned(&walker, &gait, &file.stability)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
