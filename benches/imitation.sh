@@ -3,7 +3,7 @@
 # 1, with the joint limits every weight can walk at (SET, below), each run checked, compared with
 # the built-in normative reference and replayed in MuJoCo at 1×. Prints one markdown row a weight:
 # r and range of motion of the left leg's hip, knee and ankle, speed, the minimum ZMP margin, the
-# replay's verdict, its torque energy (to the fall when it falls, and per simulated second) and the frames whose planned
+# replay's verdict (with its loaded feet's slip when upright), its torque energy (to the fall when it falls, and per simulated second) and the frames whose planned
 # motion needs a centre of pressure outside its support.
 #
 #   WEIGHTS="0 0.25 0.5 0.75 1" bash benches/imitation.sh
@@ -36,7 +36,7 @@ s = json.load(open(sim))
 m = json.load(open(summary))
 left = c["likeness"]["legs"][0]["joints"]
 cell = lambda j: f'{j["r"]:.2f} / {j["rom_deg"]:.1f}° (ref {j["reference_rom_deg"]:.1f}°)'
-replay = "upright" if s["upright"] else f'falls at {s["fall_time_s"]:.2f} s of {s["planned_s"]:.2f} s'
+replay = f'upright, slip {100 * s["max_slip_foot_lengths"]:.1f} % fl' if s["upright"] else f'falls at {s["fall_time_s"]:.2f} s of {s["planned_s"]:.2f} s'
 print(f'| {w} | {cell(left[0])} | {cell(left[1])} | {cell(left[2])} | {c["likeness"]["gait"]["speed_m_s"]:.3f} '
       f'| {m["min_zmp_margin_m"]:.4f} | {check} | {replay} | {s["torque_energy"]:.3g} ({s["torque_energy"] / s["simulated_s"]:.3g}) '
       f'| {s["needed_cop_outside_frames"]} |')

@@ -237,7 +237,7 @@ impl Plan {
             let land = Vec3::new(feet[front].x + ahead, start.y, walker.ankle_height);
             let strike = if closing || !roll.on() { 0.0 } else { roll.strike };
             let a1 = rolled_ankle(walker, land, strike);
-            let curve = Curve { strike, ..curve };
+            let curve = curve.landing(strike);
             for k in 1..=timing.single {
                 let s = k as f64 / timing.single as f64;
                 let top = gait.clearance * arch(s) / max_arch(timing.single);
@@ -494,7 +494,7 @@ impl Roll {
         // A foot lifted flat (the first step, from standing) pitches half as steeply: its toe has
         // not pushed off.
         let toe = if rolls { self.toe_off } else { 0.5 * self.toe_off };
-        Curve { toe, strike: self.strike, lift, steepest, end: lift + t.single as f64 }
+        Curve::new(toe, self.strike, lift, steepest, lift + t.single as f64)
     }
 
     /// The swing ankle at `s` of the swing for the sole pitch `pitch`, from the trailing foot's
@@ -569,9 +569,12 @@ pub fn smooth_max0(x: f64, e: f64) -> f64 {
     }
 }
 
-/// The trailing sole's pitch over time, in frames from the moment its heel may rise: minimum jerk
-/// from flat to the steepest toe-down pitch (`toe`) early in the swing, then to the heel-strike
-/// pitch at touchdown; lift-off is at frame `lift`.
+/// The trailing sole's pitch over time, in frames from the moment its heel may rise: from flat to
+/// the steepest toe-down pitch (`toe`) early in the swing, then to the heel-strike pitch at
+/// touchdown, at rest at all three (lift-off is at frame `lift`). Each part is a quintic at rest at
+/// its ends; at the steepest pitch the two share the curvature `bend` (rad per frame²) that makes
+/// the largest pitch acceleration of either as small as it can be, where two minimum-jerk parts
+/// would both stop accelerating there and so accelerate harder in between.
 #[derive(Debug, Clone, Copy)]
 struct Curve {
     toe: f64,
@@ -579,14 +582,77 @@ struct Curve {
     lift: f64,
     steepest: f64,
     end: f64,
+    bend: f64,
+}
+
+/// `½ s³ (1 − s)²`: zero with zero slope at both ends, zero curvature at 0 and curvature 1 at 1.
+fn bend_in(s: f64) -> f64 {
+    0.5 * s * s * s * (1.0 - s) * (1.0 - s)
+}
+
+/// `½ s² (1 − s)³`: zero with zero slope at both ends, curvature 1 at 0 and zero at 1.
+fn bend_out(s: f64) -> f64 {
+    0.5 * s * s * (1.0 - s).powi(3)
 }
 
 impl Curve {
+    fn new(toe: f64, strike: f64, lift: f64, steepest: f64, end: f64) -> Self {
+        let mut c = Self { toe, strike, lift, steepest, end, bend: 0.0 };
+        c.bend = c.least_bend();
+        c
+    }
+
+    /// The same curve landing at `strike`.
+    fn landing(&self, strike: f64) -> Self {
+        Self::new(self.toe, strike, self.lift, self.steepest, self.end)
+    }
+
+    /// The largest pitch acceleration of both parts with the curvature `bend` at the steepest
+    /// pitch, rad per frame² (sampled at 1/128 of each part).
+    fn peak(&self, bend: f64) -> f64 {
+        let (t1, t2) = (self.steepest, self.end - self.steepest);
+        // Curvatures of the quintic step and of the two bends, over s.
+        let step = |s: f64| 60.0 * s - 180.0 * s * s + 120.0 * s * s * s;
+        let bin = |s: f64| 3.0 * s - 12.0 * s * s + 10.0 * s * s * s;
+        let bout = |s: f64| 1.0 - 9.0 * s + 18.0 * s * s - 10.0 * s * s * s;
+        (0..=128)
+            .map(|i| {
+                let s = i as f64 / 128.0;
+                let a = (self.toe * step(s) / (t1 * t1) + bend * bin(s)).abs();
+                let b = ((self.strike - self.toe) * step(s) / (t2 * t2) + bend * bout(s)).abs();
+                a.max(b)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The curvature at the steepest pitch that makes [`Curve::peak`] least: the peak is the
+    /// largest of absolute values of affine functions of it, so convex, and a ternary search
+    /// finds it.
+    fn least_bend(&self) -> f64 {
+        let (t1, t2) = (self.steepest, self.end - self.steepest);
+        if t1 <= 0.0 || t2 <= 0.0 {
+            return 0.0;
+        }
+        let (mut lo, mut hi) = (0.0, 12.0 * (self.toe.abs() / (t1 * t1) + (self.strike - self.toe).abs() / (t2 * t2)));
+        for _ in 0..100 {
+            let (a, b) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+            if self.peak(a) <= self.peak(b) {
+                hi = b;
+            } else {
+                lo = a;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
     fn at(&self, frame: f64) -> f64 {
         if frame <= self.steepest {
-            self.toe * smooth(frame / self.steepest)
+            let s = (frame / self.steepest).clamp(0.0, 1.0);
+            self.toe * smooth(s) + self.bend * self.steepest * self.steepest * bend_in(s)
         } else {
-            self.toe + (self.strike - self.toe) * smooth((frame - self.steepest) / (self.end - self.steepest))
+            let t = self.end - self.steepest;
+            let s = ((frame - self.steepest) / t).clamp(0.0, 1.0);
+            self.toe + (self.strike - self.toe) * smooth(s) + self.bend * t * t * bend_out(s)
         }
     }
 }
@@ -948,6 +1014,67 @@ mod smooth_max_tests {
             let slope = (smooth_max0(x + h, e) - smooth_max0(x - h, e)) / (2.0 * h);
             prop_assert!((slope - smooth((x + e) / (2.0 * e))).abs() < 1e-5, "{} at {}", slope, x);
         }
+    }
+
+    proptest! {
+        /// The trailing sole's pitch curve rests flat at its start, at its steepest pitch and at
+        /// the strike, never goes below its steepest pitch, keeps its curvature across the
+        /// steepest pitch (no jump in the pitch acceleration), and accelerates no harder than two
+        /// minimum-jerk parts would.
+        #[test]
+        fn the_pitch_curve_rests_at_its_knots_bends_smoothly_and_accelerates_least(
+            toe in -1.3f64..-0.05,
+            strike in 0.0f64..0.5,
+            steepest in 2.0f64..30.0,
+            rest in 4.0f64..50.0,
+        ) {
+            let c = Curve::new(toe, strike, 0.0, steepest, steepest + rest);
+            let h = 1e-4;
+            let slope = |t: f64| (c.at(t + h) - c.at(t - h)) / (2.0 * h);
+            let curvature = |t: f64| (c.at(t + h) - 2.0 * c.at(t) + c.at(t - h)) / (h * h);
+            prop_assert!(c.at(0.0) == 0.0 && c.at(-1.0) == 0.0);
+            prop_assert!((c.at(steepest) - toe).abs() < 1e-12);
+            prop_assert!((c.at(steepest + rest) - strike).abs() < 1e-12);
+            for t in [h, steepest, steepest + rest - h] {
+                prop_assert!(slope(t).abs() < 1e-3 * (1.0 + toe.abs()), "slope {} at {}", slope(t), t);
+            }
+            for i in 0..=200 {
+                let t = (steepest + rest) * i as f64 / 200.0;
+                prop_assert!(c.at(t) >= toe - 1e-12, "{} below the steepest {} at {}", c.at(t), toe, t);
+            }
+            // Either side of the steepest pitch the same curvature: the bend.
+            let (before, after) = (curvature(steepest - 2.0 * h), curvature(steepest + 2.0 * h));
+            prop_assert!((before - c.bend).abs() < 1e-2 * (1.0 + c.bend) && (after - c.bend).abs() < 1e-2 * (1.0 + c.bend),
+                "{} {} against {}", before, after, c.bend);
+            prop_assert!(c.bend >= 0.0);
+            prop_assert!(c.peak(c.bend) <= c.peak(0.0) + 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_shipped_push_off_accelerates_the_sole_less_than_two_minimum_jerk_parts() {
+        // The human-like walk's timing: the heel rises at a fifth of an 8-frame double support,
+        // the sole is steepest at 19 % of a 23-frame swing.
+        let (toe, strike) = (-0.7 * 71f64.to_radians(), 20f64.to_radians());
+        let steepest = 0.8 * 8.0 + 0.19 * 23.0;
+        let c = Curve::new(toe, strike, 6.4, steepest, 6.4 + 23.0);
+        assert!(c.bend > 0.0);
+        // The peak, at the start of the pitch-down, is a little lower; the swing's braking
+        // toward the strike (the part that pulls the stance foot's centre of pressure back,
+        // docs/HUMAN.md) a fifth lower.
+        assert!(c.peak(c.bend) < 0.95 * c.peak(0.0), "{} against {}", c.peak(c.bend), c.peak(0.0));
+        let plain = Curve { bend: 0.0, ..c };
+        let braking = |c: &Curve| {
+            let h = 1e-3;
+            (1..400)
+                .map(|i| steepest + (c.end - steepest) * i as f64 / 400.0)
+                .map(|t| (c.at(t + h) - 2.0 * c.at(t) + c.at(t - h)) / (h * h))
+                .fold(0.0, f64::min)
+        };
+        assert!(braking(&c) > 0.85 * braking(&plain), "{} against {}", braking(&c), braking(&plain));
+        // The same curve landing flat (the last step) ends flat, at rest.
+        let flat = c.landing(0.0);
+        assert!(flat.at(flat.end).abs() < 1e-15 && (flat.at(flat.end - 1e-3) - flat.at(flat.end)).abs() < 1e-9);
     }
 
     #[test]

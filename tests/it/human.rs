@@ -67,8 +67,8 @@ fn the_imitation_gait_rolls_over_heel_and_toe_and_follows_the_normative_curves()
 
     // Against the built-in normative data, what issue 12 asks: hip and knee r at least 0.8, the
     // ankle's at least 0.6, every range of motion within 25 % of the reference (measured: hip
-    // 0.93, knee 0.95, ankle 0.73; docs/HUMAN.md), the knee flexing past 50° in swing, at human
-    // walking speed.
+    // 0.97, knee 0.91, ankle 0.63, the ranges +19 %, −1 % and −14 %; docs/HUMAN.md), the knee
+    // flexing past 50° in swing (73°), at human walking speed (0.805 m/s).
     let o = iziman(&["compare", one.to_str().unwrap(), "--reference", "builtin", "--json"]);
     assert!(o.status.success());
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

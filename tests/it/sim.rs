@@ -123,12 +123,14 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its
     // (docs/HUMAN.md); it fell at 4.65 s before.
     assert_eq!(code, 0, "{r}");
     assert_eq!(r["upright"], true, "{r}");
-    assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.1 * 1.75, "{r}");
-    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 10.3 % of a foot length),
-    // because the planned motion still needs its centre of pressure outside its support in some
-    // frames (133 of 397 with its steep push-off, 89 with the built-in one; the toe-off and the
-    // late swing, docs/HUMAN.md). Regression guards, not the contract: no worse than measured
+    // Its COM within 5.4 cm rms of the plan (16 cm with the shorter steps and the minimum-jerk
+    // pitch curve it had before 2026-12-23, docs/HUMAN.md).
+    assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * 1.75, "{r}");
+    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 1.6 % of a foot length; 10.3 %
+    // before), because the planned motion still needs its centre of pressure outside its support
+    // in some frames (57 of 473, in the double supports where the trailing heel rises; 133 of
+    // 397 before, docs/HUMAN.md). Regression guards, not the contract: no worse than measured
     // (the friction-0.3 replay above shows the invariant's verdict failing).
-    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.15, "{r}");
-    assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 140, "{r}");
+    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.03, "{r}");
+    assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 65, "{r}");
 }
