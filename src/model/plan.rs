@@ -1053,9 +1053,10 @@ mod smooth_max_tests {
 
     #[test]
     fn the_shipped_push_off_accelerates_the_sole_less_than_two_minimum_jerk_parts() {
-        // The human-like walk's timing: the heel rises at a fifth of an 8-frame double support,
-        // the sole is steepest at 19 % of a 23-frame swing.
-        let (toe, strike) = (-0.7 * 71f64.to_radians(), 20f64.to_radians());
+        // `human-imitation.toml`'s push-off, about: 0.72 of the normative −71° steepest pitch, a
+        // 16° heel strike, the heel rising at a fifth of an 8-frame double support, the sole
+        // steepest at 19 % of a 23-frame swing.
+        let (toe, strike) = (-0.72 * 71f64.to_radians(), 16f64.to_radians());
         let steepest = 0.8 * 8.0 + 0.19 * 23.0;
         let c = Curve::new(toe, strike, 6.4, steepest, 6.4 + 23.0);
         assert!(c.bend > 0.0);
