@@ -423,10 +423,13 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
                     &field,
                     format!("[{:.1}, {:.1}]", lo.to_degrees(), hi.to_degrees()),
                     format!(
-                        "must hold every posture of the planned walk: frame {frame} needs {} {} = {:.2}°",
+                        "must hold every posture of the planned walk: frame {frame} needs {} {} = {:.2}° \
+                         (the gait asks {:.3} m steps at {:.3} m/s: widen the limit, or take shorter or slower steps)",
                         id.name(),
                         if dof == 0 { "pitch" } else { "roll" },
-                        value.to_degrees()
+                        value.to_degrees(),
+                        gait.step_length,
+                        gait.step_length / (gait.single_support + gait.double_support),
                     ),
                 ))
             }

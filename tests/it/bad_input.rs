@@ -267,3 +267,16 @@ fn limits_the_planned_walk_cannot_keep_are_refused_before_it_starts() {
         &["walker.limits.ankle_roll", "[-5.0, 5.0]", "planned walk", "frame 73", "ankle roll"],
     );
 }
+
+#[test]
+fn a_gait_too_fast_for_the_joint_limits_names_the_limit_and_the_gait_that_needs_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = iziman(&["run", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=100"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for m in ["walker.limits.hip_pitch", "planned walk", "m steps at 100.000 m/s", "slower steps"] {
+        assert!(err.contains(m), "error {err:?} does not mention {m:?}");
+    }
+    assert!(!out.exists(), "an output directory was created for a bad override");
+}
