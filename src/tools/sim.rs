@@ -166,7 +166,7 @@ pub fn render(dir: &Path, r: &Value) -> String {
         Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
     };
     format!(
-        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded; touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
+        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded{}; touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
         dir.display(),
         r["speed"],
         r["friction"],
@@ -179,11 +179,24 @@ pub fn render(dir: &Path, r: &Value) -> String {
         f("final_pelvis_error_h"),
         f("max_slip_m"),
         f("max_slip_foot_lengths"),
+        slip_at(r),
         f("max_touchdown_error_m"),
         f("max_touchdown_error_foot_lengths"),
         f("zmp_rms_error_m"),
         demand(r),
     )
+}
+
+/// Where the largest slip was: which sole corner, when, and the share of the body's weight its
+/// foot carried (`max_slip_at` of the report; empty when nothing slipped).
+fn slip_at(r: &Value) -> String {
+    let at = &r["max_slip_at"];
+    match (at["leg"].as_str(), at["corner"].as_str(), at["t_s"].as_f64(), at["load_share"].as_f64()) {
+        (Some(leg), Some(corner), Some(t), Some(load)) => {
+            format!(" (the {leg} {corner} corner at {t:.3} s, its foot carrying {:.0} % of the weight)", 100.0 * load)
+        }
+        _ => String::new(),
+    }
 }
 
 /// The plan's own feasibility line: where the planned motion needs its centre of pressure
@@ -353,5 +366,16 @@ mod tests {
             line(&sliding)
         );
         assert!(line(&fell).starts_with("d: FELL at 4.200 s of 7.900 s"));
+        // Where the worst slip was, when the replay says.
+        let at = json!({"upright": true, "max_slip_foot_lengths": 0.02, "max_slip_m": 0.0053,
+            "max_slip_at": {"t_s": 3.398, "leg": "right", "corner": "heel inner", "load_share": 0.802}});
+        assert!(
+            render(Path::new("d"), &at).contains(
+                "slip 0.0053 m (0.0200 foot lengths) while loaded (the right heel inner corner at 3.398 s, its foot carrying 80 % of the weight); touchdown"
+            ),
+            "{}",
+            render(Path::new("d"), &at)
+        );
+        assert!(!render(Path::new("d"), &held).contains("corner"));
     }
 }

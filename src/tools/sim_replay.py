@@ -21,6 +21,24 @@ import numpy as np
 G = 9.81
 # A sole carries weight when its floor contacts push at least this share of the body's weight.
 LOADED = 0.05
+# A sole corner touches the floor when it is within this much of it (m, at 1.75 m; scaled with the
+# body): the soft contacts let a loaded corner sink a fraction of a millimetre.
+TOUCH = 1e-4
+# The sole's bottom corners in the foot's frame (x forward, y left), in `sole_corners`'s order.
+CORNERS = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+
+
+def sole_corners(model, data, geom):
+    """The four bottom corners of a box sole in the world, in the order of `CORNERS`."""
+    ctr, rot, size = data.geom_xpos[geom], data.geom_xmat[geom].reshape(3, 3), model.geom_size[geom]
+    return [ctr + rot @ np.array([sx * size[0], sy * size[1], -size[2]]) for sx, sy in CORNERS]
+
+
+def corner_name(leg, corner):
+    """A sole corner by its place on the foot: toe or heel, outer (away from the other foot) or
+    inner."""
+    sx, sy = CORNERS[corner]
+    return ("toe" if sx > 0 else "heel") + (" outer" if (sy > 0) == (leg == 0) else " inner")
 
 
 def hermite(q, dt):
@@ -255,8 +273,10 @@ def main():
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     fallen_at = None
     com_err, zmp_err, energy = [], [], 0.0
-    slip_start = [[None, None], [None, None]]
-    max_slip = 0.0
+    slip_start = [[None] * 4, [None] * 4]
+    touched = [[False, False], [False, False]]
+    max_slip, slip_at = 0.0, None
+    touch = TOUCH * h / 1.75
     touchdown_err = 0.0
     next_frame = 0
     force = np.zeros(6)
@@ -273,6 +293,36 @@ def main():
         tau = tau_ff + kp * (ref[7:] - data.qpos[7:])
         energy += float(tau @ tau) * step
 
+        # Stance-foot slip, at every timestep: how far a sole's contact travels while its foot
+        # carries weight (at least LOADED of the body's), from where it first touched the floor
+        # in this support. The contact is the sole's four bottom corners (where the floor pushes
+        # on a box), each while it touches the floor (within `touch` of it): a corner in the air,
+        # still landing or already lifting, is not slipping, and a foot that turns on the floor
+        # (about a vertical axis, or on one edge) moves its corners although its mid-edge points
+        # may stay.
+        loads = [0.0, 0.0]
+        for c in range(data.ncon):
+            con = data.contact[c]
+            for leg_i in range(2):
+                if soles[leg_i] in (con.geom1, con.geom2):
+                    mujoco.mj_contactForce(model, data, c, force)
+                    loads[leg_i] += force[0]
+        for leg_i in range(2):
+            if not support[k][leg_i]:
+                slip_start[leg_i] = [None] * 4
+                continue
+            if loads[leg_i] < LOADED * mass * G:
+                continue
+            for corner, p in enumerate(sole_corners(model, data, soles[leg_i])):
+                if p[2] > touch:
+                    continue
+                if slip_start[leg_i][corner] is None:
+                    slip_start[leg_i][corner] = p[:2].copy()
+                d = float(np.linalg.norm(p[:2] - slip_start[leg_i][corner]))
+                if d > max_slip:
+                    max_slip = d
+                    slip_at = {"t_s": round(t, 4), "leg": ["left", "right"][leg_i],
+                               "corner": corner_name(leg_i, corner), "load_share": loads[leg_i] / (mass * G)}
         # Observations at each planned frame.
         if k >= next_frame and t <= (n - 1) * dt + 1e-12:
             next_frame = k + 1
@@ -288,30 +338,19 @@ def main():
                 cop += force[0] * con.pos[:2]
             if fz > 1e-9 * mass * G:
                 zmp_err.append(float(np.linalg.norm(cop / fz - np.array(plan["zmp"][k]))))
-            # Stance-foot slip: how far a sole's contact travels while it carries weight (at least
-            # LOADED of the body's), from where it first carried it in this support. The contact is
-            # the heel and the toe the plan puts on the ground (both for a flat sole, one for a
-            # sole rolling on its heel or toe). Where it first carried it against the plan's sole
-            # is the touchdown error, a tracking error.
-            loads = [0.0, 0.0]
-            for c in range(data.ncon):
-                con = data.contact[c]
-                for leg_i in range(2):
-                    if soles[leg_i] in (con.geom1, con.geom2):
-                        mujoco.mj_contactForce(model, data, c, force)
-                        loads[leg_i] += force[0]
+            # Where each planned grounded end (mid-edge site) first carried weight against the
+            # plan's sole: the touchdown error, a tracking error.
             for leg_i in range(2):
                 for end in range(2):
                     planned = np.array(plan["soles"][k][2 * leg_i + end])
                     on_ground = support[k][leg_i] and abs(planned[2]) <= 1e-6
                     if on_ground and loads[leg_i] >= LOADED * mass * G:
-                        here = data.site_xpos[sites[leg_i][end]]
-                        if slip_start[leg_i][end] is None:
-                            slip_start[leg_i][end] = here[:2].copy()
+                        if not touched[leg_i][end]:
+                            touched[leg_i][end] = True
+                            here = data.site_xpos[sites[leg_i][end]]
                             touchdown_err = max(touchdown_err, float(np.linalg.norm(here[:2] - planned[:2])))
-                        max_slip = max(max_slip, float(np.linalg.norm(here[:2] - slip_start[leg_i][end])))
                     elif not on_ground:
-                        slip_start[leg_i][end] = None
+                        touched[leg_i][end] = False
 
         # Upright: trunk within 30° of upright (the plan's), pelvis above 60 % of its planned height.
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, data.xmat[pelvis][8]))))
@@ -333,6 +372,7 @@ def main():
         "final_pelvis_error_h": float(final / h),
         "max_slip_m": max_slip,
         "max_slip_foot_lengths": max_slip / fl,
+        "max_slip_at": slip_at,
         "max_touchdown_error_m": touchdown_err,
         "max_touchdown_error_foot_lengths": touchdown_err / fl,
         "zmp_rms_error_m": float(np.sqrt(np.mean(np.square(zmp_err)))) if zmp_err else None,

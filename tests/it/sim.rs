@@ -91,8 +91,9 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         assert!(r["model_error_m"].as_f64().unwrap() < 1e-9, "{config}: {r}");
         assert_eq!(code, 0, "{config}: {r}");
         assert_eq!(r["upright"], true, "{config}: {r}");
-        // GAIT.md invariant 12: loaded feet slip less than 1 % of the foot length (measured
-        // 0.56–0.70 % over seeds 1–20, the pelvis 0.5–0.8 % of h off: docs/PHYSICS.md).
+        // GAIT.md invariant 12: loaded feet slip less than 1 % of the foot length (measured at the
+        // sole's corners, 0.64–0.78 % over seeds 1–20, the pelvis 0.5–0.8 % of h off:
+        // docs/PHYSICS.md).
         assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.01, "{config}: {r}");
         assert_eq!(r["holds_invariant_12"], true, "{config}: {r}");
         assert!(r["max_touchdown_error_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
@@ -109,6 +110,12 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
     let (_, r) = sim(&base.path().join("walk"), &["--friction", "0.3"]);
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() > 0.01, "{r}");
     assert_eq!((r["upright"].clone(), r["holds_invariant_12"].clone()), (json!(true), json!(false)), "{r}");
+    // The report says where: a sole corner of a loaded foot, on the floor.
+    let at = &r["max_slip_at"];
+    assert!(["left", "right"].contains(&at["leg"].as_str().unwrap()), "{r}");
+    assert!(["toe outer", "toe inner", "heel outer", "heel inner"].contains(&at["corner"].as_str().unwrap()), "{r}");
+    assert!(at["load_share"].as_f64().unwrap() >= 0.05, "{r}");
+    assert!((0.0..=r["simulated_s"].as_f64().unwrap()).contains(&at["t_s"].as_f64().unwrap()), "{r}");
 }
 
 #[test]
@@ -126,8 +133,8 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its
     // Its COM within 5.4 cm rms of the plan (16 cm with the shorter steps and the minimum-jerk
     // pitch curve it had before 2026-12-23, docs/HUMAN.md).
     assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * 1.75, "{r}");
-    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 1.6 % of a foot length; 10.3 %
-    // before), because the planned motion still needs its centre of pressure outside its support
+    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 2.0 % of a foot length at the
+    // sole's corners, 1.6 % at its heel and toe points; 10.3 % before), because the planned motion still needs its centre of pressure outside its support
     // in some frames (57 of 473, in the double supports where the trailing heel rises; 133 of
     // 397 before, docs/HUMAN.md). Regression guards, not the contract: no worse than measured
     // (the friction-0.3 replay above shows the invariant's verdict failing).
