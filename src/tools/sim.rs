@@ -183,7 +183,7 @@ pub fn render(dir: &Path, r: &Value) -> String {
         f("max_touchdown_error_m"),
         f("max_touchdown_error_foot_lengths"),
         f("zmp_rms_error_m"),
-        demand(r),
+        demand(r) + &free_moment(r),
     )
 }
 
@@ -220,6 +220,20 @@ fn demand(r: &Value) -> String {
             worst.map(|w| format!("{w:.4}")).unwrap_or_else(|| "-".into()),
             at("needed_cop_worst_s"),
         ),
+    }
+}
+
+/// The plan's largest free moment: the moment about the vertical its motion needs from the
+/// ground, which only the soles' friction gives (`needed_free_moment_*`; empty in a report
+/// without it).
+fn free_moment(r: &Value) -> String {
+    match (r["needed_free_moment_max_nm"].as_f64(), r["needed_free_moment_max_bw_h"].as_f64()) {
+        (Some(m), Some(rel)) => format!(
+            "  the planned motion needs a moment about the vertical (from the soles' friction alone) of up to {m:.1} N m ({:.2} % of weight × height) at {}\n",
+            100.0 * rel,
+            r["needed_free_moment_worst_s"].as_f64().map(|t| format!("{t:.3} s")).unwrap_or_else(|| "-".into()),
+        ),
+        _ => String::new(),
     }
 }
 
@@ -377,5 +391,12 @@ mod tests {
             render(Path::new("d"), &at)
         );
         assert!(!render(Path::new("d"), &held).contains("corner"));
+        // The free moment the plan needs, when the replay says.
+        let turn = json!({"needed_free_moment_max_nm": 63.14, "needed_free_moment_max_bw_h": 0.00525, "needed_free_moment_worst_s": 2.16});
+        assert_eq!(
+            free_moment(&turn),
+            "  the planned motion needs a moment about the vertical (from the soles' friction alone) of up to 63.1 N m (0.53 % of weight × height) at 2.160 s\n"
+        );
+        assert_eq!(free_moment(&held), "");
     }
 }

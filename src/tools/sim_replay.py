@@ -180,12 +180,26 @@ def needed_cop(inv, ref):
     return (float(x), float(y))
 
 
+def free_moment(inv, ref, cop):
+    """The moment about the vertical through the needed centre of pressure `cop` that the ground
+    must give the planned motion (the "free moment": only the soles' friction can give it; a
+    walker without hip yaw joints or arms cannot answer it otherwise), N m."""
+    f = inv.qfrc_inverse
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, ref[3:7])
+    force, moment = f[0:3], rot.reshape(3, 3) @ f[3:6]
+    rx, ry = cop[0] - ref[0], cop[1] - ref[1]
+    return float(moment[2] - (rx * force[1] - ry * force[0]))
+
+
 def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
     """The plan's own dynamic feasibility, before any simulation: at every timestep of the replay,
     the centre of pressure the planned motion needs (from its inverse dynamics) against the support
     the plan gives that frame. Open-loop playback cannot keep a motion whose needed centre of
-    pressure leaves its support: the soles would have to pull or push beyond their edges."""
+    pressure leaves its support: the soles would have to pull or push beyond their edges. Also the
+    largest free moment (`free_moment`) the motion needs, and when."""
     n = len(q)
+    turn, turn_t = 0.0, None
     steps = int(round((n - 1) * dt / step))
     frames_out, pulls, worst, worst_t, first_t = set(), set(), -math.inf, None, None
     polygons = [support_polygon(plan["soles"][k], plan["support"][k], breadth) for k in range(n)]
@@ -198,6 +212,9 @@ def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
             pulls.add(k)
             first_t = t if first_t is None else first_t
             continue
+        tz = abs(free_moment(inv, ref, cop))
+        if tz > turn:
+            turn, turn_t = tz, t
         d = outside(polygons[k], cop)
         if d > worst:
             worst, worst_t = d, t
@@ -210,6 +227,9 @@ def demand(inv_model, inv, q, tangents, dt, plan, breadth, step):
         "needed_cop_max_outside_m": worst if worst > -math.inf else None,
         "needed_cop_worst_s": worst_t,
         "needed_cop_first_outside_s": first_t,
+        "needed_free_moment_max_nm": turn,
+        "needed_free_moment_max_bw_h": turn / (plan["mass"] * G * plan["height"]),
+        "needed_free_moment_worst_s": turn_t,
     }
 
 

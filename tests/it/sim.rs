@@ -104,6 +104,11 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         assert_eq!(r["needed_cop_outside_frames"].as_u64(), Some(0), "{config}: {r}");
         assert!(r["needed_cop_max_outside_m"].as_f64().unwrap() < 0.0, "{config}: {r}");
         assert_eq!(r["needed_cop_first_outside_s"], serde_json::Value::Null, "{config}: {r}");
+        // The moment about the vertical the motion needs from the soles' friction, which their
+        // flat soles hold (measured 3.8 % and 3.9 % of weight × height at seed 1).
+        let turn = r["needed_free_moment_max_bw_h"].as_f64().unwrap();
+        assert!(turn > 0.0 && turn < 0.05, "{config}: {r}");
+        assert!((0.0..=r["planned_s"].as_f64().unwrap()).contains(&r["needed_free_moment_worst_s"].as_f64().unwrap()));
     }
     // The slip measure can fail: on a slippery floor (friction 0.3) the same walk stays upright
     // but its loaded feet slide (measured 6.8 % of a foot length).
@@ -140,4 +145,7 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its
     // (the friction-0.3 replay above shows the invariant's verdict failing).
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.03, "{r}");
     assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 65, "{r}");
+    // What turns the walker in its double supports: a larger moment about the vertical than the
+    // flat-footed walks need (measured 5.8 % of weight × height, at 2.139 s, in a heel rise).
+    assert!(r["needed_free_moment_max_bw_h"].as_f64().unwrap() > 0.05, "{r}");
 }
