@@ -150,9 +150,19 @@ fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
         for (k, a) in angles.iter_mut().enumerate() {
             *a = f(40 + k)?;
         }
+        let frame: i64 = c[0].parse().map_err(|_| bad(format!("frame {:?} is not an integer", c[0])))?;
+        let t = f(1)?;
+        // The tools that replay, draw or export a walk take its rows as its frames, one after the
+        // other (`iziman check` reads them as written and reports a gap as a broken invariant).
+        if finite && frame != i as i64 {
+            return Err(bad(format!("frame {frame}, expected {i}: the rows are the frames 0, 1, 2, … in order")));
+        }
+        if let Some(prev) = rows.last().filter(|_| finite).map(|r: &Row| r.t).filter(|&p| t <= p) {
+            return Err(bad(format!("t {t} s is not after the row before's {prev} s")));
+        }
         rows.push(Row {
-            frame: c[0].parse().map_err(|_| bad(format!("frame {:?} is not an integer", c[0])))?,
-            t: f(1)?,
+            frame,
+            t,
             phase: c[2].to_string(),
             support: c[3].to_string(),
             p,

@@ -174,6 +174,46 @@ fn the_run_directory_as_a_whole_is_checked() {
             assert!(err.contains("line 6") && err.contains("l_hip_pitch") && err.contains("finite"), "{err}");
         }
     }
+    // A row left out, or one written twice: to `check` a frame out of sequence (invariant 6);
+    // every other reader takes the rows as the walk's frames one after the other, and refuses the
+    // file, naming the line (a replay would run the walk faster there, an export send a jump).
+    for (what, edit, line, expected) in [
+        (
+            "missing_row",
+            (|mut l: Vec<String>| {
+                l.remove(6);
+                l
+            }) as fn(Vec<String>) -> Vec<String>,
+            "line 7:",
+            "frame 6, expected 5",
+        ),
+        (
+            "repeated_row",
+            |mut l: Vec<String>| {
+                let r = l[6].clone();
+                l.insert(6, r);
+                l
+            },
+            "line 8:",
+            "frame 5, expected 6",
+        ),
+    ] {
+        let dir = variant(base.path(), &clean, what, |d: &Path| edit_csv(d, &edit));
+        let d = dir.to_str().unwrap();
+        assert!(findings(&dir).1.contains(&6), "{what}: check did not report invariant 6");
+        for cmd in [
+            vec!["export", d, "--to", "mcap", "--out", "/dev/null"],
+            vec!["compare", d, "--reference", "builtin"],
+            vec!["zmp", d],
+            vec!["plot", d],
+            vec!["sim", d],
+        ] {
+            let o = iziman(&cmd);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{what} {cmd:?}: {err}");
+            assert!(err.contains(line) && err.contains(expected), "{what} {cmd:?}: {err}");
+        }
+    }
 }
 
 #[test]
