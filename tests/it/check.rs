@@ -160,19 +160,8 @@ fn the_run_directory_as_a_whole_is_checked() {
                 l
             })
         });
-        let d = dir.to_str().unwrap();
         assert!(findings(&dir).1.contains(&3), "{what}: check did not report invariant 3");
-        for cmd in [
-            vec!["export", d, "--to", "mcap", "--out", "/dev/null"],
-            vec!["compare", d, "--reference", "builtin"],
-            vec!["zmp", d],
-            vec!["plot", d],
-        ] {
-            let o = iziman(&cmd);
-            let err = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{what} {cmd:?}: {err}");
-            assert!(err.contains("line 6") && err.contains("l_hip_pitch") && err.contains("finite"), "{err}");
-        }
+        refused_by_every_reader(&dir, what, &["line 6", "l_hip_pitch", "finite"]);
     }
     // A row left out, or one written twice: to `check` a frame out of sequence (invariant 6);
     // every other reader takes the rows as the walk's frames one after the other, and refuses the
@@ -199,20 +188,27 @@ fn the_run_directory_as_a_whole_is_checked() {
         ),
     ] {
         let dir = variant(base.path(), &clean, what, |d: &Path| edit_csv(d, &edit));
-        let d = dir.to_str().unwrap();
         assert!(findings(&dir).1.contains(&6), "{what}: check did not report invariant 6");
-        for cmd in [
-            vec!["export", d, "--to", "mcap", "--out", "/dev/null"],
-            vec!["compare", d, "--reference", "builtin"],
-            vec!["zmp", d],
-            vec!["plot", d],
-            vec!["sim", d],
-        ] {
-            let o = iziman(&cmd);
-            let err = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{what} {cmd:?}: {err}");
-            assert!(err.contains(line) && err.contains(expected), "{what} {cmd:?}: {err}");
-        }
+        refused_by_every_reader(&dir, what, &[line, expected]);
+    }
+}
+
+/// Every tool but `check` that reads the trajectory of `dir` refuses it as bad input (exit 2),
+/// its error holding each of `must`.
+fn refused_by_every_reader(dir: &Path, what: &str, must: &[&str]) {
+    let d = dir.to_str().unwrap();
+    for cmd in [
+        vec!["export", d, "--to", "mcap", "--out", "/dev/null"],
+        vec!["compare", d, "--reference", "builtin"],
+        vec!["zmp", d],
+        vec!["plot", d],
+        vec!["view", d, "--out", "/dev/null"],
+        vec!["sim", d],
+    ] {
+        let o = iziman(&cmd);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what} {cmd:?}: {err}");
+        assert!(must.iter().all(|m| err.contains(m)), "{what} {cmd:?}: {err} lacks one of {must:?}");
     }
 }
 
