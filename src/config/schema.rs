@@ -124,7 +124,8 @@ pub struct ControllerConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LaunchConfig {
-    /// A reply later than this, in milliseconds, counts as a dead agent.
+    /// A reply later than this, in milliseconds, counts as a dead agent; a coordinator that sends
+    /// the launcher nothing for ten of these counts as hung.
     pub deadline_ms: u64,
     /// At most this many restarts within `restart_window_s`; one more stops the run.
     pub max_restarts: usize,

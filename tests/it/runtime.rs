@@ -104,6 +104,29 @@ pub fn finish(child: Child) -> (i32, String) {
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).to_string())
 }
 
+/// [`finish`], for a run that might hang: past `limit` it is killed and the test fails.
+fn finish_within(mut child: Child, limit: Duration) -> (i32, String) {
+    let mut stderr = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
+        s
+    });
+    let until = Instant::now() + limit;
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the run did not finish within {limit:?}: {}", reader.join().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    (status.code().unwrap_or(-1), reader.join().unwrap())
+}
+
 /// No process of the run alive, no file of its prefix left.
 pub fn assert_clean(agents: &[(u32, String)], prefix: &str) {
     let until = Instant::now() + Duration::from_secs(2);
@@ -550,18 +573,44 @@ fn a_lone_iziman_binary_runs_its_agents_as_iziman_agent() {
     assert!(trajectory(&out) == trajectory(&solo));
 }
 
+/// A multi-process walk of 300-particle swarms (`extra` appended to its configuration), half a
+/// second after its agents started: its directory, the bytes one process writes for it, its
+/// output directory, the launcher and the agents.
+fn half_a_second_into_a_walk(extra: &str) -> (tempfile::TempDir, Vec<u8>, PathBuf, Child, Vec<(u32, String)>) {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 300, extra);
+    let reference = in_process_reference(&cfg, dir.path());
+    let out = dir.path().join("out");
+    let child = launch(&cfg, &out, &[]);
+    let agents = wait_for_agents(child.id());
+    std::thread::sleep(Duration::from_millis(500));
+    (dir, reference, out, child, agents)
+}
+
+#[test]
+fn a_hung_coordinator_is_restarted_and_the_walk_is_identical() {
+    // Only the launcher watches the coordinator. Stopped for good (SIGSTOP, standing for a
+    // deadlock or an endless loop), it sends nothing; after ten deadlines of that it is killed and
+    // started again, and the new one replays the journal: the walk an undisturbed run makes.
+    let _g = serial();
+    let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("[launch]\ndeadline_ms = 300\n");
+    // SAFETY: kill(2) on the pid of our own run's coordinator.
+    unsafe { libc::kill(slot_pid(&agents, 7) as i32, libc::SIGSTOP) };
+    let (code, err) = finish_within(child, Duration::from_secs(120));
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("restarting agent") && err.contains("it sent nothing for 3000 ms"), "{err}");
+    assert!(trajectory(&out) == reference, "the walk after the coordinator's restart differs");
+    let s = summary(&out);
+    assert_eq!(s["restarts"], 1, "{err}");
+    assert_clean(&agents, s["prefix"].as_str().unwrap());
+}
+
 #[test]
 fn pausing_agents_changes_nothing() {
     // SIGSTOP and SIGCONT (a debugger, a shell's job control, a busy host) interrupt the agents'
     // waits; an interrupted wait is a spurious wake-up, so the walk goes on and comes out the same.
     let _g = serial();
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "slow.toml", 300, "");
-    let reference = in_process_reference(&cfg, dir.path());
-    let out = dir.path().join("paused");
-    let child = launch(&cfg, &out, &[]);
-    let agents = wait_for_agents(child.id());
-    std::thread::sleep(Duration::from_millis(500));
+    let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("");
     for slot in [7usize, 1, 6] {
         let pid = slot_pid(&agents, slot) as i32;
         // SAFETY: kill(2) on pids of our own run's agents.

@@ -6,8 +6,9 @@
 //! SIGKILLed), creates the run's services and opens its own ports while they start, then hands
 //! each its key, waits until each says hello, starts the coordinator, keeps the journal of committed frames it streams, and
 //! supervises:
-//! - an agent that exits, or that the coordinator reports silent past `launch.deadline_ms`, is
-//!   killed if need be and started again, at most `launch.max_restarts` times within
+//! - an agent that exits, or that the coordinator reports silent past `launch.deadline_ms`, or
+//!   the coordinator itself when it sends nothing for ten deadlines, is killed if need be and
+//!   started again, at most `launch.max_restarts` times within
 //!   `launch.restart_window_s`; the coordinator then searches the interrupted frame again, and a
 //!   restarted coordinator replays the journal first, so the walk is the one an undisturbed run
 //!   makes;

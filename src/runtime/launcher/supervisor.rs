@@ -19,6 +19,13 @@ use crate::runtime::transport::{CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outle
 /// How often the supervisor looks at the signal count and the hello deadlines.
 pub(super) const SIGNAL_TICK: Duration = Duration::from_millis(25);
 
+/// How many of `launch.deadline_ms` the coordinator may send nothing for, while no agent is being
+/// restarted, before it counts as hung and is restarted. Nothing watches the coordinator's
+/// deadlines but the launcher: a frame asks its stages one after the other, each within the
+/// deadline, so a live coordinator commits a frame, or reports a missed deadline, well within it.
+/// A restart it did not need costs time and a restart, not the walk (it replays the journal).
+pub const COORDINATOR_SILENCE_DEADLINES: u32 = 10;
+
 /// The launcher's ports, by slot; the launcher's own slot has none.
 pub(super) struct Ports {
     to: Vec<Option<Outlet>>,
@@ -82,6 +89,8 @@ pub(super) struct Supervisor<'a> {
     progress: Progress,
     /// Messages outside the hierarchy dropped.
     pub dropped: u64,
+    /// When the coordinator last sent anything (or an agent last came back from a restart).
+    heard_from_coordinator: Instant,
 }
 
 impl<'a> Supervisor<'a> {
@@ -105,6 +114,7 @@ impl<'a> Supervisor<'a> {
             walk_start: Instant::now(),
             progress: Progress::new(cfg.gait.steps, opts.progress),
             dropped: 0,
+            heard_from_coordinator: Instant::now(),
         }
     }
 
@@ -140,7 +150,21 @@ impl<'a> Supervisor<'a> {
                     return Ok(restarts);
                 }
             }
+            self.check_coordinator(children)?;
         }
+    }
+
+    /// Restarts the coordinator when it has sent nothing for [`COORDINATOR_SILENCE_DEADLINES`]
+    /// deadlines while every agent is up: hung (stopped, deadlocked, spinning), it would hold
+    /// the run forever, since nothing else watches it.
+    fn check_coordinator(&mut self, children: &mut Children) -> Result<(), LaunchError> {
+        let limit = Duration::from_millis(self.cfg.launch.deadline_ms) * COORDINATOR_SILENCE_DEADLINES;
+        let waiting = self.awaiting.iter().any(Option::is_some);
+        if self.started && !waiting && self.heard_from_coordinator.elapsed() > limit {
+            let why = format!("it sent nothing for {} ms", limit.as_millis());
+            self.restart(children, COORDINATOR, &why)?;
+        }
+        Ok(())
     }
 
     /// Restarts (or, past its window, disables) every agent whose hello is overdue.
@@ -188,6 +212,7 @@ impl<'a> Supervisor<'a> {
             return self.disable(children, slot, why);
         }
         self.total_restarts += 1;
+        self.heard_from_coordinator = now;
         warn!(agent = role_name(cfg, slot), why, "restarting agent");
         self.t.cleanup_dead();
         children.spawn(cfg, self.opts, self.prefix, slot)?;
@@ -214,6 +239,7 @@ impl<'a> Supervisor<'a> {
             children.pin_all();
             info!("every agent is ready; starting the walk");
             self.walk_start = Instant::now();
+            self.heard_from_coordinator = self.walk_start;
             self.ports.send(COORDINATOR, &Msg::Control(Control::new(ControlKind::Start, 7, 0)))?;
         }
         Ok(())
@@ -226,6 +252,9 @@ impl<'a> Supervisor<'a> {
             Some(i) => i.receive()?,
             None => None,
         } {
+            if slot == COORDINATOR {
+                self.heard_from_coordinator = Instant::now();
+            }
             let Some(msg) = w.decode() else {
                 self.outside(slot, "an unknown message kind");
                 continue;
@@ -295,6 +324,7 @@ impl<'a> Supervisor<'a> {
             return Ok(());
         }
         self.awaiting[slot] = None;
+        self.heard_from_coordinator = Instant::now();
         if !self.started {
             self.start_when_ready(children)?;
         } else if slot == COORDINATOR {
