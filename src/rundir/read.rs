@@ -157,7 +157,10 @@ fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
         if finite && frame != i as i64 {
             return Err(bad(format!("frame {frame}, expected {i}: the rows are the frames 0, 1, 2, … in order")));
         }
-        if let Some(prev) = rows.last().filter(|_| finite).map(|r: &Row| r.t).filter(|&p| t <= p) {
+        if let Some(prev) = rows.last().map(|r: &Row| r.t)
+            && finite
+            && t <= prev
+        {
             return Err(bad(format!("t {t} s is not after the row before's {prev} s")));
         }
         rows.push(Row {

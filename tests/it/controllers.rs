@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::runtime::{assert_clean, bin, children, config, launch, serial};
+use crate::runtime::{assert_clean, bin, children, config, finish_within, launch, serial};
 use crate::{iziman, root, summary};
 
 fn inspect_json(dir: &Path) -> Value {
@@ -23,17 +23,8 @@ fn check_ok(dir: &Path) {
 /// Runs `cfg` multi-process, waits at most `limit` (a run that hangs fails the test), and returns
 /// the exit code, stderr and every agent process seen.
 fn run_bounded(cfg: &Path, out: &Path, limit: Duration) -> (i32, String, Vec<(u32, String)>) {
-    let mut child = launch(cfg, out, &[]);
-    // Read stderr as it comes, or a chatty run blocks on a full pipe.
-    let mut stderr = child.stderr.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = std::io::Read::read_to_string(&mut stderr, &mut s);
-        s
-    });
-    let (pid, until) = (child.id(), Instant::now() + limit);
     let mut seen: Vec<(u32, String)> = Vec::new();
-    loop {
+    let (code, err) = finish_within(launch(cfg, out, &[]), limit, |pid| {
         // Between fork and exec a child still shows the launcher's command line: keep the last.
         for c in children(pid) {
             match seen.iter_mut().find(|(p, _)| *p == c.0) {
@@ -41,18 +32,8 @@ fn run_bounded(cfg: &Path, out: &Path, limit: Duration) -> (i32, String, Vec<(u3
                 None => seen.push(c),
             }
         }
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        if Instant::now() > until {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{}: the run did not finish within {limit:?}: {}", cfg.display(), reader.join().unwrap());
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let code = child.wait().unwrap().code().unwrap_or(-1);
-    (code, reader.join().unwrap(), seen)
+    });
+    (code, err, seen)
 }
 
 fn count(v: &Value) -> u64 {

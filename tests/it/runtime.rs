@@ -104,8 +104,10 @@ pub fn finish(child: Child) -> (i32, String) {
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).to_string())
 }
 
-/// [`finish`], for a run that might hang: past `limit` it is killed and the test fails.
-fn finish_within(mut child: Child, limit: Duration) -> (i32, String) {
+/// [`finish`], for a run that might hang: past `limit` it is killed and the test fails. Its
+/// stderr is read as it comes (a chatty run would block on a full pipe), and `each_poll` is
+/// called with its pid every 20 ms while it runs.
+pub fn finish_within(mut child: Child, limit: Duration, mut each_poll: impl FnMut(u32)) -> (i32, String) {
     let mut stderr = child.stderr.take().unwrap();
     let reader = std::thread::spawn(move || {
         let mut s = String::new();
@@ -114,6 +116,7 @@ fn finish_within(mut child: Child, limit: Duration) -> (i32, String) {
     });
     let until = Instant::now() + limit;
     let status = loop {
+        each_poll(child.id());
         if let Some(status) = child.try_wait().unwrap() {
             break status;
         }
@@ -596,7 +599,7 @@ fn a_hung_coordinator_is_restarted_and_the_walk_is_identical() {
     let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("[launch]\ndeadline_ms = 300\n");
     // SAFETY: kill(2) on the pid of our own run's coordinator.
     unsafe { libc::kill(slot_pid(&agents, 7) as i32, libc::SIGSTOP) };
-    let (code, err) = finish_within(child, Duration::from_secs(120));
+    let (code, err) = finish_within(child, Duration::from_secs(120), |_| {});
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("restarting agent") && err.contains("it sent nothing for 3000 ms"), "{err}");
     assert!(trajectory(&out) == reference, "the walk after the coordinator's restart differs");
