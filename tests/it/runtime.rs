@@ -609,6 +609,30 @@ fn a_hung_coordinator_is_restarted_and_the_walk_is_identical() {
 }
 
 #[test]
+fn a_coordinator_paused_with_its_launcher_is_not_taken_for_hung() {
+    // The whole run stopped for longer than the coordinator may be silent (a debugger, a frozen
+    // process tree): the launcher, woken first, counts the silence afresh, so nothing restarts.
+    let _g = serial();
+    let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("[launch]\ndeadline_ms = 300\n");
+    let (launcher, coordinator) = (child.id() as i32, slot_pid(&agents, 7) as i32);
+    // SAFETY: kill(2) on our own launcher and its coordinator.
+    unsafe {
+        libc::kill(coordinator, libc::SIGSTOP);
+        libc::kill(launcher, libc::SIGSTOP);
+    }
+    std::thread::sleep(Duration::from_secs(4));
+    unsafe { libc::kill(launcher, libc::SIGCONT) };
+    std::thread::sleep(Duration::from_millis(100));
+    unsafe { libc::kill(coordinator, libc::SIGCONT) };
+    let (code, err) = finish_within(child, Duration::from_secs(120), |_| {});
+    assert_eq!(code, 0, "{err}");
+    assert!(trajectory(&out) == reference, "the walk after the pause differs");
+    let s = summary(&out);
+    assert_eq!(s["restarts"], 0, "{err}");
+    assert_clean(&agents, s["prefix"].as_str().unwrap());
+}
+
+#[test]
 fn pausing_agents_changes_nothing() {
     // SIGSTOP and SIGCONT (a debugger, a shell's job control, a busy host) interrupt the agents'
     // waits; an interrupted wait is a spurious wake-up, so the walk goes on and comes out the same.

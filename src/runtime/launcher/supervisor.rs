@@ -26,6 +26,10 @@ pub(super) const SIGNAL_TICK: Duration = Duration::from_millis(25);
 /// A restart it did not need costs time and a restart, not the walk (it replays the journal).
 pub const COORDINATOR_SILENCE_DEADLINES: u32 = 10;
 
+/// A gap between two of the supervisor's looks longer than this (40 ticks) is the launcher's own
+/// pause, not the coordinator's silence.
+const LAUNCHER_GAP: Duration = Duration::from_secs(1);
+
 /// The launcher's ports, by slot; the launcher's own slot has none.
 pub(super) struct Ports {
     to: Vec<Option<Outlet>>,
@@ -91,6 +95,9 @@ pub(super) struct Supervisor<'a> {
     pub dropped: u64,
     /// When the coordinator last sent anything (or an agent last came back from a restart).
     heard_from_coordinator: Instant,
+    /// When the supervisor last looked (to tell a silent coordinator from a launcher that was
+    /// itself stopped or starved).
+    looked: Instant,
 }
 
 impl<'a> Supervisor<'a> {
@@ -115,6 +122,7 @@ impl<'a> Supervisor<'a> {
             progress: Progress::new(cfg.gait.steps, opts.progress),
             dropped: 0,
             heard_from_coordinator: Instant::now(),
+            looked: Instant::now(),
         }
     }
 
@@ -158,6 +166,14 @@ impl<'a> Supervisor<'a> {
     /// deadlines while every agent is up: hung (stopped, deadlocked, spinning), it would hold
     /// the run forever, since nothing else watches it.
     fn check_coordinator(&mut self, children: &mut Children) -> Result<(), LaunchError> {
+        // The supervisor looks every `SIGNAL_TICK`; a much longer gap means the launcher itself
+        // was stopped (a debugger, a frozen process tree) or starved, and the coordinator with
+        // it maybe: its silence is counted afresh from now.
+        let now = Instant::now();
+        if now.duration_since(self.looked) > LAUNCHER_GAP {
+            self.heard_from_coordinator = now;
+        }
+        self.looked = now;
         let limit = Duration::from_millis(self.cfg.launch.deadline_ms) * COORDINATOR_SILENCE_DEADLINES;
         let waiting = self.awaiting.iter().any(Option::is_some);
         if self.started && !waiting && self.heard_from_coordinator.elapsed() > limit {
