@@ -590,6 +590,18 @@ fn half_a_second_into_a_walk(extra: &str) -> (tempfile::TempDir, Vec<u8>, PathBu
     (dir, reference, out, child, agents)
 }
 
+/// Waits for the run of `child` (at most 120 s: a hung run fails the test) and asserts that it
+/// succeeded with the walk of `reference`, `restarts` restarts and nothing left; returns its stderr.
+fn walks_the_same(child: Child, out: &Path, reference: &[u8], agents: &[(u32, String)], restarts: u64) -> String {
+    let (code, err) = finish_within(child, Duration::from_secs(120), |_| {});
+    assert_eq!(code, 0, "{err}");
+    assert!(trajectory(out) == reference, "the walk differs from one process's");
+    let s = summary(out);
+    assert_eq!(s["restarts"], restarts, "{err}");
+    assert_clean(agents, s["prefix"].as_str().unwrap());
+    err
+}
+
 #[test]
 fn a_hung_coordinator_is_restarted_and_the_walk_is_identical() {
     // Only the launcher watches the coordinator. Stopped for good (SIGSTOP, standing for a
@@ -599,13 +611,8 @@ fn a_hung_coordinator_is_restarted_and_the_walk_is_identical() {
     let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("[launch]\ndeadline_ms = 300\n");
     // SAFETY: kill(2) on the pid of our own run's coordinator.
     unsafe { libc::kill(slot_pid(&agents, 7) as i32, libc::SIGSTOP) };
-    let (code, err) = finish_within(child, Duration::from_secs(120), |_| {});
-    assert_eq!(code, 0, "{err}");
+    let err = walks_the_same(child, &out, &reference, &agents, 1);
     assert!(err.contains("restarting agent") && err.contains("it sent nothing for 3000 ms"), "{err}");
-    assert!(trajectory(&out) == reference, "the walk after the coordinator's restart differs");
-    let s = summary(&out);
-    assert_eq!(s["restarts"], 1, "{err}");
-    assert_clean(&agents, s["prefix"].as_str().unwrap());
 }
 
 #[test]
@@ -624,12 +631,7 @@ fn a_coordinator_paused_with_its_launcher_is_not_taken_for_hung() {
     unsafe { libc::kill(launcher, libc::SIGCONT) };
     std::thread::sleep(Duration::from_millis(100));
     unsafe { libc::kill(coordinator, libc::SIGCONT) };
-    let (code, err) = finish_within(child, Duration::from_secs(120), |_| {});
-    assert_eq!(code, 0, "{err}");
-    assert!(trajectory(&out) == reference, "the walk after the pause differs");
-    let s = summary(&out);
-    assert_eq!(s["restarts"], 0, "{err}");
-    assert_clean(&agents, s["prefix"].as_str().unwrap());
+    walks_the_same(child, &out, &reference, &agents, 0);
 }
 
 #[test]
