@@ -75,7 +75,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
         let walk = run_in_process_with(&cfg, Some(progress)).map_err(|u| {
             let partial =
                 Walk { steps: steps_of(&u.frames, cfg.gait.steps), frames: u.frames, stats: Default::default() };
-            let csv = (!partial.frames.is_empty()).then(|| trajectory_csv(&partial, &cfg.walker, cfg.gait.dt));
+            let csv = (!partial.frames.is_empty()).then(|| trajectory_csv(&partial, &cfg));
             let reason = if signals::interrupted() { "interrupted".to_string() } else { u.error.to_string() };
             let _ = write_incomplete(a.out, &reason, partial.frames.len(), "", csv.as_deref().map(|c| (c, &cfg)));
             if signals::interrupted() {
@@ -138,8 +138,7 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
             Ok((o.walk, info))
         }
         Err(f) => {
-            let partial =
-                walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, &cfg.walker, cfg.gait.dt));
+            let partial = walk_from_journal(&cfg.model(), &f.journal).ok().map(|w| trajectory_csv(&w, cfg));
             // The coordinator's own reason (a stall's diagnosis), from its trace: the launcher
             // only hears its error code.
             let reason = match &f.error {

@@ -132,6 +132,13 @@ pub(super) fn export(
     let input = |e: anyhow::Error| Failure::Input(e);
     let summary = crate::rundir::read_summary(dir).map_err(|e| input(e.into()))?;
     let walker = crate::rundir::walker_of(&summary).map_err(|e| input(e.into()))?;
+    if summary["gait"]["trunk_counter_rotation"].as_bool() == Some(true) {
+        eprintln!(
+            "warning: {}: this walk turns its trunk (trajectory.csv's trunk_yaw), and the export has no waist \
+             yaw joint yet: it carries the legs' motion, not the trunk's (`iziman sim` plays both)",
+            dir.display()
+        );
+    }
     let trajectory = || -> Result<JointTrajectory, Failure> {
         let rows = crate::rundir::read_trajectory(dir).map_err(|e| input(e.into()))?;
         let t = JointTrajectory::from_rows(&rows).map_err(|e| input(e.into()))?;

@@ -299,6 +299,7 @@ fn gait(
         imitation: checked("gait.imitation", g.imitation)?,
         toe_off_share: checked("gait.toe_off_share", g.toe_off_share)?,
         steepest_in_swing: checked("gait.steepest_in_swing", g.steepest_in_swing)?,
+        trunk_counter_rotation: g.trunk_counter_rotation,
     })
 }
 

@@ -384,6 +384,13 @@ pub struct GaitConfig {
     /// swing (from lift-off). Earlier puts the ankle's plantarflexion nearer toe-off, as a
     /// person's is.
     pub steepest_in_swing: f64,
+    /// Whether the trunk (head, arms and trunk) turns about the vertical through the pelvis,
+    /// against the moment about the vertical that the legs' motion asks of the ground, as a
+    /// person's trunk and arms do: the walk's soles then need less friction to hold it (the
+    /// human-like walk's rolling feet slip less). Written as `trajectory.csv`'s `trunk_yaw` and
+    /// played by `iziman sim` on a waist yaw joint (`iziman export` has none yet, and warns).
+    /// Moves no written point. Defaults to false.
+    pub trunk_counter_rotation: bool,
 }
 
 impl Default for GaitConfig {
@@ -408,6 +415,7 @@ impl Default for GaitConfig {
             imitation: 0.0,
             toe_off_share: 0.5,
             steepest_in_swing: 0.25,
+            trunk_counter_rotation: false,
         }
     }
 }

@@ -10,6 +10,7 @@
 use std::fmt::Write as _;
 
 use crate::model::joint::{Joint, JointId, Side};
+use crate::model::trunk::TRUNK_SHARE;
 use crate::model::walker::Walker;
 
 /// Radii of gyration about each segment's centre of mass, as fractions of its length (Winter,
@@ -42,7 +43,14 @@ pub struct MjcfOptions {
     pub kp: f64,
     /// Joint damping, N·m·s/rad (integrated implicitly, so a light foot stays stable).
     pub kd: f64,
+    /// Whether the head-arms-trunk turns on a waist yaw joint (`waist_yaw`, the first joint after
+    /// the floating base) carrying [`TRUNK_SHARE`] of its mass and inertia, for a walk whose trunk
+    /// counter-rotates (`trajectory.csv`'s `trunk_yaw`); without it the trunk is the pelvis's.
+    pub waist_yaw: bool,
 }
+
+/// The waist yaw joint's name ([`MjcfOptions::waist_yaw`]).
+pub const WAIST: &str = "waist_yaw";
 
 impl MjcfOptions {
     /// Friction 1, true masses, and what scales with the body by dynamic similarity: a timestep
@@ -56,6 +64,7 @@ impl MjcfOptions {
             timestep: 0.001 * (w.height / 1.75).sqrt(),
             kp,
             kd: 0.1 * kp * (w.leg_length / 9.81).sqrt(),
+            waist_yaw: false,
         }
     }
 }
@@ -127,26 +136,45 @@ pub fn mjcf(w: &Walker, o: &MjcfOptions) -> String {
     let r_trunk = 0.5 * w.inter_hip;
     let _ = writeln!(x, "    <body name=\"pelvis\" pos=\"0 0 {}\">", num(w.leg_length));
     let _ = writeln!(x, "      <freejoint name=\"base\"/>");
-    let _ = writeln!(
-        x,
-        "      <inertial pos=\"0 0 {}\" mass=\"{}\" diaginertia=\"{}\"/>",
-        num(hat_com),
-        num(m.hat * s),
-        v3(rod_inertia(m.hat * s, w.hat, g.hat, r_trunk))
-    );
-    let _ = writeln!(x, "      <site name=\"pelvis\" pos=\"0 0 0\" size=\"{}\"/>", num(0.01 * h));
-    let _ = writeln!(
-        x,
-        "      <geom name=\"hat\" type=\"capsule\" fromto=\"0 0 0 0 0 {}\" size=\"{}\" mass=\"0\"/>",
+    // The HAT: all of it on the pelvis, or with a waist yaw joint all but a sliver (MuJoCo needs a
+    // mass on every moving body) on a trunk body turning about the vertical through the pelvis,
+    // both parts' centres of mass where the whole HAT's is.
+    let hat = |x: &mut String, indent: &str, share: f64| {
+        let _ = writeln!(
+            x,
+            "{indent}<inertial pos=\"0 0 {}\" mass=\"{}\" diaginertia=\"{}\"/>",
+            num(hat_com),
+            num(share * m.hat * s),
+            v3(rod_inertia(share * m.hat * s, w.hat, g.hat, r_trunk))
+        );
+    };
+    let geom = format!(
+        "<geom name=\"hat\" type=\"capsule\" fromto=\"0 0 0 0 0 {}\" size=\"{}\" mass=\"0\"/>",
         num(w.hat),
         num(0.5 * r_trunk)
     );
+    if o.waist_yaw {
+        hat(&mut x, "      ", 1.0 - TRUNK_SHARE);
+        let _ = writeln!(x, "      <site name=\"pelvis\" pos=\"0 0 0\" size=\"{}\"/>", num(0.01 * h));
+        let _ = writeln!(x, "      <body name=\"trunk\" pos=\"0 0 0\">");
+        let _ = writeln!(x, "        <joint name=\"{WAIST}\" axis=\"0 0 1\"/>");
+        hat(&mut x, "        ", TRUNK_SHARE);
+        let _ = writeln!(x, "        {geom}");
+        let _ = writeln!(x, "      </body>");
+    } else {
+        hat(&mut x, "      ", 1.0);
+        let _ = writeln!(x, "      <site name=\"pelvis\" pos=\"0 0 0\" size=\"{}\"/>", num(0.01 * h));
+        let _ = writeln!(x, "      {geom}");
+    }
     for side in Side::BOTH {
         leg(&mut x, w, o, side);
     }
     let _ = writeln!(x, "    </body>");
     let _ = writeln!(x, "  </worldbody>");
     let _ = writeln!(x, "  <actuator>");
+    if o.waist_yaw {
+        let _ = writeln!(x, "    <position name=\"{WAIST}\" joint=\"{WAIST}\"/>");
+    }
     for j in JOINTS {
         let _ = writeln!(x, "    <position name=\"{j}\" joint=\"{j}\"/>");
     }

@@ -147,6 +147,9 @@ pub struct GaitParams {
     pub toe_off_share: f64,
     /// Where in the swing that pitch is reached, as a share of the swing (rolling feet).
     pub steepest_in_swing: f64,
+    /// Whether the trunk turns about the vertical against the legs' moment
+    /// ([`crate::model::trunk`]; `trunk_yaw` in `trajectory.csv`).
+    pub trunk_counter_rotation: bool,
 }
 
 impl GaitParams {

@@ -13,6 +13,7 @@ pub mod normative;
 pub mod objective;
 pub mod plan;
 pub mod polygon;
+pub mod trunk;
 pub mod walk;
 pub mod walker;
 pub mod zmp;

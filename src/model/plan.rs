@@ -820,6 +820,7 @@ mod tests {
             imitation: 0.0,
             toe_off_share: 0.5,
             steepest_in_swing: 0.25,
+            trunk_counter_rotation: false,
         };
         let m = Model::new(w, gait, ComRule::Planned { gravity: 9.81 });
         let plan = m.plan.clone().expect("the gait plans");

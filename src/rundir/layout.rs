@@ -31,6 +31,11 @@ com_x,com_y,com_z,margin,fitness";
 /// inside).
 pub const ZMP_COLUMNS: &str = "zmp_x,zmp_y,zmp_margin";
 
+/// The column after [`ZMP_COLUMNS`]: the trunk's yaw about the vertical through the pelvis,
+/// degrees, positive toward the walker's left (0 in every frame unless
+/// `gait.trunk_counter_rotation`; [`crate::model::trunk`]).
+pub const TRUNK_COLUMN: &str = "trunk_yaw";
+
 /// Index of the left hip in [`Row::p`](crate::rundir::Row::p); the right leg starts at [`R`].
 pub const L: usize = 2;
 /// Index of the right hip in [`Row::p`](crate::rundir::Row::p).

@@ -8,7 +8,7 @@ use serde_json::Value;
 use crate::model::joint::Vec3;
 use crate::model::polygon::{P2, Polygon, contact_corners, support_polygon};
 use crate::model::walker::{ComFractions, JointLimits, LengthFractions, MassFractions, Walker};
-use crate::rundir::layout::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY};
+use crate::rundir::layout::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN};
 
 /// Why a run directory could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -78,6 +78,8 @@ pub struct Row {
     pub fitness: f64,
     /// `zmp_x`, `zmp_y`, `zmp_margin`, when the file has those columns.
     pub zmp: Option<[f64; 3]>,
+    /// `trunk_yaw`, degrees (0 when the file has no such column).
+    pub trunk_yaw: f64,
 }
 
 /// The support polygon of a written row, from its written sole points (a sole with only its heel
@@ -128,6 +130,7 @@ fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
     let names: Vec<&str> = header.split(',').collect();
     let zmp_at =
         names.iter().position(|n| *n == "zmp_x").filter(|&k| names[k..].starts_with(&["zmp_x", "zmp_y", "zmp_margin"]));
+    let trunk_at = names.iter().position(|n| *n == TRUNK_COLUMN);
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         let c: Vec<&str> = line.split(',').collect();
@@ -174,6 +177,7 @@ fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
             margin: f(53)?,
             fitness: f(54)?,
             zmp: zmp_at.map(|k| Ok::<_, ReadError>([f(k)?, f(k + 1)?, f(k + 2)?])).transpose()?,
+            trunk_yaw: trunk_at.map(f).transpose()?.unwrap_or(0.0),
         });
     }
     Ok(rows)

@@ -11,10 +11,13 @@ use crate::model::gait::VetoReason;
 use crate::model::joint::{Side, Vec3};
 use crate::model::kinematics::{Body, LegPoints};
 use crate::model::polygon::{Polygon, contact_corners, support_polygon};
+use crate::model::trunk;
 use crate::model::walk::{FrameRecord, Support, Walk};
 use crate::model::walker::Walker;
 use crate::model::zmp;
-use crate::rundir::layout::{HEADER, INCOMPLETE, PARTIAL, PLOTS, SUMMARY, TRAJECTORY, ZMP_COLUMNS, write_atomic};
+use crate::rundir::layout::{
+    HEADER, INCOMPLETE, PARTIAL, PLOTS, SUMMARY, TRAJECTORY, TRUNK_COLUMN, ZMP_COLUMNS, write_atomic,
+};
 
 /// The number as the shortest text that reads back to the same `f64`: plain where that is short
 /// (`0.0456`, `12.5`), with an exponent for the very small and the very large (`3.4694e-18`, not
@@ -39,8 +42,8 @@ fn push3(s: &mut String, v: &Vec3) {
 }
 
 /// One CSV row (no newline): the contract's columns, then the ZMP columns (`zmp` and the sole
-/// breadth of the walker, for its margin).
-pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64) -> String {
+/// breadth of the walker, for its margin), then the trunk's yaw (`trunk_yaw`, rad).
+pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64, trunk_yaw: f64) -> String {
     let mut s = String::with_capacity(1024);
     let _ = write!(s, "{},{},{},{}", f.frame, Num(f.frame as f64 * dt), f.phase.name(), f.support.name());
     let b = &f.eval.body;
@@ -58,6 +61,7 @@ pub fn row(f: &FrameRecord, dt: f64, zmp: [f64; 2], foot_breadth: f64) -> String
     let _ = write!(s, ",{},{}", Num(f.eval.margin), Num(f.eval.eq14));
     let margin = support_polygon_of(f, foot_breadth).margin(zmp);
     let _ = write!(s, ",{},{},{}", Num(zmp[0]), Num(zmp[1]), Num(margin));
+    let _ = write!(s, ",{}", Num(trunk_yaw.to_degrees()));
     s
 }
 
@@ -83,19 +87,35 @@ pub fn min_zmp_margin(walk: &Walk, walker: &Walker, dt: f64) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// The whole `trajectory.csv` of a walk by this walker with frames `dt` apart.
-pub fn trajectory_csv(walk: &Walk, walker: &Walker, dt: f64) -> String {
+/// The whole `trajectory.csv` of a walk under `cfg` (its walker, its frames `dt` apart, and
+/// whether its trunk counter-rotates).
+pub fn trajectory_csv(walk: &Walk, cfg: &RunConfig) -> String {
+    let (walker, dt) = (&cfg.walker, cfg.gait.dt);
     let mut s = String::with_capacity(64 + walk.frames.len() * 1200);
     s.push_str(HEADER);
     s.push(',');
     s.push_str(ZMP_COLUMNS);
+    s.push(',');
+    s.push_str(TRUNK_COLUMN);
     s.push('\n');
     let coms: Vec<Vec3> = walk.frames.iter().map(|f| f.eval.com).collect();
-    for (f, zmp) in walk.frames.iter().zip(zmp::central(&coms, dt, zmp::G)) {
-        s.push_str(&row(f, dt, zmp, walker.foot_breadth));
+    let zmps = zmp::central(&coms, dt, zmp::G);
+    let yaw = trunk_yaw(walk, walker, &zmps, dt, cfg.gait.trunk_counter_rotation);
+    for ((f, zmp), yaw) in walk.frames.iter().zip(zmps).zip(yaw) {
+        s.push_str(&row(f, dt, zmp, walker.foot_breadth, yaw));
         s.push('\n');
     }
     s
+}
+
+/// The trunk's yaw in every frame of `walk`, rad: its counter-rotation ([`trunk::counter_rotation`]
+/// of the moments about each frame's contract ZMP `zmps`) when `turns`, else zero.
+pub fn trunk_yaw(walk: &Walk, walker: &Walker, zmps: &[[f64; 2]], dt: f64, turns: bool) -> Vec<f64> {
+    if !turns {
+        return vec![0.0; walk.frames.len()];
+    }
+    let bodies: Vec<Body> = walk.frames.iter().map(|f| f.eval.body).collect();
+    trunk::counter_rotation(walker, &trunk::free_moments(walker, &bodies, zmps, dt), dt)
 }
 
 /// One agent process of a multi-process run, as `summary.json` lists it.
@@ -275,7 +295,7 @@ pub fn write_run(dir: &Path, cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> st
     let summary = serde_json::to_string_pretty(&summary(cfg, walk, info)).map_err(std::io::Error::other)?;
     let _ = std::fs::remove_file(dir.join(INCOMPLETE));
     let _ = std::fs::remove_file(dir.join(PARTIAL));
-    write_atomic(dir, TRAJECTORY, trajectory_csv(walk, &cfg.walker, cfg.gait.dt).as_bytes())?;
+    write_atomic(dir, TRAJECTORY, trajectory_csv(walk, cfg).as_bytes())?;
     write_atomic(dir, SUMMARY, format!("{summary}\n").as_bytes())
 }
 
@@ -338,6 +358,7 @@ fn gait_json(cfg: &RunConfig) -> Value {
         "imitation": g.imitation,
         "toe_off_share": g.toe_off_share,
         "steepest_in_swing": g.steepest_in_swing,
+        "trunk_counter_rotation": g.trunk_counter_rotation,
     });
     // The planned rule's timing and limits, as used (GAIT.md invariant 8).
     if cfg.stability.model == StabilityModel::Planned {

@@ -219,7 +219,18 @@ const ANGLE_NAMES: [&str; 5] = ["hip_pitch", "hip_roll", "knee_pitch", "ankle_pi
 
 /// The name of angle column `k` (0 to 9), e.g. `l_knee_pitch`.
 fn angle_name(k: usize) -> String {
+    if k == 10 {
+        return "trunk_yaw".into();
+    }
     format!("{}_{}", if k < 5 { "l" } else { "r" }, ANGLE_NAMES[k % 5])
+}
+
+/// The angles invariants 5 and 10 bound: the ten joint angles, then the trunk's yaw, degrees.
+const MOVING_ANGLES: usize = 11;
+
+/// Angle `k` of a row ([`MOVING_ANGLES`]), degrees.
+fn moving_angle(r: &Row, k: usize) -> f64 {
+    if k == 10 { r.trunk_yaw } else { r.angles[k] }
 }
 
 /// True when the leg starting at `b` ([`L`] or [`R`]) supports in a row.
@@ -255,8 +266,9 @@ fn check_rows(s: &Spec, rows: &[Row], complete: bool) -> Vec<Finding> {
 fn check_smoothness(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) {
     let dt2 = s.dt * s.dt;
     for i in 1..rows.len().saturating_sub(1) {
-        for k in 0..10 {
-            let a = (rows[i + 1].angles[k] - 2.0 * rows[i].angles[k] + rows[i - 1].angles[k]) / dt2;
+        for k in 0..MOVING_ANGLES {
+            let a =
+                (moving_angle(&rows[i + 1], k) - 2.0 * moving_angle(&rows[i], k) + moving_angle(&rows[i - 1], k)) / dt2;
             if a.abs() > m.max_joint_accel_deg_s2 * (1.0 + 1e-9) + 1e-6 {
                 out.add(rows[i].frame, 10, format!("{} accelerates at {a} °/s²", angle_name(k)), a);
             }
@@ -349,6 +361,7 @@ fn check_frame(s: &Spec, rows: &[Row], i: usize, out: &mut Findings) {
         && r.com.iter().all(|c| c.is_finite())
         && r.margin.is_finite()
         && r.fitness.is_finite()
+        && r.trunk_yaw.is_finite()
         && r.t.is_finite();
     if !finite {
         out.add(fr, 3, "a non-finite value".into(), f64::NAN);
@@ -512,8 +525,8 @@ fn check_angles_against_points(s: &Spec, r: &Row, out: &mut Findings) {
 /// Between row `q` and the next, `r`: 5, joint speeds; 4, a foot that supports in both frames
 /// does not slide.
 fn check_motion(s: &Spec, q: &Row, r: &Row, out: &mut Findings) {
-    for k in 0..10 {
-        let d = (r.angles[k] - q.angles[k]).abs();
+    for k in 0..MOVING_ANGLES {
+        let d = (moving_angle(r, k) - moving_angle(q, k)).abs();
         if d > s.max_step_deg + 1e-9 {
             let what = format!("{} moved {d}° in one frame (limit {}°)", angle_name(k), s.max_step_deg);
             out.add(r.frame, 5, what, d);

@@ -251,6 +251,7 @@ mod tests {
                     margin: 0.0,
                     fitness: 0.0,
                     zmp: None,
+                    trunk_yaw: 0.0,
                 }
             })
             .collect()

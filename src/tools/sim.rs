@@ -18,7 +18,7 @@ use crate::export::mjcf::{MjcfOptions, mjcf};
 use crate::export::motion::{qpos, sole_points, supports};
 use crate::model::joint::Vec3;
 use crate::model::zmp;
-use crate::rundir::{ReadError, SUMMARY, read_summary, read_trajectory, summary_f64, walker_of};
+use crate::rundir::{ReadError, Row, SUMMARY, read_summary, read_trajectory, summary_f64, walker_of};
 
 /// The MuJoCo release the replay is made with (the PyPI package's version).
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -97,9 +97,19 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
         }));
     }
     let coms: Vec<Vec3> = rows.iter().map(|r| r.com).collect();
+    // A walk whose trunk turns is played on a model with a waist yaw joint, the first after the
+    // floating base.
+    let waist_yaw = rows.iter().any(|r| r.trunk_yaw != 0.0);
+    let q = |r: &Row| {
+        let mut q = qpos(r).to_vec();
+        if waist_yaw {
+            q.insert(7, r.trunk_yaw.to_radians());
+        }
+        q
+    };
     let plan = json!({
         "dt": dt,
-        "qpos": rows.iter().map(|r| qpos(r).to_vec()).collect::<Vec<_>>(),
+        "qpos": rows.iter().map(q).collect::<Vec<_>>(),
         "support": rows.iter().map(|r| supports(r).to_vec()).collect::<Vec<_>>(),
         "com": coms.iter().map(|c| [c.x, c.y, c.z]).collect::<Vec<_>>(),
         "zmp": zmp::trajectory(&coms, dt, 9.81),
@@ -109,7 +119,7 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
         "foot_length": walker.foot_length,
     });
     let base = MjcfOptions::for_walker(&walker);
-    let servo = MjcfOptions { kp: base.kp * o.stiffness, kd: base.kd * o.stiffness, ..base };
+    let servo = MjcfOptions { kp: base.kp * o.stiffness, kd: base.kd * o.stiffness, waist_yaw, ..base };
     let model = mjcf(&walker, &MjcfOptions { friction: o.friction, mass_scale: o.mass_scale, ..servo });
     let python = engine()?;
     let work = WorkDir::new()?;

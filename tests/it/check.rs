@@ -30,18 +30,20 @@ fn tampering_is_caught_invariant_by_invariant() {
     run_walk("config/paper.toml", &clean, &[]);
     assert_eq!(findings(&clean), (0, vec![]));
     type Edit = fn(f64) -> f64;
-    let cases: [(&str, usize, Edit, u64); 11] = [
-        ("l_knee_x", 50, |v| v + 0.001, 2),   // a segment length
-        ("com_x", 60, |v| v + 0.001, 1),      // the written COM
-        ("r_knee_pitch", 70, |_| 150.0, 3),   // a joint limit
-        ("l_toe_z", 80, |v| v - 0.01, 4),     // below the ground
-        ("margin", 90, |v| v + 0.001, 1),     // the written margin
-        ("l_hip_roll", 100, |v| v + 7.0, 5),  // a jump faster than max_joint_speed
-        ("t", 10, |v| v + 1.0, 6),            // time is frame · dt
-        ("zmp_y", 40, |v| v + 0.001, 9),      // the written ZMP
-        ("zmp_margin", 45, |v| v + 0.001, 9), // the written ZMP margin
-        ("l_knee_pitch", 30, |v| v + 5.0, 2), // an angle that disagrees with the points
-        ("fitness", 35, |_| f64::NAN, 3),     // NaN where eq. 14 is written
+    let cases: [(&str, usize, Edit, u64); 13] = [
+        ("l_knee_x", 50, |v| v + 0.001, 2),       // a segment length
+        ("com_x", 60, |v| v + 0.001, 1),          // the written COM
+        ("r_knee_pitch", 70, |_| 150.0, 3),       // a joint limit
+        ("l_toe_z", 80, |v| v - 0.01, 4),         // below the ground
+        ("margin", 90, |v| v + 0.001, 1),         // the written margin
+        ("l_hip_roll", 100, |v| v + 7.0, 5),      // a jump faster than max_joint_speed
+        ("t", 10, |v| v + 1.0, 6),                // time is frame · dt
+        ("zmp_y", 40, |v| v + 0.001, 9),          // the written ZMP
+        ("zmp_margin", 45, |v| v + 0.001, 9),     // the written ZMP margin
+        ("l_knee_pitch", 30, |v| v + 5.0, 2),     // an angle that disagrees with the points
+        ("fitness", 35, |_| f64::NAN, 3),         // NaN where eq. 14 is written
+        ("trunk_yaw", 120, |v| v + 7.0, 5),       // the trunk turning faster than max_joint_speed
+        ("trunk_yaw", 125, |_| f64::INFINITY, 3), // a trunk yaw that is not a number
     ];
     for (i, (column, row, f, invariant)) in cases.iter().enumerate() {
         let dir = base.path().join(format!("t{i}"));
@@ -244,4 +246,7 @@ fn the_planned_rule_is_checked_for_smoothness_and_swing() {
     // A joint that jumps in one frame breaks the acceleration limit (and the points, 2).
     let dir = variant(base.path(), &clean, "jerk", |d| tamper(d, 200, "l_hip_roll", |v| v + 3.0));
     assert!(findings(&dir).1.contains(&10));
+    // So does the trunk's yaw, which moves no point: 10 alone.
+    let dir = variant(base.path(), &clean, "trunk", |d| tamper(d, 200, "trunk_yaw", |v| v + 3.0));
+    assert_eq!(findings(&dir), (1, vec![10]));
 }

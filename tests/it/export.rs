@@ -319,15 +319,53 @@ fn the_physics_replay_uses_the_exported_mjcf() {
     let run = walked(dir.path());
     let o = export(&run, &["--to", "mjcf"]);
     assert!(o.status.success());
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("trunk"), "{}", String::from_utf8_lossy(&o.stderr));
     let exported = String::from_utf8(o.stdout).unwrap();
+    let (model, _) = replayed(&run);
+    assert_eq!(model, exported, "the replay's model differs from the exported MJCF");
+}
+
+/// The model and the plan `iziman sim` played the walk in `run` with (`IZIMAN_SIM_KEEP`).
+fn replayed(run: &Path) -> (String, serde_json::Value) {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_iziman"))
         .args(["sim", run.to_str().unwrap(), "--json"])
         .env("IZIMAN_SIM_KEEP", "1")
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    let kept = err.lines().find_map(|l| l.strip_prefix("kept ")).unwrap_or_else(|| panic!("{err}"));
-    let model = std::fs::read_to_string(std::path::Path::new(kept).join("model.xml")).unwrap();
+    let kept = Path::new(err.lines().find_map(|l| l.strip_prefix("kept ")).unwrap_or_else(|| panic!("{err}")));
+    let model = std::fs::read_to_string(kept.join("model.xml")).unwrap();
+    let plan = serde_json::from_str(&std::fs::read_to_string(kept.join("plan.json")).unwrap()).unwrap();
     let _ = std::fs::remove_dir_all(kept);
-    assert_eq!(model, exported, "the replay's model differs from the exported MJCF");
+    (model, plan)
+}
+
+/// A walk whose trunk turns (`gait.trunk_counter_rotation`) is replayed on a model with a waist
+/// yaw joint; the exports have none yet, and say so.
+#[test]
+fn a_turning_trunk_is_replayed_on_a_waist_joint_and_the_export_says_it_has_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("turning");
+    run_walk("config/human-imitation.toml", &run, &["--set", "gait.steps=4", "--quiet", "--no-plots", "--in-process"]);
+    for to in ["mjcf", "urdf", "csv"] {
+        let o = export(&run, &["--to", to]);
+        assert!(o.status.success(), "{to}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("turns its trunk") && err.contains("no waist"), "{to}: {err}");
+        assert!(!String::from_utf8_lossy(&o.stdout).contains("waist_yaw"), "{to}");
+    }
+    let (model, plan) = replayed(&run);
+    assert!(model.contains("<joint name=\"waist_yaw\" axis=\"0 0 1\"/>"), "{model}");
+    assert!(model.contains("<position name=\"waist_yaw\" joint=\"waist_yaw\"/>"), "{model}");
+    // The plan's qpos: the base (7), the waist, the ten leg joints; the waist's angle is the
+    // written trunk yaw.
+    let rows = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
+    let yaw: Vec<f64> = rows.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect();
+    let q = plan["qpos"].as_array().unwrap();
+    assert_eq!(q.len(), yaw.len());
+    assert!(yaw.iter().any(|v| v.abs() > 0.5));
+    for (q, y) in q.iter().zip(&yaw) {
+        assert_eq!(q.as_array().unwrap().len(), 18);
+        assert!((q[7].as_f64().unwrap() - y.to_radians()).abs() < 1e-12);
+    }
 }

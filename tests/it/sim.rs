@@ -135,17 +135,42 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its
     // (docs/HUMAN.md); it fell at 4.65 s before.
     assert_eq!(code, 0, "{r}");
     assert_eq!(r["upright"], true, "{r}");
-    // Its COM within 5.4 cm rms of the plan (16 cm with the shorter steps and the minimum-jerk
-    // pitch curve it had before 2026-12-23, docs/HUMAN.md).
-    assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.05 * 1.75, "{r}");
-    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 2.0 % of a foot length at the
-    // sole's corners, 1.6 % at its heel and toe points; 10.3 % before), because the planned motion still needs its centre of pressure outside its support
+    // Its COM within 3.4 cm rms of the plan (5.4 cm with the trunk not turning, 16 cm with the
+    // shorter steps and the minimum-jerk pitch curve it had before 2026-12-23, docs/HUMAN.md).
+    assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.03 * 1.75, "{r}");
+    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 1.6 % of a foot length at the
+    // sole's corners; 2.0 % with the trunk not turning, 10.3 % before), because the planned motion still needs its centre of pressure outside its support
     // in some frames (57 of 473, in the double supports where the trailing heel rises; 133 of
     // 397 before, docs/HUMAN.md). Regression guards, not the contract: no worse than measured
     // (the friction-0.3 replay above shows the invariant's verdict failing).
-    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.03, "{r}");
+    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.025, "{r}");
     assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 65, "{r}");
-    // What turns the walker in its double supports: a larger moment about the vertical than the
-    // flat-footed walks need (measured 5.8 % of weight × height, at 2.139 s, in a heel rise).
-    assert!(r["needed_free_moment_max_bw_h"].as_f64().unwrap() > 0.05, "{r}");
+    // The trunk turns against the legs' moment about the vertical (`gait.trunk_counter_rotation`,
+    // docs/ALGORITHM.md item 20): the motion needs less of it from the soles' friction (measured
+    // 3.2 % of weight × height, against 5.8 % for the same walk with its trunk still, at 2.139 s
+    // in a heel rise, which the flat-footed walks' 3.8–3.9 % do not reach), it tracks its plan
+    // closer and it slips less.
+    let still = base.path().join("still");
+    run_walk(
+        "config/human-imitation.toml",
+        &still,
+        &["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.trunk_counter_rotation=false"],
+    );
+    let (_, s) = sim(&still, &[]);
+    let turn = |r: &serde_json::Value| r["needed_free_moment_max_bw_h"].as_f64().unwrap();
+    assert!(turn(&s) > 0.05 && turn(&r) < 0.04, "still: {s}\nturning: {r}");
+    assert!(r["com_rms_error_m"].as_f64().unwrap() < s["com_rms_error_m"].as_f64().unwrap(), "{s}\n{r}");
+    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < s["max_slip_foot_lengths"].as_f64().unwrap(), "{s}\n{r}");
+    // The turn moves no written point: the two walks differ in the trunk's yaw alone, which stays
+    // within a person's few degrees (measured −4.6° to 3.7°).
+    let read = |d: &std::path::Path| std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
+    let (a, b) = (read(&dir), read(&still));
+    let mut turned = 0.0f64;
+    for (x, y) in a.lines().zip(b.lines()).skip(1) {
+        let (x, y): (Vec<&str>, Vec<&str>) = (x.split(',').collect(), y.split(',').collect());
+        assert_eq!(x[..x.len() - 1], y[..y.len() - 1]);
+        assert_eq!(y[y.len() - 1], "0");
+        turned = turned.max(x[x.len() - 1].parse::<f64>().unwrap().abs());
+    }
+    assert!((1.0..10.0).contains(&turned), "the trunk turned at most {turned}°");
 }
