@@ -132,15 +132,10 @@ pub(super) fn export(
     let input = |e: anyhow::Error| Failure::Input(e);
     let summary = crate::rundir::read_summary(dir).map_err(|e| input(e.into()))?;
     let walker = crate::rundir::walker_of(&summary).map_err(|e| input(e.into()))?;
-    if summary["gait"]["trunk_counter_rotation"].as_bool() == Some(true) {
-        eprintln!(
-            "warning: {}: this walk turns its trunk (trajectory.csv's trunk_yaw), and the export has no waist \
-             yaw joint yet: it carries the legs' motion, not the trunk's (`iziman sim` plays both)",
-            dir.display()
-        );
-    }
+    // A walk whose trunk turns gets models with a waist yaw joint, as the replay plays it.
+    let rows = crate::rundir::read_trajectory(dir).map_err(|e| input(e.into()))?;
+    let waist_yaw = crate::export::motion::turns_trunk(&rows);
     let trajectory = || -> Result<JointTrajectory, Failure> {
-        let rows = crate::rundir::read_trajectory(dir).map_err(|e| input(e.into()))?;
         let t = JointTrajectory::from_rows(&rows).map_err(|e| input(e.into()))?;
         match rate {
             Some(r) => t.resample(r).map_err(|e| input(e.into())),
@@ -155,7 +150,11 @@ pub(super) fn export(
             return Err(input(anyhow::anyhow!("invalid --rate: --to mcap writes the walk's own frames")));
         }
         let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
-        let urdf = crate::export::urdf::urdf(&walker, &crate::export::urdf::UrdfOptions::for_walker(&walker, speed));
+        let options = crate::export::urdf::UrdfOptions {
+            waist_yaw,
+            ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed)
+        };
+        let urdf = crate::export::urdf::urdf(&walker, &options);
         let bytes = crate::tools::export::mcap_of(dir, &walker, &urdf).map_err(|e| match e {
             crate::tools::export::McapExportError::Mcap(_) => Failure::Run(e.into()),
             e => Failure::Input(e.into()),
@@ -166,11 +165,26 @@ pub(super) fn export(
     let text = match to {
         F::Urdf => {
             let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
-            crate::export::urdf::urdf(&walker, &crate::export::urdf::UrdfOptions::for_walker(&walker, speed))
+            let options = crate::export::urdf::UrdfOptions {
+                waist_yaw,
+                ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed)
+            };
+            crate::export::urdf::urdf(&walker, &options)
         }
-        F::Mjcf => crate::export::mjcf::mjcf(&walker, &crate::export::mjcf::MjcfOptions::for_walker(&walker)),
+        F::Mjcf => {
+            let options =
+                crate::export::mjcf::MjcfOptions { waist_yaw, ..crate::export::mjcf::MjcfOptions::for_walker(&walker) };
+            crate::export::mjcf::mjcf(&walker, &options)
+        }
         F::Csv => trajectory()?.csv(),
         F::Servo => {
+            if waist_yaw {
+                eprintln!(
+                    "warning: {}: this walk turns its trunk (trajectory.csv's trunk_yaw), and a servo map has no \
+                     waist: the goals carry the legs' joints only",
+                    dir.display()
+                );
+            }
             let map = match config {
                 Some(p) => crate::config::load(p).map_err(|e| input(e.into()))?.servo,
                 None => crate::config::servo::ServoMap::default(),

@@ -388,7 +388,7 @@ pub struct GaitConfig {
     /// against the moment about the vertical that the legs' motion asks of the ground, as a
     /// person's trunk and arms do: the walk's soles then need less friction to hold it (the
     /// human-like walk's rolling feet slip less). Written as `trajectory.csv`'s `trunk_yaw` and
-    /// played by `iziman sim` on a waist yaw joint (`iziman export` has none yet, and warns).
+    /// played by `iziman sim` and exported (`iziman export`) on a waist yaw joint.
     /// Moves no written point. Defaults to false.
     pub trunk_counter_rotation: bool,
 }

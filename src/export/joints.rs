@@ -1,15 +1,15 @@
 //! The walk as joint trajectories for a controller: per tick the floating base (pelvis position,
-//! orientation quaternion) and the ten joints in radians under the model's joint names
-//! ([`super::mjcf::JOINTS`]), at the walk's frame rate or resampled to a control rate; and the
-//! same as goal positions of a servo per joint ([`ServoMap`], the configuration's `[servo]`).
+//! orientation quaternion), the waist when the trunk turns ([`super::mjcf::WAIST`]) and the ten
+//! joints in radians under the model's joint names ([`super::mjcf::JOINTS`]), at the walk's frame
+//! rate or resampled to a control rate; and the same as goal positions of a servo per joint
+//! ([`ServoMap`], the configuration's `[servo]`, which has no waist: a turning trunk is left out).
 //!
 //! Resampling is piecewise linear between frames: every resampled angle lies between two written
 //! ones, so within every joint limit the written walk keeps, and every resampled speed is a written
 //! frame-to-frame speed, so within its speed limit (a cubic would overshoot both).
 
 use crate::config::servo::{Servo, ServoMap};
-use crate::export::mjcf::JOINTS;
-use crate::export::motion::{NQ, qpos};
+use crate::export::motion::{joint_names, qpos_of, turns_trunk};
 use crate::rundir::Row;
 
 /// Why a trajectory cannot be exported.
@@ -66,8 +66,12 @@ pub enum ExportError {
 pub struct JointTrajectory {
     /// Time of each tick, s.
     pub t: Vec<f64>,
-    /// `qpos` of each tick: base position, base quaternion (w, x, y, z), the ten joints (rad).
-    pub q: Vec<[f64; NQ]>,
+    /// `qpos` of each tick: base position, base quaternion (w, x, y, z), then the joints of
+    /// [`JointTrajectory::joints`] (rad).
+    pub q: Vec<Vec<f64>>,
+    /// The joints after the base, in `qpos` order: the waist first when the trunk turns, then the
+    /// ten of the legs.
+    pub joints: Vec<&'static str>,
 }
 
 impl JointTrajectory {
@@ -76,7 +80,12 @@ impl JointTrajectory {
         if rows.len() < 2 {
             return Err(ExportError::TooShort(rows.len()));
         }
-        Ok(Self { t: rows.iter().map(|r| r.t).collect(), q: rows.iter().map(qpos).collect() })
+        let waist = turns_trunk(rows);
+        Ok(Self {
+            t: rows.iter().map(|r| r.t).collect(),
+            q: rows.iter().map(|r| qpos_of(r, waist)).collect(),
+            joints: joint_names(waist),
+        })
     }
 
     /// Resampled at `rate` ticks per second from the first frame to the last, linearly.
@@ -86,7 +95,7 @@ impl JointTrajectory {
         }
         let (t0, t1) = (self.t[0], self.t[self.t.len() - 1]);
         let n = ((t1 - t0) * rate + 1e-9).floor() as usize + 1;
-        let mut out = Self { t: Vec::with_capacity(n), q: Vec::with_capacity(n) };
+        let mut out = Self { t: Vec::with_capacity(n), q: Vec::with_capacity(n), joints: self.joints.clone() };
         let mut seg = 0;
         for k in 0..n {
             let t = t0 + k as f64 / rate;
@@ -95,10 +104,7 @@ impl JointTrajectory {
             }
             let (a, b) = (self.t[seg], self.t[seg + 1]);
             let s = ((t - a) / (b - a)).clamp(0.0, 1.0);
-            let mut q = [0.0; NQ];
-            for (i, v) in q.iter_mut().enumerate() {
-                *v = self.q[seg][i] + s * (self.q[seg + 1][i] - self.q[seg][i]);
-            }
+            let q = self.q[seg].iter().zip(&self.q[seg + 1]).map(|(a, b)| a + s * (b - a)).collect();
             out.t.push(t);
             out.q.push(q);
         }
@@ -109,7 +115,7 @@ impl JointTrajectory {
     /// by name, in radians.
     pub fn csv(&self) -> String {
         let mut s = String::from("t,base_x,base_y,base_z,base_qw,base_qx,base_qy,base_qz");
-        for j in JOINTS {
+        for j in &self.joints {
             s.push(',');
             s.push_str(j);
         }
@@ -129,23 +135,25 @@ impl JointTrajectory {
 /// Goal positions per tick as CSV (`t`, then one column per joint named `joint@id`, integer
 /// units), after checking that every servo can follow every tick.
 pub fn servo_goals(map: &ServoMap, traj: &JointTrajectory) -> Result<String, ExportError> {
-    let servos: Vec<(&str, Servo)> = JOINTS.iter().map(|j| (*j, map.joints[*j])).collect();
+    // Each joint that has a servo, with its place in `qpos` (the waist has none).
+    let servos: Vec<(usize, &str, Servo)> =
+        traj.joints.iter().enumerate().filter_map(|(i, j)| map.joints.get(*j).map(|s| (7 + i, *j, *s))).collect();
     let mut s = String::from("t");
-    for (j, sv) in &servos {
+    for (_, j, sv) in &servos {
         s.push_str(&format!(",{j}@{}", sv.id));
     }
     s.push('\n');
     for (k, (t, q)) in traj.t.iter().zip(&traj.q).enumerate() {
         s.push_str(&crate::rundir::Num(*t).to_string());
-        for (i, (j, sv)) in servos.iter().enumerate() {
-            let angle = q[7 + i];
+        for &(i, j, sv) in &servos {
+            let angle = q[i];
             let units = sv.centre + f64::from(sv.direction) * sv.units_per_rad * angle;
             if !(units >= sv.range[0] as f64 && units <= sv.range[1] as f64) {
                 let (lo, hi) = (sv.range[0], sv.range[1]);
                 return Err(ExportError::Range { tick: k, t: *t, joint: j.to_string(), id: sv.id, units, lo, hi });
             }
             if k > 0 {
-                let speed = ((angle - traj.q[k - 1][7 + i]) / (t - traj.t[k - 1])).abs().to_degrees();
+                let speed = ((angle - traj.q[k - 1][i]) / (t - traj.t[k - 1])).abs().to_degrees();
                 if speed > sv.max_speed_deg_s * (1.0 + 1e-9) {
                     let max = sv.max_speed_deg_s;
                     return Err(ExportError::Speed { tick: k, t: *t, joint: j.to_string(), id: sv.id, speed, max });
@@ -167,16 +175,16 @@ mod tests {
     fn walk(n: usize, dt: f64, seed: u64) -> JointTrajectory {
         // Joint angles that wander within ±1 rad, at most 0.05 rad per frame.
         let mut x = seed;
-        let mut q = vec![[0.0; NQ]; n];
+        let mut q = vec![vec![0.0; 17]; n];
         for k in 1..n {
-            let prev = q[k - 1];
+            let prev = q[k - 1].clone();
             for (v, p) in q[k].iter_mut().zip(prev) {
                 x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 let step = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.1;
                 *v = (p + step).clamp(-1.0, 1.0);
             }
         }
-        JointTrajectory { t: (0..n).map(|k| k as f64 * dt).collect(), q }
+        JointTrajectory { t: (0..n).map(|k| k as f64 * dt).collect(), q, joints: joint_names(false) }
     }
 
     proptest! {
@@ -188,7 +196,7 @@ mod tests {
             let r = w.resample(rate).unwrap();
             prop_assert!((r.t[0] - w.t[0]).abs() < 1e-12);
             prop_assert!(*r.t.last().unwrap() <= w.t[n - 1] + 1e-9);
-            for i in 0..NQ {
+            for i in 0..17 {
                 let (lo, hi) = w.q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| (a.min(q[i]), b.max(q[i])));
                 let vmax = (1..n).map(|k| ((w.q[k][i] - w.q[k - 1][i]) / dt).abs()).fold(0.0, f64::max);
                 for k in 0..r.t.len() {
@@ -215,7 +223,7 @@ mod tests {
                 }
             }
             let slow = ServoMap { joints: map.joints.iter().map(|(k, s)| (k.clone(), Servo { max_speed_deg_s: 1e-3, ..*s })).collect() };
-            let moves = (1..n).any(|k| (7..NQ).any(|i| w.q[k][i] != w.q[k - 1][i]));
+            let moves = (1..n).any(|k| (7..17).any(|i| w.q[k][i] != w.q[k - 1][i]));
             match servo_goals(&slow, &w) {
                 Err(ExportError::Speed { tick, .. }) => prop_assert!(moves && tick >= 1),
                 Ok(_) => prop_assert!(!moves),

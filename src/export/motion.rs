@@ -1,6 +1,6 @@
 //! The planned motion in the MJCF model's coordinates: per frame the `qpos` of the floating base
-//! (pelvis position, upright orientation) and of the ten joints in [`super::mjcf::JOINTS`] order,
-//! in radians.
+//! (pelvis position, upright orientation), of the waist when the trunk turns
+//! ([`super::mjcf::WAIST`]) and of the ten joints in [`super::mjcf::JOINTS`] order, in radians.
 
 use crate::rundir::{HEEL, L, R, Row, TOE};
 
@@ -22,6 +22,27 @@ pub fn qpos(r: &Row) -> [f64; NQ] {
         }
     }
     q
+}
+
+/// Whether the walk turns its trunk (`trajectory.csv`'s `trunk_yaw`, `gait.trunk_counter_rotation`):
+/// its models then have a waist yaw joint.
+pub fn turns_trunk(rows: &[Row]) -> bool {
+    rows.iter().any(|r| r.trunk_yaw != 0.0)
+}
+
+/// The `qpos` of one written frame in a model with a waist yaw joint (`waist`) or without: the
+/// base, then the waist's angle, then the ten joints.
+pub fn qpos_of(r: &Row, waist: bool) -> Vec<f64> {
+    let mut q = qpos(r).to_vec();
+    if waist {
+        q.insert(7, r.trunk_yaw.to_radians());
+    }
+    q
+}
+
+/// The names of a model's joints after its floating base, in `qpos` order.
+pub fn joint_names(waist: bool) -> Vec<&'static str> {
+    waist.then_some(super::mjcf::WAIST).into_iter().chain(super::mjcf::JOINTS).collect()
 }
 
 /// Which soles support in a written frame: `[left, right]`.

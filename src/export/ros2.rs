@@ -7,7 +7,6 @@
 //! This module builds the messages; `tools::export` puts them into the MCAP container.
 
 use crate::export::joints::JointTrajectory;
-use crate::model::joint::DOF_NAMES;
 
 /// A CDR (XCDR1, little endian) message under construction: the encapsulation header, then
 /// every primitive aligned to its size from the end of the header.
@@ -231,11 +230,11 @@ pub fn messages(
     for (k, (t, q)) in traj.t.iter().zip(&traj.q).enumerate() {
         let t = t - t0;
         let mut c = Cdr::new();
-        c.header(t, "").len(DOF_NAMES.len());
-        for n in DOF_NAMES {
+        c.header(t, "").len(traj.joints.len());
+        for n in &traj.joints {
             c.string(n);
         }
-        c.len(DOF_NAMES.len());
+        c.len(traj.joints.len());
         for v in &q[7..] {
             c.f64(*v);
         }

@@ -8,8 +8,9 @@
 
 use std::fmt::Write as _;
 
-use crate::export::mjcf::{GYRATION, SOLE_THICKNESS, rod_inertia};
+use crate::export::mjcf::{GYRATION, SOLE_THICKNESS, WAIST, rod_inertia};
 use crate::model::joint::Side;
+use crate::model::trunk::TRUNK_SHARE;
 use crate::model::walker::{JointLimits, Walker};
 
 /// What the URDF gives each joint besides its limits.
@@ -19,13 +20,20 @@ pub struct UrdfOptions {
     pub velocity: f64,
     /// The largest joint torque, N·m.
     pub effort: f64,
+    /// Whether the head-arms-trunk turns on a waist yaw joint, as in [`super::mjcf::MjcfOptions`]:
+    /// a `trunk` link carrying [`TRUNK_SHARE`] of it, limited to ±[`WAIST_LIMIT`] rad.
+    pub waist_yaw: bool,
 }
+
+/// The waist yaw joint's limit, rad (±45°: a person's trunk turns about a quarter of that in
+/// walking; `gait.trunk_counter_rotation` turns it a few degrees).
+pub const WAIST_LIMIT: f64 = std::f64::consts::FRAC_PI_4;
 
 impl UrdfOptions {
     /// The gait's speed limit; an effort of twice the gravity moment of the whole body at the
     /// leg's length (what a hip or knee holding the walker on one bent leg needs, with reserve).
     pub fn for_walker(w: &Walker, max_joint_speed: f64) -> Self {
-        Self { velocity: max_joint_speed, effort: 2.0 * w.mass * 9.81 * w.leg_length }
+        Self { velocity: max_joint_speed, effort: 2.0 * w.mass * 9.81 * w.leg_length, waist_yaw: false }
     }
 }
 
@@ -110,8 +118,18 @@ pub fn urdf(w: &Walker, o: &UrdfOptions) -> String {
     // mass, instead of fusing it into the world.
     let _ = writeln!(x, "  <mujoco><compiler fusestatic=\"false\" discardvisual=\"false\"/></mujoco>");
     let r_trunk = 0.5 * w.inter_hip;
+    let share = if o.waist_yaw { 1.0 - TRUNK_SHARE } else { 1.0 };
+    let hat = |x: &mut String, share: f64| {
+        inertial(x, [0.0, 0.0, c.hat * w.hat], share * m.hat, rod_inertia(share * m.hat, w.hat, g.hat, r_trunk));
+    };
     let _ = writeln!(x, "  <link name=\"pelvis\">");
-    inertial(&mut x, [0.0, 0.0, c.hat * w.hat], m.hat, rod_inertia(m.hat, w.hat, g.hat, r_trunk));
+    hat(&mut x, share);
+    if o.waist_yaw {
+        let _ = writeln!(x, "  </link>");
+        joint(&mut x, WAIST, "pelvis", "trunk", [0.0; 3], "0 0 1", [-WAIST_LIMIT, WAIST_LIMIT], o);
+        let _ = writeln!(x, "  <link name=\"trunk\">");
+        hat(&mut x, TRUNK_SHARE);
+    }
     let _ = writeln!(x, "    <visual>");
     let _ = writeln!(x, "      <origin xyz=\"0 0 {}\" rpy=\"0 0 0\"/>", num(0.5 * w.hat));
     let _ = writeln!(

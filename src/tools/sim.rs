@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 use serde_json::{Value, json};
 
 use crate::export::mjcf::{MjcfOptions, mjcf};
-use crate::export::motion::{qpos, sole_points, supports};
+use crate::export::motion::{qpos_of, sole_points, supports, turns_trunk};
 use crate::model::joint::Vec3;
 use crate::model::zmp;
-use crate::rundir::{ReadError, Row, SUMMARY, read_summary, read_trajectory, summary_f64, walker_of};
+use crate::rundir::{ReadError, SUMMARY, read_summary, read_trajectory, summary_f64, walker_of};
 
 /// The MuJoCo release the replay is made with (the PyPI package's version).
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -99,17 +99,10 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     let coms: Vec<Vec3> = rows.iter().map(|r| r.com).collect();
     // A walk whose trunk turns is played on a model with a waist yaw joint, the first after the
     // floating base.
-    let waist_yaw = rows.iter().any(|r| r.trunk_yaw != 0.0);
-    let q = |r: &Row| {
-        let mut q = qpos(r).to_vec();
-        if waist_yaw {
-            q.insert(7, r.trunk_yaw.to_radians());
-        }
-        q
-    };
+    let waist_yaw = turns_trunk(&rows);
     let plan = json!({
         "dt": dt,
-        "qpos": rows.iter().map(q).collect::<Vec<_>>(),
+        "qpos": rows.iter().map(|r| qpos_of(r, waist_yaw)).collect::<Vec<_>>(),
         "support": rows.iter().map(|r| supports(r).to_vec()).collect::<Vec<_>>(),
         "com": coms.iter().map(|c| [c.x, c.y, c.z]).collect::<Vec<_>>(),
         "zmp": zmp::trajectory(&coms, dt, 9.81),

@@ -340,32 +340,62 @@ fn replayed(run: &Path) -> (String, serde_json::Value) {
     (model, plan)
 }
 
-/// A walk whose trunk turns (`gait.trunk_counter_rotation`) is replayed on a model with a waist
-/// yaw joint; the exports have none yet, and say so.
+/// A walk whose trunk turns (`gait.trunk_counter_rotation`) is exported and replayed with a waist
+/// yaw joint, the first after the floating base; only the servo goals, whose map has no waist,
+/// leave it out, and say so.
 #[test]
-fn a_turning_trunk_is_replayed_on_a_waist_joint_and_the_export_says_it_has_none() {
+fn a_turning_trunk_is_exported_and_replayed_on_a_waist_joint() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("turning");
     run_walk("config/human-imitation.toml", &run, &["--set", "gait.steps=4", "--quiet", "--no-plots", "--in-process"]);
-    for to in ["mjcf", "urdf", "csv"] {
-        let o = export(&run, &["--to", to]);
-        assert!(o.status.success(), "{to}");
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("turns its trunk") && err.contains("no waist"), "{to}: {err}");
-        assert!(!String::from_utf8_lossy(&o.stdout).contains("waist_yaw"), "{to}");
-    }
-    let (model, plan) = replayed(&run);
-    assert!(model.contains("<joint name=\"waist_yaw\" axis=\"0 0 1\"/>"), "{model}");
-    assert!(model.contains("<position name=\"waist_yaw\" joint=\"waist_yaw\"/>"), "{model}");
-    // The plan's qpos: the base (7), the waist, the ten leg joints; the waist's angle is the
-    // written trunk yaw.
+    let text = |o: &std::process::Output| String::from_utf8_lossy(&o.stdout).to_string();
     let rows = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
     let yaw: Vec<f64> = rows.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect();
+    assert!(yaw.iter().any(|v| v.abs() > 0.5));
+    // The MJCF is the replay's model, and the replay's qpos carries the written yaw.
+    let o = export(&run, &["--to", "mjcf"]);
+    assert!(o.status.success() && o.stderr.is_empty(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (model, plan) = replayed(&run);
+    assert_eq!(model, text(&o), "the replay's model differs from the exported MJCF");
+    assert!(model.contains("<joint name=\"waist_yaw\" axis=\"0 0 1\"/>"), "{model}");
+    assert!(model.contains("<position name=\"waist_yaw\" joint=\"waist_yaw\"/>"), "{model}");
     let q = plan["qpos"].as_array().unwrap();
     assert_eq!(q.len(), yaw.len());
-    assert!(yaw.iter().any(|v| v.abs() > 0.5));
     for (q, y) in q.iter().zip(&yaw) {
         assert_eq!(q.as_array().unwrap().len(), 18);
         assert!((q[7].as_f64().unwrap() - y.to_radians()).abs() < 1e-12);
     }
+    // The URDF has the joint between the pelvis and a trunk link; the joint CSV its column.
+    let o = export(&run, &["--to", "urdf"]);
+    let urdf = text(&o);
+    assert!(
+        urdf.contains("<joint name=\"waist_yaw\" type=\"revolute\">") && urdf.contains("<link name=\"trunk\">"),
+        "{urdf}"
+    );
+    let urdf = urdf_rs::read_from_string(&urdf).unwrap();
+    let mass: f64 = urdf.links.iter().map(|l| l.inertial.mass.value).sum();
+    let s = summary(&run);
+    assert!((mass - s["walker"]["mass_kg"].as_f64().unwrap()).abs() < 1e-5, "{mass}");
+    let o = export(&run, &["--to", "csv"]);
+    let csv = text(&o);
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(header[8], "waist_yaw");
+    assert_eq!(header.len(), 19);
+    for (line, y) in csv.lines().skip(1).zip(&yaw) {
+        let v: f64 = line.split(',').nth(8).unwrap().parse().unwrap();
+        assert!((v - y.to_radians()).abs() < 1e-12);
+    }
+    // Servo goals (servos fast enough for a person's walk): the legs' ten, and a warning.
+    let fast = dir.path().join("fast.toml");
+    let mut servos = String::new();
+    for j in iziman::model::joint::DOF_NAMES {
+        servos.push_str(&format!("\n[servo.{j}]\nid = 7\ncentre = 2048\ndirection = -1\nunits_per_rad = 651.9\nrange = [0, 4095]\nmax_speed_deg_s = 5000\n"));
+    }
+    std::fs::write(&fast, servos).unwrap();
+    let o = export(&run, &["--to", "servo", "--config", fast.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("turns its trunk") && err.contains("no waist"), "{err}");
+    let header = text(&o).lines().next().unwrap().to_string();
+    assert!(!header.contains("waist") && header.split(',').count() == 11, "{header}");
 }
