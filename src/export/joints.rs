@@ -170,12 +170,13 @@ pub fn servo_goals(map: &ServoMap, traj: &JointTrajectory) -> Result<String, Exp
 mod tests {
     use super::*;
     use crate::config::servo::Servo;
+    use crate::export::motion::NQ;
     use proptest::prelude::*;
 
     fn walk(n: usize, dt: f64, seed: u64) -> JointTrajectory {
         // Joint angles that wander within ±1 rad, at most 0.05 rad per frame.
         let mut x = seed;
-        let mut q = vec![vec![0.0; 17]; n];
+        let mut q = vec![vec![0.0; NQ]; n];
         for k in 1..n {
             let prev = q[k - 1].clone();
             for (v, p) in q[k].iter_mut().zip(prev) {
@@ -196,7 +197,7 @@ mod tests {
             let r = w.resample(rate).unwrap();
             prop_assert!((r.t[0] - w.t[0]).abs() < 1e-12);
             prop_assert!(*r.t.last().unwrap() <= w.t[n - 1] + 1e-9);
-            for i in 0..17 {
+            for i in 0..NQ {
                 let (lo, hi) = w.q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| (a.min(q[i]), b.max(q[i])));
                 let vmax = (1..n).map(|k| ((w.q[k][i] - w.q[k - 1][i]) / dt).abs()).fold(0.0, f64::max);
                 for k in 0..r.t.len() {
@@ -223,7 +224,7 @@ mod tests {
                 }
             }
             let slow = ServoMap { joints: map.joints.iter().map(|(k, s)| (k.clone(), Servo { max_speed_deg_s: 1e-3, ..*s })).collect() };
-            let moves = (1..n).any(|k| (7..17).any(|i| w.q[k][i] != w.q[k - 1][i]));
+            let moves = (1..n).any(|k| (7..NQ).any(|i| w.q[k][i] != w.q[k - 1][i]));
             match servo_goals(&slow, &w) {
                 Err(ExportError::Speed { tick, .. }) => prop_assert!(moves && tick >= 1),
                 Ok(_) => prop_assert!(!moves),

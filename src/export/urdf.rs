@@ -25,8 +25,8 @@ pub struct UrdfOptions {
     pub waist_yaw: bool,
 }
 
-/// The waist yaw joint's limit, rad (±45°: a person's trunk turns about a quarter of that in
-/// walking; `gait.trunk_counter_rotation` turns it a few degrees).
+/// The waist yaw joint's limit, rad (±45°, far beyond the few degrees
+/// `gait.trunk_counter_rotation` turns it: `iziman check` bounds its speed and acceleration).
 pub const WAIST_LIMIT: f64 = std::f64::consts::FRAC_PI_4;
 
 impl UrdfOptions {
