@@ -135,6 +135,10 @@ pub(super) fn export(
     // A walk whose trunk turns gets models with a waist yaw joint, as the replay plays it.
     let rows = crate::rundir::read_trajectory(dir).map_err(|e| input(e.into()))?;
     let waist_yaw = crate::export::motion::turns_trunk(&rows);
+    // The URDF (alone, or inside the MCAP): the gait's speed limit on every joint.
+    let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
+    let urdf_options =
+        crate::export::urdf::UrdfOptions { waist_yaw, ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed) };
     let trajectory = || -> Result<JointTrajectory, Failure> {
         let t = JointTrajectory::from_rows(&rows).map_err(|e| input(e.into()))?;
         match rate {
@@ -149,12 +153,7 @@ pub(super) fn export(
         if rate.is_some() {
             return Err(input(anyhow::anyhow!("invalid --rate: --to mcap writes the walk's own frames")));
         }
-        let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
-        let options = crate::export::urdf::UrdfOptions {
-            waist_yaw,
-            ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed)
-        };
-        let urdf = crate::export::urdf::urdf(&walker, &options);
+        let urdf = crate::export::urdf::urdf(&walker, &urdf_options);
         let bytes = crate::tools::export::mcap_of(dir, &walker, &urdf).map_err(|e| match e {
             crate::tools::export::McapExportError::Mcap(_) => Failure::Run(e.into()),
             e => Failure::Input(e.into()),
@@ -163,14 +162,7 @@ pub(super) fn export(
         return Ok(true);
     }
     let text = match to {
-        F::Urdf => {
-            let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
-            let options = crate::export::urdf::UrdfOptions {
-                waist_yaw,
-                ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed)
-            };
-            crate::export::urdf::urdf(&walker, &options)
-        }
+        F::Urdf => crate::export::urdf::urdf(&walker, &urdf_options),
         F::Mjcf => {
             let options =
                 crate::export::mjcf::MjcfOptions { waist_yaw, ..crate::export::mjcf::MjcfOptions::for_walker(&walker) };
