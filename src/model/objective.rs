@@ -533,8 +533,8 @@ fn onto_plan_from(w: &Walker, pf: &PlanFrame, guess: Vec3) -> (Pose, Body, f64) 
     let mut last: Option<([f64; 2], [f64; 2])> = None;
     let mut out = None;
     for _ in 0..40 {
-        let (rl, r1) = pitched_leg(w, root, pelvis + hip_offset(w, root), root_ankle, root_pitch, true);
-        let (ol, r2) = pitched_leg(w, other, pelvis + hip_offset(w, other), other_ankle, other_pitch, other_planted);
+        let (rl, r1) = pitched_leg(w, root, pelvis + hip_offset(w, root), root_ankle, root_pitch);
+        let (ol, r2) = pitched_leg(w, other, pelvis + hip_offset(w, other), other_ankle, other_pitch);
         let mut pose = Pose::default();
         pose.set_leg(root, rl);
         pose.set_leg(other, ol);
@@ -568,12 +568,16 @@ fn onto_plan_from(w: &Walker, pf: &PlanFrame, guess: Vec3) -> (Pose, Body, f64) 
 }
 
 /// Inverse kinematics of a leg whose sole pitches by `pitch` (rad, toe up positive; 0 is
-/// [`leg_inverse`]'s flat foot): the hip and knee put the ankle at `ankle`, the ankle pitch tilts
-/// the sole. A `planted` pitched foot supports on its heel edge (`pitch > 0`) or its toe edge:
-/// the ankle is then moved (fixed-point steps) until that edge's centre is exactly where the
-/// plan's ankle puts it with a pure pitch, whatever the hip roll does to the ankle's axis.
-/// Returns the angles and eq. 10's residual.
-fn pitched_leg(w: &Walker, side: Side, hip: Vec3, ankle: Vec3, pitch: f64, planted: bool) -> (LegAngles, f64) {
+/// [`leg_inverse`]'s flat foot): the hip and knee put the ankle near `ankle`, the ankle pitch
+/// tilts the sole. The sole's leading end of the roll — its heel edge's centre for `pitch > 0`,
+/// its toe edge's for `pitch < 0` — is put exactly where the plan's ankle puts it with a pure
+/// pitch, the ankle moved (fixed-point steps) for it, whatever the hip roll does to the ankle's
+/// axis (a leg of five joints turns a pitched foot about the vertical while its hip is rolled).
+/// A planted foot so keeps the edge it stands on, and a swinging foot the same end, so that a
+/// foot lifting off its toe or landing on its heel leaves or reaches the ground without a jump
+/// (placing a swinging foot by its ankle instead moved the lifting toe 4–8 mm sideways in one
+/// frame; docs/ALGORITHM.md item 21). Returns the angles and eq. 10's residual.
+fn pitched_leg(w: &Walker, side: Side, hip: Vec3, ankle: Vec3, pitch: f64) -> (LegAngles, f64) {
     if pitch == 0.0 {
         return leg_inverse(w, side, hip, ankle);
     }
@@ -585,9 +589,6 @@ fn pitched_leg(w: &Walker, side: Side, hip: Vec3, ankle: Vec3, pitch: f64, plant
         let (mut a, r) = leg_inverse(w, side, hip, target);
         a.ankle_pitch += pitch;
         out = (a, r);
-        if !planted {
-            break;
-        }
         let p = leg_forward(w, side, hip, &a);
         let miss = pivot - if pitch > 0.0 { p.heel } else { p.toe };
         if miss.norm() < 1e-14 {
@@ -1026,7 +1027,36 @@ pub fn double_centre(w: &Walker, a: &Vec3, b: &Vec3) -> Vec3 {
 
 #[cfg(test)]
 mod tests {
+    use proptest::prelude::*;
+
     use super::*;
+
+    proptest! {
+        /// Whatever the hip's roll, a pitched sole's leading end of the roll (its toe edge's
+        /// centre pitched down, its heel edge's pitched up) is where the plan's ankle puts it with
+        /// a pure pitch, the sole pitched by `pitch` along its length, and the leg reaches it.
+        #[test]
+        fn a_pitched_sole_keeps_its_leading_end_whatever_the_hip_roll(
+            pitch in prop_oneof![-0.9f64..-0.01, 0.01f64..0.6],
+            out in -0.08f64..0.08,
+            ahead in -0.1f64..0.2,
+            right in any::<bool>(),
+        ) {
+            let w = crate::config::parse("[walker]\nheight_m = 1.75\nmass_kg = 70\n", "t").unwrap().walker;
+            let side = if right { Side::Right } else { Side::Left };
+            let hip = Vec3::new(0.0, side.sign() * 0.5 * w.inter_hip, 0.82);
+            let ankle = crate::model::plan::rolled_ankle(&w, Vec3::new(ahead, hip.y + side.sign() * out, w.ankle_height), pitch);
+            let (a, residual) = pitched_leg(&w, side, hip, ankle, pitch);
+            prop_assert!(residual < 1e-12, "residual {residual}");
+            let p = leg_forward(&w, side, hip, &a);
+            let along = if pitch > 0.0 { w.ankle_to_heel() } else { w.ankle_to_toe() };
+            let pivot = ankle + m_sg(pitch) * Vec3::new(along, 0.0, -w.ankle_height);
+            let end = if pitch > 0.0 { p.heel } else { p.toe };
+            prop_assert!((end - pivot).norm() < 1e-9, "missed by {:e}: {:?}", (end - pivot).norm(), a);
+            let sole = (p.toe - p.heel) / w.foot_length;
+            prop_assert!((sole.z.asin() - pitch).abs() < 0.03 * pitch.abs(), "sole {sole}, pitch {pitch}");
+        }
+    }
 
     /// A candidate is finite only if every angle and every point is: one non-finite value
     /// anywhere, whichever, makes it not.

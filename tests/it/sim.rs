@@ -124,7 +124,7 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
 }
 
 #[test]
-fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its_feet() {
+fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
     let base = tempfile::tempdir().unwrap();
     let dir = base.path().join("human-imitation");
     run_walk("config/human-imitation.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
@@ -135,19 +135,21 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_but_does_not_yet_hold_its
     // (docs/HUMAN.md); it fell at 4.65 s before.
     assert_eq!(code, 0, "{r}");
     assert_eq!(r["upright"], true, "{r}");
-    // Its COM within 3.4 cm rms of the plan (5.4 cm with the trunk not turning, 16 cm with the
+    // Its COM within 3.7 cm rms of the plan (5.6 cm with the trunk not turning, 16 cm with the
     // shorter steps and the minimum-jerk pitch curve it had before 2026-12-23, docs/HUMAN.md).
     assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.03 * 1.75, "{r}");
-    // Not yet GAIT.md invariant 12: its loaded feet slip (measured 1.6 % of a foot length at the
-    // sole's corners; 2.0 % with the trunk not turning, 10.3 % before), because the planned motion still needs its centre of pressure outside its support
-    // in some frames (57 of 473, in the double supports where the trailing heel rises; 133 of
-    // 397 before, docs/HUMAN.md). Regression guards, not the contract: no worse than measured
-    // (the friction-0.3 replay above shows the invariant's verdict failing).
-    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.025, "{r}");
-    assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 65, "{r}");
+    // GAIT.md invariant 12: its loaded feet slip less than 1 % of a foot length (measured 0.93 %
+    // at the sole's corners, the trailing toe in toe-off; 1.6 % before a swinging foot kept the
+    // end it lifts off and lands on, 2.0 % with the trunk still, docs/HUMAN.md). Its planned
+    // motion still needs the centre of pressure outside the support in some frames (46 of 473,
+    // in the double supports where the trailing heel rises; 133 of 397 before, docs/HUMAN.md): no
+    // more than measured.
+    assert_eq!(r["holds_invariant_12"], true, "{r}");
+    assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.01, "{r}");
+    assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 50, "{r}");
     // The trunk turns against the legs' moment about the vertical (`gait.trunk_counter_rotation`,
     // docs/ALGORITHM.md item 20): the motion needs less of it from the soles' friction (measured
-    // 3.2 % of weight × height, against 5.8 % for the same walk with its trunk still, at 2.139 s
+    // 2.6 % of weight × height, against 5.8 % for the same walk with its trunk still, at 2.139 s
     // in a heel rise, which the flat-footed walks' 3.8–3.9 % do not reach), it tracks its plan
     // closer and it slips less.
     let still = base.path().join("still");
