@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Settings of the human-like walk against likeness and the physics replay (docs/HUMAN.md, "Longer
-# steps"): `config/human-imitation.toml` with each line of `gait.` settings read from standard
+# steps"): `config/human.toml` with each line of `gait.` settings read from standard
 # input (`key=value` pairs separated by spaces), run in one process, checked, compared with the
 # built-in normative reference and replayed in MuJoCo at 1×. Prints one line a setting: the
 # settings, `check`'s verdict, r and range of motion of the left leg's hip, knee and ankle, the
@@ -20,7 +20,7 @@ while read -r combo; do
   for kv in $combo; do sets+=(--set "gait.$kv"); done
   d="$tmp/run"
   rm -rf "$d"
-  if ! "$bin" run config/human-imitation.toml --out "$d" --in-process --no-plots --quiet --trace off "${sets[@]}" 2> "$tmp/err"; then
+  if ! "$bin" run config/human.toml --out "$d" --in-process --no-plots --quiet --trace off "${sets[@]}" 2> "$tmp/err"; then
     echo "$combo | refused: $(grep -m1 '^error' "$tmp/err" | tr '|' ' ')"
     continue
   fi

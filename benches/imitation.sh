@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The imitation weight's trade-off (docs/HUMAN.md): config/human-imitation.toml at weights W, seed
+# The imitation weight's trade-off (docs/HUMAN.md): config/human.toml at weights W, seed
 # 1, with the joint limits every weight can walk at (SET, below), each run checked, compared with
 # the built-in normative reference and replayed in MuJoCo at 1×. Prints one markdown row a weight:
 # r and range of motion of the left leg's hip, knee and ankle, speed, the minimum ZMP margin, the
@@ -20,7 +20,7 @@ echo "| w | hip r / ROM | knee r / ROM | ankle r / ROM | speed m/s | min ZMP mar
 echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 for w in $weights; do
   d="$tmp/w$w"
-  if ! "$bin" run config/human-imitation.toml --out "$d" --in-process --no-plots --quiet --trace off \
+  if ! "$bin" run config/human.toml --out "$d" --in-process --no-plots --quiet --trace off \
     --set gait.imitation="$w" "${set_limits[@]}" 2> "$tmp/err"; then
     echo "| $w | — | — | — | — | — | — | $(tail -c 160 "$tmp/err" | tr '\n|' '  ') | — | — |"
     continue

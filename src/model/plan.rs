@@ -891,7 +891,7 @@ mod roll_tests {
     /// The imitation walk's plan at weight `imitation` (built directly: at weight 0 this timing
     /// is one validation refuses, its plain plan asking the ankle for more than its limit).
     fn plan(imitation: f64) -> (crate::model::objective::Model, std::sync::Arc<Plan>) {
-        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/human-imitation.toml"));
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/human.toml"));
         let cfg = crate::config::load(path).unwrap();
         let gait = GaitParams { imitation, ..cfg.gait };
         let rule = crate::model::objective::ComRule::Planned { gravity: cfg.stability.gravity_m_s2 };
@@ -1054,7 +1054,7 @@ mod smooth_max_tests {
 
     #[test]
     fn the_shipped_push_off_accelerates_the_sole_less_than_two_minimum_jerk_parts() {
-        // `human-imitation.toml`'s push-off, about: 0.72 of the normative −71° steepest pitch, a
+        // `human.toml`'s push-off, about: 0.72 of the normative −71° steepest pitch, a
         // 16° heel strike, the heel rising at a fifth of an 8-frame double support, the sole
         // steepest at 19 % of a 23-frame swing.
         let (toe, strike) = (-0.72 * 71f64.to_radians(), 16f64.to_radians());

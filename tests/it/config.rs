@@ -16,7 +16,7 @@ fn config_text(args: &[&str]) -> (String, String) {
 #[test]
 fn the_printed_configuration_walks_the_same_walk() {
     let dir = tempfile::tempdir().unwrap();
-    for name in ["walk", "human-imitation", "paper", "classical"] {
+    for name in ["walk", "human", "human-plain", "paper", "classical"] {
         let config = format!("config/{name}.toml");
         let (text, warnings) = config_text(&[&config, "--set", "gait.steps=2"]);
         assert!(warnings.is_empty(), "{name}: {warnings}");
@@ -86,9 +86,9 @@ fn values_without_effect_are_warned_about() {
     );
     assert!(text.contains("# speed_m_s = 0.3  # no effect under stability.model = \"static\""), "{text}");
     // The push-off of rolling feet, without the imitation term that rolls them.
-    let (_, warnings) = config_text(&["config/human.toml", "--set", "gait.toe_off_share=0.7"]);
+    let (_, warnings) = config_text(&["config/human-plain.toml", "--set", "gait.toe_off_share=0.7"]);
     assert!(warnings.contains("warning: gait.toe_off_share has no effect with gait.imitation = 0"), "{warnings}");
-    let (_, warnings) = config_text(&["config/human-imitation.toml"]);
+    let (_, warnings) = config_text(&["config/human.toml"]);
     assert!(!warnings.contains("toe_off_share"), "{warnings}");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("w");

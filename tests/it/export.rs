@@ -347,7 +347,7 @@ fn replayed(run: &Path) -> (String, serde_json::Value) {
 fn a_turning_trunk_is_exported_and_replayed_on_a_waist_joint() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("turning");
-    run_walk("config/human-imitation.toml", &run, &["--set", "gait.steps=4", "--quiet", "--no-plots", "--in-process"]);
+    run_walk("config/human.toml", &run, &["--set", "gait.steps=4", "--quiet", "--no-plots", "--in-process"]);
     let text = |o: &std::process::Output| String::from_utf8_lossy(&o.stdout).to_string();
     let rows = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
     let yaw: Vec<f64> = rows.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect();

@@ -72,8 +72,9 @@ fn the_default_walk_meets_every_invariant() {
 }
 
 #[test]
-fn the_human_walk_meets_every_invariant() {
+fn the_human_walks_meet_every_invariant() {
     shipped_config_walks("human");
+    shipped_config_walks("human-plain");
 }
 
 #[test]

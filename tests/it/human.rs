@@ -6,7 +6,7 @@ use std::path::Path;
 
 use crate::{iziman, run_walk, summary};
 
-const CONFIG: &str = "config/human-imitation.toml";
+const CONFIG: &str = "config/human.toml";
 
 fn rows(dir: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
@@ -108,10 +108,10 @@ fn imitation_weight_zero_is_the_plain_gait_and_out_of_range_is_refused() {
     let base = tempfile::tempdir().unwrap();
     let (plain, zero) = (base.path().join("plain"), base.path().join("zero"));
     let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
-    run_walk("config/human.toml", &plain, &quiet);
+    run_walk("config/human-plain.toml", &plain, &quiet);
     let mut args = quiet.to_vec();
     args.extend(["--set", "gait.imitation=0"]);
-    run_walk("config/human.toml", &zero, &args);
+    run_walk("config/human-plain.toml", &zero, &args);
     assert_eq!(
         std::fs::read(plain.join("trajectory.csv")).unwrap(),
         std::fs::read(zero.join("trajectory.csv")).unwrap()
@@ -120,7 +120,7 @@ fn imitation_weight_zero_is_the_plain_gait_and_out_of_range_is_refused() {
     // The push-off belongs to rolling feet: at weight 0 it changes nothing.
     let pushed = base.path().join("pushed");
     args.extend(["--set", "gait.toe_off_share=0.9", "--set", "gait.steepest_in_swing=0.15"]);
-    run_walk("config/human.toml", &pushed, &args);
+    run_walk("config/human-plain.toml", &pushed, &args);
     assert_eq!(
         std::fs::read(plain.join("trajectory.csv")).unwrap(),
         std::fs::read(pushed.join("trajectory.csv")).unwrap()

@@ -20,7 +20,7 @@ fn f(r: &std::collections::HashMap<String, String>, k: &str) -> f64 {
 
 #[test]
 fn the_planned_walk_keeps_its_zmp_inside_the_feet_and_is_the_same_in_every_layout() {
-    for (config, height) in [("config/walk.toml", 0.40), ("config/human.toml", 1.75)] {
+    for (config, height) in [("config/walk.toml", 0.40), ("config/human-plain.toml", 1.75)] {
         planned_walk(config, height);
     }
 }

@@ -84,7 +84,7 @@ fn bad_replay_options_are_refused() {
 fn both_planned_walkers_stay_upright_at_their_own_timing() {
     let base = tempfile::tempdir().unwrap();
     let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
-    for (config, h) in [("config/walk.toml", 0.40), ("config/human.toml", 1.75)] {
+    for (config, h) in [("config/walk.toml", 0.40), ("config/human-plain.toml", 1.75)] {
         let dir = base.path().join(Path::new(config).file_stem().unwrap());
         run_walk(config, &dir, &quiet);
         let (code, r) = sim(&dir, &[]);
@@ -126,8 +126,8 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
 #[test]
 fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
     let base = tempfile::tempdir().unwrap();
-    let dir = base.path().join("human-imitation");
-    run_walk("config/human-imitation.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    let dir = base.path().join("human");
+    run_walk("config/human.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
     let (code, r) = sim(&dir, &[]);
     assert!(r["model_error_m"].as_f64().unwrap() < 1e-9, "{r}");
     // Upright at 1× (the trunk within 30°, the pelvis above 60 %) since the pelvis sinks over a
@@ -154,7 +154,7 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
     // closer and it slips less.
     let still = base.path().join("still");
     run_walk(
-        "config/human-imitation.toml",
+        "config/human.toml",
         &still,
         &["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.trunk_counter_rotation=false"],
     );
