@@ -58,10 +58,11 @@ fn the_imitation_gait_rolls_over_heel_and_toe_and_follows_the_normative_curves()
     // frames, above it in the other) does not scuff sideways: across the walk it moves at most
     // 1 mm between them (measured 0.42 mm; placing a swinging foot by its ankle moved a lifting
     // toe 7.9 mm in one frame, docs/ALGORITHM.md item 21).
+    let ends = ["l_heel", "l_toe", "r_heel", "r_toe"]
+        .map(|end| (end, column(&one, &format!("{end}_y")), column(&one, &format!("{end}_z"))));
     let mut scuff = (0.0f64, 0, "");
     for (k, pair) in r.windows(2).enumerate() {
-        for end in ["l_heel", "l_toe", "r_heel", "r_toe"] {
-            let (y, z) = (column(&one, &format!("{end}_y")), column(&one, &format!("{end}_z")));
+        for (end, y, z) in ends {
             let (low, high) = (pair[0][z].min(pair[1][z]), pair[0][z].max(pair[1][z]));
             if low < 1e-3 && high > 1e-6 && (pair[1][y] - pair[0][y]).abs() > scuff.0 {
                 scuff = ((pair[1][y] - pair[0][y]).abs(), k + 1, end);
