@@ -34,7 +34,7 @@ c = json.load(open(cmp))[0]["likeness"]
 like = " ".join(f'{j["r"]:.2f}/{j["rom_deg"]:.0f}°' for j in c["legs"][0]["joints"])
 s = json.load(open(sim))
 replay = "upright" if s["upright"] else f'falls at {s["fall_time_s"]:.2f} s'
-print(f'{combo} | {check} | {like} {c["gait"]["speed_m_s"]:.3f} m/s | {replay}, slip {100 * s["max_slip_foot_lengths"]:.1f} % fl, '
+print(f'{combo} | {check} | {like} {c["gait"]["speed_m_s"]:.3f} m/s | {replay}, slip {100 * s["max_slip_foot_lengths"]:.2f} % fl, '
       f'{s["needed_cop_outside_frames"]} frames outside, COM {s["com_rms_error_m"]:.3f} m off', flush=True)
 PY
 done
