@@ -12,8 +12,8 @@ mod read;
 mod write;
 
 pub use layout::{
-    ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, PLOTS, R, SUMMARY, TOE, TRAJECTORY, ZMP_COLUMNS,
-    write_atomic,
+    ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, PLOTS, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN,
+    ZMP_COLUMNS, write_atomic,
 };
 pub use read::{
     ReadError, Row, parse_trajectory, parse_trajectory_as_written, read_summary, read_text, read_trajectory,

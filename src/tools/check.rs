@@ -217,10 +217,11 @@ impl Findings {
 /// The joints' names in CSV order within one leg.
 const ANGLE_NAMES: [&str; 5] = ["hip_pitch", "hip_roll", "knee_pitch", "ankle_pitch", "ankle_roll"];
 
-/// The name of angle column `k` (0 to 9), e.g. `l_knee_pitch`.
+/// The name of angle column `k` ([`MOVING_ANGLES`]: 0 to 9 the joints, 10 the trunk's yaw), e.g.
+/// `l_knee_pitch`.
 fn angle_name(k: usize) -> String {
     if k == 10 {
-        return "trunk_yaw".into();
+        return crate::rundir::TRUNK_COLUMN.into();
     }
     format!("{}_{}", if k < 5 { "l" } else { "r" }, ANGLE_NAMES[k % 5])
 }
