@@ -192,7 +192,8 @@ fn eight_processes_write_the_bytes_of_one() {
 
 /// One process or many, one core, a core per leg or the kernel's choice: the same bytes; and
 /// the placement asked for is the one the summary reports, each leg's swarms on its own core
-/// under "legs" when the machine has two.
+/// under "legs" when the machine has two (the coordinator with the left leg's, the stability
+/// agent with the right leg's).
 #[test]
 fn every_placement_writes_the_same_bytes() {
     let _g = serial();
@@ -241,6 +242,7 @@ fn every_placement_writes_the_same_bytes() {
                         for j in ["hip", "knee", "ankle"] {
                             assert_ne!(cpu(&format!("swarm-l_{j}")), cpu(&format!("swarm-r_{j}")), "{label}: {j}");
                             assert_eq!(cpu(&format!("swarm-l_{j}")), cpu("coordinator"), "{label}: {j}");
+                            assert_eq!(cpu(&format!("swarm-r_{j}")), cpu("stability"), "{label}: {j}");
                         }
                     }
                     if expected == "kernel" {

@@ -171,10 +171,26 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
     (program, args)
 }
 
+/// The core the agent in `slot` is pinned to (`None`: wherever the kernel puts it), with the
+/// launcher on `here` and `other` a second core. Under the legs placement the right leg's swarms
+/// and the stability agent run on `other`, the coordinator, the left leg's swarms and the
+/// controllers on `here`: the coordinator waits for the verdict while the stability agent
+/// judges, so a same-core verdict costs two process switches on the coordinator's core (about
+/// 6 µs each here) where one across cores is seen by polling (BENCHMARKS.md, "The stability
+/// agent beside the right leg").
+fn core_of(placement: Placement, slot: usize, here: Option<usize>, other: Option<usize>) -> Option<usize> {
+    let beside_right = (slot < 6 && JointId::ALL[slot].side == Side::Right) || slot == STABILITY;
+    match placement {
+        Placement::OneCore => here,
+        Placement::Kernel => None,
+        Placement::Legs if beside_right => other.or(here),
+        Placement::Legs => here,
+    }
+}
+
 impl Children {
     /// No process yet. Under the one-core placement every agent will run on the launcher's core;
-    /// under the legs placement the right leg's swarms on a second core of the launcher's, the
-    /// rest on its own. The keys of the agents started are withheld until
+    /// under the legs placement as [`core_of`] says. The keys of the agents started are withheld until
     /// [`Children::release_keys`].
     pub fn new(
         cfg: &RunConfig,
@@ -187,14 +203,7 @@ impl Children {
         // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
         let here = usize::try_from(unsafe { libc::sched_getcpu() }).ok();
         let other = here.and_then(other_core);
-        let cpus = (0..n)
-            .map(|slot| match placement {
-                Placement::OneCore => here,
-                Placement::Kernel => None,
-                Placement::Legs if slot < 6 && JointId::ALL[slot].side == Side::Right => other.or(here),
-                Placement::Legs => here,
-            })
-            .collect();
+        let cpus = (0..n).map(|slot| core_of(placement, slot, here, other)).collect();
         info!(placement = ?placement, request_size = cfg.request_size(), "agent placement");
         // The planned walk, made once here and handed to every agent on a sealed in-memory file;
         // without it (no plan, or no memfd) each agent plans the walk itself, as it would alone.
@@ -431,6 +440,23 @@ pub fn exe_dir() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Under the legs placement the right leg's swarms and the stability agent share the second
+    /// core; the coordinator, the left leg's swarms and the controllers stay on the launcher's.
+    /// One core puts everything on the launcher's; without a second core the legs share one.
+    #[test]
+    fn each_agent_has_the_core_its_placement_names() {
+        let (here, other) = (Some(1), Some(0));
+        for slot in 0..CONTROLLERS + 3 {
+            let right = slot < 6 && JointId::ALL[slot].side == Side::Right;
+            let want = if right || slot == STABILITY { other } else { here };
+            assert_eq!(core_of(Placement::Legs, slot, here, other), want, "slot {slot}");
+            assert_eq!(core_of(Placement::Legs, slot, here, None), here, "slot {slot}, one core only");
+            assert_eq!(core_of(Placement::OneCore, slot, here, other), here, "slot {slot}");
+            assert_eq!(core_of(Placement::Kernel, slot, here, other), None, "slot {slot}");
+        }
+        assert_eq!(core_of(Placement::Legs, COORDINATOR, here, other), here);
+    }
 
     /// Every slot is started once: the coordinator first, the controllers next, the swarms last.
     #[test]
