@@ -190,8 +190,8 @@ fn core_of(placement: Placement, slot: usize, here: Option<usize>, other: Option
 
 impl Children {
     /// No process yet. Under the one-core placement every agent will run on the launcher's core;
-    /// under the legs placement as [`core_of`] says. The keys of the agents started are withheld until
-    /// [`Children::release_keys`].
+    /// under the legs placement as [`core_of`] says. The keys of the agents started are withheld
+    /// until [`Children::release_keys`].
     pub fn new(
         cfg: &RunConfig,
         exits: mpsc::UnboundedSender<Exit>,
