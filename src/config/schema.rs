@@ -139,7 +139,9 @@ pub struct LaunchConfig {
     /// reply) keeps polling its inbox before it sleeps on its listener, µs; between polls it yields
     /// its core to whatever else may run there. A message that comes within it is seen in about
     /// a microsecond, where a wake-up costs about 70 µs across cores here (BENCHMARKS.md, "Polling
-    /// before sleeping"). 0: sleep at once. The walk is the same bytes whatever the value.
+    /// before sleeping"). 0: sleep at once; on a machine shared with busy work, 0 with `pin =
+    /// "one-core"` is the faster setting (BENCHMARKS.md, "The stability agent beside the right
+    /// leg"). The walk is the same bytes whatever the value.
     pub spin_us: u64,
     /// Across processes, whether the coordinator asks the next frame's first stage of swarms while
     /// the stability agent judges the frame before (their work overlaps; a veto throws the early
