@@ -164,7 +164,7 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
     assert!(r["com_rms_error_m"].as_f64().unwrap() < s["com_rms_error_m"].as_f64().unwrap(), "{s}\n{r}");
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < s["max_slip_foot_lengths"].as_f64().unwrap(), "{s}\n{r}");
     // The turn moves no written point: the two walks differ in the trunk's yaw alone, which stays
-    // within a person's few degrees (measured −4.6° to 3.7°).
+    // within a person's few degrees (measured −4.6° to 3.8°).
     let read = |d: &std::path::Path| std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
     let (a, b) = (read(&dir), read(&still));
     let mut turned = 0.0f64;
