@@ -150,13 +150,16 @@ pub struct LaunchConfig {
     pub ask_ahead: bool,
     /// Where the searches run. `"one-core"`: every agent process on the core the launcher starts
     /// on (a same-core wake-up costs a few microseconds, one across cores about 70), and in one
-    /// process a single thread. `"legs"`: each leg's swarms on a core of their own (the
-    /// coordinator with the left leg's, the stability agent with the right leg's), so the two
-    /// legs' chains search at the same time; in one process, a second thread for the right leg's
-    /// swarms. `"none"`: the kernel places the processes (two threads in one process). `"auto"`
-    /// (the default): `"legs"` when there are two cores or more and a swarm's request is large
-    /// enough for the second core to pay for its wake-ups (ARCHITECTURE.md, "Two legs, two
-    /// cores"; BENCHMARKS.md), else `"one-core"`. The walk is the same bytes in every placement.
+    /// process a single thread. `"legs"`: each leg's swarms on a core of their own, so the two
+    /// legs' chains search at the same time: the coordinator on the launcher's core with the
+    /// swinging leg's swarms, the support leg's on the other, the stability agent beside the
+    /// coordinator in double support and beside the support leg in single support (agents that
+    /// sleep at once stay where they started: the left leg's beside the coordinator); in one
+    /// process, a second thread for the other leg's search. `"none"`: the kernel places the
+    /// processes (two threads in one process). `"auto"` (the default): `"legs"` when there are
+    /// two cores or more and a swarm's request is large enough for the second core to pay for
+    /// its wake-ups (ARCHITECTURE.md, "Two legs, two cores"; BENCHMARKS.md), else `"one-core"`.
+    /// The walk is the same bytes in every placement.
     pub pin: Pinning,
     /// Program and arguments of the joint swarms.
     pub swarm: Vec<String>,

@@ -21,6 +21,7 @@ use crate::agents::{Addr, Agent, AgentError};
 use crate::config::{self, RunConfig};
 use crate::model::joint::JointId;
 use crate::protocol::{Control, ControlKind, Msg};
+use crate::runtime::cores::Follower;
 use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, Wire, publish,
@@ -52,6 +53,12 @@ pub(crate) struct Poller {
 impl Poller {
     pub(crate) fn new(spin: Duration) -> Self {
         Self { spin, backoff: 0 }
+    }
+
+    /// Whether the next wait polls: polling is on (`launch.spin_us` above 0) and no contention
+    /// was seen lately.
+    pub(crate) fn polls(&self) -> bool {
+        !self.spin.is_zero() && self.backoff == 0
     }
 
     /// Starts a wait: until when to poll (`None`: sleep at once).
@@ -370,12 +377,18 @@ impl WorkClock {
     }
 }
 
-/// Serves one agent until `Stop`.
+/// Serves one agent until `Stop`; a swarm or the stability agent under the legs placement moves
+/// to its core on each frame task first ([`Follower`]).
 pub fn serve(agent: &mut dyn Agent, ports: &mut AgentPorts) -> Result<(), HostError> {
     let mut clock = WorkClock::default();
+    // Under the legs placement a swarm or the stability agent moves with the support.
+    let mut follower = Follower::from_env(ports.t.slot());
     let result = (|| {
         while let Some(batch) = ports.next_batch()? {
             for msg in batch {
+                if let (Some(f), Msg::Task(t)) = (follower.as_mut(), &msg) {
+                    f.task(t, ports.poller.polls());
+                }
                 match clock.handle(agent, &msg) {
                     Ok(Some(reply)) => ports.reply(&reply)?,
                     Ok(None) => {}

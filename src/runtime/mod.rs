@@ -4,6 +4,7 @@
 //! supervisor ([`launcher`]), fault-injection support for the test agents ([`fault`]), traces
 //! ([`trace`]), the progress bar ([`progress`]) and Ctrl-C ([`signals`]).
 
+pub mod cores;
 pub mod entry;
 pub mod fault;
 pub mod helper;

@@ -192,8 +192,9 @@ fn eight_processes_write_the_bytes_of_one() {
 
 /// One process or many, one core, a core per leg or the kernel's choice: the same bytes; and
 /// the placement asked for is the one the summary reports, each leg's swarms on its own core
-/// under "legs" when the machine has two (the coordinator with the left leg's, the stability
-/// agent with the right leg's).
+/// under "legs" when the machine has two (at the start the coordinator with the left leg's, the
+/// stability agent with the right leg's; then every move follows the support: the support leg's
+/// swarms away from the coordinator, the stability agent beside it in double support only).
 #[test]
 fn every_placement_writes_the_same_bytes() {
     let _g = serial();
@@ -211,6 +212,7 @@ fn every_placement_writes_the_same_bytes() {
                 let p_set = format!("swarm.particles={particles}");
                 let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-plots"];
                 args.extend(["--set", &pin_set, "--set", &p_set, "--set", "gait.steps=3"]);
+                args.extend(["--trace", "info,iziman::placement=debug"]);
                 if mode == "--in-process" {
                     args.push(mode);
                 }
@@ -243,6 +245,50 @@ fn every_placement_writes_the_same_bytes() {
                             assert_ne!(cpu(&format!("swarm-l_{j}")), cpu(&format!("swarm-r_{j}")), "{label}: {j}");
                             assert_eq!(cpu(&format!("swarm-l_{j}")), cpu("coordinator"), "{label}: {j}");
                             assert_eq!(cpu(&format!("swarm-r_{j}")), cpu("stability"), "{label}: {j}");
+                        }
+                        // Each move: with the support while the agent polls, else back to
+                        // its start core (sleeping at once, or backing off on a busy machine).
+                        let (here, other) = (cpu("coordinator"), cpu("stability"));
+                        let moves = |role: &str| -> Vec<serde_json::Value> {
+                            let trace = std::fs::read_to_string(out.join(format!("trace/{role}.jsonl"))).unwrap();
+                            let lines = trace.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap());
+                            lines
+                                .filter(|l| l["fields"]["message"] == "moved to its core")
+                                .map(|l| l["fields"].clone())
+                                .collect()
+                        };
+                        let mut followed = 0;
+                        for m in moves("stability") {
+                            let want = match m["follows_support"] == true {
+                                true if m["phase"] == "double" => &here,
+                                _ => &other,
+                            };
+                            assert_eq!((&m["core"], &m["took"]), (want, &true.into()), "{label}: stability {m}");
+                            followed += (m["follows_support"] == true) as usize;
+                        }
+                        for side in ["left", "right"] {
+                            for j in ["hip", "knee", "ankle"] {
+                                for m in moves(&format!("swarm-{}_{j}", &side[..1])) {
+                                    let want = match m["follows_support"] == true {
+                                        true if m["root"] == side => &other,
+                                        true => &here,
+                                        false if side == "right" => &other,
+                                        false => &here,
+                                    };
+                                    assert_eq!(
+                                        (&m["core"], &m["took"]),
+                                        (want, &true.into()),
+                                        "{label}: {side} {j} {m}"
+                                    );
+                                    followed += (m["follows_support"] == true) as usize;
+                                }
+                            }
+                        }
+                        // Sleeping at once, nothing follows the support. (Polling, whether an
+                        // agent follows depends on how busy the machine is: the unit tests of
+                        // `runtime::cores` check the moves themselves.)
+                        if mode.ends_with("at once") {
+                            assert_eq!(followed, 0, "{label}");
                         }
                     }
                     if expected == "kernel" {

@@ -9,8 +9,9 @@ use tracing::info;
 
 use crate::agents::registry::CLASSICAL;
 use crate::config::{Placement, RunConfig};
-use crate::model::joint::{JointId, Side};
+use crate::model::joint::JointId;
 use crate::rundir::AgentProcess;
+use crate::runtime::cores::{CORES_ENV, LegCores, core_of, follows, other_core, pin};
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::local::usable_cores;
@@ -26,8 +27,12 @@ pub(super) struct Exit {
 
 /// The agent processes of a run, by slot.
 pub(super) struct Children {
-    /// By slot: the core its agent is pinned to, if any (`launch.pin` and the machine).
+    /// By slot: the core its agent is pinned to, if any (`launch.pin` and the machine), at the
+    /// start of the walk.
     cpus: Vec<Option<usize>>,
+    /// Under the legs placement with two cores, the two: the swarms and the stability agent
+    /// move between them with the support ([`crate::runtime::cores::follow`]).
+    legs: Option<LegCores>,
     /// Whether a process started now is pinned at once: once the walk runs (a restart). Before
     /// it, agents start wherever the kernel puts them, so their start-ups use every core, and
     /// are pinned together when the last one is ready ([`Children::pin_all`]).
@@ -54,28 +59,6 @@ pub(super) struct Children {
     plan: Option<std::os::fd::OwnedFd>,
     /// The janitor's pipe: told the pid of every process started ([`super::janitor`]).
     janitor: Option<std::fs::File>,
-}
-
-/// Pins process `pid` (0: this one) to `cpu`. Async-signal-safe (called between fork and exec).
-fn pin(pid: i32, cpu: usize) {
-    // SAFETY: a zeroed cpu_set_t is the empty set; sched_setaffinity reads it.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-}
-
-/// A core of this process's affinity other than `cpu`, the lowest.
-fn other_core(cpu: usize) -> Option<usize> {
-    // SAFETY: sched_getaffinity fills the set it is given.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return None;
-        }
-        (0..libc::CPU_SETSIZE as usize).find(|&c| c != cpu && libc::CPU_ISSET(c, &set))
-    }
 }
 
 /// A pipe for the run's key: its read end for an agent to inherit, its write end for the key.
@@ -171,23 +154,6 @@ fn command(cfg: &RunConfig, opts: &LaunchOptions, prefix: &str, slot: usize) -> 
     (program, args)
 }
 
-/// The core the agent in `slot` is pinned to (`None`: wherever the kernel puts it), with the
-/// launcher on `here` and `other` a second core. Under the legs placement the right leg's swarms
-/// and the stability agent run on `other`, the coordinator, the left leg's swarms and the
-/// controllers on `here`: the coordinator waits for the verdict while the stability agent
-/// judges, so a same-core verdict costs two process switches on the coordinator's core (about
-/// 6 µs each here) where one across cores is seen by polling (BENCHMARKS.md, "The stability
-/// agent beside the right leg").
-fn core_of(placement: Placement, slot: usize, here: Option<usize>, other: Option<usize>) -> Option<usize> {
-    let beside_right = (slot < 6 && JointId::ALL[slot].side == Side::Right) || slot == STABILITY;
-    match placement {
-        Placement::OneCore => here,
-        Placement::Kernel => None,
-        Placement::Legs if beside_right => other.or(here),
-        Placement::Legs => here,
-    }
-}
-
 impl Children {
     /// No process yet. Under the one-core placement every agent will run on the launcher's core;
     /// under the legs placement as [`core_of`] says. The keys of the agents started are withheld
@@ -204,6 +170,10 @@ impl Children {
         let here = usize::try_from(unsafe { libc::sched_getcpu() }).ok();
         let other = here.and_then(other_core);
         let cpus = (0..n).map(|slot| core_of(placement, slot, here, other)).collect();
+        let legs = match (placement, here, other) {
+            (Placement::Legs, Some(here), Some(other)) => Some(LegCores { here, other }),
+            _ => None,
+        };
         info!(placement = ?placement, request_size = cfg.request_size(), "agent placement");
         // The planned walk, made once here and handed to every agent on a sealed in-memory file;
         // without it (no plan, or no memfd) each agent plans the walk itself, as it would alone.
@@ -217,6 +187,7 @@ impl Children {
         Self {
             plan,
             cpus,
+            legs,
             pin_at_spawn: false,
             pids: vec![None; n],
             pidfds: (0..n).map(|_| None).collect(),
@@ -327,6 +298,9 @@ impl Children {
         let plan_fd = self.plan.as_ref().map_or(-1, |f| f.as_raw_fd());
         if plan_fd >= 0 {
             cmd.env(PLAN_FD_ENV, PLAN_FD.to_string());
+        }
+        if let Some(legs) = self.legs.filter(|_| follows(slot)) {
+            cmd.env(CORES_ENV, legs.to_env());
         }
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
@@ -440,23 +414,6 @@ pub fn exe_dir() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Under the legs placement the right leg's swarms and the stability agent share the second
-    /// core; the coordinator, the left leg's swarms and the controllers stay on the launcher's.
-    /// One core puts everything on the launcher's; without a second core the legs share one.
-    #[test]
-    fn each_agent_has_the_core_its_placement_names() {
-        let (here, other) = (Some(1), Some(0));
-        for slot in 0..CONTROLLERS + 3 {
-            let right = slot < 6 && JointId::ALL[slot].side == Side::Right;
-            let want = if right || slot == STABILITY { other } else { here };
-            assert_eq!(core_of(Placement::Legs, slot, here, other), want, "slot {slot}");
-            assert_eq!(core_of(Placement::Legs, slot, here, None), here, "slot {slot}, one core only");
-            assert_eq!(core_of(Placement::OneCore, slot, here, other), here, "slot {slot}");
-            assert_eq!(core_of(Placement::Kernel, slot, here, other), None, "slot {slot}");
-        }
-        assert_eq!(core_of(Placement::Legs, COORDINATOR, here, other), here);
-    }
 
     /// Every slot is started once: the coordinator first, the controllers next, the swarms last.
     #[test]
