@@ -10,7 +10,7 @@
 //! then judges beside the coordinator, while the next frame's first stage (asked ahead) searches
 //! on the other core. In single support it judges beside the support leg, whose first stage is
 //! the only search the other core has while the coordinator's also runs the swinging leg's.
-//! BENCHMARKS.md, "Swarms and the stability agent following the support".
+//! BENCHMARKS.md, "The swarms and the stability agent following the support".
 
 use tracing::debug;
 
