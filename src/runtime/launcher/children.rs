@@ -11,7 +11,7 @@ use crate::agents::registry::CLASSICAL;
 use crate::config::{Placement, RunConfig};
 use crate::model::joint::JointId;
 use crate::rundir::AgentProcess;
-use crate::runtime::cores::{CORES_ENV, LegCores, core_of, follows, other_core, pin};
+use crate::runtime::cores::{CORES_ENV, LegCores, core_of, current_core, follows, other_core, pin};
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::local::usable_cores;
@@ -166,8 +166,7 @@ impl Children {
     ) -> Self {
         let n = CONTROLLERS + cfg.controllers.len();
         let placement = cfg.placement(usable_cores(), true);
-        // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
-        let here = usize::try_from(unsafe { libc::sched_getcpu() }).ok();
+        let here = current_core();
         let other = here.and_then(other_core);
         let cpus = (0..n).map(|slot| core_of(placement, slot, here, other)).collect();
         let legs = match (placement, here, other) {
