@@ -2,6 +2,11 @@
 //! publish-subscribe plus event ping-pong with a `u64`, both between two processes, measured in
 //! one run (BENCHMARKS.md). The child process is this same executable, started with
 //! `IZIMAN_IPC_ECHO` set.
+//!
+//! The `iziman` cases sleep on the wake-up between sends, as an agent does with
+//! `launch.spin_us = 0`; the `polled` cases poll the inbox, yielding the core between looks, as
+//! the coordinator does by default; the `crowded` cases add two processes that only yield on
+//! the echo's core, as the agents with nothing to do in a stage poll beside the one asked.
 
 use std::hint::black_box;
 use std::process::{Child, Command};
@@ -11,7 +16,7 @@ use criterion::{Criterion, criterion_group};
 use iceoryx2::prelude::*;
 use iziman::protocol::{Msg, SearchRequest};
 use iziman::runtime::host::AgentPorts;
-use iziman::runtime::transport::{COORDINATOR, Transport};
+use iziman::runtime::transport::{COORDINATOR, KEY_FD, KEY_FD_ENV, RunKey, Transport};
 
 fn pin(cpu: usize) {
     // SAFETY: a zeroed cpu_set_t with one bit set is a valid argument.
@@ -71,11 +76,56 @@ fn echo(kind: &str, prefix: &str) {
     }
 }
 
+/// A process that only yields its core, as an agent polling an empty inbox does, until killed.
+fn yielder() {
+    loop {
+        std::thread::yield_now();
+    }
+}
+
+/// Starts this executable as an echo (or a yielder) on `cpu`, with the run's key on its key
+/// descriptor as `iziman run` hands it.
 fn spawn_echo(kind: &str, prefix: &str, cpu: usize) -> Child {
-    Command::new(std::env::current_exe().unwrap())
-        .env("IZIMAN_IPC_ECHO", format!("{kind}:{prefix}:{cpu}"))
-        .spawn()
-        .unwrap()
+    use std::io::Write;
+    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+    use std::os::unix::process::CommandExt;
+    let mut fds = [0i32; 2];
+    // SAFETY: pipe2 writes two new descriptors into the array.
+    assert_eq!(unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) }, 0);
+    // SAFETY: both descriptors were just made and are owned by nothing else.
+    let (read, mut write) = unsafe { (OwnedFd::from_raw_fd(fds[0]), std::fs::File::from_raw_fd(fds[1])) };
+    write.write_all(&key().bytes()).unwrap();
+    drop(write);
+    let fd = read.as_raw_fd();
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.env("IZIMAN_IPC_ECHO", format!("{kind}:{prefix}:{cpu}")).env(KEY_FD_ENV, KEY_FD.to_string());
+    let parent = std::process::id();
+    // SAFETY: only async-signal-safe calls. The child dies with this process (a panicking bench
+    // leaves no echo or yielder behind); dup2 leaves the copy open across exec, but not when the
+    // pipe already is that descriptor: hence the F_SETFD.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
+            if libc::getppid() as u32 != parent {
+                libc::_exit(1);
+            }
+            if libc::dup2(fd, KEY_FD) < 0 || libc::fcntl(KEY_FD, libc::F_SETFD, 0) < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn().unwrap()
+}
+
+/// The bench's run key, installed in this process on first use.
+fn key() -> RunKey {
+    static KEY: std::sync::OnceLock<RunKey> = std::sync::OnceLock::new();
+    *KEY.get_or_init(|| {
+        let k = RunKey::fresh().unwrap();
+        iziman::runtime::transport::install_key(k);
+        k
+    })
 }
 
 fn ipc(c: &mut Criterion) {
@@ -86,8 +136,10 @@ fn ipc(c: &mut Criterion) {
         pin(0);
         // iziman: a SearchRequest to slot 0, its echo back.
         let prefix = iziman::runtime::transport::new_prefix();
-        let mut child = spawn_echo("iziman", &prefix, other);
+        key();
         let mut t = Transport::new(&prefix, COORDINATOR, "bench").unwrap();
+        let services = t.create_services(&[0, COORDINATOR]).unwrap();
+        let mut child = spawn_echo("iziman", &prefix, other);
         let to = t.outlet(0).unwrap();
         let from = t.inlet(0).unwrap();
         let wake = t.wakeup().unwrap();
@@ -117,14 +169,32 @@ fn ipc(c: &mut Criterion) {
                 }
             })
         });
-        to.send(
-            COORDINATOR,
-            0,
-            &Msg::Control(iziman::protocol::Control::new(iziman::protocol::ControlKind::Stop, 0, 0)),
-        )
-        .unwrap();
+        let mut polled = |name: &str, t: &mut Transport| {
+            g.bench_function(format!("{name}/{placement}"), |b| {
+                b.iter(|| {
+                    let seq = t.next_seq();
+                    to.send(COORDINATOR, seq, black_box(&req)).unwrap();
+                    loop {
+                        if let Some(w) = from.receive().unwrap() {
+                            break black_box(w);
+                        }
+                        std::thread::yield_now();
+                    }
+                })
+            });
+        };
+        polled("polled", &mut t);
+        let mut crowd: Vec<Child> = (0..2).map(|_| spawn_echo("yield", "-", other)).collect();
+        std::thread::sleep(Duration::from_millis(100));
+        polled("polled_crowded", &mut t);
+        for c in &mut crowd {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        let stop = Msg::Control(iziman::protocol::Control::new(iziman::protocol::ControlKind::Stop, 0, 0));
+        to.send(COORDINATOR, t.next_seq(), &stop).unwrap();
         let _ = child.wait();
-        drop((to, from, wake, t));
+        drop((to, from, wake, services, t));
         iziman::runtime::transport::cleanup_prefix(&prefix);
 
         // iceoryx2 alone: a u64 over publish-subscribe, woken by an event, and back.
@@ -167,6 +237,9 @@ fn main() {
         let mut parts = spec.splitn(3, ':');
         let (kind, prefix, cpu) = (parts.next().unwrap(), parts.next().unwrap(), parts.next().unwrap());
         pin(cpu.parse().unwrap());
+        if kind == "yield" {
+            yielder();
+        }
         echo(kind, prefix);
         return;
     }
