@@ -118,6 +118,20 @@ fn spawn_echo(kind: &str, prefix: &str, cpu: usize) -> Child {
     cmd.spawn().unwrap()
 }
 
+/// Waits for a child told to stop; one still there after 10 s is killed (the bench then fails
+/// rather than hangs).
+fn finish(mut child: Child) {
+    let until = Instant::now() + Duration::from_secs(10);
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the echo did not stop");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 /// The bench's run key, installed in this process on first use.
 fn key() -> RunKey {
     static KEY: std::sync::OnceLock<RunKey> = std::sync::OnceLock::new();
@@ -139,7 +153,7 @@ fn ipc(c: &mut Criterion) {
         key();
         let mut t = Transport::new(&prefix, COORDINATOR, "bench").unwrap();
         let services = t.create_services(&[0, COORDINATOR]).unwrap();
-        let mut child = spawn_echo("iziman", &prefix, other);
+        let child = spawn_echo("iziman", &prefix, other);
         let to = t.outlet(0).unwrap();
         let from = t.inlet(0).unwrap();
         let wake = t.wakeup().unwrap();
@@ -193,7 +207,7 @@ fn ipc(c: &mut Criterion) {
         }
         let stop = Msg::Control(iziman::protocol::Control::new(iziman::protocol::ControlKind::Stop, 0, 0));
         to.send(COORDINATOR, t.next_seq(), &stop).unwrap();
-        let _ = child.wait();
+        finish(child);
         drop((to, from, wake, services, t));
         iziman::runtime::transport::cleanup_prefix(&prefix);
 
@@ -204,7 +218,7 @@ fn ipc(c: &mut Criterion) {
         let sub = pong.subscriber_builder().create().unwrap();
         let notifier = ping_ev.notifier_builder().create().unwrap();
         let listener = pong_ev.listener_builder().create().unwrap();
-        let mut child = spawn_echo("raw", &prefix, other);
+        let child = spawn_echo("raw", &prefix, other);
         std::thread::sleep(Duration::from_millis(300));
         let mut k = 0u64;
         g.bench_function(format!("iceoryx2/{placement}"), |b| {
@@ -223,7 +237,7 @@ fn ipc(c: &mut Criterion) {
         });
         publ.loan_uninit().unwrap().write_payload(u64::MAX).send().unwrap();
         notifier.notify().unwrap();
-        let _ = child.wait();
+        finish(child);
         drop((publ, sub, notifier, listener, ping, pong, ping_ev, pong_ev, node));
         iziman::runtime::transport::cleanup_prefix(&prefix);
     }
