@@ -171,19 +171,8 @@ fn ipc(c: &mut Criterion) {
             reserved: [0; 3],
             context: [[0.5; 2]; 6],
         });
-        g.bench_function(format!("iziman/{placement}"), |b| {
-            b.iter(|| {
-                let seq = t.next_seq();
-                to.send(COORDINATOR, seq, black_box(&req)).unwrap();
-                loop {
-                    if let Some(w) = from.receive().unwrap() {
-                        break black_box(w);
-                    }
-                    wake.wait(Duration::from_secs(1)).unwrap();
-                }
-            })
-        });
-        let mut polled = |name: &str, t: &mut Transport| {
+        // Between a send and its echo the bench's side sleeps on its wake-up, or polls.
+        let mut round_trip = |name: &str, t: &mut Transport, poll: bool| {
             g.bench_function(format!("{name}/{placement}"), |b| {
                 b.iter(|| {
                     let seq = t.next_seq();
@@ -192,15 +181,20 @@ fn ipc(c: &mut Criterion) {
                         if let Some(w) = from.receive().unwrap() {
                             break black_box(w);
                         }
-                        std::thread::yield_now();
+                        if poll {
+                            std::thread::yield_now();
+                        } else {
+                            wake.wait(Duration::from_secs(1)).unwrap();
+                        }
                     }
                 })
             });
         };
-        polled("polled", &mut t);
+        round_trip("iziman", &mut t, false);
+        round_trip("polled", &mut t, true);
         let mut crowd: Vec<Child> = (0..2).map(|_| spawn_echo("yield", "-", other)).collect();
         std::thread::sleep(Duration::from_millis(100));
-        polled("polled_crowded", &mut t);
+        round_trip("polled_crowded", &mut t, true);
         for c in &mut crowd {
             let _ = c.kill();
             let _ = c.wait();
