@@ -15,17 +15,9 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, criterion_group};
 use iceoryx2::prelude::*;
 use iziman::protocol::{Msg, SearchRequest};
+use iziman::runtime::cores::pin;
 use iziman::runtime::host::AgentPorts;
 use iziman::runtime::transport::{COORDINATOR, KEY_FD, KEY_FD_ENV, RunKey, Transport};
-
-fn pin(cpu: usize) {
-    // SAFETY: a zeroed cpu_set_t with one bit set is a valid argument.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-}
 
 fn raw_config(prefix: &str) -> Config {
     let mut c = Config::default();
@@ -147,7 +139,7 @@ fn ipc(c: &mut Criterion) {
     let mut g = c.benchmark_group("round_trip");
     g.measurement_time(Duration::from_secs(4));
     for (placement, other) in [("same_core", 0usize), ("other_core", 1usize.min(cores - 1))] {
-        pin(0);
+        pin(0, 0);
         // iziman: a SearchRequest to slot 0, its echo back.
         let prefix = iziman::runtime::transport::new_prefix();
         key();
@@ -244,7 +236,7 @@ fn main() {
     if let Ok(spec) = std::env::var("IZIMAN_IPC_ECHO") {
         let mut parts = spec.splitn(3, ':');
         let (kind, prefix, cpu) = (parts.next().unwrap(), parts.next().unwrap(), parts.next().unwrap());
-        pin(cpu.parse().unwrap());
+        pin(0, cpu.parse().unwrap());
         if kind == "yield" {
             yielder();
         }
