@@ -44,8 +44,8 @@ use std::time::Duration;
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::prelude::*;
 use iceoryx2_bb_system_types::file_name::FileName;
 
@@ -103,6 +103,21 @@ pub struct TransportError {
 fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> TransportError {
     let what = what.into();
     move |e| TransportError { what, detail: format!("{e:?}") }
+}
+
+/// `e`, and when the port was refused because the service has no room left (`full`), why that
+/// happens: every port of a run's service belongs to one of its agents, so another process took
+/// one — a process of the same user that opened the run's services before the agents did. It can
+/// keep the run from starting; it cannot change a walk (ARCHITECTURE.md, "Invariants across
+/// folders").
+fn taken(mut e: TransportError, full: bool) -> TransportError {
+    if full {
+        e.detail.push_str(
+            " (every port this run's service allows is taken: another process of this user opened the \
+             run's services before the run's own processes did)",
+        );
+    }
+    e
 }
 
 macro_rules! tr {
@@ -579,17 +594,20 @@ impl Transport {
     /// test does): the services' publisher limits and the inlets' seals decide what comes of it.
     pub fn publisher(&self, dir: &str, slot: usize) -> Result<Pub, TransportError> {
         let name = format!("iziman/{dir}/{slot}");
-        let publisher = tr!(self.pubsub(&name)?.publisher_builder().create(), format!("publisher on {name}"))?;
+        let publisher = self.pubsub(&name)?.publisher_builder().create().map_err(|e| {
+            let full = matches!(e, PublisherCreateError::ExceedsMaxSupportedPublishers);
+            taken(err(format!("publisher on {name}"))(&e), full)
+        })?;
         Ok(Pub { publisher, key: self.key, channel: channel(dir, slot) })
     }
 
     /// A subscriber on `iziman/<dir>/<slot>` that admits `senders`.
     fn subscriber(&self, dir: &str, slot: usize, senders: &[usize]) -> Result<Inlet, TransportError> {
         let name = format!("iziman/{dir}/{slot}");
-        let subscriber = tr!(
-            self.pubsub(&name)?.subscriber_builder().buffer_size(BUFFER).create(),
-            format!("subscriber on {name}")
-        )?;
+        let subscriber = self.pubsub(&name)?.subscriber_builder().buffer_size(BUFFER).create().map_err(|e| {
+            let full = matches!(e, SubscriberCreateError::ExceedsMaxSupportedSubscribers);
+            taken(err(format!("subscriber on {name}"))(&e), full)
+        })?;
         Ok(Inlet {
             subscriber,
             key: self.key,
@@ -1089,6 +1107,30 @@ mod tests {
         assert!(inlet.receive().unwrap().is_none());
         assert_eq!(inlet.refused(), 6);
         drop((out, inlet, owner, services, t));
+        cleanup_prefix(&prefix);
+    }
+
+    /// A port another process took first is refused to its owner with why: the error says the
+    /// service's ports are taken by another process, for publishers and subscribers alike; a port
+    /// refused for another reason does not say so.
+    #[test]
+    fn a_port_taken_first_by_another_process_is_refused_with_why() {
+        let prefix = format!("{}taken_", new_prefix());
+        install_key(RunKey::fresh().unwrap());
+        let t = Transport::new(&prefix, LAUNCHER, "taken-test").unwrap();
+        let services = t.create_services(&[2]).unwrap();
+        let intruder = Transport::new(&prefix, LAUNCHER, "intruder").unwrap();
+        let held = intruder.publisher("out", 2).unwrap();
+        let listening: Vec<Inlet> = (0..MAX_SUBSCRIBERS).map(|_| intruder.subscriber("in", 2, &[]).unwrap()).collect();
+        let owner = Transport::new(&prefix, 2, "owner").unwrap();
+        let why = "another process of this user opened the run's services";
+        let out = owner.own_outlet().err().expect("the owner's publisher, taken").to_string();
+        assert!(out.contains("publisher on iziman/out/2") && out.contains(why), "{out}");
+        let inlet = owner.own_inlet().err().expect("the owner's subscriber, taken").to_string();
+        assert!(inlet.contains("subscriber on iziman/in/2") && inlet.contains(why), "{inlet}");
+        let missing = owner.publisher("out", 5).err().expect("no such service").to_string();
+        assert!(!missing.contains(why), "{missing}");
+        drop((held, listening, owner, intruder, services, t));
         cleanup_prefix(&prefix);
     }
 
