@@ -1,6 +1,8 @@
 //! The built-in agents: which kind runs where under a configuration, and how to build one. Both
 //! runtimes build their agents here, so one process and many run the same state machines.
 
+use std::sync::Arc;
+
 use crate::agents::classical::Classical;
 use crate::agents::controller::ControllerAgent;
 use crate::agents::stability::StabilityAgent;
@@ -8,6 +10,7 @@ use crate::agents::swarm::JointSwarm;
 use crate::agents::{Addr, Agent};
 use crate::config::{RunConfig, StabilityModel};
 use crate::model::objective::ComRule;
+use crate::search::team::Partner;
 
 /// The program name of the built-in `classical` controller.
 pub const CLASSICAL: &str = "iziman-classical";
@@ -49,11 +52,14 @@ pub fn is_builtin_controller(cfg: &RunConfig, i: usize) -> bool {
 }
 
 /// The built-in agent of this kind at `at`, or `None` when that kind does not run there (the
-/// coordinator is not an [`Agent`]: it drives them).
-pub fn build(kind: AgentKind, cfg: &RunConfig, at: Addr) -> Option<Box<dyn Agent>> {
+/// coordinator is not an [`Agent`]: it drives them). A swarm shares its batches with `team` when
+/// it searches alone in its stage (`JointSwarm::with_team`); the other kinds ignore it.
+pub fn build(kind: AgentKind, cfg: &RunConfig, at: Addr, team: Option<Arc<dyn Partner>>) -> Option<Box<dyn Agent>> {
     let model = cfg.model();
     match (kind, at) {
-        (AgentKind::Swarm, Addr::Swarm(j)) => Some(Box::new(JointSwarm::new(j, model, cfg.swarm, cfg.seed))),
+        (AgentKind::Swarm, Addr::Swarm(j)) => {
+            Some(Box::new(JointSwarm::new(j, model, cfg.swarm, cfg.seed).with_team(team)))
+        }
         (AgentKind::Stability, Addr::Stability) => Some(Box::new(StabilityAgent::new(model))),
         (AgentKind::Zmp, Addr::Stability) => {
             // The ZMP agent judges frame by frame, or against the plan under the planned rule.
@@ -78,7 +84,7 @@ pub fn stability_agent(cfg: &RunConfig) -> StabilityAgent {
 
 /// The built-in agent that runs at `at` under `cfg`, if there is one.
 pub fn builtin(cfg: &RunConfig, at: Addr) -> Option<Box<dyn Agent>> {
-    build(AgentKind::at(cfg, at)?, cfg, at)
+    build(AgentKind::at(cfg, at)?, cfg, at, None)
 }
 
 /// Why a configuration cannot run in one process.

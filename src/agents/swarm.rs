@@ -260,6 +260,10 @@ impl JointSwarm {
         let team = team_for(&self.team, &task);
         let mut f = Self::objective(&self.model, &task, self.id, context, &mut self.scored, team);
         self.pso.reset(&mut self.rng, lo, hi, Some(self.memory), scale, &mut f);
+        drop(f);
+        if let Some(t) = team {
+            t.rest();
+        }
         self.last_context = Some(context);
     }
 
@@ -294,6 +298,10 @@ impl JointSwarm {
         }
         let per_round = self.params.iterations_per_round();
         let iterations = self.pso.iterate_until_stall(&mut self.rng, &mut f, per_round, self.params.stall_iterations);
+        drop(f);
+        if let Some(t) = team {
+            t.rest();
+        }
         self.last_context = Some(req.context);
         let (best, fitness) = self.pso.best();
         Ok(SearchReply {

@@ -19,8 +19,8 @@ pub use describe::{describe, json_schema, no_effect};
 pub use error::ConfigError;
 pub use resolve::{effective, resolve};
 pub use run::{
-    Arbitration, ControllerSpec, Handover, MAX_CONTROLLERS, PARALLEL_REQUEST, Placement, RunConfig, SwarmParams,
-    handed_plan_taken, handed_plan_unused, handover, receive_handover,
+    Arbitration, ControllerSpec, Handover, MAX_CONTROLLERS, PARALLEL_REQUEST, Placement, RunConfig,
+    SWARM_HELPER_PARTICLES, SwarmParams, handed_plan_taken, handed_plan_unused, handover, receive_handover,
 };
 pub use schema::{
     ArbitrationConfig, ConfigFile, ControllerConfig, GaitConfig, JointLimitsDeg, LaunchConfig, Pinning,

@@ -111,7 +111,22 @@ impl Placement {
 /// particles (60 evaluations per request) and about 15 % at 20 (120).
 pub const PARALLEL_REQUEST: [usize; 2] = [100, 0];
 
+/// Across processes under the legs placement, the particles per swarm from which each swarm
+/// process has a helper thread on the other core that scores part of its batches while it searches
+/// alone in its stage (double support), as the second thread does in one process. A batch is
+/// about half the particles, so at 100 particles about 50 candidates (some 10 µs of work) share
+/// one hand-over. Measured on the project's 2-core machine (BENCHMARKS.md, "A lone swarm on both
+/// cores, across processes"): the default walk 0.98 of its time at 50 particles, 0.905 at 100,
+/// 0.84 at 200 and 0.80 at 300, but 1.16 at the default 20.
+pub const SWARM_HELPER_PARTICLES: usize = 100;
+
 impl RunConfig {
+    /// Whether a swarm process under the legs placement has a helper thread
+    /// ([`SWARM_HELPER_PARTICLES`]).
+    pub fn swarm_helper(&self) -> bool {
+        self.swarm.particles >= SWARM_HELPER_PARTICLES
+    }
+
     /// Evaluations of one swarm's request: its particles re-scored, then one per particle per
     /// iteration of the round.
     pub fn request_size(&self) -> usize {

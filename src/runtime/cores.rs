@@ -122,14 +122,17 @@ pub fn current_core() -> Option<usize> {
 /// An agent's side of [`follow`]: moves the agent's thread to the core of each frame task it
 /// receives while the agent polls its inbox; while it sleeps at once (`launch.spin_us = 0`, or
 /// backing off on a contended core: `runtime::host::Poller`) back to its start core
-/// ([`start_core`]), where more of the hand-overs are wake-ups on one core. Where it runs
-/// changes only when messages are seen, never what it computes.
+/// ([`start_core`]), where more of the hand-overs are wake-ups on one core. A swarm's helper
+/// thread (`runtime::team::resting_helper`, big searches only) goes to the other core. Where they
+/// run changes only when messages are seen, never what they compute.
 #[derive(Debug)]
 pub struct Follower {
     cores: LegCores,
     slot: usize,
     /// The core last asked for, and whether the kernel refused it (then it is not asked again).
     asked: Option<(usize, bool)>,
+    /// The core the helper thread was last pinned to.
+    helper: Option<usize>,
 }
 
 impl Follower {
@@ -137,7 +140,7 @@ impl Follower {
     /// ([`CORES_ENV`]) and the slot follows the support.
     pub fn from_env(slot: usize) -> Option<Self> {
         let cores = LegCores::parse(&std::env::var(CORES_ENV).ok()?)?;
-        follows(slot).then_some(Self { cores, slot, asked: None })
+        follows(slot).then_some(Self { cores, slot, asked: None, helper: None })
     }
 
     /// Moves to the core of task `t` (`polling`: whether the agent polls its inbox) unless
@@ -150,6 +153,15 @@ impl Follower {
             Some(_) => start_core(self.cores, self.slot),
             None => return,
         };
+        // The swarm's helper thread, if it has one, on the core the swarm is not on.
+        if let Some(tid) = crate::runtime::team::resting_helper() {
+            let away = if want == self.cores.here { self.cores.other } else { self.cores.here };
+            if self.helper != Some(away) {
+                let took = pin(tid, away);
+                debug!(target: "iziman::placement", core = away, took, frame = t.frame, "moved its helper thread");
+                self.helper = Some(away);
+            }
+        }
         if current_core() == Some(want) || self.asked == Some((want, true)) {
             return;
         }
@@ -227,7 +239,7 @@ mod tests {
         let first = current_core().expect("the kernel names the core");
         let second = other_core(first);
         let cores = LegCores { here: first, other: second.unwrap_or(first + 1) };
-        let mut f = Follower { cores, slot: STABILITY, asked: None };
+        let mut f = Follower { cores, slot: STABILITY, asked: None, helper: None };
         f.task(&task(Phase::Double, Side::Left), true);
         assert_eq!(current_core(), Some(first));
         f.task(&task(Phase::Single, Side::Left), true);

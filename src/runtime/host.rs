@@ -22,11 +22,13 @@ use crate::config::{self, RunConfig};
 use crate::model::joint::JointId;
 use crate::protocol::{Control, ControlKind, Msg};
 use crate::runtime::cores::Follower;
+use crate::runtime::team::Team;
 use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Pub, STABILITY, Transport, TransportError, Waker, Wakeup, Wire, publish,
     publish_unknown,
 };
+use crate::search::team::Partner;
 
 /// How long an agent waits on its listener before it checks that its parent is alive.
 const IDLE_CHECK: Duration = Duration::from_millis(500);
@@ -461,12 +463,29 @@ pub fn kind_of(args: &AgentArgs, cfg: &RunConfig) -> Result<AgentKind, HostError
         .ok_or_else(|| HostError::Usage(format!("invalid --slot {}: no built-in agent runs there", args.slot)))
 }
 
-/// The built-in agent these arguments name (not the coordinator).
+/// The built-in agent these arguments name (not the coordinator). A swarm under the legs
+/// placement with a big enough search ([`RunConfig::swarm_helper`]) gets a helper thread that
+/// scores part of its batches when it searches alone; [`Follower`] keeps the helper on the core
+/// the swarm is not on.
 pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
     let cfg = args.run_config()?;
     let kind = kind_of(args, &cfg)?;
+    let legs =
+        std::env::var(crate::runtime::cores::CORES_ENV).ok().and_then(|v| crate::runtime::cores::LegCores::parse(&v));
+    let team: Option<std::sync::Arc<dyn Partner>> =
+        if kind == AgentKind::Swarm && args.slot < 6 && legs.is_some() && cfg.swarm_helper() {
+            let team = Team::start_resting().map(|t| std::sync::Arc::new(t) as _);
+            info!(
+                helper = team.is_some(),
+                particles = cfg.swarm.particles,
+                "a helper thread for the swarm's lone searches"
+            );
+            team
+        } else {
+            None
+        };
     addr_of_slot(args.slot)
-        .and_then(|a| registry::build(kind, &cfg, a))
+        .and_then(|a| registry::build(kind, &cfg, a, team))
         .ok_or_else(|| HostError::Usage(format!("invalid --slot {}: {kind:?} does not run there", args.slot)))
 }
 

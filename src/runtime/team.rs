@@ -4,7 +4,10 @@
 //! helpers never compete for the second core.
 //!
 //! It watches for work for [`SPIN`] after its last job (a hand-over of about a microsecond),
-//! then parks until work comes; giving work wakes it.
+//! then parks until work comes; giving work wakes it. A swarm process's helper
+//! ([`Team::start_resting`]: big searches under the legs placement, on the core its swarm is not
+//! on) yields between its looks, since other processes share that core, and parks as soon as its
+//! swarm's request is over ([`Partner::rest`]) instead of watching on into the next stage.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -31,12 +34,26 @@ struct Shared {
     offers: AtomicU64,
     parked: AtomicBool,
     quit: AtomicBool,
+    /// Park at once instead of watching for [`SPIN`] (set by [`Partner::rest`] on a resting team).
+    rest: AtomicBool,
+    /// How many times the helper parked because it was told to.
+    rested: AtomicU64,
 }
 
 /// The helper thread.
 pub struct Team {
     shared: Arc<Shared>,
     thread: Option<JoinHandle<()>>,
+    /// Whether [`Partner::rest`] parks the helper (a swarm process's team).
+    rests: bool,
+}
+
+/// The kernel's id of the helper of this process's resting team, once it runs (0: none).
+static RESTING_HELPER: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+/// The thread id of this process's resting team's helper ([`Team::start_resting`]), if one runs.
+pub fn resting_helper() -> Option<i32> {
+    Some(RESTING_HELPER.load(Ordering::SeqCst)).filter(|&t| t > 0)
 }
 
 impl std::fmt::Debug for Team {
@@ -48,6 +65,16 @@ impl std::fmt::Debug for Team {
 impl Team {
     /// Starts the helper; `None` if the system refuses a thread (work then stays on the caller).
     pub fn start() -> Option<Self> {
+        Self::start_with(false)
+    }
+
+    /// A team whose helper parks as soon as its caller says a request is over
+    /// ([`Partner::rest`]), for a swarm process.
+    pub fn start_resting() -> Option<Self> {
+        Self::start_with(true)
+    }
+
+    fn start_with(rests: bool) -> Option<Self> {
         let shared = Arc::new(Shared {
             job: Mutex::new(None),
             taken: AtomicBool::new(false),
@@ -55,10 +82,21 @@ impl Team {
             offers: AtomicU64::new(0),
             parked: AtomicBool::new(false),
             quit: AtomicBool::new(false),
+            rest: AtomicBool::new(false),
+            rested: AtomicU64::new(0),
         });
         let s = shared.clone();
-        let thread = std::thread::Builder::new().name("iziman-team".into()).spawn(move || serve(&s)).ok()?;
-        Some(Self { shared, thread: Some(thread) })
+        let thread = std::thread::Builder::new()
+            .name("iziman-team".into())
+            .spawn(move || {
+                if rests {
+                    // SAFETY: gettid has no preconditions.
+                    RESTING_HELPER.store(unsafe { libc::gettid() }, Ordering::SeqCst);
+                }
+                serve(&s, rests)
+            })
+            .ok()?;
+        Some(Self { shared, thread: Some(thread), rests })
     }
 
     /// Has the helper run `errand` (after the errand before it, between the values of any batch
@@ -100,6 +138,12 @@ impl Partner for Team {
     fn wait(&self, done: &dyn Fn() -> bool) {
         spin_until(done);
     }
+
+    fn rest(&self) {
+        if self.rests {
+            self.shared.rest.store(true, Ordering::SeqCst);
+        }
+    }
 }
 
 /// Returns once `done()` holds: spinning, and after [`SPIN`] yielding the core between looks
@@ -130,7 +174,7 @@ impl Drop for Team {
     }
 }
 
-fn serve(shared: &Shared) {
+fn serve(shared: &Shared, rests: bool) {
     let mut seen = 0u64;
     loop {
         let since = Instant::now();
@@ -143,12 +187,21 @@ fn serve(shared: &Shared) {
                 break;
             }
             spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(256) && since.elapsed() > SPIN {
+            let told = shared.rest.load(Ordering::Relaxed);
+            if told || ((rests || spins.is_multiple_of(256)) && since.elapsed() > SPIN) {
+                if told {
+                    shared.rest.store(false, Ordering::SeqCst);
+                    shared.rested.fetch_add(1, Ordering::SeqCst);
+                }
                 shared.parked.store(true, Ordering::SeqCst);
                 if shared.offers.load(Ordering::SeqCst) == seen && !shared.quit.load(Ordering::SeqCst) {
                     std::thread::park_timeout(Duration::from_millis(100));
                 }
                 shared.parked.store(false, Ordering::SeqCst);
+            } else if rests {
+                // A swarm process's helper shares its core with other processes: it looks between
+                // their turns.
+                std::thread::yield_now();
             } else {
                 std::hint::spin_loop();
             }
@@ -263,6 +316,43 @@ mod tests {
         }
         let xs = vec![0.5; 10];
         assert_eq!(bits(&evaluate(Some(&team), Sines(xs.clone()), &mut 0)), bits(&serial(&Sines(xs))));
+    }
+
+    /// A swarm process's team: its helper names its thread, takes part in batches, parks when
+    /// told the request is over (taking the word), and after that still shares batches exactly. A
+    /// plain team's helper is never told to park that way.
+    #[test]
+    fn a_resting_team_parks_when_told_and_still_shares_exactly() {
+        let wait = |what: &str, cond: &dyn Fn() -> bool| {
+            let since = Instant::now();
+            while !cond() {
+                assert!(since.elapsed() < Duration::from_secs(60), "{what}");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        };
+        let plain = Team::start().unwrap();
+        plain.rest();
+        assert!(!plain.shared.rest.load(Ordering::SeqCst), "a plain team's helper told to park");
+        assert_eq!(plain.shared.rested.load(Ordering::SeqCst), 0);
+        let team = Team::start_resting().unwrap();
+        wait("the helper's thread id", &|| resting_helper().is_some());
+        let xs: Vec<f64> = (0..97).map(|i| i as f64 * 0.03 - 1.0).collect();
+        let want = bits(&serial(&Sines(xs.clone())));
+        for k in 1..=20 {
+            assert_eq!(bits(&evaluate(Some(&team), Sines(xs.clone()), &mut 0)), want);
+            team.rest();
+            wait("the helper taking the word", &|| team.shared.rested.load(Ordering::SeqCst) == k);
+            wait("the helper parked", &|| team.shared.parked.load(Ordering::SeqCst));
+        }
+        let since = Instant::now();
+        loop {
+            let mut mine = 0;
+            assert_eq!(bits(&evaluate(Some(&team), Sines(xs.clone()), &mut mine)), want);
+            if mine < 97 {
+                break;
+            }
+            assert!(since.elapsed() < Duration::from_secs(60), "the helper never took part");
+        }
     }
 
     /// Errands run in the order given, and one that panics leaves the helper running.

@@ -44,6 +44,9 @@ pub trait Partner: Send + Sync + std::fmt::Debug {
     fn withdraw(&self);
     /// Returns once `done()` holds: spinning, then giving the core away if it takes long.
     fn wait(&self, done: &dyn Fn() -> bool);
+    /// The caller's request is over: a partner that only helps requests may stop watching for
+    /// work until the next offer. Changes nothing computed.
+    fn rest(&self) {}
 }
 
 /// One offered batch, shared by both threads.

@@ -200,7 +200,7 @@ fn every_placement_writes_the_same_bytes() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    for (name, particles) in [("walk", "20"), ("walk", "60"), ("paper", "20")] {
+    for (name, particles) in [("walk", "20"), ("walk", "60"), ("walk", "100"), ("paper", "20")] {
         let cfg = root().join(format!("config/{name}.toml"));
         let mut first: Option<(String, Vec<u8>)> = None;
         for pin in ["one-core", "legs", "none", "auto"] {
@@ -284,6 +284,42 @@ fn every_placement_writes_the_same_bytes() {
                                 }
                             }
                         }
+                        // From 100 particles each swarm has a helper thread, and it is always on
+                        // the core its swarm is not on for the frame (its move comes first).
+                        let helper = particles.parse::<usize>().unwrap() >= iziman::config::SWARM_HELPER_PARTICLES;
+                        let mut helper_moves = 0;
+                        for side in ["left", "right"] {
+                            for j in ["hip", "knee", "ankle"] {
+                                let role = format!("swarm-{}_{j}", &side[..1]);
+                                let trace = std::fs::read_to_string(out.join(format!("trace/{role}.jsonl"))).unwrap();
+                                let said = |m: &str| {
+                                    trace
+                                        .lines()
+                                        .map(|l| {
+                                            serde_json::from_str::<serde_json::Value>(l).unwrap()["fields"].clone()
+                                        })
+                                        .filter(|f| f["message"] == m)
+                                        .collect::<Vec<_>>()
+                                };
+                                let started = said("a helper thread for the swarm's lone searches");
+                                assert_eq!(started.len(), helper as usize, "{label}: {role}");
+                                assert!(started.iter().all(|f| f["helper"] == true), "{label}: {role}");
+                                let mains = said("moved to its core");
+                                let start = if side == "left" { &here } else { &other };
+                                for h in said("moved its helper thread") {
+                                    assert!(helper, "{label}: {role} moved a helper it has not");
+                                    let frame = h["frame"].as_u64().unwrap();
+                                    let main = mains
+                                        .iter()
+                                        .rev()
+                                        .find(|m| m["frame"].as_u64().unwrap() <= frame)
+                                        .map_or(start, |m| &m["core"]);
+                                    assert_ne!(&h["core"], main, "{label}: {role} helper {h}");
+                                    helper_moves += 1;
+                                }
+                            }
+                        }
+                        assert_eq!(helper_moves > 0, helper, "{label}: helper moves");
                         // Sleeping at once, nothing follows the support. (Polling, whether an
                         // agent follows depends on how busy the machine is: the unit tests of
                         // `runtime::cores` check the moves themselves.)
@@ -293,6 +329,11 @@ fn every_placement_writes_the_same_bytes() {
                     }
                     if expected == "kernel" {
                         assert!(cpu("coordinator").is_null(), "{label}");
+                    }
+                    if expected != "legs" {
+                        // No helper thread off the legs placement, whatever the search size.
+                        let trace = std::fs::read_to_string(out.join("trace/swarm-l_ankle.jsonl")).unwrap();
+                        assert!(!trace.contains("a helper thread for the swarm"), "{label}");
                     }
                 }
             }
