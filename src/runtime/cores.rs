@@ -40,6 +40,12 @@ impl LegCores {
         format!("{},{}", self.here, self.other)
     }
 
+    /// The cores the launcher named in [`CORES_ENV`] (set only under the legs placement with two
+    /// cores).
+    pub fn from_env() -> Option<Self> {
+        Self::parse(&std::env::var(CORES_ENV).ok()?)
+    }
+
     /// From [`CORES_ENV`]'s value; `None` unless it is two different core numbers.
     pub fn parse(s: &str) -> Option<Self> {
         let (a, b) = s.split_once(',')?;
@@ -139,7 +145,7 @@ impl Follower {
     /// For the agent in `slot`, when the launcher named the legs placement's cores
     /// ([`CORES_ENV`]) and the slot follows the support.
     pub fn from_env(slot: usize) -> Option<Self> {
-        let cores = LegCores::parse(&std::env::var(CORES_ENV).ok()?)?;
+        let cores = LegCores::from_env()?;
         follows(slot).then_some(Self { cores, slot, asked: None, helper: None })
     }
 

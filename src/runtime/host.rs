@@ -21,7 +21,7 @@ use crate::agents::{Addr, Agent, AgentError};
 use crate::config::{self, RunConfig};
 use crate::model::joint::JointId;
 use crate::protocol::{Control, ControlKind, Msg};
-use crate::runtime::cores::Follower;
+use crate::runtime::cores::{Follower, LegCores};
 use crate::runtime::team::Team;
 use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::{
@@ -470,10 +470,8 @@ pub fn kind_of(args: &AgentArgs, cfg: &RunConfig) -> Result<AgentKind, HostError
 pub fn build_agent(args: &AgentArgs) -> Result<Box<dyn Agent>, HostError> {
     let cfg = args.run_config()?;
     let kind = kind_of(args, &cfg)?;
-    let legs =
-        std::env::var(crate::runtime::cores::CORES_ENV).ok().and_then(|v| crate::runtime::cores::LegCores::parse(&v));
     let team: Option<std::sync::Arc<dyn Partner>> =
-        if kind == AgentKind::Swarm && args.slot < 6 && legs.is_some() && cfg.swarm_helper() {
+        if kind == AgentKind::Swarm && args.slot < 6 && LegCores::from_env().is_some() && cfg.swarm_helper() {
             let team = Team::start_resting().map(|t| std::sync::Arc::new(t) as _);
             info!(
                 helper = team.is_some(),
