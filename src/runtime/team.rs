@@ -38,14 +38,15 @@ struct Shared {
     rest: AtomicBool,
     /// How many times the helper parked because it was told to.
     rested: AtomicU64,
+    /// Whether [`Partner::rest`] parks the helper, which then yields between its looks (a swarm
+    /// process's team).
+    rests: bool,
 }
 
 /// The helper thread.
 pub struct Team {
     shared: Arc<Shared>,
     thread: Option<JoinHandle<()>>,
-    /// Whether [`Partner::rest`] parks the helper (a swarm process's team).
-    rests: bool,
 }
 
 /// The kernel's id of the helper of this process's resting team, once it runs (0: none).
@@ -84,6 +85,7 @@ impl Team {
             quit: AtomicBool::new(false),
             rest: AtomicBool::new(false),
             rested: AtomicU64::new(0),
+            rests,
         });
         let s = shared.clone();
         let thread = std::thread::Builder::new()
@@ -93,10 +95,10 @@ impl Team {
                     // SAFETY: gettid has no preconditions.
                     RESTING_HELPER.store(unsafe { libc::gettid() }, Ordering::SeqCst);
                 }
-                serve(&s, rests)
+                serve(&s)
             })
             .ok()?;
-        Some(Self { shared, thread: Some(thread), rests })
+        Some(Self { shared, thread: Some(thread) })
     }
 
     /// Has the helper run `errand` (after the errand before it, between the values of any batch
@@ -140,7 +142,7 @@ impl Partner for Team {
     }
 
     fn rest(&self) {
-        if self.rests {
+        if self.shared.rests {
             self.shared.rest.store(true, Ordering::SeqCst);
         }
     }
@@ -174,7 +176,8 @@ impl Drop for Team {
     }
 }
 
-fn serve(shared: &Shared, rests: bool) {
+fn serve(shared: &Shared) {
+    let rests = shared.rests;
     let mut seen = 0u64;
     loop {
         let since = Instant::now();
