@@ -6,7 +6,10 @@
 //! The `iziman` cases sleep on the wake-up between sends, as an agent does with
 //! `launch.spin_us = 0`; the `polled` cases poll the inbox, yielding the core between looks, as
 //! the coordinator does by default; the `crowded` cases add two processes that only yield on
-//! the echo's core, as the agents with nothing to do in a stage poll beside the one asked.
+//! the echo's core, as the agents with nothing to do in a stage poll beside the one asked. The
+//! `iceoryx2_polled`, `_quiet` and `_spun` cases are iceoryx2 alone with both sides polling:
+//! yielding between looks and waking the other side after each send (as iziman does), yielding
+//! without the wake-ups, and spinning without either (across cores only).
 
 use std::hint::black_box;
 use std::process::{Child, Command};
@@ -53,6 +56,28 @@ fn echo(kind: &str, prefix: &str) {
         let publ = pong.publisher_builder().create().unwrap();
         let listener = ping_ev.listener_builder().create().unwrap();
         let notifier = pong_ev.notifier_builder().create().unwrap();
+        if let Some(mode) = kind.strip_prefix("raw_") {
+            // Polling, without sleeping: yielding between looks (`polled`, `quiet`) or spinning
+            // (`spun`); `polled` wakes the bench's side after each reply as iziman's agents do.
+            loop {
+                let Some(s) = sub.receive().unwrap() else {
+                    if mode == "spun" {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::yield_now();
+                    }
+                    continue;
+                };
+                let v = *s;
+                if v == u64::MAX {
+                    return;
+                }
+                publ.loan_uninit().unwrap().write_payload(v).send().unwrap();
+                if mode == "polled" {
+                    notifier.notify().unwrap();
+                }
+            }
+        }
         loop {
             let _ = listener.timed_wait(|_| {}, Duration::from_secs(5));
             let _ = listener.try_wait(|_| {});
@@ -226,6 +251,44 @@ fn ipc(c: &mut Criterion) {
         finish(child);
         drop((publ, sub, notifier, listener, ping, pong, ping_ev, pong_ev, node));
         iziman::runtime::transport::cleanup_prefix(&prefix);
+
+        // iceoryx2 alone, both sides polling: the floor under iziman's `polled` cases. Spinning
+        // needs a core of its own for each side, so only across cores.
+        let modes: &[&str] =
+            if placement == "other_core" { &["polled", "quiet", "spun"] } else { &["polled", "quiet"] };
+        for &mode in modes {
+            let prefix = iziman::runtime::transport::new_prefix();
+            let (node, ping, pong, ping_ev, pong_ev) = raw_services(&prefix);
+            let publ = ping.publisher_builder().create().unwrap();
+            let sub = pong.subscriber_builder().create().unwrap();
+            let notifier = ping_ev.notifier_builder().create().unwrap();
+            let _listener = pong_ev.listener_builder().create().unwrap();
+            let child = spawn_echo(&format!("raw_{mode}"), &prefix, other);
+            std::thread::sleep(Duration::from_millis(300));
+            g.bench_function(format!("iceoryx2_{mode}/{placement}"), |b| {
+                b.iter(|| {
+                    k += 1;
+                    publ.loan_uninit().unwrap().write_payload(k).send().unwrap();
+                    if mode == "polled" {
+                        notifier.notify().unwrap();
+                    }
+                    loop {
+                        if let Some(s) = sub.receive().unwrap() {
+                            break black_box(*s);
+                        }
+                        if mode == "spun" {
+                            std::hint::spin_loop();
+                        } else {
+                            std::thread::yield_now();
+                        }
+                    }
+                })
+            });
+            publ.loan_uninit().unwrap().write_payload(u64::MAX).send().unwrap();
+            finish(child);
+            drop((publ, sub, notifier, ping, pong, ping_ev, pong_ev, node));
+            iziman::runtime::transport::cleanup_prefix(&prefix);
+        }
     }
     g.finish();
 }
