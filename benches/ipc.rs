@@ -41,6 +41,59 @@ fn raw_services(prefix: &str) -> (Node<ipc::Service>, PubSub, PubSub, Event, Eve
     (node, ping, pong, ping_ev, pong_ev)
 }
 
+/// What a polling side of the raw cases does between two looks at an empty inbox.
+fn between_looks(mode: &str) {
+    if mode == "spun" {
+        std::hint::spin_loop();
+    } else {
+        std::thread::yield_now();
+    }
+}
+
+/// The bench's side of a raw iceoryx2 case: the services, its ports and the echo started on
+/// `cpu` as `kind`.
+struct Raw {
+    prefix: String,
+    publ: iceoryx2::port::publisher::Publisher<ipc::Service, u64, ()>,
+    sub: iceoryx2::port::subscriber::Subscriber<ipc::Service, u64, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    child: Child,
+    _services: (Node<ipc::Service>, PubSub, PubSub, Event, Event),
+}
+
+impl Raw {
+    fn start(kind: &str, cpu: usize) -> Self {
+        let prefix = iziman::runtime::transport::new_prefix();
+        let services = raw_services(&prefix);
+        let (_, ping, pong, ping_ev, pong_ev) = &services;
+        let publ = ping.publisher_builder().create().unwrap();
+        let sub = pong.subscriber_builder().create().unwrap();
+        let notifier = ping_ev.notifier_builder().create().unwrap();
+        let listener = pong_ev.listener_builder().create().unwrap();
+        let child = spawn_echo(kind, &prefix, cpu);
+        std::thread::sleep(Duration::from_millis(300));
+        Self { prefix, publ, sub, notifier, listener, child, _services: services }
+    }
+
+    /// Sends `v`, waking the echo if `wake`.
+    fn send(&self, v: u64, wake: bool) {
+        self.publ.loan_uninit().unwrap().write_payload(v).send().unwrap();
+        if wake {
+            self.notifier.notify().unwrap();
+        }
+    }
+
+    /// Tells the echo to stop, waits for it and removes the services' files.
+    fn finish(self) {
+        self.send(u64::MAX, true);
+        finish(self.child);
+        let prefix = self.prefix.clone();
+        drop((self.publ, self.sub, self.notifier, self.listener, self._services));
+        iziman::runtime::transport::cleanup_prefix(&prefix);
+    }
+}
+
 /// The echo side: iziman agent ports answering every message with itself, or raw iceoryx2.
 fn echo(kind: &str, prefix: &str) {
     if kind == "iziman" {
@@ -61,11 +114,7 @@ fn echo(kind: &str, prefix: &str) {
             // (`spun`); `polled` wakes the bench's side after each reply as iziman's agents do.
             loop {
                 let Some(s) = sub.receive().unwrap() else {
-                    if mode == "spun" {
-                        std::hint::spin_loop();
-                    } else {
-                        std::thread::yield_now();
-                    }
+                    between_looks(mode);
                     continue;
                 };
                 let v = *s;
@@ -223,71 +272,42 @@ fn ipc(c: &mut Criterion) {
         iziman::runtime::transport::cleanup_prefix(&prefix);
 
         // iceoryx2 alone: a u64 over publish-subscribe, woken by an event, and back.
-        let prefix = iziman::runtime::transport::new_prefix();
-        let (node, ping, pong, ping_ev, pong_ev) = raw_services(&prefix);
-        let publ = ping.publisher_builder().create().unwrap();
-        let sub = pong.subscriber_builder().create().unwrap();
-        let notifier = ping_ev.notifier_builder().create().unwrap();
-        let listener = pong_ev.listener_builder().create().unwrap();
-        let child = spawn_echo("raw", &prefix, other);
-        std::thread::sleep(Duration::from_millis(300));
+        let raw = Raw::start("raw", other);
         let mut k = 0u64;
         g.bench_function(format!("iceoryx2/{placement}"), |b| {
             b.iter(|| {
                 k += 1;
-                publ.loan_uninit().unwrap().write_payload(k).send().unwrap();
-                notifier.notify().unwrap();
+                raw.send(k, true);
                 loop {
-                    if let Some(s) = sub.receive().unwrap() {
+                    if let Some(s) = raw.sub.receive().unwrap() {
                         break black_box(*s);
                     }
-                    let _ = listener.timed_wait(|_| {}, Duration::from_secs(1));
-                    let _ = listener.try_wait(|_| {});
+                    let _ = raw.listener.timed_wait(|_| {}, Duration::from_secs(1));
+                    let _ = raw.listener.try_wait(|_| {});
                 }
             })
         });
-        publ.loan_uninit().unwrap().write_payload(u64::MAX).send().unwrap();
-        notifier.notify().unwrap();
-        finish(child);
-        drop((publ, sub, notifier, listener, ping, pong, ping_ev, pong_ev, node));
-        iziman::runtime::transport::cleanup_prefix(&prefix);
+        raw.finish();
 
         // iceoryx2 alone, both sides polling: the floor under iziman's `polled` cases. Spinning
         // needs a core of its own for each side, so only across cores.
         let modes: &[&str] =
             if placement == "other_core" { &["polled", "quiet", "spun"] } else { &["polled", "quiet"] };
         for &mode in modes {
-            let prefix = iziman::runtime::transport::new_prefix();
-            let (node, ping, pong, ping_ev, pong_ev) = raw_services(&prefix);
-            let publ = ping.publisher_builder().create().unwrap();
-            let sub = pong.subscriber_builder().create().unwrap();
-            let notifier = ping_ev.notifier_builder().create().unwrap();
-            let _listener = pong_ev.listener_builder().create().unwrap();
-            let child = spawn_echo(&format!("raw_{mode}"), &prefix, other);
-            std::thread::sleep(Duration::from_millis(300));
+            let raw = Raw::start(&format!("raw_{mode}"), other);
             g.bench_function(format!("iceoryx2_{mode}/{placement}"), |b| {
                 b.iter(|| {
                     k += 1;
-                    publ.loan_uninit().unwrap().write_payload(k).send().unwrap();
-                    if mode == "polled" {
-                        notifier.notify().unwrap();
-                    }
+                    raw.send(k, mode == "polled");
                     loop {
-                        if let Some(s) = sub.receive().unwrap() {
+                        if let Some(s) = raw.sub.receive().unwrap() {
                             break black_box(*s);
                         }
-                        if mode == "spun" {
-                            std::hint::spin_loop();
-                        } else {
-                            std::thread::yield_now();
-                        }
+                        between_looks(mode);
                     }
                 })
             });
-            publ.loan_uninit().unwrap().write_payload(u64::MAX).send().unwrap();
-            finish(child);
-            drop((publ, sub, notifier, ping, pong, ping_ev, pong_ev, node));
-            iziman::runtime::transport::cleanup_prefix(&prefix);
+            raw.finish();
         }
     }
     g.finish();
