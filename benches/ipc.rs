@@ -87,9 +87,9 @@ impl Raw {
     /// Tells the echo to stop, waits for it and removes the services' files.
     fn finish(self) {
         self.send(u64::MAX, true);
-        finish(self.child);
-        let prefix = self.prefix.clone();
-        drop((self.publ, self.sub, self.notifier, self.listener, self._services));
+        let Self { prefix, publ, sub, notifier, listener, child, _services } = self;
+        finish(child);
+        drop((publ, sub, notifier, listener, _services));
         iziman::runtime::transport::cleanup_prefix(&prefix);
     }
 }
