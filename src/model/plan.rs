@@ -36,14 +36,21 @@ pub struct Timing {
 impl Timing {
     /// The timing of `gait` for a cart-table model of height `com_z`.
     pub fn of(gait: &GaitParams, com_z: f64) -> Self {
-        let frames = |t: f64| (t / gait.dt).round().max(1.0) as usize;
+        let (single, double) = Self::phases(gait);
         let tc = (com_z / gait.gravity).sqrt();
-        Self {
-            single: frames(gait.single_support).max(4),
-            double: frames(gait.double_support).max(2),
-            rest: frames(REST_TIME_CONSTANTS * tc).max(2),
-        }
+        Self { single, double, rest: frames(gait, REST_TIME_CONSTANTS * tc).max(2) }
     }
+
+    /// Frames of one single-support and of one double-support phase: the gait's phase times in
+    /// whole frames, as the walk uses them (`summary.json` writes these).
+    pub fn phases(gait: &GaitParams) -> (usize, usize) {
+        (frames(gait, gait.single_support).max(4), frames(gait, gait.double_support).max(2))
+    }
+}
+
+/// A time in whole frames of `gait`, at least one.
+fn frames(gait: &GaitParams, t: f64) -> usize {
+    (t / gait.dt).round().max(1.0) as usize
 }
 
 /// One planned frame.
@@ -121,6 +128,16 @@ pub fn smooth(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 }
+
+/// How far above `gait.clearance` the swing's highest frame aims, m: GAIT.md invariant 11 asks
+/// the sole to rise at least the clearance, and aimed at it exactly, the written sole lands a
+/// rounding error either side of it.
+pub const APEX_GUARD_M: f64 = 1e-6;
+
+/// How much higher a rolling sole's highest frame aims, as a share of the clearance: while its
+/// hip is rolled a pitched sole turns (docs/ALGORITHM.md item 21), and its lowest corner sits up
+/// to a few tenths of a millimetre below its heel and toe.
+pub const ROLLED_APEX_SHARE: f64 = 0.01;
 
 /// The swing sole's height profile: 0 at both ends with zero speed and acceleration, its peak
 /// at `s = 4/7`: `s⁴ (1 − s)³`, normalised. The foot leaves the ground slowly and moves forward
@@ -200,6 +217,8 @@ impl Plan {
         let mut swing = first;
         let mut from = centre0;
         let roll = Roll::new(walker, gait);
+        // The swing's highest frame: the clearance, a rolling sole's corners included.
+        let apex = gait.clearance * (1.0 + if roll.on() { ROLLED_APEX_SHARE } else { 0.0 }) + APEX_GUARD_M;
         // The pitch each foot landed with (its heel edge supports until it rolls flat).
         let mut landed = [0.0f64; 2];
         for step in 1..=gait.steps as u32 {
@@ -240,7 +259,7 @@ impl Plan {
             let curve = curve.landing(strike);
             for k in 1..=timing.single {
                 let s = k as f64 / timing.single as f64;
-                let top = gait.clearance * arch(s) / max_arch(timing.single);
+                let top = apex * arch(s) / max_arch(timing.single);
                 let (at, pitch) = if roll.on() {
                     let pitch = curve.at(curve.lift + k as f64);
                     (roll.swing_ankle(walker, s, top, pitch, &start, (&a1, strike)), pitch)
@@ -865,7 +884,7 @@ mod tests {
         let w = &m.walker;
         let swings: Vec<&PlanFrame> = plan.frames.iter().filter(|p| p.phase == Phase::Single).collect();
         let top = swings.iter().map(|p| p.swing.unwrap().z - w.ankle_height).fold(0.0, f64::max);
-        assert!((top - m.gait.clearance).abs() < 1e-12, "{top}");
+        assert!((top - m.gait.clearance - APEX_GUARD_M).abs() < 1e-12, "{top}");
         for (k, p) in swings.iter().enumerate().filter(|(_, p)| p.touchdown) {
             let before = swings[k - 1].swing.unwrap().z;
             let speed = (before - p.swing.unwrap().z) / m.gait.dt;

@@ -10,6 +10,7 @@ use crate::config::{RunConfig, StabilityModel};
 use crate::model::gait::VetoReason;
 use crate::model::joint::{Side, Vec3};
 use crate::model::kinematics::{Body, LegPoints};
+use crate::model::plan::Timing;
 use crate::model::polygon::{Polygon, contact_corners, support_polygon};
 use crate::model::trunk;
 use crate::model::walk::{FrameRecord, Support, Walk};
@@ -360,12 +361,15 @@ fn gait_json(cfg: &RunConfig) -> Value {
         "steepest_in_swing": g.steepest_in_swing,
         "trunk_counter_rotation": g.trunk_counter_rotation,
     });
-    // The planned rule's timing and limits, as used (GAIT.md invariant 8).
+    // The planned rule's timing and limits, as used (GAIT.md invariant 8): its phases are whole
+    // frames.
     if cfg.stability.model == StabilityModel::Planned {
+        let (single, double) = Timing::phases(g);
+        let (single, double) = (single as f64 * g.dt, double as f64 * g.dt);
         for (k, x) in [
-            ("single_support_s", g.single_support),
-            ("double_support_s", g.double_support),
-            ("speed_m_s", g.step_length / (g.single_support + g.double_support)),
+            ("single_support_s", single),
+            ("double_support_s", double),
+            ("speed_m_s", g.step_length / (single + double)),
             ("max_joint_accel_deg_s2", g.max_joint_accel.to_degrees()),
             ("max_com_accel_m_s2", g.max_com_accel),
             ("max_touchdown_speed_m_s", g.max_touchdown_speed),

@@ -70,6 +70,46 @@ fn planned_walk(config: &str, height: f64) {
     let share = g["double_support_s"].as_f64().unwrap()
         / (g["double_support_s"].as_f64().unwrap() + g["single_support_s"].as_f64().unwrap());
     assert!((0.1..=0.35).contains(&share), "{share}");
+    // Invariant 8: the phase durations written are those the walk used, whole frames: every
+    // single support, and every double support between two of them, lasts exactly as long.
+    let mut runs: Vec<(String, usize)> = Vec::new();
+    for x in &r {
+        match runs.last_mut() {
+            Some((p, n)) if *p == x["phase"] => *n += 1,
+            _ => runs.push((x["phase"].clone(), 1)),
+        }
+    }
+    let written = |k: &str| g[k].as_f64().unwrap();
+    for (i, (phase, n)) in runs.iter().enumerate() {
+        let between = i > 0 && i + 1 < runs.len();
+        let k = if phase == "single" { "single_support_s" } else { "double_support_s" };
+        if phase == "single" || between {
+            assert!(
+                (*n as f64 * dt - written(k)).abs() < 1e-12,
+                "phase {i} ({phase}): {n} frames against {k} {}",
+                written(k)
+            );
+        }
+    }
+    // Invariant 11 without a tolerance: each swing's sole (the lower of its heel and toe) rises
+    // to the clearance at least, not a rounding error below it.
+    let clearance = written("clearance_m");
+    let mut k = 0;
+    while k < r.len() {
+        if r[k]["phase"] != "single" {
+            k += 1;
+            continue;
+        }
+        let leg = if r[k]["support"] == "left" { "r" } else { "l" };
+        let mut top = f64::MIN;
+        while k < r.len() && r[k]["phase"] == "single" {
+            top = top.max(f(&r[k], &format!("{leg}_heel_z")).min(f(&r[k], &format!("{leg}_toe_z"))));
+            k += 1;
+        }
+        assert!(top >= clearance, "a swing ending at frame {k} rises {top} m, under the clearance {clearance}");
+    }
+    let period = written("single_support_s") + written("double_support_s");
+    assert!((written("speed_m_s") - g["step_length_m"].as_f64().unwrap() / period).abs() < 1e-12, "{g}");
     assert!(ds < r.len() as f64, "some frames are single support");
     // No lateral sway wider than the stance needs: the COM stays between the two ankles' lines,
     // and sways at most to the middle of each (its ZMP target is inside the sole's centre line).
