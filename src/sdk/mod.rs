@@ -39,7 +39,7 @@
 //!
 //! ```
 //! use iziman::sdk::harness::{record_requests, replay};
-//! use iziman::sdk::{Agent, AgentError, Commands, Controller, ControllerAgent, Joint, Msg, Request};
+//! use iziman::sdk::{Agent, AgentError, Commands, Controller, ControllerAgent, Joint, Msg, Request, load_config};
 //!
 //! /// Holds every knee it claims at 25° of flexion, in the frames where the knee is searched.
 //! struct KneeAt25;
@@ -60,7 +60,7 @@
 //! // The plug-in demo's configuration names a controller "knee-damper"; record what it would be
 //! // asked in a two-step walk, then feed those requests to ours.
 //! let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/plugin-demo.toml");
-//! let mut cfg = iziman::config::load(std::path::Path::new(path)).unwrap();
+//! let mut cfg = load_config(std::path::Path::new(path)).unwrap();
 //! cfg.gait.steps = 2;
 //! let requests = record_requests(&cfg, "knee-damper").unwrap();
 //! let mut agent = ControllerAgent::new("knee-damper", KneeAt25);
@@ -77,7 +77,7 @@ pub mod harness;
 
 pub use crate::agents::controller::{Commands, Controller, ControllerAgent, Request};
 pub use crate::agents::{Agent, AgentError};
-pub use crate::config::{ControllerSpec, RunConfig};
+pub use crate::config::{ConfigError, ControllerSpec, RunConfig, load as load_config};
 pub use crate::model::coords::{Coords, coords, coords_of, leg_from_coords};
 pub use crate::model::gait::{Goal, Phase};
 pub use crate::model::joint::{Joint, JointId, JointMask, Pose, Side, Vec3};

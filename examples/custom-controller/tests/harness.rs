@@ -3,11 +3,11 @@
 
 use custom_controller::KneeDamper;
 use iziman::sdk::harness::{load, record_requests, replay, save};
-use iziman::sdk::{Agent, ControllerAgent, JointMask, Msg, coords_of};
+use iziman::sdk::{Agent, ControllerAgent, JointMask, Msg, RunConfig, coords_of, load_config};
 
-fn demo() -> iziman::config::RunConfig {
+fn demo() -> RunConfig {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/plugin-demo.toml");
-    let mut cfg = iziman::config::load(std::path::Path::new(path)).expect("plugin-demo.toml");
+    let mut cfg = load_config(std::path::Path::new(path)).expect("plugin-demo.toml");
     cfg.gait.steps = 2;
     cfg
 }
