@@ -55,16 +55,20 @@ struct Spec {
     /// The planned rule: the ZMP by the contract's central difference (GAIT.md invariant 9),
     /// not the frame-by-frame rule's backward one.
     central: bool,
-    /// The planned rule's smoothness and swing limits (GAIT.md invariants 10 and 11), as the
-    /// summary gives them.
+    /// The planned rule's timing and its smoothness and swing limits (GAIT.md invariants 8, 10
+    /// and 11), as the summary gives them.
     smooth: Option<Smoothness>,
     /// A supporting foot may roll on its heel or toe edge (`summary.json` `foot_roll`).
     foot_roll: bool,
 }
 
-/// Invariants 10 and 11's limits.
+/// The planned rule's timing (invariant 8) and invariants 10 and 11's limits.
 #[derive(Debug, Clone, Copy)]
 struct Smoothness {
+    /// One single-support and one double-support phase between steps, s, as `summary.json`
+    /// writes them, and the speed they give.
+    phases: [f64; 2],
+    speed: f64,
     max_joint_accel_deg_s2: f64,
     max_com_accel: f64,
     clearance: f64,
@@ -114,6 +118,8 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
         central: v["stability"]["model"].as_str() == Some("planned"),
         smooth: match v["stability"]["model"].as_str() {
             Some("planned") => Some(Smoothness {
+                phases: [n(&["gait", "single_support_s"])?, n(&["gait", "double_support_s"])?],
+                speed: n(&["gait", "speed_m_s"])?,
                 max_joint_accel_deg_s2: n(&["gait", "max_joint_accel_deg_s2"])?,
                 max_com_accel: n(&["gait", "max_com_accel_m_s2"])?,
                 clearance: n(&["gait", "clearance_m"])?,
@@ -255,10 +261,43 @@ fn check_rows(s: &Spec, rows: &[Row], complete: bool) -> Vec<Finding> {
     check_steps(s, rows, complete, &mut out);
     check_zmp_columns(s, rows, &mut out);
     if let Some(m) = s.smooth {
+        check_timing(s, &m, rows, &mut out);
         check_smoothness(s, &m, rows, &mut out);
         check_swings(s, &m, rows, complete, &mut out);
     }
     out.0
+}
+
+/// 8: the phase durations `summary.json` writes are those walked: every single support, and every
+/// double support between two steps, lasts that many frames (the walk's first and last phases,
+/// standing, and a partial trajectory's last, cut short, are not phases of a step), and the
+/// speed is the step length over their sum.
+fn check_timing(s: &Spec, m: &Smoothness, rows: &[Row], out: &mut Findings) {
+    let mut runs: Vec<(usize, usize)> = Vec::new(); // (first row, frames)
+    for (i, r) in rows.iter().enumerate() {
+        match runs.last_mut() {
+            Some((first, n)) if rows[*first].phase == r.phase => *n += 1,
+            _ => runs.push((i, 1)),
+        }
+    }
+    for &(first, n) in runs.iter().take(runs.len().saturating_sub(1)).skip(1) {
+        let (k, name) = if rows[first].phase == "single" { (0, "single") } else { (1, "double") };
+        let lasted = n as f64 * s.dt;
+        if (lasted - m.phases[k]).abs() > 1e-9 {
+            let what =
+                format!("a {name}-support phase lasts {lasted} s ({n} frames); summary.json says {}", m.phases[k]);
+            out.add(rows[first].frame, 8, what, lasted);
+        }
+    }
+    let speed = s.step_length / (m.phases[0] + m.phases[1]);
+    if (speed - m.speed).abs() > 1e-9 * speed.abs().max(1.0) {
+        out.add(
+            -1,
+            8,
+            format!("summary.json's speed_m_s is {}, its step length over its phases {speed}", m.speed),
+            m.speed,
+        );
+    }
 }
 
 /// 10: no joint angle's second difference over `dt²` exceeds `max_joint_accel`, and the COM

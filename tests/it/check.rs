@@ -221,13 +221,17 @@ fn an_unreadable_directory_is_bad_input() {
 }
 
 #[test]
-fn the_planned_rule_is_checked_for_smoothness_and_swing() {
+fn the_planned_rule_is_checked_for_timing_smoothness_and_swing() {
     let base = tempfile::tempdir().unwrap();
     let clean = base.path().join("clean");
     run_walk("config/walk.toml", &clean, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
     assert_eq!(findings(&clean), (0, vec![]));
-    // Each limit of invariants 10 and 11, made stricter than the walk meets, is found broken.
+    // Each limit of invariants 10 and 11, made stricter than the walk meets, is found broken, and
+    // so is a phase duration or speed other than the walk's (8).
     for (field, value, invariant) in [
+        ("single_support_s", 0.2264, 8),
+        ("double_support_s", 0.0755, 8),
+        ("speed_m_s", 0.1988, 8),
         ("max_joint_accel_deg_s2", 100.0, 10),
         ("max_com_accel_m_s2", 1e-6, 10),
         ("clearance_m", 0.05, 11),
