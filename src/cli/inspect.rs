@@ -16,7 +16,7 @@ pub(super) fn inspect(
     let input = |e: InspectError| Failure::Input(e.into());
     if let Some(path) = chrome {
         let doc = inspect::chrome(dir).map_err(input)?;
-        crate::cli::output::write_user_file(path, "trace.json", doc.to_string().as_bytes())?;
+        crate::cli::output::write_user_file("--chrome", path, "trace.json", doc.to_string().as_bytes())?;
         return Ok(true);
     }
     if let (Some(n), Some(j)) = (frame, joint) {

@@ -115,7 +115,7 @@ pub(super) fn config(path: &Path, overrides: &[String], schema: bool) -> Result<
 pub(super) fn view(dir: &Path, out: Option<&Path>) -> Result<bool, Failure> {
     let page = crate::tools::view::page(dir).map_err(|e| Failure::Input(e.into()))?;
     let target = out.map(Path::to_path_buf).unwrap_or_else(|| dir.join("view.html"));
-    crate::cli::output::write_user_file(&target, "view.html", page.as_bytes())?;
+    crate::cli::output::write_user_file("--out", &target, "view.html", page.as_bytes())?;
     Ok(true)
 }
 
@@ -158,7 +158,7 @@ pub(super) fn export(
             crate::tools::export::McapExportError::Mcap(_) => Failure::Run(e.into()),
             e => Failure::Input(e.into()),
         })?;
-        crate::cli::output::write_user_file(path, "walk.mcap", &bytes)?;
+        crate::cli::output::write_user_file("--out", path, "walk.mcap", &bytes)?;
         return Ok(true);
     }
     let text = match to {
@@ -186,7 +186,7 @@ pub(super) fn export(
         F::Mcap => unreachable!("written above"),
     };
     match out {
-        Some(path) => crate::cli::output::write_user_file(path, "export", text.as_bytes())?,
+        Some(path) => crate::cli::output::write_user_file("--out", path, "export", text.as_bytes())?,
         None => out!("{text}"),
     }
     Ok(true)

@@ -280,3 +280,29 @@ fn a_gait_too_fast_for_the_joint_limits_names_the_limit_and_the_gait_that_needs_
     }
     assert!(!out.exists(), "an output directory was created for a bad override");
 }
+
+#[test]
+fn a_tool_output_in_a_directory_that_does_not_exist_is_refused() {
+    let base = tempfile::tempdir().unwrap();
+    let run = base.path().join("run");
+    crate::run_walk("config/walk.toml", &run, &["--in-process", "--quiet", "--no-plots", "--set", "gait.steps=2"]);
+    let missing = base.path().join("missing");
+    let d = run.to_str().unwrap();
+    for (args, flag, file) in [
+        (vec!["view", d, "--out"], "--out", "v.html"),
+        (vec!["export", d, "--to", "urdf", "--out"], "--out", "w.urdf"),
+        (vec!["inspect", d, "--chrome"], "--chrome", "t.json"),
+    ] {
+        let target = missing.join(file);
+        let mut args = args.clone();
+        args.push(target.to_str().unwrap());
+        let o = iziman(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(flag) && err.contains(target.to_str().unwrap()) && err.contains("existing directory"),
+            "{err}"
+        );
+        assert!(!missing.exists(), "{args:?} created {}", missing.display());
+    }
+}
