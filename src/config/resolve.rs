@@ -538,7 +538,12 @@ fn clearance_and_margin(g: &GaitConfig, walker: &Walker, d: &GaitDefaults) -> Re
 fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfig) -> Result<SwarmParams, ConfigError> {
     let particles = counted("swarm.particles", s.particles)?;
     let iterations = counted("swarm.iterations", s.iterations)?;
-    let rounds = count("swarm.rounds", s.rounds, 1, iterations)?;
+    if !(1..=iterations).contains(&s.rounds) {
+        let why =
+            format!("must be an integer from 1 to swarm.iterations ({iterations}): each round runs a share of them");
+        return Err(invalid("swarm.rounds", s.rounds, why));
+    }
+    let rounds = s.rounds;
     if iterations % rounds != 0 {
         return Err(invalid("swarm.rounds", rounds, format!("must divide swarm.iterations ({iterations}) evenly")));
     }

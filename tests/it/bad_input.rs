@@ -306,3 +306,12 @@ fn a_tool_output_in_a_directory_that_does_not_exist_is_refused() {
         assert!(!missing.exists(), "{args:?} created {}", missing.display());
     }
 }
+
+#[test]
+fn more_rounds_than_iterations_names_both_fields() {
+    refused(&format!("{WALKER}[swarm]\niterations = 2\nrounds = 4\n"), &["swarm.rounds", "4", "swarm.iterations (2)"]);
+    refused(
+        &format!("{WALKER}[swarm]\niterations = 6\nrounds = 4\n"),
+        &["swarm.rounds", "divide swarm.iterations (6)"],
+    );
+}
