@@ -9,7 +9,7 @@ use crate::config::schema::{
 };
 use crate::model::gait::GaitParams;
 use crate::model::joint::{JointId, JointMask, Side};
-use crate::model::objective::ComRule;
+use crate::model::objective::{ComRule, PlanBreach};
 use crate::model::walker::{JointLimits, Walker};
 use crate::search::pso::{PsoParams, PsoVariant};
 
@@ -405,6 +405,15 @@ fn phase_times(g: &GaitConfig, walker: &Walker, step_length: f64, gravity: f64) 
     Ok(((1.0 - share) * period, share * period))
 }
 
+/// The steps a gait asks for, for an error message.
+fn asks(gait: &GaitParams) -> String {
+    format!(
+        "{:.3} m steps at {:.3} m/s",
+        gait.step_length,
+        gait.step_length / (gait.single_support + gait.double_support)
+    )
+}
+
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
 /// carry (footsteps out of the legs' reach) is refused here, not after a stalled walk.
 fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(), ConfigError> {
@@ -413,10 +422,10 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
     }
     let rule = ComRule::Planned { gravity: st.gravity_m_s2 };
     match crate::config::run::model_of(walker, gait, rule).plan {
-        Ok(_) => match crate::config::run::plan_outside_limits_of(walker, gait, rule) {
+        Ok(_) => match crate::config::run::plan_breach_of(walker, gait, rule) {
             None => Ok(()),
             // The walk commits the plan's postures: one outside a limit would stall it.
-            Some((frame, id, dof, value)) => {
+            Some(PlanBreach::Limit { frame, joint: id, dof, value }) => {
                 let joint = ["hip", "knee", "ankle"][id.joint as usize];
                 let field = format!("walker.limits.{joint}_{}", if dof == 0 { "pitch" } else { "roll" });
                 let [lo, hi] = walker.limits.of(id.joint)[dof];
@@ -425,15 +434,26 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
                     format!("[{:.1}, {:.1}]", lo.to_degrees(), hi.to_degrees()),
                     format!(
                         "must hold every posture of the planned walk: frame {frame} needs {} {} = {:.2}° \
-                         (the gait asks {:.3} m steps at {:.3} m/s: widen the limit, or take shorter or slower steps)",
+                         (the gait asks {}: widen the limit, or take shorter or slower steps)",
                         id.name(),
                         if dof == 0 { "pitch" } else { "roll" },
                         value.to_degrees(),
-                        gait.step_length,
-                        gait.step_length / (gait.single_support + gait.double_support),
+                        asks(gait),
                     ),
                 ))
             }
+            // And one whose ZMP leaves the support would be vetoed, with nothing to hold.
+            Some(PlanBreach::Zmp { frame, margin }) => Err(invalid(
+                "gait.speed_m_s",
+                format!("{:.3}", gait.step_length / (gait.single_support + gait.double_support)),
+                format!(
+                    "too fast for this walker: in frame {frame} of the planned walk its zero-moment point is \
+                     {margin:.4} m inside the support polygon, under gait.min_margin_m {:.4} (the gait asks {}: \
+                     take slower or shorter steps)",
+                    gait.min_margin,
+                    asks(gait),
+                ),
+            )),
         },
         Err(e) if e.too_long => Err(invalid(
             "gait.dt_s",

@@ -3,7 +3,7 @@
 use crate::config::schema::{LaunchConfig, Pinning, StabilityConfig, StabilityModel};
 use crate::model::gait::GaitParams;
 use crate::model::joint::JointMask;
-use crate::model::objective::{ComRule, Model};
+use crate::model::objective::{ComRule, Model, PlanBreach};
 use crate::model::walker::Walker;
 use crate::search::pso::PsoParams;
 
@@ -176,13 +176,9 @@ impl StabilityConfig {
     }
 }
 
-/// A planned posture outside a joint limit: frame, joint, degree of freedom (0 pitch, 1 roll)
-/// and the angle, rad ([`crate::model::objective::plan_outside_limits`]).
-pub type LimitBreach = (usize, crate::model::joint::JointId, usize, f64);
-
-/// One model this process knows: its inputs, the model and, once asked, whether every planned
-/// posture is within the joint limits.
-type Known = (Walker, GaitParams, ComRule, Model, Option<Option<LimitBreach>>);
+/// One model this process knows: its inputs, the model and, once asked, the first planned
+/// posture it could not commit ([`crate::model::objective::plan_breach`]).
+type Known = (Walker, GaitParams, ComRule, Model, Option<Option<PlanBreach>>);
 
 /// The models of this process, the last few (a configuration changed after it was resolved
 /// gets its own).
@@ -205,14 +201,14 @@ pub fn handed_plan_unused() -> bool {
 }
 
 /// A planned model made in another process of the run: the exact bytes of its inputs (walker,
-/// gait, rule), its plan and its plan's joint-limit verdict. An agent whose own configuration
+/// gait, rule), its plan and its plan's verdict ([`plan_breach_of`]). An agent whose own configuration
 /// gives the same bytes takes the plan instead of making it again (the same code on the same
 /// inputs makes the same bits); any other configuration makes its own.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Handover {
     key: Vec<u8>,
     plan: crate::model::plan::Plan,
-    outside: Option<LimitBreach>,
+    outside: Option<PlanBreach>,
 }
 
 /// The exact bytes of a model's inputs (every `f64` by its bits).
@@ -252,10 +248,11 @@ pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
     known(walker, gait, rule, |k| k.3.clone())
 }
 
-/// The first planned posture of [`model_of`]'s model outside a joint limit (`None` when every one
-/// is within them, or the rule plans nothing), found once per process.
-pub fn plan_outside_limits_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Option<LimitBreach> {
-    known(walker, gait, rule, |k| *k.4.get_or_insert_with(|| crate::model::objective::plan_outside_limits(&k.3)))
+/// The first planned posture of [`model_of`]'s model that could not be committed, outside a joint
+/// limit or with its ZMP too near the support's edge (`None` when every one can, or the rule plans
+/// nothing), found once per process.
+pub fn plan_breach_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Option<PlanBreach> {
+    known(walker, gait, rule, |k| *k.4.get_or_insert_with(|| crate::model::objective::plan_breach(&k.3)))
 }
 
 /// The bytes that hand this configuration's planned model to the agents it starts (`None` when
@@ -263,7 +260,7 @@ pub fn plan_outside_limits_of(walker: &Walker, gait: &GaitParams, rule: ComRule)
 pub fn handover(cfg: &RunConfig) -> Option<Vec<u8>> {
     let (w, g, rule) = (&cfg.walker, &cfg.gait, cfg.stability.rule());
     let plan = model_of(w, g, rule).plan.ok()?;
-    encode(w, g, rule, &plan, plan_outside_limits_of(w, g, rule))
+    encode(w, g, rule, &plan, plan_breach_of(w, g, rule))
 }
 
 fn encode(
@@ -271,7 +268,7 @@ fn encode(
     g: &GaitParams,
     rule: ComRule,
     plan: &crate::model::plan::Plan,
-    outside: Option<LimitBreach>,
+    outside: Option<PlanBreach>,
 ) -> Option<Vec<u8>> {
     postcard::to_allocvec(&Handover { key: key_of(w, g, rule), plan: plan.clone(), outside }).ok()
 }
@@ -334,6 +331,6 @@ mod tests {
         assert!(!handed_plan_taken() && handed_plan_unused());
         assert_eq!(*model_of(w, &handed, rule).plan.unwrap(), plan);
         assert!(handed_plan_taken() && !handed_plan_unused());
-        assert_eq!(plan_outside_limits_of(w, &handed, rule), None, "the handed verdict");
+        assert_eq!(plan_breach_of(w, &handed, rule), None, "the handed verdict");
     }
 }

@@ -644,21 +644,35 @@ fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Pla
 /// both in this frame's support polygon.
 fn planned_zmp(m: &Model, t: &Task, plan: &Plan, body: &Body, com: &Vec3, g: f64) -> ZmpEval {
     let (poly, _) = support(&m.walker, t, body);
-    let dt2 = m.gait.dt * m.gait.dt;
+    let (margin, stop_margin) = planned_margins(&poly, plan, t.frame, com, &t.com_history, g, m.gait.dt);
+    ZmpEval { margin, stop_margin, stop_root_margin: margin }
+}
+
+/// The planned rule's two ZMP margins of frame `frame` in its support polygon `poly`, its COM
+/// `com` and the two committed before it (`history`, latest first): this frame's cart-table ZMP
+/// with the plan's next COM, and the frame before's with this COM (infinite before frame 2).
+fn planned_margins(
+    poly: &Polygon,
+    plan: &Plan,
+    frame: u32,
+    com: &Vec3,
+    history: &[Vec3; 2],
+    g: f64,
+    dt: f64,
+) -> (f64, f64) {
+    let dt2 = dt * dt;
     let cart = |base: &Vec3, before: &Vec3, after: &Vec3| {
         let a = (after - 2.0 * base + before) / dt2;
         [base.x - base.z / g * a.x, base.y - base.z / g * a.y]
     };
-    let now = if t.frame == 0 {
+    let now = if frame == 0 {
         [com.x, com.y]
     } else {
-        let n = plan.frame(t.frame + 1).com;
-        cart(com, &t.com_history[0], &Vec3::new(n[0], n[1], com.z))
+        let n = plan.frame(frame + 1).com;
+        cart(com, &history[0], &Vec3::new(n[0], n[1], com.z))
     };
-    let margin = poly.margin(now);
-    let stop_margin =
-        if t.frame >= 2 { poly.margin(cart(&t.com_history[0], &t.com_history[1], com)) } else { f64::INFINITY };
-    ZmpEval { margin, stop_margin, stop_root_margin: margin }
+    let stop = if frame >= 2 { poly.margin(cart(&history[0], &history[1], com)) } else { f64::INFINITY };
+    (poly.margin(now), stop)
 }
 
 /// The joint accelerations against the two committed poses before this one.
@@ -960,31 +974,73 @@ fn joint_limits(m: &Model, pose: &Pose, tally: &mut Tally) {
     }
 }
 
-/// The first posture of the planned walk outside a joint limit: the frame, the joint, the degree
-/// of freedom (0 pitch, 1 roll) and the angle, rad. The COM particle commits exactly these
-/// postures, so a walk whose plan needs one cannot be walked: validation refuses it.
-pub fn plan_outside_limits(m: &Model) -> Option<(usize, JointId, usize, f64)> {
+/// Why a planned walk cannot be walked: the first of its postures that the COM particle, which
+/// commits exactly these postures, would veto.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum PlanBreach {
+    /// A joint outside its limit.
+    Limit {
+        /// The planned frame.
+        frame: usize,
+        /// The joint.
+        joint: JointId,
+        /// Its degree of freedom: 0 pitch, 1 roll.
+        dof: usize,
+        /// The angle the plan needs, rad.
+        value: f64,
+    },
+    /// The contract's ZMP less than `min_margin` inside the frame's support polygon (this frame's,
+    /// or the frame before's with this frame's COM, as [`evaluate`] judges them).
+    Zmp {
+        /// The planned frame.
+        frame: usize,
+        /// The smaller of the two margins, m.
+        margin: f64,
+    },
+}
+
+/// The first posture of the planned walk that breaks a joint limit or keeps its ZMP too close to
+/// the support's edge ([`PlanBreach`]): validation refuses such a walk before it starts, since it
+/// would stop there.
+pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
     let plan = m.plan.as_ref().ok()?;
-    for (k, (pose, _)) in plan_postures(&m.walker, plan).enumerate() {
+    let ComRule::Planned { gravity } = m.rule else { return None };
+    let w = &m.walker;
+    let mut history = [Vec3::zeros(); 2];
+    for (k, (pose, body)) in plan_postures(w, plan).enumerate() {
         let mut tally = Tally::default();
         joint_limits(m, &pose, &mut tally);
         if let Some(Violation { joint: Some(id), value, .. }) = tally.first {
             let dof = usize::from(pose.joint(id)[0] != value);
-            return Some((k, id, dof, value));
+            return Some(PlanBreach::Limit { frame: k, joint: id, dof, value });
         }
+        let pf = &plan.frames[k];
+        let com = centre_of_mass(w, &body);
+        let (poly, _) = support_of(w, pf.phase, pf.root, &body);
+        let (now, stop) = planned_margins(&poly, plan, k as u32, &com, &history, gravity, m.gait.dt);
+        let margin = now.min(stop);
+        if margin < m.gait.min_margin {
+            return Some(PlanBreach::Zmp { frame: k, margin });
+        }
+        history = [com, history[0]];
     }
     None
 }
 
 /// The support polygon of a completed body under a task, and the root sole's alone.
 pub fn support(w: &Walker, t: &Task, body: &Body) -> (Polygon, Polygon) {
+    support_of(w, t.phase, t.root, body)
+}
+
+/// [`support`] of a body in this phase with this root leg.
+fn support_of(w: &Walker, phase: Phase, root: Side, body: &Body) -> (Polygon, Polygon) {
     let fb = w.foot_breadth;
-    let r = &body.legs[t.root.index()];
+    let r = &body.legs[root.index()];
     let root_sole = contact_corners(&r.heel, &r.toe, fb);
     let root_poly = support_polygon(&[root_sole]);
-    let poly = match t.phase {
+    let poly = match phase {
         Phase::Double => {
-            let o = &body.legs[t.root.other().index()];
+            let o = &body.legs[root.other().index()];
             support_polygon(&[root_sole, contact_corners(&o.heel, &o.toe, fb)])
         }
         Phase::Single => root_poly,

@@ -136,6 +136,30 @@ fn a_step_the_legs_cannot_reach_is_refused_before_the_walk() {
     assert!(!out.join("trajectory.csv").exists());
 }
 
+/// A walk faster than the walker's feet can hold its ZMP on is refused before it starts, naming
+/// the speed and the frame, instead of failing in that frame (0.22 m/s for the default walker
+/// failed after 109 frames before the check; 0.21 m/s walks).
+#[test]
+fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
+    let base = tempfile::tempdir().unwrap();
+    let out = base.path().join("fast");
+    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=0.22"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for m in ["gait.speed_m_s", "0.220", "zero-moment point", "frame 109", "gait.min_margin_m"] {
+        assert!(err.contains(m), "{err:?} does not mention {m:?}");
+    }
+    assert!(!out.exists(), "an output directory was made for a refused walk");
+    let ok = base.path().join("ok");
+    run_walk(
+        "config/walk.toml",
+        &ok,
+        &["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.speed_m_s=0.21"],
+    );
+    let c = iziman(&["check", ok.to_str().unwrap()]);
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stdout));
+}
+
 /// Under the planned rule a frame's search ends once it has stalled or settled: the committed
 /// walk is the one every iteration and round gives, to 1e-9 (the stability agent moves the
 /// searched posture onto the plan), for well under two thirds of the evaluations; and both walks
