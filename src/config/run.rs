@@ -201,9 +201,9 @@ pub fn handed_plan_unused() -> bool {
 }
 
 /// A planned model made in another process of the run: the exact bytes of its inputs (walker,
-/// gait, rule), its plan and its plan's verdict ([`plan_breach_of`]). An agent whose own configuration
-/// gives the same bytes takes the plan instead of making it again (the same code on the same
-/// inputs makes the same bits); any other configuration makes its own.
+/// gait, rule), its plan and its plan's verdict ([`plan_breach_of`]). An agent whose own
+/// configuration gives the same bytes takes the plan instead of making it again (the same code on
+/// the same inputs makes the same bits); any other configuration makes its own.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Handover {
     key: Vec<u8>,
