@@ -165,7 +165,12 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         file.gait.max_joint_speed_deg_s.unwrap_or(GaitDefaults::of(&walker, &file.stability).max_joint_speed_deg_s);
     let swarm = swarm(&file.swarm, speed_deg, gait.dt, &file.stability)?;
     launch(&file.launch)?;
-    planned(&walker, &gait, &file.stability)?;
+    // The field a walk too fast for its feet is refused under: the one that set its speed.
+    let speed = match (file.gait.speed_m_s, file.gait.froude) {
+        (None, Some(f)) => ("gait.froude", format!("{f}")),
+        _ => ("gait.speed_m_s", format!("{:.3}", gait.step_length / (gait.single_support + gait.double_support))),
+    };
+    planned(&walker, &gait, &file.stability, speed)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
     let servo = crate::config::servo::ServoMap::with(&file.servo)?;
     Ok(RunConfig {
@@ -415,8 +420,15 @@ fn asks(gait: &GaitParams) -> String {
 }
 
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
-/// carry (footsteps out of the legs' reach) is refused here, not after a stalled walk.
-fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(), ConfigError> {
+/// carry (footsteps out of the legs' reach, a posture beyond a joint limit, a ZMP too near the
+/// support's edge) is refused here, not after a stalled walk; `speed` names the field that set
+/// the walk's speed and its value.
+fn planned(
+    walker: &Walker,
+    gait: &GaitParams,
+    st: &StabilityConfig,
+    (speed_field, speed): (&str, String),
+) -> Result<(), ConfigError> {
     if st.model != StabilityModel::Planned {
         return Ok(());
     }
@@ -444,12 +456,12 @@ fn planned(walker: &Walker, gait: &GaitParams, st: &StabilityConfig) -> Result<(
             }
             // And one whose ZMP leaves the support would be vetoed, with nothing to hold.
             Some(PlanBreach::Zmp { frame, margin }) => Err(invalid(
-                "gait.speed_m_s",
-                format!("{:.3}", gait.step_length / (gait.single_support + gait.double_support)),
+                speed_field,
+                speed,
                 format!(
-                    "too fast for this walker: in frame {frame} of the planned walk its zero-moment point is \
-                     {margin:.4} m inside the support polygon, under gait.min_margin_m {:.4} (the gait asks {}: \
-                     take slower or shorter steps)",
+                    "too fast for this walker: in frame {frame} of the planned walk its zero-moment point's \
+                     margin in the support polygon is {margin:.4} m, under gait.min_margin_m {:.4} (the gait \
+                     asks {}: take slower or shorter steps)",
                     gait.min_margin,
                     asks(gait),
                 ),

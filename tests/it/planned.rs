@@ -150,6 +150,10 @@ fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
         assert!(err.contains(m), "{err:?} does not mention {m:?}");
     }
     assert!(!out.exists(), "an output directory was made for a refused walk");
+    // A speed set by the Froude number is refused under that field.
+    let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--set", "gait.froude=0.03"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && err.contains("invalid gait.froude 0.03: too fast"), "{err}");
     let ok = base.path().join("ok");
     run_walk(
         "config/walk.toml",
