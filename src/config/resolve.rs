@@ -168,7 +168,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     // The field a walk too fast for its feet is refused under: the one that set its speed.
     let speed = match (file.gait.speed_m_s, file.gait.froude) {
         (None, Some(f)) => ("gait.froude", format!("{f}")),
-        _ => ("gait.speed_m_s", format!("{:.3}", gait.step_length / (gait.single_support + gait.double_support))),
+        _ => ("gait.speed_m_s", format!("{:.3}", asked_speed(&gait))),
     };
     planned(&walker, &gait, &file.stability, speed)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
@@ -410,13 +410,14 @@ fn phase_times(g: &GaitConfig, walker: &Walker, step_length: f64, gravity: f64) 
     Ok(((1.0 - share) * period, share * period))
 }
 
+/// The speed a gait asks for (its phase times as configured, not yet whole frames), m/s.
+fn asked_speed(gait: &GaitParams) -> f64 {
+    gait.step_length / (gait.single_support + gait.double_support)
+}
+
 /// The steps a gait asks for, for an error message.
 fn asks(gait: &GaitParams) -> String {
-    format!(
-        "{:.3} m steps at {:.3} m/s",
-        gait.step_length,
-        gait.step_length / (gait.single_support + gait.double_support)
-    )
+    format!("{:.3} m steps at {:.3} m/s", gait.step_length, asked_speed(gait))
 }
 
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
