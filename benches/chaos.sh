@@ -2,7 +2,8 @@
 # Faults at random moments, counted: N single-agent SIGKILLs mid-walk, then N signals at random
 # times (SIGINT or SIGTERM to the launcher, SIGSTOP then SIGCONT to an agent; a fifth of them in the
 # first 100 ms, some during the stop). Every trial must end in a byte-identical walk or a clean
-# interrupted run (exit 130, incomplete.json), with no process and no shared-memory file left;
+# interrupted run (exit 130, incomplete.json), with no process and no shared-memory file left
+# (nor iceoryx2's root, if nothing else was using it);
 # then N SIGKILLs of the launcher itself at random times, after which its janitor must leave no
 # process and no file within 10 s.
 #
@@ -17,12 +18,17 @@ sed 's/particles = 20/particles = 100/' config/paper.toml > "$work/walk.toml"
 "$BIN" run "$work/walk.toml" --out "$work/ref" --in-process --quiet --no-plots --trace off || exit 1
 
 declare -A outcome
+# iceoryx2's root goes with the last run that used it: if nothing else had it when the script
+# began, every trial must leave /dev/shm without it.
+root=/dev/shm/iceoryx2-iziman
+[ -e "$root" ] && root_before=1 || root_before=0
 left() { # prefix: processes or files of that run still there
   local p=$1
   [ -z "$p" ] && return 1
   pgrep -f -- "$p" >/dev/null && return 0
   # The data segments and iceoryx2's root (/dev/shm/iceoryx2-iziman/), and its default root.
   find /dev/shm /tmp/iceoryx2 -name "$p*" 2>/dev/null | grep -q . && return 0
+  [ "$root_before" = 0 ] && [ -e "$root" ] && return 0
   return 1
 }
 prefix_of() {

@@ -20,25 +20,30 @@ use iceoryx2::prelude::*;
 use iziman::protocol::{Msg, SearchRequest};
 use iziman::runtime::cores::pin;
 use iziman::runtime::host::AgentPorts;
-use iziman::runtime::transport::{COORDINATOR, KEY_FD, KEY_FD_ENV, RunKey, Transport};
+use iziman::runtime::transport::{COORDINATOR, KEY_FD, KEY_FD_ENV, ROOT, RootLease, RunKey, Transport};
 
+/// iceoryx2's defaults but for the prefix and the root: iziman's, so that the run's clean-up
+/// (`transport::cleanup_prefix`) finds the files and the root goes when the last user leaves.
 fn raw_config(prefix: &str) -> Config {
     let mut c = Config::default();
     c.global.prefix = iceoryx2_bb_system_types::file_name::FileName::new(prefix.as_bytes()).unwrap();
+    c.global.set_root_path(&iceoryx2_bb_system_types::path::Path::new(ROOT.as_bytes()).unwrap());
     c
 }
 
 type PubSub = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, u64, ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
-/// The raw iceoryx2 baseline's services: ping and pong, each with its event.
-fn raw_services(prefix: &str) -> (Node<ipc::Service>, PubSub, PubSub, Event, Event) {
+/// The raw iceoryx2 baseline's services: ping and pong, each with its event (and the lease on
+/// the root, dropped last).
+fn raw_services(prefix: &str) -> (Node<ipc::Service>, PubSub, PubSub, Event, Event, RootLease) {
+    let lease = RootLease::take();
     let node = NodeBuilder::new().config(&raw_config(prefix)).create::<ipc::Service>().unwrap();
     let ps =
         |n: &str| node.service_builder(&n.try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();
     let ev = |n: &str| node.service_builder(&n.try_into().unwrap()).event().open_or_create().unwrap();
     let (ping, pong, ping_ev, pong_ev) = (ps("ping"), ps("pong"), ev("ping_ev"), ev("pong_ev"));
-    (node, ping, pong, ping_ev, pong_ev)
+    (node, ping, pong, ping_ev, pong_ev, lease)
 }
 
 /// What a polling side of the raw cases does between two looks at an empty inbox.
@@ -59,14 +64,14 @@ struct Raw {
     notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
     listener: iceoryx2::port::listener::Listener<ipc::Service>,
     child: Child,
-    _services: (Node<ipc::Service>, PubSub, PubSub, Event, Event),
+    _services: (Node<ipc::Service>, PubSub, PubSub, Event, Event, RootLease),
 }
 
 impl Raw {
     fn start(kind: &str, cpu: usize) -> Self {
         let prefix = iziman::runtime::transport::new_prefix();
         let services = raw_services(&prefix);
-        let (_, ping, pong, ping_ev, pong_ev) = &services;
+        let (_, ping, pong, ping_ev, pong_ev, _) = &services;
         let publ = ping.publisher_builder().create().unwrap();
         let sub = pong.subscriber_builder().create().unwrap();
         let notifier = ping_ev.notifier_builder().create().unwrap();
@@ -104,7 +109,7 @@ fn echo(kind: &str, prefix: &str) {
             }
         }
     } else {
-        let (_node, ping, pong, ping_ev, pong_ev) = raw_services(prefix);
+        let (_node, ping, pong, ping_ev, pong_ev, _lease) = raw_services(prefix);
         let sub = ping.subscriber_builder().create().unwrap();
         let publ = pong.publisher_builder().create().unwrap();
         let listener = ping_ev.listener_builder().create().unwrap();

@@ -14,7 +14,8 @@
 //! # Isolation
 //! Every run has its own prefix (`config.global.prefix`): two runs, or two tests, never see each
 //! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` (iceoryx2's root,
-//! [`ROOT`], is there too) once every process of the run is gone.
+//! [`ROOT`], is there too) once every process of the run is gone, and the root itself when no
+//! other run is using it ([`RootLease`]).
 //!
 //! # The hierarchy is enforced here
 //! The prefix is on every agent's command line, so it is no secret. What gates the ports is:
@@ -402,6 +403,97 @@ pub const ROOT: &str = "/dev/shm/iceoryx2-iziman/";
 /// iceoryx2's default root, where runs of earlier versions left theirs.
 const FILE_ROOTS: [&str; 2] = ["/dev/shm", "/tmp/iceoryx2"];
 
+/// How long [`RootLease::take_at`] looks for a moment when no clean-up holds the root (a look
+/// every quarter of a millisecond) before it goes on without a lease. A clean-up holds it for a
+/// few system calls, longer only if it is preempted meanwhile on a busy machine.
+const LEASE_PATIENCE: Duration = Duration::from_secs(1);
+
+/// A process's share of iceoryx2's root ([`ROOT`]), held while it has a node ([`Transport`]
+/// holds one): a shared `flock` on the root directory. The root and its `nodes/` and `services/`
+/// are shared by every run, so a run cannot just remove them when it ends — another run may be
+/// between creating them and writing its first file into them. [`remove_unused_root`] removes
+/// them only under an exclusive lock, which no lease allows: the last run to leave leaves
+/// `/dev/shm` as it found it.
+#[derive(Debug)]
+pub struct RootLease(Option<std::fs::File>);
+
+impl RootLease {
+    /// A lease on [`ROOT`], creating it if need be.
+    pub fn take() -> Self {
+        Self::take_at(std::path::Path::new(ROOT))
+    }
+
+    /// A lease on the directory `root`, creating it if need be. A clean-up holds the directory
+    /// for a few system calls; should something else hold it for longer (another program of the
+    /// same user), the process goes on without a lease: a root held that way is never removed,
+    /// so there is nothing to guard against.
+    pub fn take_at(root: &std::path::Path) -> Self {
+        use std::os::unix::fs::DirBuilderExt;
+        use std::os::unix::io::AsRawFd;
+        let since = std::time::Instant::now();
+        while since.elapsed() < LEASE_PATIENCE {
+            if let Err(e) = std::fs::DirBuilder::new().recursive(true).mode(0o750).create(root) {
+                warn!(root = %root.display(), error = %e, "cannot create iceoryx2's root");
+                break;
+            }
+            // The root may be removed between its creation and the open: then look again.
+            let Ok(dir) = std::fs::File::open(root) else { continue };
+            // SAFETY: flock on a descriptor this function owns.
+            if unsafe { libc::flock(dir.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } != 0 {
+                std::thread::sleep(Duration::from_micros(250));
+                continue;
+            }
+            // A lease on a directory removed between the open and the lock guards nothing.
+            if is_at(&dir, root) {
+                return Self(Some(dir));
+            }
+        }
+        warn!(root = %root.display(), "iceoryx2's root held by another process: going on without a lease");
+        Self(None)
+    }
+
+    /// Whether the lease is held.
+    pub fn held(&self) -> bool {
+        self.0.is_some()
+    }
+}
+
+/// Whether the open directory `dir` is the one at `path` now.
+fn is_at(dir: &std::fs::File, path: &std::path::Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (dir.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+/// Removes [`ROOT`] if no process holds a lease on it and nothing is in it but empty directories
+/// (its `nodes/`, the directories dead nodes left there, its `services/`): how many directories
+/// it removed. Anything with a file in it stays, and so does everything while a lease is held.
+pub fn remove_unused_root() -> usize {
+    remove_unused_root_at(std::path::Path::new(ROOT))
+}
+
+/// [`remove_unused_root`] for the root `root`.
+pub fn remove_unused_root_at(root: &std::path::Path) -> usize {
+    use std::os::unix::io::AsRawFd;
+    let Ok(dir) = std::fs::File::open(root) else { return 0 };
+    // SAFETY: flock on a descriptor this function owns; the lock goes with it.
+    if unsafe { libc::flock(dir.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 || !is_at(&dir, root) {
+        return 0;
+    }
+    // No lease: no node is being created, so an empty node directory is a dead node's.
+    let nodes = root.join("nodes");
+    let mut removed = std::fs::read_dir(&nodes)
+        .map(|entries| entries.flatten().filter(|e| std::fs::remove_dir(e.path()).is_ok()).count())
+        .unwrap_or(0);
+    // `rmdir` refuses a directory that is not empty.
+    for d in [nodes, root.join("services"), root.to_path_buf()] {
+        removed += std::fs::remove_dir(d).is_ok() as usize;
+    }
+    removed
+}
+
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     tr!(ServiceName::new(name), format!("service name {name}"))
 }
@@ -412,6 +504,8 @@ pub struct Transport {
     slot: usize,
     seq: u64,
     key: RunKey,
+    /// Dropped after the node (fields drop in order).
+    _root: RootLease,
 }
 
 impl std::fmt::Debug for Transport {
@@ -509,6 +603,7 @@ impl Transport {
         // The key first: an agent that has none (not started by `iziman run`) creates nothing.
         let key = run_key()?;
         let config = config(prefix)?;
+        let root = RootLease::take();
         let node_name = tr!(NodeName::new(name), format!("node name {name}"))?;
         let node = tr!(
             NodeBuilder::new()
@@ -518,7 +613,7 @@ impl Transport {
                 .create::<Ipc>(),
             "node creation"
         )?;
-        Ok(Self { node, slot, seq: first_seq(), key })
+        Ok(Self { node, slot, seq: first_seq(), key, _root: root })
     }
 
     /// Creates every service of a run whose agents have these slots (the launcher, before any
@@ -819,10 +914,12 @@ impl Wakeup {
 /// Removes every file of the run with this prefix from `/dev/shm` (iceoryx2's [`ROOT`] within
 /// it) and from iceoryx2's default root, and the directories of the run's nodes under `nodes/`
 /// that this leaves empty (a node dropped in order removes its own; the agents stopped by the
-/// launcher leave theirs, `host::exit_leaving_ports`). Call it only when no process of the run
+/// launcher leave theirs, `host::exit_leaving_ports`); then [`ROOT`] itself if no process of
+/// any run holds a lease on it ([`remove_unused_root`]). Call it only when no process of the run
 /// is alive.
 pub fn cleanup_prefix(prefix: &str) -> usize {
-    FILE_ROOTS.iter().map(|root| remove_run_files(std::path::Path::new(root), prefix)).sum()
+    let files: usize = FILE_ROOTS.iter().map(|root| remove_run_files(std::path::Path::new(root), prefix)).sum();
+    files + remove_unused_root()
 }
 
 /// [`cleanup_prefix`] under one root: how many files and directories it removed.
@@ -839,7 +936,7 @@ fn remove_run_files(dir: &std::path::Path, prefix: &str) -> usize {
         } else if is_dir {
             let inside = remove_run_files(&path, prefix);
             // A node's directory that held files of this run and holds nothing now (`rmdir`
-            // refuses one that is not empty; the shared `nodes/` itself is never removed).
+            // refuses one that is not empty; the shared `nodes/` goes only with the root, `remove_unused_root`).
             let emptied =
                 inside > 0 && dir.file_name().is_some_and(|d| d == "nodes") && std::fs::remove_dir(&path).is_ok();
             removed += inside + emptied as usize;
@@ -1188,5 +1285,78 @@ mod tests {
         }
         assert_eq!(sweep_empty_node_dirs(root.path(), std::time::Duration::from_secs(10)), 1);
         assert!(!old.exists() && full.exists() && young.exists());
+    }
+
+    #[test]
+    fn the_root_goes_only_when_no_lease_holds_it_and_nothing_is_in_it() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join("root");
+        let lease = RootLease::take_at(&root);
+        assert!(lease.held() && root.is_dir());
+        let (nodes, services) = (root.join("nodes"), root.join("services"));
+        for d in [nodes.join("dead"), nodes.join("live"), services.clone()] {
+            std::fs::create_dir_all(d).unwrap();
+        }
+        std::fs::write(nodes.join("live").join("node"), b"alive").unwrap();
+        // A lease held: nothing is touched, not even the dead node's empty directory.
+        assert_eq!(remove_unused_root_at(&root), 0);
+        assert!(nodes.join("dead").is_dir());
+        drop(lease);
+        // No lease, a file left: only the empty directories around it go.
+        assert_eq!(remove_unused_root_at(&root), 2);
+        assert!(!nodes.join("dead").exists() && !services.exists() && nodes.join("live").join("node").exists());
+        std::fs::remove_dir_all(nodes.join("live")).unwrap();
+        std::fs::create_dir(&services).unwrap();
+        // Nothing left in it: the root goes, with its nodes/ and services/.
+        assert_eq!(remove_unused_root_at(&root), 3);
+        assert!(!root.exists());
+        assert_eq!(remove_unused_root_at(&root), 0);
+    }
+
+    #[test]
+    fn a_lease_is_never_on_a_root_that_is_being_removed() {
+        // Processes creating their first files under a root while others remove it when unused:
+        // under a lease the root, once there, stays until the lease goes, so no creation fails.
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join("root");
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let removed = std::thread::scope(|s| {
+            let remover = s.spawn(|| {
+                let mut n = 0;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    n += remove_unused_root_at(&root);
+                    // Runs end far apart; a remover that never lets go would starve the leases.
+                    std::thread::sleep(Duration::from_micros(50));
+                }
+                n
+            });
+            let makers: Vec<_> = (0..3u64)
+                .map(|t| {
+                    let root = &root;
+                    s.spawn(move || {
+                        for i in 0..300 {
+                            let lease = RootLease::take_at(root);
+                            assert!(lease.held());
+                            let node = root.join("nodes").join(format!("{t}-{i}"));
+                            std::fs::create_dir_all(&node).unwrap();
+                            std::fs::write(node.join("node"), b"alive").unwrap();
+                            std::fs::remove_dir_all(&node).unwrap();
+                            drop(lease);
+                            // Moments when no process holds a lease, for the remover to use.
+                            std::thread::sleep(Duration::from_micros(100 * (t + 1)));
+                        }
+                    })
+                })
+                .collect();
+            let made: Vec<_> = makers.into_iter().map(|m| m.join()).collect();
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            for m in made {
+                m.unwrap();
+            }
+            remover.join().unwrap()
+        });
+        assert!(removed > 30, "the remover found the root unused {removed} times");
+        remove_unused_root_at(&root);
+        assert!(!root.exists());
     }
 }
