@@ -421,8 +421,8 @@ fn asks(gait: &GaitParams) -> String {
 }
 
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
-/// carry (footsteps out of the legs' reach, a posture beyond a joint limit, a ZMP too near the
-/// support's edge) is refused here, not after a stalled walk; `speed` names the field that set
+/// carry (footsteps out of the legs' reach, a posture beyond a joint limit, a joint turning or
+/// accelerating faster than the gait allows, a ZMP too near the support's edge) is refused here, not after a stalled walk; `speed` names the field that set
 /// the walk's speed and its value.
 fn planned(
     walker: &Walker,
@@ -455,6 +455,31 @@ fn planned(
                     ),
                 ))
             }
+            // So would one that turns or accelerates a joint faster than the gait allows.
+            Some(PlanBreach::Speed { frame, joint: id, dof, value }) => Err(invalid(
+                "gait.max_joint_speed_deg_s",
+                format!("{:.1}", gait.max_joint_speed.to_degrees()),
+                format!(
+                    "must allow every motion of the planned walk: frame {frame} turns {} {} at {:.1}°/s (the \
+                     gait asks {}: raise the limit, or take slower or shorter steps)",
+                    id.name(),
+                    if dof == 0 { "pitch" } else { "roll" },
+                    value.abs().to_degrees(),
+                    asks(gait),
+                ),
+            )),
+            Some(PlanBreach::Accel { frame, joint: id, dof, value }) => Err(invalid(
+                "gait.max_joint_accel_deg_s2",
+                format!("{:.0}", gait.max_joint_accel.to_degrees()),
+                format!(
+                    "must allow every motion of the planned walk: frame {frame} accelerates {} {} at {:.0}°/s² \
+                     (the gait asks {}: raise the limit, or take slower or shorter steps)",
+                    id.name(),
+                    if dof == 0 { "pitch" } else { "roll" },
+                    value.abs().to_degrees(),
+                    asks(gait),
+                ),
+            )),
             // And one whose ZMP leaves the support would be vetoed, with nothing to hold.
             Some(PlanBreach::Zmp { frame, margin }) => Err(invalid(
                 speed_field,

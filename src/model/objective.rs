@@ -989,6 +989,28 @@ pub enum PlanBreach {
         /// The angle the plan needs, rad.
         value: f64,
     },
+    /// A joint turning faster than `max_joint_speed` from the frame before.
+    Speed {
+        /// The planned frame.
+        frame: usize,
+        /// The joint.
+        joint: JointId,
+        /// Its degree of freedom: 0 pitch, 1 roll.
+        dof: usize,
+        /// The speed the plan needs, rad/s.
+        value: f64,
+    },
+    /// A joint accelerating faster than `max_joint_accel` over this frame and the two before.
+    Accel {
+        /// The planned frame.
+        frame: usize,
+        /// The joint.
+        joint: JointId,
+        /// Its degree of freedom: 0 pitch, 1 roll.
+        dof: usize,
+        /// The acceleration the plan needs, rad/s².
+        value: f64,
+    },
     /// The contract's ZMP less than `min_margin` inside the frame's support polygon (this frame's,
     /// or the frame before's with this frame's COM, as [`evaluate`] judges them).
     Zmp {
@@ -999,14 +1021,18 @@ pub enum PlanBreach {
     },
 }
 
-/// The first posture of the planned walk that breaks a joint limit or keeps its ZMP too close to
-/// the support's edge ([`PlanBreach`]): validation refuses such a walk before it starts, since it
-/// would stop there.
+/// The first posture of the planned walk that the COM particle would veto for a joint limit, a
+/// joint's speed or acceleration, or its ZMP too close to the support's edge ([`PlanBreach`]),
+/// judged as it judges the committed postures (each against the two committed before it; the first
+/// against the stance it starts from, itself): validation refuses such a walk before it starts,
+/// since it would stop there.
 pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
     let plan = m.plan.as_ref().ok()?;
     let ComRule::Planned { gravity } = m.rule else { return None };
     let w = &m.walker;
     let mut history = [Vec3::zeros(); 2];
+    let mut before: Option<[Pose; 2]> = None;
+    let dt = m.gait.dt;
     for (k, (pose, body)) in plan_postures(w, plan).enumerate() {
         let mut tally = Tally::default();
         joint_limits(m, &pose, &mut tally);
@@ -1014,15 +1040,30 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
             let dof = usize::from(pose.joint(id)[0] != value);
             return Some(PlanBreach::Limit { frame: k, joint: id, dof, value });
         }
+        let [q1, q2] = before.unwrap_or([pose, pose]);
+        for id in JointId::ALL {
+            let (q, a, b) = (pose.joint(id), q1.joint(id), q2.joint(id));
+            for dof in 0..2 {
+                // The same comparisons as `joint_constraints` and `accelerations`.
+                if (q[dof] - a[dof]).abs() - m.gait.max_joint_step() > 1e-12 {
+                    return Some(PlanBreach::Speed { frame: k, joint: id, dof, value: (q[dof] - a[dof]) / dt });
+                }
+                let second = q[dof] - 2.0 * a[dof] + b[dof];
+                if second.abs() - m.gait.max_joint_step2() > 1e-12 {
+                    return Some(PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt) });
+                }
+            }
+        }
         let pf = &plan.frames[k];
         let com = centre_of_mass(w, &body);
         let (poly, _) = support_of(w, pf.phase, pf.root, &body);
-        let (now, stop) = planned_margins(&poly, plan, k as u32, &com, &history, gravity, m.gait.dt);
+        let (now, stop) = planned_margins(&poly, plan, k as u32, &com, &history, gravity, dt);
         let margin = now.min(stop);
         if margin < m.gait.min_margin {
             return Some(PlanBreach::Zmp { frame: k, margin });
         }
         history = [com, history[0]];
+        before = Some([pose, q1]);
     }
     None
 }

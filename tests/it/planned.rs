@@ -164,6 +164,69 @@ fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stdout));
 }
 
+/// Joint speed and acceleration limits the planned walk exceeds are refused before it starts,
+/// naming the field, the frame and the joint (with `gait.max_joint_speed_deg_s = 188` the walk
+/// used to stop in frame 86, the stability agent vetoing the committed posture, exit 1). The
+/// refusal is exact: limits just above the fastest turn and acceleration of the written walk
+/// walk, in one process and in many, and keep every invariant; limits just under them are
+/// refused. (The limits also set the swarms' search speed, so those walks are not the same
+/// bytes.)
+#[test]
+fn joint_speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_starts() {
+    let base = tempfile::tempdir().unwrap();
+    let quiet = ["--quiet", "--no-plots", "--trace", "off"];
+    let first = base.path().join("first");
+    run_walk("config/walk.toml", &first, &[&quiet[..], &["--in-process"]].concat());
+    let text = std::fs::read_to_string(first.join("trajectory.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let names = ["hip_pitch", "hip_roll", "knee_pitch", "ankle_pitch", "ankle_roll"];
+    let joints: Vec<usize> = ["l_", "r_"]
+        .iter()
+        .flat_map(|side| names.iter().map(move |n| format!("{side}{n}")))
+        .map(|n| header.iter().position(|h| *h == n).unwrap())
+        .collect();
+    let q: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            joints.iter().map(|&c| cells[c].parse().unwrap()).collect()
+        })
+        .collect();
+    let dt = summary(&first)["dt_s"].as_f64().unwrap();
+    // The fastest turn and acceleration of any joint in the written walk (the first frame is
+    // judged against the stance it starts from, itself).
+    let fastest = |f: &dyn Fn(usize, usize) -> f64| {
+        (1..q.len())
+            .flat_map(|k| (0..joints.len()).map(move |j| (k, j)))
+            .map(|(k, j)| f(k, j).abs())
+            .fold(0.0, f64::max)
+    };
+    let speed = fastest(&|k, j| (q[k][j] - q[k - 1][j]) / dt);
+    let accel = fastest(&|k, j| (q[k][j] - 2.0 * q[k - 1][j] + q[k.max(2) - 2][j]) / (dt * dt));
+    for (field, most) in [("gait.max_joint_speed_deg_s", speed), ("gait.max_joint_accel_deg_s2", accel)] {
+        let out = base.path().join("refused");
+        let under = format!("{field}={}", most * 0.99);
+        let o = iziman(
+            &[&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--set", &under], &quiet[..]].concat(),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{under}: {err}");
+        for m in [format!("invalid {field}"), "must allow every motion of the planned walk: frame ".into()] {
+            assert!(err.contains(&m), "{err:?} does not mention {m:?}");
+        }
+        assert!(!out.exists(), "an output directory was made for a refused walk");
+        let over = format!("{field}={}", most * 1.001);
+        for mode in [&["--in-process"][..], &[]] {
+            let ok = base.path().join("ok");
+            run_walk("config/walk.toml", &ok, &[&quiet[..], mode, &["--set", &over]].concat());
+            let c = iziman(&["check", ok.to_str().unwrap()]);
+            assert!(c.status.success(), "{over}: {}", String::from_utf8_lossy(&c.stdout));
+            std::fs::remove_dir_all(&ok).unwrap();
+        }
+    }
+}
+
 /// Under the planned rule a frame's search ends once it has stalled or settled: the committed
 /// walk is the one every iteration and round gives, to 1e-9 (the stability agent moves the
 /// searched posture onto the plan), for well under two thirds of the evaluations; and both walks
