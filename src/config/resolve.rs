@@ -422,7 +422,8 @@ fn asks(gait: &GaitParams) -> String {
 
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
 /// carry (footsteps out of the legs' reach, a posture beyond a joint limit, a joint turning or
-/// accelerating faster than the gait allows, a ZMP too near the support's edge) is refused here, not after a stalled walk; `speed` names the field that set
+/// accelerating faster than the gait allows, a COM jumping in velocity at a change of phase, a ZMP
+/// too near the support's edge) is refused here, not after a stalled walk; `speed` names the field that set
 /// the walk's speed and its value.
 fn planned(
     walker: &Walker,
@@ -477,6 +478,18 @@ fn planned(
                     id.name(),
                     if dof == 0 { "pitch" } else { "roll" },
                     value.abs().to_degrees(),
+                    asks(gait),
+                ),
+            )),
+            // One whose COM jumps in velocity at a change of phase would break the contract.
+            Some(PlanBreach::ComJump { frame, jump }) => Err(invalid(
+                "gait.max_com_accel_m_s2",
+                gait.max_com_accel,
+                format!(
+                    "must allow every change of phase of the planned walk: at frame {frame} the COM's velocity \
+                     jumps by {jump:.4} m/s, more than gait.max_com_accel_m_s2 × gait.dt_s = {:.4} m/s (the \
+                     gait asks {}: raise the limit, or take slower or shorter steps)",
+                    gait.max_com_accel * gait.dt,
                     asks(gait),
                 ),
             )),

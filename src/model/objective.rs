@@ -1011,6 +1011,15 @@ pub enum PlanBreach {
         /// The acceleration the plan needs, rad/s².
         value: f64,
     },
+    /// The COM's velocity jumping by more than `max_com_accel · dt` at a change of phase: the
+    /// horizontal second difference of the COM over this frame, the one before and the one after,
+    /// over `dt` (GAIT.md invariant 10, as `iziman check` measures it).
+    ComJump {
+        /// The planned frame, the first of its phase.
+        frame: usize,
+        /// The jump, m/s.
+        jump: f64,
+    },
     /// The contract's ZMP less than `min_margin` inside the frame's support polygon (this frame's,
     /// or the frame before's with this frame's COM, as [`evaluate`] judges them).
     Zmp {
@@ -1021,11 +1030,23 @@ pub enum PlanBreach {
     },
 }
 
+/// How far inside the joint speed and acceleration limits [`plan_breach`] keeps the plan, rad (a
+/// joint's change over one frame, and its second difference). The committed postures are the
+/// plan's own only to the projection's tolerance (about 1e-12 m), so a plan exactly at a limit
+/// could be vetoed at it; 1e-9 rad a frame is 1e-7 rad/s at the default `dt`.
+pub const PLAN_GUARD_RAD: f64 = 1e-9;
+
+/// How far under `max_com_accel · dt` [`plan_breach`] keeps the COM's velocity jumps, m/s, for the
+/// same reason: `iziman check` measures them on the written COM, whose second difference over
+/// `dt` differs from the plan's by about 1e-9 m/s.
+pub const PLAN_GUARD_M_S: f64 = 1e-7;
+
 /// The first posture of the planned walk that the COM particle would veto for a joint limit, a
-/// joint's speed or acceleration, or its ZMP too close to the support's edge ([`PlanBreach`]),
-/// judged as it judges the committed postures (each against the two committed before it; the first
-/// against the stance it starts from, itself): validation refuses such a walk before it starts,
-/// since it would stop there.
+/// joint's speed or acceleration, or its ZMP too close to the support's edge, or whose COM jumps
+/// in velocity at a change of phase by more than the gait allows ([`PlanBreach`]), judged as the
+/// agent judges the committed postures (each against the two committed before it; the first
+/// against the stance it starts from, itself) and as `iziman check` judges the jump: validation
+/// refuses such a walk before it starts, since it would stop there or break the contract.
 pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
     let plan = m.plan.as_ref().ok()?;
     let ComRule::Planned { gravity } = m.rule else { return None };
@@ -1044,18 +1065,25 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
         for id in JointId::ALL {
             let (q, a, b) = (pose.joint(id), q1.joint(id), q2.joint(id));
             for dof in 0..2 {
-                // The same comparisons as `joint_constraints` and `accelerations`.
-                if (q[dof] - a[dof]).abs() - m.gait.max_joint_step() > 1e-12 {
+                // The comparisons of `joint_constraints` and `accelerations`, kept a guard inside.
+                if (q[dof] - a[dof]).abs() - m.gait.max_joint_step() > -PLAN_GUARD_RAD {
                     return Some(PlanBreach::Speed { frame: k, joint: id, dof, value: (q[dof] - a[dof]) / dt });
                 }
                 let second = q[dof] - 2.0 * a[dof] + b[dof];
-                if second.abs() - m.gait.max_joint_step2() > 1e-12 {
+                if second.abs() - m.gait.max_joint_step2() > -PLAN_GUARD_RAD {
                     return Some(PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt) });
                 }
             }
         }
         let pf = &plan.frames[k];
         let com = centre_of_mass(w, &body);
+        if k >= 2 && plan.frames[k - 1].phase != plan.frames[k - 2].phase {
+            let d = (com - 2.0 * history[0] + history[1]) / dt;
+            let jump = (d.x * d.x + d.y * d.y).sqrt();
+            if jump > m.gait.max_com_accel * dt - PLAN_GUARD_M_S {
+                return Some(PlanBreach::ComJump { frame: k - 1, jump });
+            }
+        }
         let (poly, _) = support_of(w, pf.phase, pf.root, &body);
         let (now, stop) = planned_margins(&poly, plan, k as u32, &com, &history, gravity, dt);
         let margin = now.min(stop);

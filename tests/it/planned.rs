@@ -166,13 +166,14 @@ fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
 
 /// Joint speed and acceleration limits the planned walk exceeds are refused before it starts,
 /// naming the field, the frame and the joint (with `gait.max_joint_speed_deg_s = 188` the walk
-/// used to stop in frame 86, the stability agent vetoing the committed posture, exit 1). The
-/// refusal is exact: limits just above the fastest turn and acceleration of the written walk
-/// walk, in one process and in many, and keep every invariant; limits just under them are
-/// refused. (The limits also set the swarms' search speed, so those walks are not the same
-/// bytes.)
+/// used to stop in frame 86, the stability agent vetoing the committed posture, exit 1), and so
+/// is a COM acceleration limit its changes of phase exceed (with `gait.max_com_accel_m_s2 = 1`
+/// the walk used to end, exit 0, breaking invariant 10 in 18 frames). The refusal is tight:
+/// limits just above the fastest turn, acceleration and COM jump of the written walk walk, in one
+/// process and in many, and keep every invariant; limits just under them are refused. (The speed
+/// limit also sets the swarms' search speed, so those walks are not the same bytes.)
 #[test]
-fn joint_speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_starts() {
+fn speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_starts() {
     let base = tempfile::tempdir().unwrap();
     let quiet = ["--quiet", "--no-plots", "--trace", "off"];
     let first = base.path().join("first");
@@ -204,7 +205,26 @@ fn joint_speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_st
     };
     let speed = fastest(&|k, j| (q[k][j] - q[k - 1][j]) / dt);
     let accel = fastest(&|k, j| (q[k][j] - 2.0 * q[k - 1][j] + q[k.max(2) - 2][j]) / (dt * dt));
-    for (field, most) in [("gait.max_joint_speed_deg_s", speed), ("gait.max_joint_accel_deg_s2", accel)] {
+    // And the largest jump of the COM's horizontal velocity at a change of phase (invariant 10),
+    // as a COM acceleration over one frame.
+    let column = |name: &str| -> Vec<String> {
+        let c = header.iter().position(|h| *h == name).unwrap();
+        text.lines().skip(1).map(|l| l.split(',').nth(c).unwrap().to_string()).collect()
+    };
+    let (phase, x, y) = (column("phase"), column("com_x"), column("com_y"));
+    let com: Vec<[f64; 2]> = x.iter().zip(&y).map(|(x, y)| [x.parse().unwrap(), y.parse().unwrap()]).collect();
+    let jump = (1..com.len() - 1)
+        .filter(|&i| phase[i] != phase[i - 1])
+        .map(|i| {
+            let d = |a: usize| (com[i + 1][a] - 2.0 * com[i][a] + com[i - 1][a]) / dt;
+            d(0).hypot(d(1)) / dt
+        })
+        .fold(0.0, f64::max);
+    for (field, most) in [
+        ("gait.max_joint_speed_deg_s", speed),
+        ("gait.max_joint_accel_deg_s2", accel),
+        ("gait.max_com_accel_m_s2", jump),
+    ] {
         let out = base.path().join("refused");
         let under = format!("{field}={}", most * 0.99);
         let o = iziman(
@@ -212,7 +232,7 @@ fn joint_speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_st
         );
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{under}: {err}");
-        for m in [format!("invalid {field}"), "must allow every motion of the planned walk: frame ".into()] {
+        for m in [format!("invalid {field}"), "of the planned walk".into(), "frame ".into()] {
             assert!(err.contains(&m), "{err:?} does not mention {m:?}");
         }
         assert!(!out.exists(), "an output directory was made for a refused walk");
