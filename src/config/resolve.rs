@@ -8,6 +8,7 @@ use crate::config::schema::{
     ConfigFile, GaitConfig, JointLimitsDeg, LaunchConfig, StabilityConfig, StabilityModel, SwarmConfig, WalkerConfig,
 };
 use crate::model::gait::GaitParams;
+use crate::model::gait::VetoReason;
 use crate::model::joint::{JointId, JointMask, Side};
 use crate::model::objective::{ComRule, PlanBreach};
 use crate::model::walker::{JointLimits, Walker};
@@ -421,7 +422,8 @@ fn asks(gait: &GaitParams) -> String {
 }
 
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
-/// carry (footsteps out of the legs' reach, a posture beyond a joint limit, a joint turning or
+/// carry (footsteps out of the legs' reach, a posture the walker cannot take — its chain not
+/// closing, a sole under the ground, the feet crossing —, a posture beyond a joint limit, a joint turning or
 /// accelerating faster than the gait allows, a COM jumping in velocity at a change of phase, a ZMP
 /// too near the support's edge) is refused here, not after a stalled walk; `speed` names the field that set
 /// the walk's speed and its value.
@@ -490,6 +492,25 @@ fn planned(
                      jumps by {jump:.4} m/s, more than gait.max_com_accel_m_s2 × gait.dt_s = {:.4} m/s (the \
                      gait asks {}: raise the limit, or take slower or shorter steps)",
                     gait.max_com_accel * gait.dt,
+                    asks(gait),
+                ),
+            )),
+            // One the walker cannot take as planned would be vetoed, with nothing to take instead.
+            Some(PlanBreach::Posture { frame, reason, value }) => Err(invalid(
+                speed_field,
+                speed,
+                format!(
+                    "gives a planned walk this walker cannot take: in frame {frame} {} (the gait asks {}: take \
+                     shorter steps, or another speed)",
+                    match reason {
+                        VetoReason::KinematicInconsistency => format!(
+                            "a leg does not reach its planned foot, missing it by {:.2} mm (eq. 10's residual)",
+                            value * 1e3
+                        ),
+                        VetoReason::GroundPenetration => format!("a sole goes {:.2} mm below the ground", -value * 1e3),
+                        VetoReason::FeetCrossing => format!("the feet cross, overlapping by {:.2} mm", -value * 1e3),
+                        other => format!("the posture is refused ({})", other.name()),
+                    },
                     asks(gait),
                 ),
             )),

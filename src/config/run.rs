@@ -248,9 +248,9 @@ pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
     known(walker, gait, rule, |k| k.3.clone())
 }
 
-/// The first planned posture of [`model_of`]'s model that could not be committed, outside a joint
-/// limit, a joint too fast or accelerating too fast, or its ZMP too near the support's edge (`None` when every one can, or the rule plans
-/// nothing), found once per process.
+/// The first planned posture of [`model_of`]'s model that could not be committed, or whose COM
+/// jumps too much at a change of phase ([`crate::model::objective::PlanBreach`]; `None` when
+/// every one can, or the rule plans nothing), found once per process.
 pub fn plan_breach_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Option<PlanBreach> {
     known(walker, gait, rule, |k| *k.4.get_or_insert_with(|| crate::model::objective::plan_breach(&k.3)))
 }

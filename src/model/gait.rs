@@ -36,7 +36,7 @@ pub enum Goal {
 }
 
 /// Why the stability agent refused a posture.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum VetoReason {
     /// The COM projection is outside the support polygon, or closer to its edge than `min_margin`.

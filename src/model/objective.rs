@@ -600,12 +600,12 @@ fn pitched_leg(w: &Walker, side: Side, hip: Vec3, ankle: Vec3, pitch: f64) -> (L
 }
 
 /// Every plan frame's posture as the COM particle projects it, in order (each frame's pelvis
-/// guess the frame before's).
-fn plan_postures<'a>(w: &'a Walker, plan: &'a Plan) -> impl Iterator<Item = (Pose, Body)> + 'a {
+/// guess the frame before's), with its closure's residual.
+fn plan_postures<'a>(w: &'a Walker, plan: &'a Plan) -> impl Iterator<Item = (Pose, Body, f64)> + 'a {
     plan.frames.iter().scan(Vec3::new(0.0, 0.0, plan.frames[0].pelvis_z), move |guess, pf| {
-        let (pose, body, _) = onto_plan_from(w, pf, *guess);
+        let (pose, body, residual) = onto_plan_from(w, pf, *guess);
         *guess = body.pelvis;
-        Some((pose, body))
+        Some((pose, body, residual))
     })
 }
 
@@ -620,7 +620,7 @@ pub const MULTIBODY_PASSES: usize = 3;
 /// can hold both. Returns the corrected plan.
 fn multibody_corrected(w: &Walker, gravity: f64, dt: f64, mut plan: Plan) -> Plan {
     for _ in 0..MULTIBODY_PASSES {
-        let segments: Vec<_> = plan_postures(w, &plan).map(|(_, body)| segment_centres(w, &body)).collect();
+        let segments: Vec<_> = plan_postures(w, &plan).map(|(_, body, _)| segment_centres(w, &body)).collect();
         let offsets: Vec<[f64; 2]> = (0..segments.len())
             .map(|k| {
                 if k == 0 || k + 1 == segments.len() {
@@ -738,6 +738,15 @@ fn ground(w: &Walker, body: &Body, tally: &mut Tally) {
         if low < -1e-9 {
             tally.flag(Violation { reason: VetoReason::GroundPenetration, joint: None, value: low }, -low / w.height);
         }
+    }
+}
+
+/// The feet apart: the left sole's inner edge left of the right sole's.
+fn feet(w: &Walker, body: &Body, tally: &mut Tally) {
+    let [l, r] = &body.legs;
+    let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth) - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
+    if gap <= 0.0 {
+        tally.flag(Violation { reason: VetoReason::FeetCrossing, joint: None, value: gap }, -gap / w.height + 1e-3);
     }
 }
 
@@ -933,11 +942,7 @@ fn constraints(
     closure(w, residual, &mut tally);
     joint_constraints(m, t, pose, &mut tally);
     ground(w, body, &mut tally);
-    let [l, r] = &body.legs;
-    let gap = (l.heel.y.min(l.toe.y) - 0.5 * w.foot_breadth) - (r.heel.y.max(r.toe.y) + 0.5 * w.foot_breadth);
-    if gap <= 0.0 {
-        tally.flag(Violation { reason: VetoReason::FeetCrossing, joint: None, value: gap }, -gap / w.height + 1e-3);
-    }
+    feet(w, body, &mut tally);
     if margin < m.gait.min_margin {
         let v = Violation { reason: outside, joint: None, value: margin };
         tally.flag(v, (m.gait.min_margin - margin) / w.height);
@@ -1020,6 +1025,19 @@ pub enum PlanBreach {
         /// The jump, m/s.
         jump: f64,
     },
+    /// A posture the walker cannot take as planned: its chain not closing on the planned feet
+    /// (eq. 10's residual over 1e-9 m), a sole below the ground, the feet crossing, or a value that
+    /// is not a number.
+    Posture {
+        /// The planned frame.
+        frame: usize,
+        /// Which: [`VetoReason::KinematicInconsistency`], [`VetoReason::GroundPenetration`],
+        /// [`VetoReason::FeetCrossing`] or [`VetoReason::NonFinite`].
+        reason: VetoReason,
+        /// The residual, the lowest sole point's height or the feet's gap, m (NaN for a value
+        /// that is not a number).
+        value: f64,
+    },
     /// The contract's ZMP less than `min_margin` inside the frame's support polygon (this frame's,
     /// or the frame before's with this frame's COM, as [`evaluate`] judges them).
     Zmp {
@@ -1041,8 +1059,9 @@ pub const PLAN_GUARD_RAD: f64 = 1e-9;
 /// `dt` differs from the plan's by about 1e-9 m/s.
 pub const PLAN_GUARD_M_S: f64 = 1e-7;
 
-/// The first posture of the planned walk that the COM particle would veto for a joint limit, a
-/// joint's speed or acceleration, or its ZMP too close to the support's edge, or whose COM jumps
+/// The first posture of the planned walk that the COM particle would veto (its chain not
+/// closing, a joint limit, a joint's speed or acceleration, a sole under the ground, the feet
+/// crossing, or its ZMP too close to the support's edge), or whose COM jumps
 /// in velocity at a change of phase by more than the gait allows ([`PlanBreach`]), judged as the
 /// agent judges the committed postures (each against the two committed before it; the first
 /// against the stance it starts from, itself) and as `iziman check` judges the jump: validation
@@ -1054,8 +1073,17 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
     let mut history = [Vec3::zeros(); 2];
     let mut before: Option<[Pose; 2]> = None;
     let dt = m.gait.dt;
-    for (k, (pose, body)) in plan_postures(w, plan).enumerate() {
+    for (k, (pose, body, residual)) in plan_postures(w, plan).enumerate() {
+        // In the order the COM particle judges them: the chain, the limits, the speeds, then the
+        // ground and the feet.
+        if !finite(&pose, &body) {
+            return Some(PlanBreach::Posture { frame: k, reason: VetoReason::NonFinite, value: f64::NAN });
+        }
         let mut tally = Tally::default();
+        closure(w, residual, &mut tally);
+        if let Some(Violation { reason, value, .. }) = tally.first {
+            return Some(PlanBreach::Posture { frame: k, reason, value });
+        }
         joint_limits(m, &pose, &mut tally);
         if let Some(Violation { joint: Some(id), value, .. }) = tally.first {
             let dof = usize::from(pose.joint(id)[0] != value);
@@ -1074,6 +1102,11 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
                     return Some(PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt) });
                 }
             }
+        }
+        ground(w, &body, &mut tally);
+        feet(w, &body, &mut tally);
+        if let Some(Violation { reason, value, .. }) = tally.first {
+            return Some(PlanBreach::Posture { frame: k, reason, value });
         }
         let pf = &plan.frames[k];
         let com = centre_of_mass(w, &body);

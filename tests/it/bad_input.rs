@@ -272,20 +272,28 @@ fn limits_the_planned_walk_cannot_keep_are_refused_before_it_starts() {
 fn a_gait_too_fast_for_the_joint_limits_names_the_limit_and_the_gait_that_needs_it() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let fast = ["run", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=100"];
-    // The first frame the walk could not commit names what it breaks: at the default joint
-    // speed limit a hip turning too fast, before any posture leaves a joint's range.
+    let fast = ["run", "config/human.toml", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=1.5"];
+    // The first frame the walk could not commit names what it breaks: at the human walker's joint
+    // speed limit a knee turning too fast (frame 74), before any posture leaves a joint's range.
     let o = iziman(&fast);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    for m in ["gait.max_joint_speed_deg_s 627.5", "planned walk", "m steps at 100.000 m/s", "slower"] {
+    for m in ["gait.max_joint_speed_deg_s 500.0", "frame 74", "planned walk", "m steps at 1.500 m/s", "slower"] {
         assert!(err.contains(m), "error {err:?} does not mention {m:?}");
     }
+    // With the speeds free, the ankle's pitch limit (frame 81).
     let free = ["--set", "gait.max_joint_speed_deg_s=100000", "--set", "gait.max_joint_accel_deg_s2=1e9"];
     let o = iziman(&[&fast[..], &free].concat());
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    for m in ["walker.limits.hip_pitch", "planned walk", "m steps at 100.000 m/s", "slower steps"] {
+    for m in ["walker.limits.ankle_pitch", "frame 81", "planned walk", "m steps at 1.500 m/s", "slower steps"] {
+        assert!(err.contains(m), "error {err:?} does not mention {m:?}");
+    }
+    // Far too fast for the default walker, a leg cannot reach its planned foot (frame 35).
+    let o = iziman(&["run", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=100"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for m in ["invalid gait.speed_m_s 100.000", "frame 35", "does not reach its planned foot", "shorter steps"] {
         assert!(err.contains(m), "error {err:?} does not mention {m:?}");
     }
     assert!(!out.exists(), "an output directory was created for a bad override");

@@ -164,6 +164,36 @@ fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stdout));
 }
 
+/// A planned walk with a posture the walker cannot take is refused before it starts, naming the
+/// speed, the frame and why: the human walker's 0.515 m steps at 0.246 m/s put a trailing foot
+/// 5 mm beyond its leg's reach in frame 178, where the walk used to stop (the stability agent
+/// vetoing the committed posture, `kinematic_inconsistency`, exit 1). Shorter steps at that speed
+/// walk and keep every invariant.
+#[test]
+fn a_planned_posture_the_walker_cannot_take_is_refused_before_it_starts() {
+    let base = tempfile::tempdir().unwrap();
+    let quiet = ["--quiet", "--no-plots", "--trace", "off", "--in-process"];
+    let out = base.path().join("refused");
+    let o = iziman(
+        &[&["run", "config/human.toml", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=0.246"], &quiet[..]]
+            .concat(),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for m in ["invalid gait.speed_m_s 0.246", "frame 178", "does not reach its planned foot", "shorter steps"] {
+        assert!(err.contains(m), "{err:?} does not mention {m:?}");
+    }
+    assert!(!out.exists(), "an output directory was made for a refused walk");
+    let ok = base.path().join("ok");
+    run_walk(
+        "config/human.toml",
+        &ok,
+        &[&quiet[..], &["--set", "gait.speed_m_s=0.246", "--set", "gait.step_length_m=0.45"]].concat(),
+    );
+    let c = iziman(&["check", ok.to_str().unwrap()]);
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stdout));
+}
+
 /// Joint speed and acceleration limits the planned walk exceeds are refused before it starts,
 /// naming the field, the frame and the joint (with `gait.max_joint_speed_deg_s = 188` the walk
 /// used to stop in frame 86, the stability agent vetoing the committed posture, exit 1), and so
