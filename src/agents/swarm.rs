@@ -297,7 +297,11 @@ impl JointSwarm {
             self.pso.reevaluate(&mut f);
         }
         let per_round = self.params.iterations_per_round();
-        let iterations = self.pso.iterate_until_stall(&mut self.rng, &mut f, per_round, self.params.stall_iterations);
+        // A frame searched again after a veto runs every iteration: the early end that the first
+        // search can afford missed the posture the stability agent could commit (with a wide box,
+        // a fast joint limit's, it did so until the walk failed; docs/ALGORITHM.md item 18).
+        let stall = if attempt == 0 { self.params.stall_iterations } else { 0 };
+        let iterations = self.pso.iterate_until_stall(&mut self.rng, &mut f, per_round, stall);
         drop(f);
         if let Some(t) = team {
             t.rest();

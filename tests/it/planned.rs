@@ -194,6 +194,34 @@ fn a_planned_posture_the_walker_cannot_take_is_refused_before_it_starts() {
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stdout));
 }
 
+/// A frame vetoed because the search missed the plan's posture is searched again with every
+/// iteration run (under the planned rule a swarm's search ends after one iteration without a
+/// better best). With a fast robot's joint speed limit, `gait.max_joint_speed_deg_s = 2000`,
+/// which widens the swarms' box, the human walk used to fail in frame 121, and with
+/// `gait.dt_s = 0.06` the plain human walk in frame 87 (`off_plan`, the committed posture vetoed
+/// too, exit 1); now both walk every invariant, the same bytes in one process and in many.
+#[test]
+fn a_frame_retried_after_a_veto_is_searched_to_the_end_and_a_fast_joint_limit_walks() {
+    let base = tempfile::tempdir().unwrap();
+    for (config, set) in
+        [("config/human.toml", "gait.max_joint_speed_deg_s=2000"), ("config/human-plain.toml", "gait.dt_s=0.06")]
+    {
+        let args = ["--quiet", "--no-plots", "--set", set];
+        let (one, many) = (base.path().join("one"), base.path().join("many"));
+        run_walk(config, &one, &[&args[..], &["--in-process"]].concat());
+        run_walk(config, &many, &args);
+        let inspect = iziman(&["inspect", one.to_str().unwrap()]);
+        let report = String::from_utf8_lossy(&inspect.stdout);
+        assert!(report.contains("off_plan"), "{set}: no frame was retried, the test shows nothing: {report}");
+        let c = iziman(&["check", one.to_str().unwrap()]);
+        assert!(c.status.success(), "{set}: {}", String::from_utf8_lossy(&c.stdout));
+        let read = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+        assert!(read(&one) == read(&many), "{set}: the layouts walked different bytes");
+        std::fs::remove_dir_all(&one).unwrap();
+        std::fs::remove_dir_all(&many).unwrap();
+    }
+}
+
 /// Joint speed and acceleration limits the planned walk exceeds are refused before it starts,
 /// naming the field, the frame and the joint (with `gait.max_joint_speed_deg_s = 188` the walk
 /// used to stop in frame 86, the stability agent vetoing the committed posture, exit 1), and so
