@@ -8,7 +8,7 @@ use serde_json::Value;
 use crate::model::joint::Vec3;
 use crate::model::polygon::{P2, Polygon, contact_corners, support_polygon};
 use crate::model::walker::{ComFractions, JointLimits, LengthFractions, MassFractions, Walker};
-use crate::rundir::layout::{HEADER, HEEL, L, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN};
+use crate::rundir::layout::{HEADER, HEEL, INCOMPLETE, L, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN};
 
 /// Why a run directory could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -80,6 +80,37 @@ pub struct Row {
     pub zmp: Option<[f64; 3]>,
     /// `trunk_yaw`, degrees (0 when the file has no such column).
     pub trunk_yaw: f64,
+}
+
+/// The foot breadth a run's soles are drawn with, m: the walker's, from `summary.json` (or the
+/// `incomplete.json` of a walk that stopped). A run directory with neither readable (a trajectory
+/// written by another tool) gets its written feet's length times Winter's breadth-to-length
+/// ratio, 0.055 / 0.152, with a warning naming the file it could not read.
+pub fn foot_breadth_of(dir: &Path, rows: &[Row]) -> f64 {
+    let written = |name: &str| -> Result<f64, String> {
+        let text = read_text(dir, name).map_err(|e| e.to_string())?;
+        let v: Value = serde_json::from_str(&text).map_err(|e| format!("{name}: {e}"))?;
+        v["walker"]["foot_breadth_m"]
+            .as_f64()
+            .filter(|b| b.is_finite() && *b > 0.0)
+            .ok_or_else(|| format!("{name}: no positive walker.foot_breadth_m"))
+    };
+    let why = match written(SUMMARY) {
+        Ok(b) => return b,
+        Err(why) => match written(INCOMPLETE) {
+            Ok(b) => return b,
+            Err(_) => why,
+        },
+    };
+    let lengths: Vec<f64> = rows.iter().flat_map(|r| [L, R].map(|b| (r.p[b + TOE] - r.p[b + HEEL]).norm())).collect();
+    let length = if lengths.is_empty() { 0.152 * 0.4 } else { lengths.iter().sum::<f64>() / lengths.len() as f64 };
+    let ratio = LengthFractions::default();
+    let breadth = length * ratio.foot_breadth / ratio.foot_length;
+    tracing::warn!(
+        "{why}: the feet are drawn {breadth:.4} m wide, {:.3} of their written length {length:.4} m (Winter's ratio)",
+        ratio.foot_breadth / ratio.foot_length
+    );
+    breadth
 }
 
 /// The support polygon of a written row, from its written sole points (a sole with only its heel

@@ -18,7 +18,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::rundir::{ANKLE, HEEL, HIP, KNEE, L, R, Row, TOE, read_summary, read_trajectory};
+use crate::rundir::{ANKLE, HEEL, HIP, KNEE, L, R, Row, TOE, read_trajectory};
 use crate::tools::inspect::read_traces_saying;
 
 /// Why plots could not be made.
@@ -564,13 +564,7 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
             (crate::rundir::parse_trajectory(&text, crate::rundir::PARTIAL)?, true)
         }
     };
-    let summary = read_summary(dir)
-        .or_else(|_| {
-            crate::rundir::read_text(dir, crate::rundir::INCOMPLETE)
-                .map(|t| serde_json::from_str(&t).unwrap_or_default())
-        })
-        .unwrap_or_default();
-    let breadth = summary["walker"]["foot_breadth_m"].as_f64().unwrap_or(0.055 * 0.4);
+    let breadth = crate::rundir::foot_breadth_of(dir, &rows);
     let out = dir.join(crate::rundir::PLOTS);
     std::fs::create_dir_all(&out).map_err(|x| draw_err(crate::rundir::PLOTS)(&x))?;
     // Each plot is drawn into its own temporary file, the plots at once (they read the same

@@ -30,11 +30,7 @@ pub fn page(dir: &Path) -> Result<String, ReadError> {
         }
     };
     let summary = read_summary(dir).ok();
-    let breadth = summary
-        .as_ref()
-        .and_then(|s| s["walker"]["foot_breadth_m"].as_f64())
-        .or_else(|| incomplete_breadth(dir))
-        .unwrap_or(0.022);
+    let breadth = crate::rundir::foot_breadth_of(dir, &rows);
     let height = summary.as_ref().and_then(|s| s["walker"]["height_m"].as_f64()).unwrap_or(0.4);
     let data = json!({
         "title": dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default(),
@@ -44,12 +40,6 @@ pub fn page(dir: &Path) -> Result<String, ReadError> {
     // `</` cannot end the script early: JSON never needs it unescaped.
     let data = data.to_string().replace("</", "<\\/");
     Ok(TEMPLATE.replace("/*DATA*/null", &data))
-}
-
-fn incomplete_breadth(dir: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(dir.join(crate::rundir::INCOMPLETE)).ok()?;
-    let v: Value = serde_json::from_str(&text).ok()?;
-    v["walker"]["foot_breadth_m"].as_f64()
 }
 
 /// One frame: time, phase, support, the twelve points, COM, ZMP and the support polygon.

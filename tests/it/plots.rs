@@ -180,3 +180,32 @@ fn plot_png_renders_each_plot_with_its_text() {
         assert!(dark > 200, "{name}: the PNG has no title text ({dark} dark pixels)");
     }
 }
+
+/// A run directory without a readable `summary.json` (a trajectory another tool wrote) is
+/// plotted and viewed with feet as wide as Winter's ratio makes their written length, and says
+/// so: for the human walker that is its own foot breadth to 0.5 %, where a fixed fallback drew
+/// the default 0.40 m walker's 0.022 m feet under a 1.75 m walker.
+#[test]
+fn a_run_without_its_summary_is_drawn_with_feet_as_wide_as_their_length_makes_them() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("human");
+    crate::run_walk("config/human.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--set", "gait.steps=2"]);
+    let breadth = crate::summary(&dir)["walker"]["foot_breadth_m"].as_f64().unwrap();
+    std::fs::remove_file(dir.join("summary.json")).unwrap();
+    let d = dir.to_str().unwrap();
+    let page = dir.join("v.html");
+    for args in [vec!["plot", d], vec!["view", d, "--out", page.to_str().unwrap()]] {
+        let o = iziman(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{args:?}: {err}");
+        let drawn: f64 = err
+            .split("the feet are drawn ")
+            .nth(1)
+            .and_then(|rest| rest.split(" m wide").next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{args:?} did not say how wide it drew the feet: {err}"));
+        assert!(err.contains("summary.json"), "{err}");
+        assert!((drawn / breadth - 1.0).abs() < 0.005, "drawn {drawn} m, the walker's {breadth} m");
+    }
+    assert!(dir.join("plots/com_path.svg").exists() && page.exists());
+}
