@@ -806,16 +806,23 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
             let (a, to_ankle) = memo.leg(w, other, [h[0], h[1], k]);
             let ankle = other_hip + to_ankle;
             let near = horizontal(&ankle, &t.target) <= m.landing_xy;
-            if landing && t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z {
-                let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
-                let (a2, r) = leg_inverse(w, other, other_hip, down);
-                residual += r;
-                touchdown = true;
-                other_planted = Some(down);
-                a2
-            } else {
-                from_memo[other.index()] = true;
-                a
+            let low = landing && t.goal == Goal::Swing && near && ankle.z - w.ankle_height <= m.landing_z;
+            // The foot is set down only where setting it down keeps the leg within one frame's
+            // joint step of the committed posture: at a short `dt` the last `landing_z` is more
+            // than a frame's step of the knee, and a foot set down from there would be vetoed in
+            // every candidate, hovering at `landing_z` until the phase stalled.
+            let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
+            match low.then(|| leg_inverse(w, other, other_hip, down)) {
+                Some((a2, r)) if within_step(m, &a2, &t.memory.leg(other)) => {
+                    residual += r;
+                    touchdown = true;
+                    other_planted = Some(down);
+                    a2
+                }
+                _ => {
+                    from_memo[other.index()] = true;
+                    a
+                }
             }
         }
     };
@@ -839,6 +846,21 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
         planted(w, &mut body.legs[other.index()], a);
     }
     Closed { pose, body, pelvis, residual, touchdown }
+}
+
+/// Every angle of leg `a` within one frame's joint step of `from` (as [`joint_constraints`]
+/// judges it).
+fn within_step(m: &Model, a: &LegAngles, from: &LegAngles) -> bool {
+    let step = m.gait.max_joint_step() + 1e-12;
+    [
+        a.hip_pitch - from.hip_pitch,
+        a.hip_roll - from.hip_roll,
+        a.knee - from.knee,
+        a.ankle_pitch - from.ankle_pitch,
+        a.ankle_roll - from.ankle_roll,
+    ]
+    .iter()
+    .all(|d| d.abs() <= step)
 }
 
 /// Where a candidate's COM (and, under the ZMP rule, its ZMP) stands in the support polygon.

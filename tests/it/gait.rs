@@ -83,6 +83,28 @@ fn the_papers_walks_meet_every_invariant() {
     shipped_config_walks("paper-human");
 }
 
+/// The paper's walk at a short frame time or a slow joint limit lands its feet: a swing foot
+/// comes down within `landing_z` and is set on the ground only where that keeps its leg within
+/// one frame's joint step. With `gait.dt_s = 0.005` (a 200 Hz control rate) or
+/// `gait.max_joint_speed_deg_s = 90` the foot used to hover there until the phase stalled
+/// (every candidate that set it down vetoed for its knee's speed, exit 1).
+#[test]
+fn a_short_frame_or_a_slow_joint_still_sets_the_swing_foot_down() {
+    let base = tempfile::tempdir().unwrap();
+    for set in ["gait.dt_s=0.005", "gait.max_joint_speed_deg_s=90"] {
+        let (one, many) = (base.path().join("one"), base.path().join("many"));
+        let args = ["--quiet", "--no-plots", "--trace", "off", "--set", set];
+        run_walk("config/paper.toml", &one, &[&args[..], &["--in-process"]].concat());
+        run_walk("config/paper.toml", &many, &args);
+        assert_clean(&one);
+        assert_eq!(summary(&one)["steps"].as_u64(), Some(10), "{set}");
+        let read = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+        assert!(read(&one) == read(&many), "{set}: the layouts walked different bytes");
+        std::fs::remove_dir_all(&one).unwrap();
+        std::fs::remove_dir_all(&many).unwrap();
+    }
+}
+
 #[test]
 fn one_seed_gives_one_gait_and_another_seed_another() {
     let dir = tempfile::tempdir().unwrap();
