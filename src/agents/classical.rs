@@ -8,7 +8,7 @@
 //!   in equal steps — while the pelvis keeps the COM over the centre of the support sole.
 //!
 //! A planned move whose joints would exceed the joint speed limit is shortened (halved until it
-//! fits). The controller keeps no state: every request carries the committed pose, so it works
+//! fits); one a leg cannot reach is not commanded (the joint swarms take that frame). The controller keeps no state: every request carries the committed pose, so it works
 //! from whatever pose was committed, its own or another controller's.
 
 use crate::agents::AgentError;
@@ -21,6 +21,8 @@ use crate::model::objective::{Model, Task, evaluate, sole_centre};
 
 /// Fraction of the joint speed limit a planned move may use.
 const SPEED_SHARE: f64 = 0.8;
+/// How far a leg may miss its planned ankle, m (eq. 10's residual, as the stability agent allows).
+const REACH_TOLERANCE: f64 = 1e-9;
 /// Fraction of the COM error the pelvis corrects in one frame.
 const COM_GAIN: f64 = 1.0;
 
@@ -54,8 +56,9 @@ impl Classical {
         from.q.iter().flatten().zip(to.q.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
     }
 
-    /// The next pose of the plan for this task.
-    pub fn plan(&self, task: &Task) -> Pose {
+    /// The next pose of the plan for this task, `None` when a leg cannot reach where the plan
+    /// puts its ankle.
+    pub fn plan(&self, task: &Task) -> Option<Pose> {
         let m = &self.model;
         let w = &m.walker;
         let now = evaluate(m, task, &coords(w, &task.memory));
@@ -98,27 +101,30 @@ impl Classical {
             d *= max_pelvis / d.norm();
         }
         // Shorten the move until every joint stays within its speed limit.
-        let mut best = task.memory;
+        let mut best = (task.memory, 0.0);
         let mut f = 1.0;
         for _ in 0..8 {
             let mut a = ankles;
             if let Some(g) = swing_goal {
                 a[swing.index()] = swing_now + (g - swing_now) * f;
             }
-            let (pose, _) = self.solve(pelvis0 + d * f, a);
-            best = pose;
+            let (pose, miss) = self.solve(pelvis0 + d * f, a);
+            best = (pose, miss);
             if Self::largest_step(&task.memory, &pose) <= limit {
                 break;
             }
             f *= 0.5;
         }
-        best
+        // A leg that does not reach its planned ankle (a path or a pelvis out of its reach) gives
+        // no plan: the same unreachable move would be commanded again in every frame.
+        (best.1 <= REACH_TOLERANCE).then_some(best.0)
     }
 }
 
 impl Controller for Classical {
     fn command(&mut self, req: &Request) -> Result<Commands, AgentError> {
-        let pose = self.plan(&req.task);
+        // Without a plan it commands nothing: the joint swarms take the frame.
+        let Some(pose) = self.plan(&req.task) else { return Ok(Commands::none()) };
         let c = coords(&self.model.walker, &pose);
         // Only the joints searched in this frame: the others follow from the chain's closure.
         Ok(Commands::from_coords(JointMask(req.claims.0 & req.active.0), &c))

@@ -109,6 +109,26 @@ fn the_classical_controller_runs_the_same_in_one_process_and_in_its_own() {
     assert!(decisions.iter().filter(|d| d["winner"] == "swarm").all(|d| d["reason"] == "next_after_veto"));
 }
 
+/// The classical controller commands nothing for a frame whose planned move a leg cannot reach,
+/// and the joint swarms take it: a 0.24 m walker's 0.04 m steps (0.17 of its height) used to
+/// stall in the first swing, the controller commanding the same unreachable move in every frame
+/// and none of them vetoed (exit 1). It walks now, every invariant holding, the same bytes in one
+/// process and in nine; the default classical walk, which always reaches, is unchanged.
+#[test]
+fn the_classical_controller_leaves_a_move_it_cannot_reach_to_the_swarms() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = root().join("config/classical.toml");
+    let (one, many) = (dir.path().join("one"), dir.path().join("many"));
+    let args = ["-q", "--no-plots", "--set", "walker.height_m=0.24"];
+    crate::run_walk(cfg.to_str().unwrap(), &one, &[&args[..], &["--in-process"]].concat());
+    crate::run_walk(cfg.to_str().unwrap(), &many, &args);
+    let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert!(bytes(&one) == bytes(&many), "the walk differs between one process and nine");
+    check_ok(&many);
+    assert_eq!(summary(&many)["steps"].as_u64(), Some(10));
+}
+
 #[test]
 fn swapping_in_the_zmp_stability_agent_is_one_line() {
     let _g = serial();
