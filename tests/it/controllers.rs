@@ -118,13 +118,8 @@ fn the_classical_controller_runs_the_same_in_one_process_and_in_its_own() {
 fn the_classical_controller_leaves_a_move_it_cannot_reach_to_the_swarms() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = root().join("config/classical.toml");
-    let (one, many) = (dir.path().join("one"), dir.path().join("many"));
     let args = ["-q", "--no-plots", "--set", "walker.height_m=0.24"];
-    crate::run_walk(cfg.to_str().unwrap(), &one, &[&args[..], &["--in-process"]].concat());
-    crate::run_walk(cfg.to_str().unwrap(), &many, &args);
-    let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
-    assert!(bytes(&one) == bytes(&many), "the walk differs between one process and nine");
+    let (_, many) = crate::walk_both_ways("config/classical.toml", dir.path(), &args);
     check_ok(&many);
     assert_eq!(summary(&many)["steps"].as_u64(), Some(10));
 }

@@ -92,14 +92,10 @@ fn the_papers_walks_meet_every_invariant() {
 fn a_short_frame_or_a_slow_joint_still_sets_the_swing_foot_down() {
     let base = tempfile::tempdir().unwrap();
     for set in ["gait.dt_s=0.005", "gait.max_joint_speed_deg_s=90"] {
-        let (one, many) = (base.path().join("one"), base.path().join("many"));
         let args = ["--quiet", "--no-plots", "--trace", "off", "--set", set];
-        run_walk("config/paper.toml", &one, &[&args[..], &["--in-process"]].concat());
-        run_walk("config/paper.toml", &many, &args);
+        let (one, many) = crate::walk_both_ways("config/paper.toml", base.path(), &args);
         assert_clean(&one);
         assert_eq!(summary(&one)["steps"].as_u64(), Some(10), "{set}");
-        let read = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
-        assert!(read(&one) == read(&many), "{set}: the layouts walked different bytes");
         std::fs::remove_dir_all(&one).unwrap();
         std::fs::remove_dir_all(&many).unwrap();
     }

@@ -36,6 +36,17 @@ pub fn run_walk(config: &str, out: &Path, extra: &[&str]) {
     assert!(o.status.success(), "iziman {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// [`run_walk`] twice into `base`: in one process (`one/`) and one process per agent (`many/`);
+/// panics unless both write the same `trajectory.csv`. Returns the two directories.
+pub fn walk_both_ways(config: &str, base: &Path, extra: &[&str]) -> (PathBuf, PathBuf) {
+    let (one, many) = (base.join("one"), base.join("many"));
+    run_walk(config, &one, &[extra, &["--in-process"]].concat());
+    run_walk(config, &many, extra);
+    let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert!(bytes(&one) == bytes(&many), "{config} {extra:?}: one process and many walked different bytes");
+    (one, many)
+}
+
 /// Reads a run's summary.
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()

@@ -207,16 +207,12 @@ fn a_frame_retried_after_a_veto_is_searched_to_the_end_and_a_fast_joint_limit_wa
         [("config/human.toml", "gait.max_joint_speed_deg_s=2000"), ("config/human-plain.toml", "gait.dt_s=0.06")]
     {
         let args = ["--quiet", "--no-plots", "--set", set];
-        let (one, many) = (base.path().join("one"), base.path().join("many"));
-        run_walk(config, &one, &[&args[..], &["--in-process"]].concat());
-        run_walk(config, &many, &args);
+        let (one, many) = crate::walk_both_ways(config, base.path(), &args);
         let inspect = iziman(&["inspect", one.to_str().unwrap()]);
         let report = String::from_utf8_lossy(&inspect.stdout);
         assert!(report.contains("off_plan"), "{set}: no frame was retried, the test shows nothing: {report}");
         let c = iziman(&["check", one.to_str().unwrap()]);
         assert!(c.status.success(), "{set}: {}", String::from_utf8_lossy(&c.stdout));
-        let read = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
-        assert!(read(&one) == read(&many), "{set}: the layouts walked different bytes");
         std::fs::remove_dir_all(&one).unwrap();
         std::fs::remove_dir_all(&many).unwrap();
     }
