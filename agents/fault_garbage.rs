@@ -5,7 +5,7 @@
 //! claiming another swarm's slot, sealed with an old sequence number), then the real answer.
 //! Used by `tests/it/runtime.rs::messages_outside_the_hierarchy_are_dropped`.
 
-use iziman::protocol::{Control, ControlKind, Msg, SearchReply};
+use iziman::protocol::{Msg, SearchReply};
 use iziman::runtime::fault::{forged_acceptance, serve_tampered};
 use iziman::runtime::host::AgentArgs;
 use iziman::runtime::transport::Wire;
@@ -15,10 +15,11 @@ fn main() -> std::process::ExitCode {
     let mut hello_again = true;
     serve_tampered(&args, false, |ports, _, reply| {
         let Some(reply) = reply else { return };
-        // Once: a second hello, as an agent that reopened its ports would say it; only a
-        // process the launcher restarted may, so nothing is searched again.
+        // Once: a second hello, as an agent that reopened its ports would say it (waking the
+        // launcher, as every hello does); only a process the launcher restarted may, so nothing
+        // is searched again.
         if std::mem::take(&mut hello_again) {
-            let _ = ports.reply(&Msg::Control(Control::new(ControlKind::Hello, args.slot as u8, 0)));
+            let _ = ports.hello();
         }
         if let Msg::Reply(r) = reply {
             // A swarm pretending to be the stability agent: accept everything.

@@ -252,10 +252,17 @@ impl AgentPorts {
         // fault-injection ones); `with_spin` sets the configured value.
         let spin = Duration::from_micros(config::LaunchConfig::default().spin_us);
         let mut p = Self { inbox, out, coordinator, launcher, wake, t, poller: Poller::new(spin), served: false };
-        let seq = p.t.next_seq();
-        let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
-        publish(&p.out, &[&p.launcher], slot, seq, &hello)?;
+        p.hello()?;
         Ok(p)
+    }
+
+    /// Says hello to the launcher: once when the ports open; again only from an agent that
+    /// reopened its ports (fault injection: the launcher refuses a hello from a process it did not
+    /// start again).
+    pub fn hello(&mut self) -> Result<(), TransportError> {
+        let (slot, seq) = (self.t.slot(), self.t.next_seq());
+        let hello = Msg::Control(Control::new(ControlKind::Hello, slot as u8, 0));
+        publish(&self.out, &[&self.launcher], slot, seq, &hello)
     }
 
     /// Polls the inbox for `spin` after each batch before sleeping (`launch.spin_us`, [`Poller`]).
