@@ -811,9 +811,9 @@ fn close_chain(m: &Model, t: &Task, candidate: &Coords, landing: bool, memo: &mu
             // joint step of the committed posture: at a short `dt` the last `landing_z` is more
             // than a frame's step of the knee, and a foot set down from there would be vetoed in
             // every candidate, hovering at `landing_z` until the phase stalled.
-            let down = Vec3::new(ankle.x, ankle.y, w.ankle_height);
-            match low.then(|| leg_inverse(w, other, other_hip, down)) {
-                Some((a2, r)) if within_step(m, &a2, &t.memory.leg(other)) => {
+            let down = low.then(|| Vec3::new(ankle.x, ankle.y, w.ankle_height));
+            match down.map(|down| (down, leg_inverse(w, other, other_hip, down))) {
+                Some((down, (a2, r))) if within_step(m, &a2, &t.memory.leg(other)) => {
                     residual += r;
                     touchdown = true;
                     other_planted = Some(down);

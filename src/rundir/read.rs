@@ -103,7 +103,7 @@ pub fn foot_breadth_of(dir: &Path, rows: &[Row]) -> f64 {
         },
     };
     let lengths: Vec<f64> = rows.iter().flat_map(|r| [L, R].map(|b| (r.p[b + TOE] - r.p[b + HEEL]).norm())).collect();
-    let length = if lengths.is_empty() { 0.152 * 0.4 } else { lengths.iter().sum::<f64>() / lengths.len() as f64 };
+    let length = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
     let ratio = LengthFractions::default();
     let breadth = length * ratio.foot_breadth / ratio.foot_length;
     tracing::warn!(
