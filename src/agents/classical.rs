@@ -8,8 +8,9 @@
 //!   in equal steps — while the pelvis keeps the COM over the centre of the support sole.
 //!
 //! A planned move whose joints would exceed the joint speed limit is shortened (halved until it
-//! fits); one a leg cannot reach is not commanded (the joint swarms take that frame). The controller keeps no state: every request carries the committed pose, so it works
-//! from whatever pose was committed, its own or another controller's.
+//! fits); one a leg cannot reach is not commanded (the joint swarms take that frame). The
+//! controller keeps no state: every request carries the committed pose, so it works from
+//! whatever pose was committed, its own or another controller's.
 
 use crate::agents::AgentError;
 use crate::agents::controller::{Commands, Controller, Request};

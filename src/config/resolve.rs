@@ -7,8 +7,7 @@ use crate::config::run::{Arbitration, ControllerSpec, MAX_CONTROLLERS, RunConfig
 use crate::config::schema::{
     ConfigFile, GaitConfig, JointLimitsDeg, LaunchConfig, StabilityConfig, StabilityModel, SwarmConfig, WalkerConfig,
 };
-use crate::model::gait::GaitParams;
-use crate::model::gait::VetoReason;
+use crate::model::gait::{GaitParams, VetoReason};
 use crate::model::joint::{JointId, JointMask, Side};
 use crate::model::objective::{ComRule, PlanBreach};
 use crate::model::walker::{JointLimits, Walker};
@@ -423,10 +422,10 @@ fn asks(gait: &GaitParams) -> String {
 
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
 /// carry (footsteps out of the legs' reach, a posture the walker cannot take — its chain not
-/// closing, a sole under the ground, the feet crossing —, a posture beyond a joint limit, a joint turning or
-/// accelerating faster than the gait allows, a COM jumping in velocity at a change of phase, a ZMP
-/// too near the support's edge) is refused here, not after a stalled walk; `speed` names the field that set
-/// the walk's speed and its value.
+/// closing, a sole under the ground, the feet crossing —, a posture beyond a joint limit, a joint
+/// turning or accelerating faster than the gait allows, a COM jumping in velocity at a change of
+/// phase, a ZMP too near the support's edge) is refused here, not after a stalled walk; `speed`
+/// names the field that set the walk's speed and its value.
 fn planned(
     walker: &Walker,
     gait: &GaitParams,

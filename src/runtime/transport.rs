@@ -436,17 +436,16 @@ impl RootLease {
                 warn!(root = %root.display(), error = %e, "cannot create iceoryx2's root");
                 break;
             }
-            // The root may be removed between its creation and the open: then look again.
-            let Ok(dir) = std::fs::File::open(root) else { continue };
-            // SAFETY: flock on a descriptor this function owns.
-            if unsafe { libc::flock(dir.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } != 0 {
-                std::thread::sleep(Duration::from_micros(250));
-                continue;
+            // The root may be removed between its creation and the open, and a lease on a
+            // directory removed between the open and the lock guards nothing: then look again.
+            if let Ok(dir) = std::fs::File::open(root) {
+                // SAFETY: flock on a descriptor this function owns.
+                let locked = unsafe { libc::flock(dir.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0;
+                if locked && is_at(&dir, root) {
+                    return Self(Some(dir));
+                }
             }
-            // A lease on a directory removed between the open and the lock guards nothing.
-            if is_at(&dir, root) {
-                return Self(Some(dir));
-            }
+            std::thread::sleep(Duration::from_micros(250));
         }
         warn!(root = %root.display(), "iceoryx2's root held by another process: going on without a lease");
         Self(None)
