@@ -211,6 +211,14 @@ fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
             trunk_yaw: trunk_at.map(f).transpose()?.unwrap_or(0.0),
         });
     }
+    // A header without rows is a walk of no frames: nothing a tool could replay, draw or export
+    // (`iziman check` reads it as written and reports the broken invariant).
+    if finite && rows.is_empty() {
+        return Err(ReadError::Format {
+            path: file.into(),
+            message: "no frames: the header has no rows after it, expected one row per frame".into(),
+        });
+    }
     Ok(rows)
 }
 

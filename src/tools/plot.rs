@@ -103,6 +103,13 @@ fn mesh<DB: DrawingBackend>(
     y_desc: &str,
     x_labels: usize,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    // plotters looks for tick points without end on an axis that is not a finite span (no
+    // values, or values so far apart that their difference overflows): refused instead.
+    // `plot_run` refuses such rows first, naming them; this keeps any other way in from hanging.
+    let finite = |r: std::ops::Range<f64>| (r.end - r.start).is_finite();
+    if !finite(chart.x_range()) || !finite(chart.y_range()) {
+        return Err(DrawingAreaErrorKind::LayoutError);
+    }
     chart
         .configure_mesh()
         .x_labels(x_labels)
@@ -550,6 +557,32 @@ pub fn svg_to_png(svg: &Path, png: &Path, scale: f32) -> Result<(), PlotError> {
     crate::rundir::write_atomic(parent, &file, &bytes).map_err(|x| e(&x))
 }
 
+/// The largest magnitude of a drawn value (a position in metres, an angle in degrees, a margin):
+/// far beyond any walk, and far enough below `f64::MAX` that no axis's span overflows.
+const DRAWABLE: f64 = 1e100;
+
+/// Refuses rows holding a value no chart can span, naming its line and column.
+fn drawable(rows: &[Row], file: &str) -> Result<(), crate::rundir::ReadError> {
+    let names: Vec<&str> = crate::rundir::HEADER.split(',').collect();
+    for (i, r) in rows.iter().enumerate() {
+        // The columns from `pelvis_x` on, in the file's order, up to `margin`; then the ZMP's.
+        let drawn =
+            r.p.iter().flat_map(|v| [v.x, v.y, v.z]).chain(r.angles).chain([r.com.x, r.com.y, r.com.z, r.margin]);
+        let zmp = r.zmp.iter().flat_map(|z| z.iter().copied().zip(["zmp_x", "zmp_y", "zmp_margin"]));
+        let named = drawn.zip(names[4..].iter().copied()).chain(zmp);
+        if let Some((v, name)) = named.into_iter().find(|(v, _)| v.abs() > DRAWABLE) {
+            return Err(crate::rundir::ReadError::Format {
+                path: file.into(),
+                message: format!(
+                    "line {}: {name} is {v:e}, too large to draw (expected at most {DRAWABLE:e} in magnitude)",
+                    i + 2
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Writes the plots of a run into `DIR/plots/` (each through a temporary file and a rename).
 /// With `png`, each SVG is also rendered to a PNG beside it, at twice its size (print quality).
 pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<Vec<std::path::PathBuf>, PlotError> {
@@ -564,6 +597,7 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
             (crate::rundir::parse_trajectory(&text, crate::rundir::PARTIAL)?, true)
         }
     };
+    drawable(&rows, if partial { crate::rundir::PARTIAL } else { crate::rundir::TRAJECTORY })?;
     let breadth = crate::rundir::foot_breadth_of(dir, &rows);
     let out = dir.join(crate::rundir::PLOTS);
     std::fs::create_dir_all(&out).map_err(|x| draw_err(crate::rundir::PLOTS)(&x))?;

@@ -333,3 +333,51 @@ fn more_rounds_than_iterations_names_both_fields() {
         &["swarm.rounds", "divide swarm.iterations (6)"],
     );
 }
+
+/// A `trajectory.csv` with its header and no rows, or with a value no chart can span, is refused
+/// by every tool that replays, draws or exports it (exit 2, naming the file and what it lacks),
+/// and nothing is written: `plot` used to wait forever inside plotters on the empty one, its
+/// axes spanning nothing, and `view` wrote a page of no frames.
+#[test]
+fn a_trajectory_without_frames_or_too_large_to_draw_is_refused_by_the_tools() {
+    let base = tempfile::tempdir().unwrap();
+    let run = base.path().join("run");
+    crate::run_walk("config/walk.toml", &run, &["--in-process", "--quiet", "--no-plots", "--set", "gait.steps=2"]);
+    let d = run.to_str().unwrap();
+    let written = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
+    let header = written.lines().next().unwrap();
+    std::fs::write(run.join("trajectory.csv"), format!("{header}\n")).unwrap();
+    let mcap = base.path().join("w.mcap");
+    for args in [
+        vec!["view", d],
+        vec!["zmp", d],
+        vec!["compare", d, d],
+        vec!["export", d, "--to", "csv"],
+        vec!["export", d, "--to", "mcap", "--out", mcap.to_str().unwrap()],
+        vec!["plot", d],
+    ] {
+        let o = iziman(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("trajectory.csv") && err.contains("no frames"), "{args:?}: {err}");
+    }
+    assert!(!run.join("plots").exists() && !run.join("view.html").exists() && !mcap.exists());
+    // `check` reads the file as written: no frames is a broken invariant there, not bad input.
+    let o = iziman(&["check", d]);
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("no frames"));
+
+    let col = header.split(',').position(|c| c == "l_knee_pitch").unwrap();
+    let mut lines: Vec<String> = written.lines().map(String::from).collect();
+    for (line, v) in [(4, "1.7e308"), (9, "-1.7e308")] {
+        let mut cells: Vec<&str> = lines[line].split(',').collect();
+        cells[col] = v;
+        lines[line] = cells.join(",");
+    }
+    std::fs::write(run.join("trajectory.csv"), lines.join("\n") + "\n").unwrap();
+    let o = iziman(&["plot", d]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("line 5: l_knee_pitch is 1.7e308, too large to draw"), "{err}");
+    assert!(!run.join("plots").exists(), "plot left files behind");
+}
