@@ -43,7 +43,7 @@ pub enum ExportError {
     },
     /// A joint speed the servo cannot follow.
     #[error(
-        "tick {tick} (t = {t:.4} s): {joint} moves at {speed:.1}°/s, faster than servo {id}'s {max:.1}°/s (servo.{joint}.max_speed_deg_s)"
+        "tick {tick} (t = {t:.4} s): {joint} moves at {speed:.1}°/s, faster than servo {id}'s {max:.1}°/s (servo.{joint}.max_speed_deg_s): walk it again with `gait.max_joint_speed_deg_s` at most {max:.1}, which refuses a gait that needs more and names it (then a slower `gait.speed_m_s` or shorter `gait.step_length_m`)"
     )]
     Speed {
         /// Control tick.

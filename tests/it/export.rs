@@ -399,3 +399,33 @@ fn a_turning_trunk_is_exported_and_replayed_on_a_waist_joint() {
     let header = text(&o).lines().next().unwrap().to_string();
     assert!(!header.contains("waist") && header.split(',').count() == 11, "{header}");
 }
+
+/// The default walk is faster than the default servos (AX-12s, 354°/s) at the knees; what the
+/// refusal and the README say to do — the walk again with the servos' speed as the gait's joint
+/// speed limit, at a slower speed — gives goals the default map exports.
+#[test]
+fn the_default_walk_slowed_as_the_servo_refusal_says_exports_to_the_default_servos() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = walked(dir.path());
+    let o = export(&run, &["--to", "servo"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("faster than servo") && err.contains("`gait.max_joint_speed_deg_s` at most 354.0"), "{err}");
+    let slow = dir.path().join("slow");
+    crate::run_walk(
+        "config/walk.toml",
+        &slow,
+        &[
+            "--in-process",
+            "--quiet",
+            "--no-plots",
+            "--set",
+            "gait.max_joint_speed_deg_s=354",
+            "--set",
+            "gait.speed_m_s=0.12",
+        ],
+    );
+    let o = export(&slow, &["--to", "servo"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).lines().count() > 100);
+}
