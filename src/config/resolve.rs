@@ -420,6 +420,11 @@ fn asks(gait: &GaitParams) -> String {
     format!("{:.3} m steps at {:.3} m/s", gait.step_length, asked_speed(gait))
 }
 
+/// `v` rounded up to the next multiple of `1 / per` (a printed limit that holds what it names).
+fn up(v: f64, per: f64) -> f64 {
+    (v * per).ceil() / per
+}
+
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
 /// carry (footsteps out of the legs' reach, a posture the walker cannot take — its chain not
 /// closing, a sole under the ground, the feet crossing —, a posture beyond a joint limit, a joint
@@ -458,27 +463,31 @@ fn planned(
                 ))
             }
             // So would one that turns or accelerates a joint faster than the gait allows.
-            Some(PlanBreach::Speed { frame, joint: id, dof, value }) => Err(invalid(
+            Some(PlanBreach::Speed { frame, joint: id, dof, value, needed }) => Err(invalid(
                 "gait.max_joint_speed_deg_s",
                 format!("{:.1}", gait.max_joint_speed.to_degrees()),
                 format!(
-                    "must allow every motion of the planned walk: frame {frame} turns {} {} at {:.1}°/s (the \
-                     gait asks {}: raise the limit, or take slower or shorter steps)",
+                    "must allow every motion of the planned walk: frame {frame} turns {} {} at {:.1}°/s, and \
+                     the whole walk needs at least {:.1}°/s (the gait asks {}: raise the limit, or take slower \
+                     or shorter steps)",
                     id.name(),
                     if dof == 0 { "pitch" } else { "roll" },
                     value.abs().to_degrees(),
+                    up(needed.to_degrees(), 10.0),
                     asks(gait),
                 ),
             )),
-            Some(PlanBreach::Accel { frame, joint: id, dof, value }) => Err(invalid(
+            Some(PlanBreach::Accel { frame, joint: id, dof, value, needed }) => Err(invalid(
                 "gait.max_joint_accel_deg_s2",
                 format!("{:.0}", gait.max_joint_accel.to_degrees()),
                 format!(
-                    "must allow every motion of the planned walk: frame {frame} accelerates {} {} at {:.0}°/s² \
-                     (the gait asks {}: raise the limit, or take slower or shorter steps)",
+                    "must allow every motion of the planned walk: frame {frame} accelerates {} {} at {:.0}°/s², \
+                     and the whole walk needs at least {:.0}°/s² (the gait asks {}: raise the limit, or take \
+                     slower or shorter steps)",
                     id.name(),
                     if dof == 0 { "pitch" } else { "roll" },
                     value.abs().to_degrees(),
+                    up(needed.to_degrees(), 1.0),
                     asks(gait),
                 ),
             )),

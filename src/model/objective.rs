@@ -1026,6 +1026,9 @@ pub enum PlanBreach {
         dof: usize,
         /// The speed the plan needs, rad/s.
         value: f64,
+        /// The least limit that would hold every frame of the plan, rad/s: its fastest joint's
+        /// speed with [`PLAN_GUARD_RAD`]'s margin.
+        needed: f64,
     },
     /// A joint accelerating faster than `max_joint_accel` over this frame and the two before.
     Accel {
@@ -1037,6 +1040,9 @@ pub enum PlanBreach {
         dof: usize,
         /// The acceleration the plan needs, rad/s².
         value: f64,
+        /// The least limit that would hold every frame of the plan, rad/s²: its fastest joint's
+        /// acceleration with [`PLAN_GUARD_RAD`]'s margin.
+        needed: f64,
     },
     /// The COM's velocity jumping by more than `max_com_accel · dt` at a change of phase: the
     /// horizontal second difference of the COM over this frame, the one before and the one after,
@@ -1117,11 +1123,13 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
             for dof in 0..2 {
                 // The comparisons of `joint_constraints` and `accelerations`, kept a guard inside.
                 if (q[dof] - a[dof]).abs() - m.gait.max_joint_step() > -PLAN_GUARD_RAD {
-                    return Some(PlanBreach::Speed { frame: k, joint: id, dof, value: (q[dof] - a[dof]) / dt });
+                    let needed = (plan_joint_peaks(w, plan)[0] + PLAN_GUARD_RAD) / dt;
+                    return Some(PlanBreach::Speed { frame: k, joint: id, dof, value: (q[dof] - a[dof]) / dt, needed });
                 }
                 let second = q[dof] - 2.0 * a[dof] + b[dof];
                 if second.abs() - m.gait.max_joint_step2() > -PLAN_GUARD_RAD {
-                    return Some(PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt) });
+                    let needed = (plan_joint_peaks(w, plan)[1] + PLAN_GUARD_RAD) / (dt * dt);
+                    return Some(PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt), needed });
                 }
             }
         }
@@ -1149,6 +1157,25 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
         before = Some([pose, q1]);
     }
     None
+}
+
+/// The plan's largest joint step and second difference over all its frames, joints and degrees
+/// of freedom, rad, taken as [`plan_breach`] takes them (the first frame from itself).
+fn plan_joint_peaks(w: &Walker, plan: &Plan) -> [f64; 2] {
+    let mut peaks = [0.0f64; 2];
+    let mut before: Option<[Pose; 2]> = None;
+    for (pose, _, _) in plan_postures(w, plan) {
+        let [q1, q2] = before.unwrap_or([pose, pose]);
+        for id in JointId::ALL {
+            let (q, a, b) = (pose.joint(id), q1.joint(id), q2.joint(id));
+            for dof in 0..2 {
+                peaks[0] = peaks[0].max((q[dof] - a[dof]).abs());
+                peaks[1] = peaks[1].max((q[dof] - 2.0 * a[dof] + b[dof]).abs());
+            }
+        }
+        before = Some([pose, q1]);
+    }
+    peaks
 }
 
 /// The support polygon of a completed body under a task, and the root sole's alone.

@@ -224,8 +224,9 @@ fn a_frame_retried_after_a_veto_is_searched_to_the_end_and_a_fast_joint_limit_wa
 /// is a COM acceleration limit its changes of phase exceed (with `gait.max_com_accel_m_s2 = 1`
 /// the walk used to end, exit 0, breaking invariant 10 in 18 frames). The refusal is tight:
 /// limits just above the fastest turn, acceleration and COM jump of the written walk walk, in one
-/// process and in many, and keep every invariant; limits just under them are refused. (The speed
-/// limit also sets the swarms' search speed, so those walks are not the same bytes.)
+/// process and in many, and keep every invariant; limits just under them are refused, and a
+/// joint's refusal names the fastest turn or acceleration as the least limit that walks. (The
+/// speed limit also sets the swarms' search speed, so those walks are not the same bytes.)
 #[test]
 fn speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_starts() {
     let base = tempfile::tempdir().unwrap();
@@ -288,6 +289,17 @@ fn speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_starts()
         assert_eq!(o.status.code(), Some(2), "{under}: {err}");
         for m in [format!("invalid {field}"), "of the planned walk".into(), "frame ".into()] {
             assert!(err.contains(&m), "{err:?} does not mention {m:?}");
+        }
+        // A joint's limit is refused with the least limit the whole walk needs: its fastest turn
+        // or acceleration, which the written walk's is.
+        if field != "gait.max_com_accel_m_s2" {
+            let needed: f64 = err
+                .split("the whole walk needs at least ")
+                .nth(1)
+                .and_then(|rest| rest.split('°').next())
+                .and_then(|n| n.parse().ok())
+                .unwrap_or_else(|| panic!("{under} does not say what the walk needs: {err}"));
+            assert!((needed / most - 1.0).abs() < 1e-3, "{under}: needs {needed}, the walk's fastest is {most}");
         }
         assert!(!out.exists(), "an output directory was made for a refused walk");
         let over = format!("{field}={}", most * 1.001);
