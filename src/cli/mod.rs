@@ -49,7 +49,7 @@ pub struct Cli {
     #[command(subcommand)]
     command: Command,
     /// Log filter in `RUST_LOG` syntax (e.g. `iziman=debug`); overrides `RUST_LOG`.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_parser = log_filter)]
     log: Option<String>,
 }
 
@@ -79,7 +79,7 @@ pub enum Command {
         #[arg(long)]
         in_process: bool,
         /// Filter of the JSON traces in `DIR/trace` (`RUST_LOG` syntax; `off` writes none).
-        #[arg(long, default_value = crate::runtime::trace::DEFAULT_TRACE_FILTER)]
+        #[arg(long, default_value = crate::runtime::trace::DEFAULT_TRACE_FILTER, value_parser = log_filter)]
         trace: String,
         /// Do not write `DIR/plots/`.
         #[arg(long)]
@@ -282,6 +282,15 @@ pub enum Command {
         #[arg(long)]
         prefix: String,
     },
+}
+
+/// A `--log` or `--trace` filter, refused (exit 2) unless every directive parses: `RUST_LOG`
+/// would skip a bad one with a warning, but a filter typed on the command line is meant whole.
+fn log_filter(s: &str) -> Result<String, String> {
+    tracing_subscriber::EnvFilter::builder()
+        .parse(s)
+        .map(|_| s.to_string())
+        .map_err(|e| format!("{e} (expected RUST_LOG syntax: `info`, `iziman=debug`, `off`, ...)"))
 }
 
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the

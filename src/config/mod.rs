@@ -39,7 +39,29 @@ fn read(path: &Path) -> Result<String, ConfigError> {
     if path == Path::new(BUILTIN) {
         return Ok(BUILTIN_WALK.to_string());
     }
-    std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.display().to_string(), source })
+    read_small(path, MAX_CONFIG_BYTES, "a configuration is a TOML file of a few kilobytes")
+        .map_err(|source| ConfigError::Io { path: path.display().to_string(), source })
+}
+
+/// The most a configuration file may hold, bytes: the shipped ones are about 1 kB, `iziman
+/// config`'s output, every field with its comment, about 20 kB.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// Reads a small text file whole, refusing one of more than `limit` bytes (`what` says what was
+/// expected) instead of reading on without end: `/dev/zero`, a pipe that never closes, or the
+/// wrong file given by mistake.
+pub fn read_small(path: &Path, limit: u64, what: &str) -> std::io::Result<String> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("more than {} MiB: {what}", limit as f64 / (1u64 << 20) as f64),
+        ));
+    }
+    String::from_utf8(bytes)
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("not UTF-8 text ({e})")))
 }
 
 /// Reads and validates a configuration file.

@@ -58,7 +58,7 @@ pub fn read_reference(path: &Path) -> Result<Reference, PlotError> {
     if path == Path::new("builtin") {
         return parse_reference(BUILTIN_REFERENCE, path);
     }
-    let text = std::fs::read_to_string(path)
+    let text = crate::config::read_small(path, 16 << 20, "normative gait data is a CSV file of a few kilobytes")
         .map_err(|e| PlotError::Reference { path: path.display().to_string(), message: e.to_string() })?;
     parse_reference(&text, path)
 }

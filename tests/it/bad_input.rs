@@ -381,3 +381,34 @@ fn a_trajectory_without_frames_or_too_large_to_draw_is_refused_by_the_tools() {
     assert!(err.contains("line 5: l_knee_pitch is 1.7e308, too large to draw"), "{err}");
     assert!(!run.join("plots").exists(), "plot left files behind");
 }
+
+/// A configuration file larger than any configuration (a device such as `/dev/zero` would be
+/// read without end, until the machine's memory is gone), or one that is not UTF-8 text, is
+/// refused naming the file and what was expected; so is a `--trace` or `--log` filter with a
+/// directive that does not parse, which tracing would skip with a warning.
+#[test]
+fn a_configuration_too_large_or_not_text_and_a_bad_filter_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let big = dir.path().join("big.toml");
+    // Valid TOML (comments), 2 MiB of it.
+    std::fs::write(&big, "# a comment line of a configuration file, repeated\n".repeat(41_000)).unwrap();
+    let binary = dir.path().join("binary.toml");
+    std::fs::write(&binary, b"seed = 1\n\xff\xfe\n").unwrap();
+    let o = out.to_str().unwrap();
+    for (args, must) in [
+        (vec!["run", big.to_str().unwrap(), "--out", o], vec!["big.toml", "more than 1 MiB", "TOML file"]),
+        (vec!["config", big.to_str().unwrap()], vec!["big.toml", "more than 1 MiB"]),
+        (vec!["run", binary.to_str().unwrap(), "--out", o], vec!["binary.toml", "not UTF-8"]),
+        (vec!["run", "--out", o, "--trace", "iziman=bogus"], vec!["--trace", "iziman=bogus", "RUST_LOG syntax"]),
+        (vec!["run", "--out", o, "--log", "[[["], vec!["--log", "[[[", "RUST_LOG syntax"]),
+    ] {
+        let r = iziman(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        for m in must {
+            assert!(err.contains(m), "{args:?}: {err:?} does not mention {m:?}");
+        }
+        assert!(!out.exists(), "{args:?} made the output directory");
+    }
+}
