@@ -35,9 +35,6 @@ pub(super) struct RunArgs<'a> {
 
 /// `iziman run`.
 pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
-    // From here on a Ctrl-C or SIGTERM is counted, never the end of the process: the run stops
-    // in order and leaves `incomplete.json`.
-    signals::install();
     let reference =
         a.reference.map(|p| read_reference(p)).transpose().map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
     run(a)?;
@@ -59,6 +56,11 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     for w in config::no_effect(&given, &file) {
         eprintln!("warning: {w}");
     }
+    // From here on a Ctrl-C or SIGTERM is counted, never the end of the process: the run stops
+    // in order and leaves `incomplete.json`. Until here nothing is written, and a signal ends the
+    // process at once by its default action: validating a long planned walk takes seconds
+    // (7,000 steps: about 5 s), which a Ctrl-C would otherwise have to wait out.
+    signals::install();
     // One run at a time writes a directory: a second is refused before it starts, and before
     // it looks inside (what it would see there is the first run's half-written files).
     let _lock = OutLock::take(a.out).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;

@@ -1,5 +1,6 @@
-//! Ctrl-C and SIGTERM, counted from the moment `iziman run` starts: a signal is never lost and
-//! never kills the process by its default action, whatever it is doing. The launcher and the
+//! Ctrl-C and SIGTERM, counted from the moment `iziman run` has validated its configuration
+//! (before, nothing is written and the default action ends it at once): a signal is never lost
+//! and never kills the process by its default action, whatever it is doing. The launcher and the
 //! in-process bus look at [`count`]; a second signal asks the stop ladder to hurry.
 
 use std::sync::Once;

@@ -812,6 +812,27 @@ fn a_signal_at_any_moment_of_the_start_stops_the_run_cleanly() {
     }
 }
 
+/// Until the configuration is validated `iziman run` has written nothing and keeps the default
+/// action of a signal: a Ctrl-C while it validates a long planned walk (7,000 steps, about 5 s
+/// here) ends it at once, where the counting handler made it wait for the validation's end.
+#[test]
+fn a_ctrl_c_while_a_long_walk_is_validated_ends_the_run_at_once_leaving_nothing() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("long");
+    let child = launch(Path::new("config/walk.toml"), &out, &["--set", "gait.steps=7000", "--quiet"]);
+    std::thread::sleep(Duration::from_millis(300));
+    let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap();
+    let caught = status.lines().find_map(|l| l.strip_prefix("SigCgt:")).unwrap().trim().to_string();
+    let caught = u64::from_str_radix(&caught, 16).unwrap();
+    assert_eq!(caught & (1 << (libc::SIGINT - 1)), 0, "SIGINT caught while the walk is validated");
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.signal(), Some(libc::SIGINT), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!out.exists(), "the run directory was made");
+}
+
 #[test]
 fn ctrl_c_in_one_process_leaves_an_incomplete_run() {
     let _g = serial();
