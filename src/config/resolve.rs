@@ -163,7 +163,8 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
     // printed file must give the same search (500 °/s comes back 6e-14 °/s larger).
     let speed_deg =
         file.gait.max_joint_speed_deg_s.unwrap_or(GaitDefaults::of(&walker, &file.stability).max_joint_speed_deg_s);
-    let swarm = swarm(&file.swarm, speed_deg, gait.dt, &file.stability)?;
+    let search = default_search_speed(&walker, &gait, &file.stability, speed_deg);
+    let swarm = swarm(&file.swarm, speed_deg, search, gait.dt, &file.stability)?;
     launch(&file.launch)?;
     // The field a walk too fast for its feet is refused under: the one that set its speed.
     let speed = match (file.gait.speed_m_s, file.gait.froude) {
@@ -350,7 +351,7 @@ impl GaitDefaults {
 /// The file with every default written in: each field the file leaves out gets the value the
 /// validation would use, so that loading the result gives the same run. Validates first.
 pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
-    resolve(file.clone())?;
+    let resolved = resolve(file.clone())?;
     let mut out = file.clone();
     let body = walker(&file.walker)?;
     let d = GaitDefaults::of(&body, &file.stability);
@@ -367,7 +368,8 @@ pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
     if g.speed_m_s.is_none() {
         g.froude.get_or_insert(DEFAULT_FROUDE);
     }
-    out.swarm.search_speed_deg_s.get_or_insert(SEARCH_SPEED_SHARE * speed);
+    let search = default_search_speed(&resolved.walker, &resolved.gait, &file.stability, speed);
+    out.swarm.search_speed_deg_s.get_or_insert(search);
     let (stall, settle) = search_end(&file.stability);
     out.swarm.stall_iterations.get_or_insert(stall);
     out.swarm.settle_deg.get_or_insert(settle);
@@ -380,6 +382,23 @@ pub fn effective(file: &ConfigFile) -> Result<ConfigFile, ConfigError> {
 
 /// The default search speed, as a share of the joint speed limit.
 const SEARCH_SPEED_SHARE: f64 = 0.4;
+
+/// The most the default search speed may be under the planned rule, as a share of the plan's
+/// fastest joint speed.
+const PLAN_SEARCH_SHARE: f64 = 0.5;
+
+/// The default `swarm.search_speed_deg_s`: [`SEARCH_SPEED_SHARE`] of the joint speed limit
+/// (`speed_deg`) and, under the planned rule, at most [`PLAN_SEARCH_SHARE`] of the plan's fastest
+/// joint. The stability agent moves every searched posture onto the plan, so a box wider than the
+/// plan's motions only spreads the swarm away from it: with a fast servo's limit (human.toml at
+/// 1 m/s with `gait.max_joint_speed_deg_s = 1500`, a box of ±600°/s · dt) the search's best was
+/// off the plan by 0.1 m in frame 109, every retry too, and the walk stopped. The shipped walks'
+/// limits keep their share (0.4 of the limit is under half the plan's fastest joint in each).
+fn default_search_speed(walker: &Walker, gait: &GaitParams, st: &StabilityConfig, speed_deg: f64) -> f64 {
+    let share = SEARCH_SPEED_SHARE * speed_deg;
+    let fastest = crate::config::run::plan_fastest_step_of(walker, gait, st.rule());
+    if fastest > 0.0 { share.min(PLAN_SEARCH_SHARE * (fastest / gait.dt).to_degrees()) } else { share }
+}
 
 /// The height the default times, speeds and limits are given for; other walkers scale from it.
 pub const REFERENCE_HEIGHT_M: f64 = 1.75;
@@ -635,7 +654,13 @@ fn clearance_and_margin(g: &GaitConfig, walker: &Walker, d: &GaitDefaults) -> Re
 }
 
 /// `[swarm]`; the search speed is checked against the gait's joint speed limit (degrees per second).
-fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfig) -> Result<SwarmParams, ConfigError> {
+fn swarm(
+    s: &SwarmConfig,
+    max_joint_speed_deg: f64,
+    default_search_speed: f64,
+    dt: f64,
+    st: &StabilityConfig,
+) -> Result<SwarmParams, ConfigError> {
     let particles = counted("swarm.particles", s.particles)?;
     let iterations = counted("swarm.iterations", s.iterations)?;
     if !(1..=iterations).contains(&s.rounds) {
@@ -662,7 +687,7 @@ fn swarm(s: &SwarmConfig, max_joint_speed_deg: f64, dt: f64, st: &StabilityConfi
     }
     let search_speed = match s.search_speed_deg_s {
         Some(v) => positive("swarm.search_speed_deg_s", v)?,
-        None => SEARCH_SPEED_SHARE * max_joint_speed_deg,
+        None => default_search_speed,
     };
     if search_speed > 0.5 * max_joint_speed_deg {
         return Err(invalid(

@@ -3,7 +3,7 @@
 use crate::config::schema::{LaunchConfig, Pinning, StabilityConfig, StabilityModel};
 use crate::model::gait::GaitParams;
 use crate::model::joint::JointMask;
-use crate::model::objective::{ComRule, Model, PlanBreach};
+use crate::model::objective::{ComRule, Model, PlanBreach, PlanVerdict};
 use crate::model::walker::Walker;
 use crate::search::pso::PsoParams;
 
@@ -176,9 +176,10 @@ impl StabilityConfig {
     }
 }
 
-/// One model this process knows: its inputs, the model and, once asked, the first planned
-/// posture it could not commit ([`crate::model::objective::plan_breach`]).
-type Known = (Walker, GaitParams, ComRule, Model, Option<Option<PlanBreach>>);
+/// One model this process knows: its inputs, the model and, once asked, its plan's verdict: the
+/// first planned posture it could not commit and its fastest joint
+/// ([`crate::model::objective::plan_verdict`]).
+type Known = (Walker, GaitParams, ComRule, Model, Option<PlanVerdict>);
 
 /// The models of this process, the last few (a configuration changed after it was resolved
 /// gets its own).
@@ -208,7 +209,7 @@ pub fn handed_plan_unused() -> bool {
 pub struct Handover {
     key: Vec<u8>,
     plan: crate::model::plan::Plan,
-    outside: Option<PlanBreach>,
+    verdict: PlanVerdict,
 }
 
 /// The exact bytes of a model's inputs (every `f64` by its bits).
@@ -223,17 +224,17 @@ fn known<T>(walker: &Walker, gait: &GaitParams, rule: ComRule, f: impl FnOnce(&m
         None => {
             let handed =
                 HANDED.lock().unwrap_or_else(|e| e.into_inner()).take_if(|h| h.key == key_of(walker, gait, rule));
-            let (model, outside) = match handed {
+            let (model, verdict) = match handed {
                 Some(h) => {
                     HANDED_TAKEN.store(true, std::sync::atomic::Ordering::Relaxed);
-                    (Model::with_plan(walker.clone(), *gait, rule, Ok(std::sync::Arc::new(h.plan))), Some(h.outside))
+                    (Model::with_plan(walker.clone(), *gait, rule, Ok(std::sync::Arc::new(h.plan))), Some(h.verdict))
                 }
                 None => (Model::new(walker.clone(), *gait, rule), None),
             };
             if memo.len() >= 4 {
                 memo.remove(0);
             }
-            memo.push((walker.clone(), *gait, rule, model, outside));
+            memo.push((walker.clone(), *gait, rule, model, verdict));
             memo.len() - 1
         }
     };
@@ -252,7 +253,17 @@ pub fn model_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Model {
 /// jumps too much at a change of phase ([`crate::model::objective::PlanBreach`]; `None` when
 /// every one can, or the rule plans nothing), found once per process.
 pub fn plan_breach_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Option<PlanBreach> {
-    known(walker, gait, rule, |k| *k.4.get_or_insert_with(|| crate::model::objective::plan_breach(&k.3)))
+    verdict_of(walker, gait, rule).breach
+}
+
+/// The largest change of any joint angle from one planned frame to the next, rad (0 for a rule
+/// that plans nothing): found in the same pass as [`plan_breach_of`].
+pub fn plan_fastest_step_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> f64 {
+    verdict_of(walker, gait, rule).fastest_step
+}
+
+fn verdict_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> PlanVerdict {
+    known(walker, gait, rule, |k| *k.4.get_or_insert_with(|| crate::model::objective::plan_verdict(&k.3)))
 }
 
 /// The bytes that hand this configuration's planned model to the agents it starts (`None` when
@@ -260,7 +271,7 @@ pub fn plan_breach_of(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Opti
 pub fn handover(cfg: &RunConfig) -> Option<Vec<u8>> {
     let (w, g, rule) = (&cfg.walker, &cfg.gait, cfg.stability.rule());
     let plan = model_of(w, g, rule).plan.ok()?;
-    encode(w, g, rule, &plan, plan_breach_of(w, g, rule))
+    encode(w, g, rule, &plan, verdict_of(w, g, rule))
 }
 
 fn encode(
@@ -268,9 +279,9 @@ fn encode(
     g: &GaitParams,
     rule: ComRule,
     plan: &crate::model::plan::Plan,
-    outside: Option<PlanBreach>,
+    verdict: PlanVerdict,
 ) -> Option<Vec<u8>> {
-    postcard::to_allocvec(&Handover { key: key_of(w, g, rule), plan: plan.clone(), outside }).ok()
+    postcard::to_allocvec(&Handover { key: key_of(w, g, rule), plan: plan.clone(), verdict }).ok()
 }
 
 /// Takes a planned model handed by the launcher ([`handover`]'s bytes), for the configuration
@@ -325,7 +336,7 @@ mod tests {
         // Marked, to tell the handed plan from one made here.
         plan.pelvis_z += 1e-3;
         assert!(receive_handover(b"not a plan").is_err());
-        receive_handover(&encode(w, &handed, rule, &plan, None).unwrap()).unwrap();
+        receive_handover(&encode(w, &handed, rule, &plan, PlanVerdict::default()).unwrap()).unwrap();
         let own = model_of(w, &other, rule);
         assert_eq!(own.plan, Model::new(w.clone(), other, rule).plan, "another gait plans its own walk");
         assert!(!handed_plan_taken() && handed_plan_unused());

@@ -297,7 +297,8 @@ pub struct SwarmConfig {
     pub topology: Topology,
     /// Joint speed the search may use, degrees per second: the half-width of a swarm's search box
     /// is `search_speed_deg_s · dt`. Defaults to 0.4 · `gait.max_joint_speed_deg_s`, which keeps
-    /// the joints derived by closure within the speed limit too.
+    /// the joints derived by closure within the speed limit too, and under the planned rule to at
+    /// most half the plan's fastest joint speed (a wider box only spreads the swarm off the plan).
     pub search_speed_deg_s: Option<f64>,
     /// Iterations in a row that find no better best and end a swarm's share of a round early
     /// (0: every iteration runs). Defaults to 1 under the planned rule (where the stability

@@ -1095,8 +1095,26 @@ pub const PLAN_GUARD_M_S: f64 = 1e-7;
 /// against the stance it starts from, itself) and as `iziman check` judges the jump: validation
 /// refuses such a walk before it starts, since it would stop there or break the contract.
 pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
-    let plan = m.plan.as_ref().ok()?;
-    let ComRule::Planned { gravity } = m.rule else { return None };
+    plan_verdict(m).breach
+}
+
+/// What validation learns of a planned walk in one pass over its postures: its first
+/// [`PlanBreach`], and its fastest joint.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct PlanVerdict {
+    /// The first planned posture that could not be committed ([`plan_breach`]).
+    pub breach: Option<PlanBreach>,
+    /// The largest change of any joint angle from one planned frame to the next, rad (over the
+    /// frames judged before a breach; 0 for a rule that plans nothing).
+    pub fastest_step: f64,
+}
+
+/// [`plan_breach`], with the plan's fastest joint step ([`PlanVerdict`]).
+pub fn plan_verdict(m: &Model) -> PlanVerdict {
+    let breach = |b: PlanBreach, fastest_step: f64| PlanVerdict { breach: Some(b), fastest_step };
+    let Ok(plan) = m.plan.as_ref() else { return PlanVerdict::default() };
+    let ComRule::Planned { gravity } = m.rule else { return PlanVerdict::default() };
+    let mut fastest = 0.0f64;
     let w = &m.walker;
     let mut history = [Vec3::zeros(); 2];
     let mut before: Option<[Pose; 2]> = None;
@@ -1105,38 +1123,45 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
         // In the order the COM particle judges them: the chain, the limits, the speeds, then the
         // ground and the feet.
         if !finite(&pose, &body) {
-            return Some(PlanBreach::Posture { frame: k, reason: VetoReason::NonFinite, value: f64::NAN });
+            return breach(PlanBreach::Posture { frame: k, reason: VetoReason::NonFinite, value: f64::NAN }, fastest);
         }
         let mut tally = Tally::default();
         closure(w, residual, &mut tally);
         if let Some(Violation { reason, value, .. }) = tally.first {
-            return Some(PlanBreach::Posture { frame: k, reason, value });
+            return breach(PlanBreach::Posture { frame: k, reason, value }, fastest);
         }
         joint_limits(m, &pose, &mut tally);
         if let Some(Violation { joint: Some(id), value, .. }) = tally.first {
             let dof = usize::from(pose.joint(id)[0] != value);
-            return Some(PlanBreach::Limit { frame: k, joint: id, dof, value });
+            return breach(PlanBreach::Limit { frame: k, joint: id, dof, value }, fastest);
         }
         let [q1, q2] = before.unwrap_or([pose, pose]);
         for id in JointId::ALL {
             let (q, a, b) = (pose.joint(id), q1.joint(id), q2.joint(id));
             for dof in 0..2 {
                 // The comparisons of `joint_constraints` and `accelerations`, kept a guard inside.
+                fastest = fastest.max((q[dof] - a[dof]).abs());
                 if (q[dof] - a[dof]).abs() - m.gait.max_joint_step() > -PLAN_GUARD_RAD {
-                    let needed = (plan_joint_peaks(w, plan)[0] + PLAN_GUARD_RAD) / dt;
-                    return Some(PlanBreach::Speed { frame: k, joint: id, dof, value: (q[dof] - a[dof]) / dt, needed });
+                    let [step, _] = plan_joint_peaks(w, plan);
+                    let needed = (step + PLAN_GUARD_RAD) / dt;
+                    let value = (q[dof] - a[dof]) / dt;
+                    return breach(PlanBreach::Speed { frame: k, joint: id, dof, value, needed }, step);
                 }
                 let second = q[dof] - 2.0 * a[dof] + b[dof];
                 if second.abs() - m.gait.max_joint_step2() > -PLAN_GUARD_RAD {
-                    let needed = (plan_joint_peaks(w, plan)[1] + PLAN_GUARD_RAD) / (dt * dt);
-                    return Some(PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt), needed });
+                    let [step, peak] = plan_joint_peaks(w, plan);
+                    let needed = (peak + PLAN_GUARD_RAD) / (dt * dt);
+                    return breach(
+                        PlanBreach::Accel { frame: k, joint: id, dof, value: second / (dt * dt), needed },
+                        step,
+                    );
                 }
             }
         }
         ground(w, &body, &mut tally);
         feet(w, &body, &mut tally);
         if let Some(Violation { reason, value, .. }) = tally.first {
-            return Some(PlanBreach::Posture { frame: k, reason, value });
+            return breach(PlanBreach::Posture { frame: k, reason, value }, fastest);
         }
         let pf = &plan.frames[k];
         let com = centre_of_mass(w, &body);
@@ -1144,19 +1169,19 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
             let d = (com - 2.0 * history[0] + history[1]) / dt;
             let jump = (d.x * d.x + d.y * d.y).sqrt();
             if jump > m.gait.max_com_accel * dt - PLAN_GUARD_M_S {
-                return Some(PlanBreach::ComJump { frame: k - 1, jump });
+                return breach(PlanBreach::ComJump { frame: k - 1, jump }, fastest);
             }
         }
         let (poly, _) = support_of(w, pf.phase, pf.root, &body);
         let (now, stop) = planned_margins(&poly, plan, k as u32, &com, &history, gravity, dt);
         let margin = now.min(stop);
         if margin < m.gait.min_margin {
-            return Some(PlanBreach::Zmp { frame: k, margin });
+            return breach(PlanBreach::Zmp { frame: k, margin }, fastest);
         }
         history = [com, history[0]];
         before = Some([pose, q1]);
     }
-    None
+    PlanVerdict { breach: None, fastest_step: fastest }
 }
 
 /// The plan's largest joint step and second difference over all its frames, joints and degrees

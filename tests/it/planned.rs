@@ -196,25 +196,74 @@ fn a_planned_posture_the_walker_cannot_take_is_refused_before_it_starts() {
 
 /// A frame vetoed because the search missed the plan's posture is searched again with every
 /// iteration run (under the planned rule a swarm's search ends after one iteration without a
-/// better best). With a fast robot's joint speed limit, `gait.max_joint_speed_deg_s = 2000`,
-/// which widens the swarms' box, the human walk used to fail in frame 121, and with
+/// better best). With a fast robot's joint speed limit, `gait.max_joint_speed_deg_s = 2000`, and
+/// a box as wide as it allows, `swarm.search_speed_deg_s = 800` (its default before the box was
+/// bounded by the plan's motions), the human walk used to fail in frame 121, and with
 /// `gait.dt_s = 0.06` the plain human walk in frame 87 (`off_plan`, the committed posture vetoed
 /// too, exit 1); now both walk every invariant, the same bytes in one process and in many.
 #[test]
 fn a_frame_retried_after_a_veto_is_searched_to_the_end_and_a_fast_joint_limit_walks() {
     let base = tempfile::tempdir().unwrap();
-    for (config, set) in
-        [("config/human.toml", "gait.max_joint_speed_deg_s=2000"), ("config/human-plain.toml", "gait.dt_s=0.06")]
-    {
-        let args = ["--quiet", "--no-plots", "--set", set];
+    for (config, set) in [
+        (
+            "config/human.toml",
+            &["--set", "gait.max_joint_speed_deg_s=2000", "--set", "swarm.search_speed_deg_s=800"][..],
+        ),
+        ("config/human-plain.toml", &["--set", "gait.dt_s=0.06"]),
+    ] {
+        let args = [&["--quiet", "--no-plots"], set].concat();
         let (one, many) = crate::walk_both_ways(config, base.path(), &args);
         let inspect = iziman(&["inspect", one.to_str().unwrap()]);
         let report = String::from_utf8_lossy(&inspect.stdout);
-        assert!(report.contains("off_plan"), "{set}: no frame was retried, the test shows nothing: {report}");
+        assert!(report.contains("off_plan"), "{set:?}: no frame was retried, the test shows nothing: {report}");
         let c = iziman(&["check", one.to_str().unwrap()]);
-        assert!(c.status.success(), "{set}: {}", String::from_utf8_lossy(&c.stdout));
+        assert!(c.status.success(), "{set:?}: {}", String::from_utf8_lossy(&c.stdout));
         std::fs::remove_dir_all(&one).unwrap();
         std::fs::remove_dir_all(&many).unwrap();
+    }
+}
+
+/// Under the planned rule the swarms' default box is at most half the plan's fastest joint speed
+/// (`swarm.search_speed_deg_s`; otherwise 0.4 of the joint speed limit): with a fast servo's limit
+/// the box of 0.4 of it spread the swarm so far from the plan that every retry of a frame was
+/// off it (human.toml at 1 m/s with `gait.max_joint_speed_deg_s` 1500 stopped in frame 109, 3000
+/// at 1.2 m/s in frame 101, exit 1). Now they walk every invariant, the same bytes in one process
+/// and in many, and `iziman config` prints the bounded box, which walks the same bytes when
+/// given.
+#[test]
+fn a_fast_servo_walks_at_a_persons_speed_its_search_box_bounded_by_the_plan() {
+    let base = tempfile::tempdir().unwrap();
+    for (limit, speed) in [("1500", "1.0"), ("3000", "1.2")] {
+        let set = [
+            format!("gait.max_joint_speed_deg_s={limit}"),
+            format!("gait.speed_m_s={speed}"),
+            "gait.max_joint_accel_deg_s2=60000".into(),
+        ];
+        let args: Vec<&str> = set.iter().flat_map(|s| ["--set", s.as_str()]).collect();
+        let (one, many) =
+            crate::walk_both_ways("config/human.toml", base.path(), &[&["--quiet", "--no-plots"], &args[..]].concat());
+        let c = iziman(&["check", one.to_str().unwrap()]);
+        assert!(c.status.success(), "{set:?}: {}", String::from_utf8_lossy(&c.stdout));
+        // The printed default: bounded (under 0.4 of the limit), and the same walk when given.
+        let o = iziman(&[&["config", "config/human.toml"], &args[..]].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let printed = String::from_utf8(o.stdout).unwrap();
+        let search: f64 = printed
+            .lines()
+            .find_map(|l| l.strip_prefix("search_speed_deg_s = "))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .expect("iziman config prints the search speed");
+        assert!(search < 0.4 * limit.parse::<f64>().unwrap(), "{set:?}: the box is {search}°/s");
+        let file = base.path().join("printed.toml");
+        std::fs::write(&file, &printed).unwrap();
+        let again = base.path().join("again");
+        run_walk(file.to_str().unwrap(), &again, &["--quiet", "--no-plots", "--in-process"]);
+        let bytes = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+        assert!(bytes(&again) == bytes(&one), "{set:?}: the printed configuration walks other bytes");
+        for d in [one, many, again] {
+            std::fs::remove_dir_all(d).unwrap();
+        }
     }
 }
 
