@@ -1104,8 +1104,9 @@ pub fn plan_breach(m: &Model) -> Option<PlanBreach> {
 pub struct PlanVerdict {
     /// The first planned posture that could not be committed ([`plan_breach`]).
     pub breach: Option<PlanBreach>,
-    /// The largest change of any joint angle from one planned frame to the next, rad (over the
-    /// frames judged before a breach; 0 for a rule that plans nothing).
+    /// The largest change of any joint angle from one planned frame to the next, rad: over the
+    /// whole plan without a breach or with a joint's speed or acceleration breached, else over the
+    /// frames before the breach; 0 for a rule that plans nothing.
     pub fastest_step: f64,
 }
 

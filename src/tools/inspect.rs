@@ -109,8 +109,11 @@ fn read_traces_where(dir: &Path, needle: Option<&str>) -> Result<Vec<Line>, Insp
         if path.extension().and_then(|x| x.to_str()) != Some("jsonl") {
             continue;
         }
-        let text = std::fs::read_to_string(&path)
+        let bytes = std::fs::read(&path)
             .map_err(|e| InspectError::Read { path: path.display().to_string(), message: e.to_string() })?;
+        // A process killed while it wrote leaves its last line cut anywhere, inside a character
+        // too: such a line is skipped as one that does not parse, the rest of the file still read.
+        let text = String::from_utf8_lossy(&bytes);
         for l in text.lines().filter(|l| needle.is_none_or(|n| l.contains(n))) {
             let Ok(v) = serde_json::from_str::<Value>(l) else { continue };
             let Some(t) = v["timestamp"].as_str().and_then(parse_time) else { continue };

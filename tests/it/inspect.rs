@@ -264,3 +264,20 @@ fn the_story_of_one_joint_in_one_frame() {
     let first: f64 = f.lines().nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
     assert!((0.0..600_000.0).contains(&first), "{f}");
 }
+
+/// A trace whose writer was killed mid-line — the line cut inside a character, bytes that are
+/// not text after it — is read around the damage: the report is the undamaged run's. (It used to
+/// refuse the whole directory, exit 2, "stream did not contain valid UTF-8".)
+#[test]
+fn a_trace_cut_mid_character_is_read_around_the_damage() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    crate::run_walk("config/walk.toml", &out, &["--in-process", "--quiet", "--no-plots", "--set", "gait.steps=2"]);
+    let before = inspect_json(&out);
+    let trace = std::fs::read_dir(out.join("trace")).unwrap().flatten().next().unwrap().path();
+    let mut bytes = std::fs::read(&trace).unwrap();
+    bytes.extend_from_slice(b"{\"timestamp\":\"2026-12-24T00:00:00Z\",\"fields\":{\"message\":\"\xc2");
+    bytes.extend((0..=255u8).rev());
+    std::fs::write(&trace, bytes).unwrap();
+    assert_eq!(inspect_json(&out)["steps"], before["steps"]);
+}
