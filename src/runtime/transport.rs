@@ -433,8 +433,15 @@ impl RootLease {
         let since = std::time::Instant::now();
         while since.elapsed() < LEASE_PATIENCE {
             if let Err(e) = std::fs::DirBuilder::new().recursive(true).mode(0o750).create(root) {
-                warn!(root = %root.display(), error = %e, "cannot create iceoryx2's root");
-                break;
+                // A clean-up removing the root between `mkdir`'s "exists" and the look that it is
+                // a directory makes the creation fail with "exists" (or a parent vanish, "not
+                // found"): look again. Anything else (no permission, no space) will not pass.
+                if !matches!(e.kind(), std::io::ErrorKind::AlreadyExists | std::io::ErrorKind::NotFound) {
+                    warn!(root = %root.display(), error = %e, "cannot create iceoryx2's root");
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(250));
+                continue;
             }
             // The root may be removed between its creation and the open, and a lease on a
             // directory removed between the open and the lock guards nothing: then look again.
