@@ -73,6 +73,10 @@ pub fn parse(text: &str) -> Result<Normative, String> {
         if !(0.0..=100.0).contains(&p.percent) || p.sd < 0.0 {
             return Err(format!("line {}: percent must be in [0, 100] and sd >= 0", i + 2));
         }
+        // Joint angles, degrees: anything beyond a turn is not gait data (and no chart spans it).
+        if p.mean.abs() > 360.0 || p.sd > 360.0 {
+            return Err(format!("line {}: mean {} and sd {} must be angles within ±360 degrees", i + 2, c[2], c[3]));
+        }
         target.push(p);
     }
     for band in out.bands.iter_mut().chain(std::iter::once(&mut out.pelvis_tilt)) {
@@ -161,5 +165,9 @@ mod tests {
         let e = parse("percent,joint,mean,sd\n0,elbow,1,1\n").unwrap_err();
         assert!(e.contains("line 2") && e.contains("elbow"), "{e}");
         assert!(parse("a,b\n").unwrap_err().contains("header"));
+        // An angle beyond a turn (1.7e308 drew a chart plotters could not lay out: "Bad layout").
+        let e = parse("percent,joint,mean,sd\n0,knee_pitch,1.7e308,1\n").unwrap_err();
+        assert!(e.contains("line 2") && e.contains("1.7e308") && e.contains("360"), "{e}");
+        assert!(parse("percent,joint,mean,sd\n0,knee_pitch,-360,360\n").is_ok());
     }
 }

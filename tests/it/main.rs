@@ -47,6 +47,12 @@ pub fn walk_both_ways(config: &str, base: &Path, extra: &[&str]) -> (PathBuf, Pa
     (one, many)
 }
 
+/// The number written in `text` right after the first `before` and up to the next `until` (a
+/// figure in a message or a printed configuration).
+pub fn number_after(text: &str, before: &str, until: &str) -> Option<f64> {
+    text.split(before).nth(1)?.split(until).next()?.trim().parse().ok()
+}
+
 /// Reads a run's summary.
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()

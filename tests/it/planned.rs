@@ -248,11 +248,7 @@ fn a_fast_servo_walks_at_a_persons_speed_its_search_box_bounded_by_the_plan() {
         let o = iziman(&[&["config", "config/human.toml"], &args[..]].concat());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let printed = String::from_utf8(o.stdout).unwrap();
-        let search: f64 = printed
-            .lines()
-            .find_map(|l| l.strip_prefix("search_speed_deg_s = "))
-            .and_then(|v| v.split_whitespace().next())
-            .and_then(|v| v.parse().ok())
+        let search = crate::number_after(&printed, "\nsearch_speed_deg_s = ", " ")
             .expect("iziman config prints the search speed");
         assert!(search < 0.4 * limit.parse::<f64>().unwrap(), "{set:?}: the box is {search}°/s");
         let file = base.path().join("printed.toml");
@@ -342,11 +338,7 @@ fn speed_and_acceleration_limits_the_plan_exceeds_are_refused_before_it_starts()
         // A joint's limit is refused with the least limit the whole walk needs: its fastest turn
         // or acceleration, which the written walk's is.
         if field != "gait.max_com_accel_m_s2" {
-            let needed: f64 = err
-                .split("the whole walk needs at least ")
-                .nth(1)
-                .and_then(|rest| rest.split('°').next())
-                .and_then(|n| n.parse().ok())
+            let needed = crate::number_after(&err, "the whole walk needs at least ", "°")
                 .unwrap_or_else(|| panic!("{under} does not say what the walk needs: {err}"));
             assert!((needed / most - 1.0).abs() < 1e-3, "{under}: needs {needed}, the walk's fastest is {most}");
         }

@@ -198,11 +198,7 @@ fn a_run_without_its_summary_is_drawn_with_feet_as_wide_as_their_length_makes_th
         let o = iziman(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(o.status.success(), "{args:?}: {err}");
-        let drawn: f64 = err
-            .split("the feet are drawn ")
-            .nth(1)
-            .and_then(|rest| rest.split(" m wide").next())
-            .and_then(|n| n.parse().ok())
+        let drawn = crate::number_after(&err, "the feet are drawn ", " m wide")
             .unwrap_or_else(|| panic!("{args:?} did not say how wide it drew the feet: {err}"));
         assert!(err.contains("summary.json"), "{err}");
         assert!((drawn / breadth - 1.0).abs() < 0.005, "drawn {drawn} m, the walker's {breadth} m");
