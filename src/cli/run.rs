@@ -173,7 +173,7 @@ fn closing_summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) {
     let (which, min_margin) = if cfg.stability.model == config::StabilityModel::Static {
         ("min margin", walk.frames.iter().map(|f| f.eval.margin).fold(f64::INFINITY, f64::min))
     } else {
-        ("min ZMP margin", min_zmp_margin(walk, &cfg.walker, cfg.gait.dt))
+        ("min ZMP margin", min_zmp_margin(walk, &cfg.walker, cfg.gait.dt, cfg.stability.gravity_m_s2))
     };
     let mid = |f: &FrameRecord| 0.5 * (f.eval.body.legs[0].ankle.x + f.eval.body.legs[1].ankle.x);
     let distance = walk.frames.last().map(mid).unwrap_or(0.0) - walk.frames.first().map(mid).unwrap_or(0.0);

@@ -132,13 +132,16 @@ pub(super) fn export(
     let input = |e: anyhow::Error| Failure::Input(e);
     let summary = crate::rundir::read_summary(dir).map_err(|e| input(e.into()))?;
     let walker = crate::rundir::walker_of(&summary).map_err(|e| input(e.into()))?;
+    let gravity = crate::rundir::gravity_of(&summary, crate::rundir::SUMMARY).map_err(|e| input(e.into()))?;
     // A walk whose trunk turns gets models with a waist yaw joint, as the replay plays it.
     let rows = crate::rundir::read_trajectory(dir).map_err(|e| input(e.into()))?;
     let waist_yaw = crate::export::motion::turns_trunk(&rows);
     // The URDF (alone, or inside the MCAP): the gait's speed limit on every joint.
     let speed = summary["gait"]["max_joint_speed_deg_s"].as_f64().unwrap_or(300.0).to_radians();
-    let urdf_options =
-        crate::export::urdf::UrdfOptions { waist_yaw, ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed) };
+    let urdf_options = crate::export::urdf::UrdfOptions {
+        waist_yaw,
+        ..crate::export::urdf::UrdfOptions::for_walker(&walker, speed, gravity)
+    };
     let trajectory = || -> Result<JointTrajectory, Failure> {
         let t = JointTrajectory::from_rows(&rows).map_err(|e| input(e.into()))?;
         match rate {
@@ -164,8 +167,10 @@ pub(super) fn export(
     let text = match to {
         F::Urdf => crate::export::urdf::urdf(&walker, &urdf_options),
         F::Mjcf => {
-            let options =
-                crate::export::mjcf::MjcfOptions { waist_yaw, ..crate::export::mjcf::MjcfOptions::for_walker(&walker) };
+            let options = crate::export::mjcf::MjcfOptions {
+                waist_yaw,
+                ..crate::export::mjcf::MjcfOptions::for_walker(&walker, gravity)
+            };
             crate::export::mjcf::mjcf(&walker, &options)
         }
         F::Csv => trajectory()?.csv(),

@@ -52,7 +52,8 @@ pub struct StabilityConfig {
     /// its own timing; `"static"`: the paper's rule, the COM projection inside the support
     /// polygon (docs/INVARIANTS.md); `"zmp"`: the cart-table ZMP judged frame by frame, without a plan.
     pub model: StabilityModel,
-    /// Gravity for the cart-table model, m/s².
+    /// Gravity of the walker's world, m/s²: the plan's cart-table model, the ZMP columns, `iziman
+    /// check`, the exported models and `iziman sim` all use it.
     pub gravity_m_s2: f64,
 }
 

@@ -47,24 +47,27 @@ pub struct MjcfOptions {
     /// the floating base) carrying [`TRUNK_SHARE`] of its mass and inertia, for a walk whose trunk
     /// counter-rotates (`trajectory.csv`'s `trunk_yaw`); without it the trunk is the pelvis's.
     pub waist_yaw: bool,
+    /// Gravity, m/s², pulling along −z: the walk's own (`stability.gravity_m_s2`, 9.81 by default).
+    pub gravity: f64,
 }
 
 /// The waist yaw joint's name ([`MjcfOptions::waist_yaw`]).
 pub const WAIST: &str = "waist_yaw";
 
 impl MjcfOptions {
-    /// Friction 1, true masses, and what scales with the body by dynamic similarity: a timestep
-    /// ∝ √(h/g) (1 ms at 1.75 m), servo stiffness ∝ M·g·L (six times the leg's gravity moment) and
-    /// damping ∝ stiffness · √(L/g).
-    pub fn for_walker(w: &Walker) -> Self {
-        let kp = 6.0 * w.mass * 9.81 * w.leg_length;
+    /// Friction 1, true masses, gravity `gravity`, and what scales with the body by dynamic
+    /// similarity: a timestep ∝ √(h/g) (1 ms at 1.75 m and 9.81 m/s²), servo stiffness ∝ M·g·L
+    /// (six times the leg's gravity moment) and damping ∝ stiffness · √(L/g).
+    pub fn for_walker(w: &Walker, gravity: f64) -> Self {
+        let kp = 6.0 * w.mass * gravity * w.leg_length;
         Self {
             friction: 1.0,
             mass_scale: 1.0,
-            timestep: 0.001 * (w.height / 1.75).sqrt(),
+            timestep: 0.001 * (w.height / 1.75 * (crate::model::zmp::G / gravity)).sqrt(),
             kp,
-            kd: 0.1 * kp * (w.leg_length / 9.81).sqrt(),
+            kd: 0.1 * kp * (w.leg_length / gravity).sqrt(),
             waist_yaw: false,
+            gravity,
         }
     }
 }
@@ -113,8 +116,9 @@ pub fn mjcf(w: &Walker, o: &MjcfOptions) -> String {
     // with these (docs/PHYSICS.md).
     let _ = writeln!(
         x,
-        "  <option timestep=\"{}\" gravity=\"0 0 -9.81\" integrator=\"implicitfast\" cone=\"elliptic\" impratio=\"100\"/>",
-        num(o.timestep)
+        "  <option timestep=\"{}\" gravity=\"0 0 {}\" integrator=\"implicitfast\" cone=\"elliptic\" impratio=\"100\"/>",
+        num(o.timestep),
+        num(-o.gravity)
     );
     let _ = writeln!(x, "  <default>");
     let _ = writeln!(x, "    <joint damping=\"{}\" armature=\"{}\"/>", num(o.kd), num(1e-5 * w.mass * h * h));
@@ -268,7 +272,7 @@ mod tests {
     #[test]
     fn every_mass_is_in_the_model_once() {
         let cfg = crate::config::parse("[walker]\nheight_m = 1.75\nmass_kg = 70\n", "t").unwrap();
-        let x = mjcf(&cfg.walker, &MjcfOptions::for_walker(&cfg.walker));
+        let x = mjcf(&cfg.walker, &MjcfOptions::for_walker(&cfg.walker, cfg.stability.gravity_m_s2));
         let total: f64 = x
             .match_indices("<inertial ")
             .map(|(i, _)| {

@@ -31,9 +31,10 @@ pub const WAIST_LIMIT: f64 = std::f64::consts::FRAC_PI_4;
 
 impl UrdfOptions {
     /// The gait's speed limit; an effort of twice the gravity moment of the whole body at the
-    /// leg's length (what a hip or knee holding the walker on one bent leg needs, with reserve).
-    pub fn for_walker(w: &Walker, max_joint_speed: f64) -> Self {
-        Self { velocity: max_joint_speed, effort: 2.0 * w.mass * 9.81 * w.leg_length, waist_yaw: false }
+    /// leg's length under `gravity` (what a hip or knee holding the walker on one bent leg needs,
+    /// with reserve).
+    pub fn for_walker(w: &Walker, max_joint_speed: f64, gravity: f64) -> Self {
+        Self { velocity: max_joint_speed, effort: 2.0 * w.mass * gravity * w.leg_length, waist_yaw: false }
     }
 }
 

@@ -16,8 +16,8 @@ pub use layout::{
     ZMP_COLUMNS, write_atomic,
 };
 pub use read::{
-    ReadError, Row, foot_breadth_of, parse_trajectory, parse_trajectory_as_written, read_summary, read_text,
-    read_trajectory, read_trajectory_as_written, summary_f64, support_of, walker_of,
+    ReadError, Row, foot_breadth_of, gravity_of, parse_trajectory, parse_trajectory_as_written, read_summary,
+    read_text, read_trajectory, read_trajectory_as_written, summary_f64, support_of, walker_of,
 };
 pub use write::{
     AgentProcess, Num, RUNNING, RunInfo, min_zmp_margin, row, summary, trajectory_csv, write_incomplete, write_run,

@@ -55,6 +55,24 @@ pub fn summary_f64(v: &Value, path: &[&str], file: &str) -> Result<f64, ReadErro
         .ok_or_else(|| ReadError::Format { path: file.into(), message: format!("{} is not a number", path.join(".")) })
 }
 
+/// The gravity a walk was planned and judged under, m/s² (`summary.json`'s
+/// `stability.gravity_m_s2`): its ZMP columns, its checks, the models it is exported and replayed
+/// on. A summary that does not give it is read as the contract's 9.81; `file` names the document
+/// in errors (`summary.json`, or `incomplete.json` for a failed run's frames).
+pub fn gravity_of(summary: &Value, file: &str) -> Result<f64, ReadError> {
+    if summary.get("stability").and_then(|s| s.get("gravity_m_s2")).is_none() {
+        return Ok(crate::model::zmp::G);
+    }
+    let g = summary_f64(summary, &["stability", "gravity_m_s2"], file)?;
+    if !(g.is_finite() && g > 0.0) {
+        return Err(ReadError::Format {
+            path: file.into(),
+            message: format!("stability.gravity_m_s2 is {g}: expected a number greater than 0"),
+        });
+    }
+    Ok(g)
+}
+
 /// One row of `trajectory.csv`, as written.
 #[derive(Debug, Clone)]
 pub struct Row {
@@ -257,4 +275,22 @@ pub fn walker_of(summary: &Value) -> Result<Walker, ReadError> {
     let height = summary_f64(summary, &["walker", "height_m"], SUMMARY)?;
     let mass = summary_f64(summary, &["walker", "mass_kg"], SUMMARY)?;
     Ok(Walker::new(height, mass, lengths, masses, com, limits))
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::json;
+
+    use super::*;
+
+    #[test]
+    fn the_gravity_is_the_summarys_or_the_contracts() {
+        assert_eq!(gravity_of(&json!({"stability": {"gravity_m_s2": 3.71}}), SUMMARY).unwrap(), 3.71);
+        assert_eq!(gravity_of(&json!({"stability": {"model": "static"}}), SUMMARY).unwrap(), 9.81);
+        assert_eq!(gravity_of(&json!({}), SUMMARY).unwrap(), 9.81);
+        for bad in [json!(0.0), json!(-9.81), json!("9.81")] {
+            let e = gravity_of(&json!({"stability": {"gravity_m_s2": bad}}), INCOMPLETE).unwrap_err().to_string();
+            assert!(e.contains("stability.gravity_m_s2") && e.contains(INCOMPLETE), "{e}");
+        }
+    }
 }

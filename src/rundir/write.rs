@@ -77,13 +77,13 @@ fn support_polygon_of(f: &FrameRecord, foot_breadth: f64) -> Polygon {
     }
 }
 
-/// The smallest `zmp_margin` of a walk: the contract's ZMP (central difference) in each frame's
-/// support polygon, as `trajectory.csv` writes it.
-pub fn min_zmp_margin(walk: &Walk, walker: &Walker, dt: f64) -> f64 {
+/// The smallest `zmp_margin` of a walk: the contract's ZMP (central difference, under `gravity`)
+/// in each frame's support polygon, as `trajectory.csv` writes it.
+pub fn min_zmp_margin(walk: &Walk, walker: &Walker, dt: f64, gravity: f64) -> f64 {
     let coms: Vec<Vec3> = walk.frames.iter().map(|f| f.eval.com).collect();
     walk.frames
         .iter()
-        .zip(zmp::central(&coms, dt, zmp::G))
+        .zip(zmp::central(&coms, dt, gravity))
         .map(|(f, z)| support_polygon_of(f, walker.foot_breadth).margin(z))
         .fold(f64::INFINITY, f64::min)
 }
@@ -100,7 +100,7 @@ pub fn trajectory_csv(walk: &Walk, cfg: &RunConfig) -> String {
     s.push_str(TRUNK_COLUMN);
     s.push('\n');
     let coms: Vec<Vec3> = walk.frames.iter().map(|f| f.eval.com).collect();
-    let zmps = zmp::central(&coms, dt, zmp::G);
+    let zmps = zmp::central(&coms, dt, cfg.stability.gravity_m_s2);
     let yaw = trunk_yaw(walk, walker, &zmps, dt, cfg.gait.trunk_counter_rotation);
     for ((f, zmp), yaw) in walk.frames.iter().zip(zmps).zip(yaw) {
         s.push_str(&row(f, dt, zmp, walker.foot_breadth, yaw));
@@ -208,7 +208,7 @@ pub fn summary(cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> serde_json::Valu
         "distance_m": mid(last) - mid(first),
         "mean_step_length_m": mean,
         "min_margin_m": min_margin,
-        "min_zmp_margin_m": min_zmp_margin(walk, &cfg.walker, cfg.gait.dt),
+        "min_zmp_margin_m": min_zmp_margin(walk, &cfg.walker, cfg.gait.dt, cfg.stability.gravity_m_s2),
         "vetoes": walk.stats.total_vetoes(),
         "vetoes_by_reason": by_reason,
         "holds": walk.stats.holds,

@@ -52,6 +52,9 @@ struct Spec {
     steps: usize,
     /// Gravity when the run was judged by a ZMP rule (`stability.model = "zmp"` or `"planned"`).
     zmp_gravity: Option<f64>,
+    /// The gravity the walk was planned under (`stability.gravity_m_s2`, 9.81 when the summary
+    /// does not give it): the ZMP columns' `g`.
+    gravity: f64,
     /// The planned rule: the ZMP by the contract's central difference (GAIT.md invariant 9),
     /// not the frame-by-frame rule's backward one.
     central: bool,
@@ -111,6 +114,7 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
         max_step_deg: max_speed * dt,
         step_length: n(&["gait", "step_length_m"])?,
         steps: n(&["gait", "steps"])? as usize,
+        gravity: crate::rundir::gravity_of(v, file)?,
         zmp_gravity: match v["stability"]["model"].as_str() {
             Some("zmp" | "planned") => Some(n(&["stability", "gravity_m_s2"])?),
             _ => None,
@@ -360,10 +364,10 @@ fn check_swings(s: &Spec, m: &Smoothness, rows: &[Row], complete: bool, out: &mu
 
 /// 9 (the columns): `zmp_x`, `zmp_y` are the cart-table ZMP of the written COM path — its
 /// acceleration by the central difference over `dt`, the walker at rest in the first and last
-/// frame, g = 9.81 m/s² — and `zmp_margin` its signed distance to the frame's support polygon.
-/// Recomputed here with the checker's own formula.
+/// frame, g the walk's gravity (the contract's 9.81 by default) — and `zmp_margin` its signed
+/// distance to the frame's support polygon. Recomputed here with the checker's own formula.
 fn check_zmp_columns(s: &Spec, rows: &[Row], out: &mut Findings) {
-    const G: f64 = 9.81;
+    let g = s.gravity;
     if rows.iter().any(|r| r.zmp.is_none()) {
         out.add(-1, 9, "no zmp_x, zmp_y, zmp_margin columns".into(), 0.0);
         return;
@@ -377,7 +381,7 @@ fn check_zmp_columns(s: &Spec, rows: &[Row], out: &mut Findings) {
             let (a, b) = (rows[i - 1].com, rows[i + 1].com);
             ((b.x - 2.0 * r.com.x + a.x) / (s.dt * s.dt), (b.y - 2.0 * r.com.y + a.y) / (s.dt * s.dt))
         };
-        let zmp = [r.com.x - r.com.z / G * ax, r.com.y - r.com.z / G * ay];
+        let zmp = [r.com.x - r.com.z / g * ax, r.com.y - r.com.z / g * ay];
         let d = ((zmp[0] - zx).powi(2) + (zmp[1] - zy).powi(2)).sqrt();
         if d.is_nan() || d > TOL {
             out.add(r.frame, 9, format!("written ZMP is {d} m from the ZMP of the written COM path"), d);

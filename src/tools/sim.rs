@@ -18,7 +18,7 @@ use crate::export::mjcf::{MjcfOptions, mjcf};
 use crate::export::motion::{qpos_of, sole_points, supports, turns_trunk};
 use crate::model::joint::Vec3;
 use crate::model::zmp;
-use crate::rundir::{ReadError, SUMMARY, read_summary, read_trajectory, summary_f64, walker_of};
+use crate::rundir::{ReadError, SUMMARY, gravity_of, read_summary, read_trajectory, summary_f64, walker_of};
 
 /// The MuJoCo release the replay is made with (the PyPI package's version).
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -89,6 +89,7 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     let rows = read_trajectory(dir)?;
     let summary = read_summary(dir)?;
     let walker = walker_of(&summary)?;
+    let gravity = gravity_of(&summary, SUMMARY)?;
     let dt = summary_f64(&summary, &["dt_s"], SUMMARY)? / o.speed;
     if rows.len() < 2 {
         return Err(SimError::Read(ReadError::Format {
@@ -105,13 +106,13 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
         "qpos": rows.iter().map(|r| qpos_of(r, waist_yaw)).collect::<Vec<_>>(),
         "support": rows.iter().map(|r| supports(r).to_vec()).collect::<Vec<_>>(),
         "com": coms.iter().map(|c| [c.x, c.y, c.z]).collect::<Vec<_>>(),
-        "zmp": zmp::trajectory(&coms, dt, 9.81),
+        "zmp": zmp::trajectory(&coms, dt, gravity),
         "soles": rows.iter().map(|r| sole_points(r).to_vec()).collect::<Vec<_>>(),
         "height": walker.height,
         "mass": walker.mass,
         "foot_length": walker.foot_length,
     });
-    let base = MjcfOptions::for_walker(&walker);
+    let base = MjcfOptions::for_walker(&walker, gravity);
     let servo = MjcfOptions { kp: base.kp * o.stiffness, kd: base.kd * o.stiffness, waist_yaw, ..base };
     let model = mjcf(&walker, &MjcfOptions { friction: o.friction, mass_scale: o.mass_scale, ..servo });
     let python = engine()?;

@@ -18,6 +18,7 @@ import sys
 import mujoco
 import numpy as np
 
+# Gravity, m/s²: the model's (`<option gravity>`, the walk's own), set once the model is loaded.
 G = 9.81
 # A sole carries weight when its floor contacts push at least this share of the body's weight.
 LOADED = 0.05
@@ -242,7 +243,9 @@ def to_qvel(model, v):
 
 
 def main():
+    global G
     model = mujoco.MjModel.from_xml_path(sys.argv[1])
+    G = -float(model.opt.gravity[2])
     plan = json.load(open(sys.argv[2]))
     dt = plan["dt"]
     q = np.array(plan["qpos"], dtype=float)

@@ -6,7 +6,7 @@ use std::process::Command;
 
 use serde_json::json;
 
-use crate::{root, run_walk};
+use crate::{root, run_walk, summary};
 
 /// `iziman sim DIR ARGS --json`: the exit code and the report.
 fn sim(dir: &Path, args: &[&str]) -> (i32, serde_json::Value) {
@@ -175,4 +175,51 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
         turned = turned.max(x[x.len() - 1].parse::<f64>().unwrap().abs());
     }
     assert!((1.0..10.0).contains(&turned), "the trunk turned at most {turned}°");
+}
+
+#[test]
+fn a_walk_planned_under_another_gravity_is_written_checked_exported_and_replayed_under_it() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("mars");
+    let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
+    run_walk("config/walk.toml", &dir, &[&quiet[..], &["--set", "stability.gravity_m_s2=3.71"]].concat());
+    let s = summary(&dir);
+    assert_eq!(s["stability"]["gravity_m_s2"], json!(3.71));
+    // The ZMP columns are the contract's cart-table ZMP (central difference, the first and last
+    // frames at rest) under the walk's own gravity, recomputed here from the COM columns; under
+    // 9.81 they would be centimetres away.
+    let dt = s["dt_s"].as_f64().unwrap();
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let cols = ["com_x", "com_y", "com_z", "zmp_x", "zmp_y"].map(col);
+    let rows: Vec<[f64; 5]> =
+        lines.map(|l| l.split(',').collect::<Vec<_>>()).map(|f| cols.map(|c| f[c].parse().unwrap())).collect();
+    let off = |g: f64| {
+        let mut worst = 0.0f64;
+        for k in 0..rows.len() {
+            let (ax, ay) = if k == 0 || k + 1 == rows.len() {
+                (0.0, 0.0)
+            } else {
+                let a = |i: usize| (rows[k + 1][i] - 2.0 * rows[k][i] + rows[k - 1][i]) / (dt * dt);
+                (a(0), a(1))
+            };
+            let z = [rows[k][0] - rows[k][2] / g * ax, rows[k][1] - rows[k][2] / g * ay];
+            worst = worst.max((z[0] - rows[k][3]).hypot(z[1] - rows[k][4]));
+        }
+        worst
+    };
+    assert!(off(3.71) < 1e-9, "the ZMP columns are {} m from the ZMP under 3.71 m/s²", off(3.71));
+    assert!(off(9.81) > 1e-2, "{}", off(9.81));
+    let o = crate::iziman(&["check", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    // The exported model falls under the same gravity, and the walk stays upright in it.
+    let xml = base.path().join("mars.xml");
+    let o = crate::iziman(&["export", dir.to_str().unwrap(), "--to", "mjcf", "--out", xml.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read_to_string(&xml).unwrap().contains("gravity=\"0 0 -3.71\""));
+    let (code, r) = sim(&dir, &[]);
+    assert_eq!((code, r["holds_invariant_12"].clone()), (0, json!(true)), "{r}");
+    assert_eq!(r["needed_cop_outside_frames"].as_u64(), Some(0), "{r}");
 }
