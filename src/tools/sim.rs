@@ -170,7 +170,7 @@ pub fn render(dir: &Path, r: &Value) -> String {
         Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
     };
     format!(
-        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded{}; touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
+        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded{}; {}touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
         dir.display(),
         r["speed"],
         r["friction"],
@@ -184,6 +184,7 @@ pub fn render(dir: &Path, r: &Value) -> String {
         f("max_slip_m"),
         f("max_slip_foot_lengths"),
         slip_at(r),
+        slide(r),
         f("max_touchdown_error_m"),
         f("max_touchdown_error_foot_lengths"),
         f("zmp_rms_error_m"),
@@ -199,6 +200,15 @@ fn slip_at(r: &Value) -> String {
         (Some(leg), Some(corner), Some(t), Some(load)) => {
             format!(" (the {leg} {corner} corner at {t:.3} s, its foot carrying {:.0} % of the weight)", 100.0 * load)
         }
+        _ => String::new(),
+    }
+}
+
+/// How much of the slip was sliding on the floor, and how often a foot bounced as it landed
+/// (`max_slide_foot_lengths` and `touchdown_bounces` of the report).
+fn slide(r: &Value) -> String {
+    match (r["max_slide_foot_lengths"].as_f64(), r["touchdown_bounces"].as_u64()) {
+        (Some(s), Some(b)) => format!("sliding on the floor {s:.4} foot lengths, {b} touchdown bounces; "),
         _ => String::new(),
     }
 }

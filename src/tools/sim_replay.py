@@ -297,6 +297,13 @@ def main():
     fallen_at = None
     com_err, zmp_err, energy = [], [], 0.0
     slip_start = [[None] * 4, [None] * 4]
+    # Per leg and sole corner: where it was at the last timestep it touched with its foot loaded,
+    # and how far it has slid over such timesteps in this support; whether the foot has carried
+    # weight in this support, and whether every corner is up now.
+    slide_last = [[None] * 4, [None] * 4]
+    slide = [[np.zeros(2) for _ in range(4)] for _ in range(2)]
+    bearing, aloft = [False, False], [False, False]
+    max_slide, slide_at, bounces = 0.0, None, 0
     touched = [[False, False], [False, False]]
     max_slip, slip_at = 0.0, None
     touch = TOUCH * h / 1.75
@@ -330,15 +337,42 @@ def main():
                 if soles[leg_i] in (con.geom1, con.geom2):
                     mujoco.mj_contactForce(model, data, c, force)
                     loads[leg_i] += force[0]
+        #
+        # What part of that is sliding: each corner's moves summed (as vectors) over the timesteps
+        # it touched the floor at both ends with its foot loaded. A foot that bounces as it lands
+        # (every corner up again after it carried weight, counted in `touchdown_bounces`), or
+        # skims the floor unloaded, and touches again elsewhere has moved from where it first
+        # touched without sliding on the floor.
         for leg_i in range(2):
             if not support[k][leg_i]:
                 slip_start[leg_i] = [None] * 4
+                slide_last[leg_i], slide[leg_i] = [None] * 4, [np.zeros(2) for _ in range(4)]
+                bearing[leg_i], aloft[leg_i] = False, False
                 continue
-            if loads[leg_i] < LOADED * mass * G:
+            corners = sole_corners(model, data, soles[leg_i])
+            loaded = loads[leg_i] >= LOADED * mass * G
+            up = all(p[2] > touch for p in corners)
+            if up and bearing[leg_i] and not aloft[leg_i]:
+                # Where it lands again, against the plan, is a touchdown error too.
+                bounces += 1
+                touched[leg_i] = [False, False]
+            aloft[leg_i] = up
+            for corner, p in enumerate(corners):
+                last = slide_last[leg_i][corner]
+                slide_last[leg_i][corner] = p[:2].copy() if loaded and p[2] <= touch else None
+                if last is not None and slide_last[leg_i][corner] is not None:
+                    slide[leg_i][corner] += p[:2] - last
+                    d = float(np.linalg.norm(slide[leg_i][corner]))
+                    if d > max_slide:
+                        max_slide = d
+                        slide_at = {"t_s": round(t, 4), "leg": ["left", "right"][leg_i],
+                                    "corner": corner_name(leg_i, corner), "load_share": loads[leg_i] / (mass * G)}
+            if not loaded:
                 continue
-            for corner, p in enumerate(sole_corners(model, data, soles[leg_i])):
+            for corner, p in enumerate(corners):
                 if p[2] > touch:
                     continue
+                bearing[leg_i] = True
                 if slip_start[leg_i][corner] is None:
                     slip_start[leg_i][corner] = p[:2].copy()
                 d = float(np.linalg.norm(p[:2] - slip_start[leg_i][corner]))
@@ -396,6 +430,10 @@ def main():
         "max_slip_m": max_slip,
         "max_slip_foot_lengths": max_slip / fl,
         "max_slip_at": slip_at,
+        "max_slide_m": max_slide,
+        "max_slide_foot_lengths": max_slide / fl,
+        "max_slide_at": slide_at,
+        "touchdown_bounces": bounces,
         "max_touchdown_error_m": touchdown_err,
         "max_touchdown_error_foot_lengths": touchdown_err / fl,
         "zmp_rms_error_m": float(np.sqrt(np.mean(np.square(zmp_err)))) if zmp_err else None,
