@@ -52,8 +52,8 @@ pub(super) fn command(a: &RunArgs) -> Result<bool, Failure> {
 /// One process or many, then the run directory and the closing summary.
 fn run(a: &RunArgs) -> Result<(), Failure> {
     let (given, file) = config::given_with(a.config, a.overrides).map_err(|e| Failure::Input(e.into()))?;
-    let mut cfg = config::resolve(file.clone()).map_err(|e| Failure::Input(e.into()))?;
-    for w in config::no_effect(&given, &file) {
+    let mut cfg = config::resolve_given(&given, file.clone()).map_err(|e| Failure::Input(e.into()))?;
+    for w in config::no_effect(&given.table, &file) {
         eprintln!("warning: {w}");
     }
     // From here on a Ctrl-C or SIGTERM is counted, never the end of the process: the run stops

@@ -103,11 +103,13 @@ pub(super) fn config(path: &Path, overrides: &[String], schema: bool) -> Result<
     }
     let input = |e: crate::config::ConfigError| Failure::Input(e.into());
     let (given, file) = crate::config::given_with(path, overrides).map_err(input)?;
+    // A refusal of the walk the file plans names the field the user set that causes it.
+    crate::config::resolve_given(&given, file.clone()).map_err(input)?;
     let effective = crate::config::effective(&file).map_err(input)?;
-    for w in crate::config::no_effect(&given, &effective) {
+    for w in crate::config::no_effect(&given.table, &effective) {
         eprintln!("warning: {w}");
     }
-    out!("{}", crate::config::describe(&effective, &given));
+    out!("{}", crate::config::describe(&effective, &given.table));
     Ok(true)
 }
 

@@ -75,20 +75,32 @@ pub fn load_with(path: &Path, overrides: &[String]) -> Result<RunConfig, ConfigE
     parse_with(&read(path)?, &path.display().to_string(), overrides)
 }
 
-/// The file as written, overrides applied, not yet checked against the schema: what the user
-/// set (for `iziman config`'s defaults and the no-effect warnings).
-pub fn given_with(path: &Path, overrides: &[String]) -> Result<(toml::Table, ConfigFile), ConfigError> {
+/// What the user gave: the file as written with the `--set` overrides applied, not yet checked
+/// against the schema (for `iziman config`'s defaults, the no-effect warnings and
+/// [`resolve_given`]).
+#[derive(Debug, Clone)]
+pub struct Given {
+    /// The file's table, overrides applied.
+    pub table: toml::Table,
+    /// Each override's dotted key, in order, with the value the file had there before it (`None`:
+    /// the file left it to its default).
+    pub overridden: Vec<(String, Option<toml::Value>)>,
+}
+
+/// The file as written, overrides applied ([`Given`]), and the same parsed.
+pub fn given_with(path: &Path, overrides: &[String]) -> Result<(Given, ConfigFile), ConfigError> {
     let origin = path.display().to_string();
     table_with(&read(path)?, &origin, overrides)
 }
 
-fn table_with(text: &str, origin: &str, overrides: &[String]) -> Result<(toml::Table, ConfigFile), ConfigError> {
+fn table_with(text: &str, origin: &str, overrides: &[String]) -> Result<(Given, ConfigFile), ConfigError> {
     let parse_error = |path: String| {
         move |e: toml::de::Error| ConfigError::Parse { path, message: e.to_string().trim_end().to_string() }
     };
     let mut table: toml::Table = toml::from_str(text).map_err(parse_error(origin.to_string()))?;
+    let mut overridden = Vec::new();
     for o in overrides {
-        apply_override(&mut table, o)?;
+        overridden.push(apply_override(&mut table, o)?);
     }
     // Without overrides the text itself is parsed again, so that errors point at its lines.
     let file: ConfigFile = if overrides.is_empty() {
@@ -96,17 +108,119 @@ fn table_with(text: &str, origin: &str, overrides: &[String]) -> Result<(toml::T
     } else {
         table.clone().try_into().map_err(parse_error(format!("{origin} with --set")))?
     };
-    Ok((table, file))
+    Ok((Given { table, overridden }, file))
+}
+
+/// Walks of at most this many steps have their plan refusals traced to a field the user set
+/// ([`resolve_given`]): each field tried plans the walk again (the default walk in about 10 ms).
+const BLAME_MAX_STEPS: usize = 100;
+
+/// At most this many of the user's fields are tried by [`resolve_given`].
+const BLAME_MAX_FIELDS: usize = 32;
+
+/// [`resolve`] a configuration the user gave as `given` (the file as written, `overrides` applied)
+/// and `file` (the same, parsed). A refusal names what breaks, which may be a field the user never
+/// set (a joint limit the planned walk needs more of, the speed derived from the body, the sum of
+/// the mass fractions): then the fields the user did set in `[walker]`, `[gait]` and
+/// `[stability]` are put back to their defaults one at a time — the `--set` overrides first,
+/// then the file's fields unless the refusal already names one of them — and the first that makes
+/// the configuration valid leads the refusal (`invalid gait.clearance_m 0.015: …`), what breaks
+/// after it.
+pub fn resolve_given(given: &Given, file: ConfigFile) -> Result<RunConfig, ConfigError> {
+    let steps = file.gait.steps;
+    match resolve::resolve_marked(file) {
+        Ok(cfg) => Ok(cfg),
+        Err((e, plan)) if steps <= BLAME_MAX_STEPS => Err(blame(given, e, plan)),
+        Err((e, _)) => Err(e),
+    }
+}
+
+/// Refusal `e` led by the field the user set whose default makes the configuration valid
+/// ([`resolve_given`]); `plan` says `e` is the planned walk's.
+fn blame(given: &Given, e: ConfigError, plan: bool) -> ConfigError {
+    let ConfigError::Invalid { field, value, expected } = &e else { return e };
+    let ours = |key: &str| ["walker.", "gait.", "stability."].iter().any(|s| key.starts_with(s));
+    let overridden = |key: &str| given.overridden.iter().any(|(k, _)| k == key);
+    if overridden(field) {
+        return e;
+    }
+    let mut set = Vec::new();
+    leaves(&given.table, "", &mut set);
+    set.retain(|(key, _)| ours(key));
+    let named = set.iter().any(|(key, _)| key == field);
+    // The overrides first (the user's latest word), each undone: the file's value back, or the
+    // default where the file had none. Then, unless the refusal names one already, each of the
+    // file's fields put back to its default.
+    let mut tries: Vec<(&str, &str, Option<&toml::Value>)> = Vec::new();
+    for (key, before) in given.overridden.iter().rev().filter(|(k, _)| ours(k)) {
+        if let Some((_, written)) = set.iter().find(|(k, _)| k == key)
+            && !tries.iter().any(|(k, ..)| k == key)
+        {
+            tries.push((key, written, before.as_ref()));
+        }
+    }
+    if !named {
+        tries.extend(set.iter().filter(|(k, _)| !overridden(k)).map(|(k, w)| (k.as_str(), w.as_str(), None)));
+    }
+    for (key, written, before) in tries.into_iter().take(BLAME_MAX_FIELDS) {
+        let mut other = given.table.clone();
+        put_leaf(&mut other, key, before.cloned());
+        let Ok(file) = other.try_into::<ConfigFile>() else { continue };
+        if resolve::resolve_marked(file).is_ok() {
+            let valid = if plan { "the walk plans" } else { "the configuration is valid" };
+            let back = match before {
+                Some(v) => format!("as the file has it ({v})"),
+                None => "at its default".to_string(),
+            };
+            return ConfigError::Invalid {
+                field: key.to_string(),
+                value: written.to_string(),
+                expected: format!("{field} {value}: {expected} (with {key} {back} {valid})"),
+            };
+        }
+    }
+    e
+}
+
+/// Every value of `table` that is not a table, with its dotted key, in the table's order (arrays,
+/// such as joint limits, are values).
+fn leaves(table: &toml::Table, prefix: &str, out: &mut Vec<(String, String)>) {
+    for (k, v) in table {
+        let key = format!("{prefix}{k}");
+        match v {
+            toml::Value::Table(t) => leaves(t, &format!("{key}."), out),
+            v => out.push((key, v.to_string())),
+        }
+    }
+}
+
+/// Sets the value at dotted `key` of `table` to `value`, or removes it for `None`.
+fn put_leaf(table: &mut toml::Table, key: &str, value: Option<toml::Value>) {
+    let mut parts: Vec<&str> = key.split('.').collect();
+    let Some(last) = parts.pop() else { return };
+    let mut here = table;
+    for p in parts {
+        match here.get_mut(p) {
+            Some(toml::Value::Table(t)) => here = t,
+            _ => return,
+        }
+    }
+    match value {
+        Some(v) => here.insert(last.to_string(), v),
+        None => here.remove(last),
+    };
 }
 
 /// [`parse`] with overrides: each `KEY=VALUE` sets the dotted key (`gait.steps=4`,
 /// `walker.limits.knee_pitch=[0, 120]`, tables created as needed) to the value read as TOML, or as
 /// a string when it is not TOML (`stability.model=zmp`). The result is validated as a file would be.
 pub fn parse_with(text: &str, origin: &str, overrides: &[String]) -> Result<RunConfig, ConfigError> {
-    resolve(table_with(text, origin, overrides)?.1)
+    let (given, file) = table_with(text, origin, overrides)?;
+    resolve_given(&given, file)
 }
 
-fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {
+/// Applies one override; returns its dotted key and the value it replaced.
+fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(String, Option<toml::Value>), ConfigError> {
     let fail = |why: String| ConfigError::Override { arg: arg.to_string(), why };
     let (key, value) = arg.split_once('=').ok_or_else(|| fail("expected KEY=VALUE, e.g. gait.steps=4".into()))?;
     let path: Vec<&str> = key.trim().split('.').map(str::trim).collect();
@@ -124,8 +238,8 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
         let entry = here.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
         here = entry.as_table_mut().ok_or_else(|| fail(format!("{} is not a table", path[..=i].join("."))))?;
     }
-    here.insert(last.to_string(), value);
-    Ok(())
+    let before = here.insert(last.to_string(), value);
+    Ok((path.join("."), before))
 }
 
 /// Parses and validates configuration text; `origin` names it in errors.
@@ -138,6 +252,39 @@ pub fn parse(text: &str, origin: &str) -> Result<RunConfig, ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const WALK: &str = include_str!("../../config/walk.toml");
+
+    fn field_of(overrides: &[&str]) -> (String, String) {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        match parse_with(WALK, "walk.toml", &o) {
+            Err(ConfigError::Invalid { field, expected, .. }) => (field, expected),
+            other => panic!("{overrides:?}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_refusal_is_led_by_the_field_the_user_set_that_causes_it() {
+        // The swing's clearance bends the landing ankle past its limit: the override leads.
+        let (field, expected) = field_of(&["gait.clearance_m=0.015"]);
+        assert_eq!(field, "gait.clearance_m");
+        assert!(expected.starts_with("walker.limits.ankle_pitch [-50.0, 30.0]: must hold"), "{expected}");
+        assert!(expected.ends_with("(with gait.clearance_m at its default the walk plans)"), "{expected}");
+        // A later override undone gives the earlier one back, not the default.
+        let (field, expected) = field_of(&["gait.clearance_m=0.011", "gait.clearance_m=0.015"]);
+        assert_eq!(field, "gait.clearance_m");
+        assert!(expected.ends_with("(with gait.clearance_m as the file has it (0.011) the walk plans)"), "{expected}");
+        // A rule that is not the plan's: the sum of the mass fractions.
+        let (field, expected) = field_of(&["walker.masses.foot=0.0087"]);
+        assert_eq!(field, "walker.masses.foot");
+        assert!(expected.contains("walker.masses sum 0.9884") && expected.ends_with("the configuration is valid)"));
+        // The refusal already names the override: left as it is.
+        let (field, _) = field_of(&["walker.limits.ankle_pitch=[-50, 25]"]);
+        assert_eq!(field, "walker.limits.ankle_pitch");
+        // Past BLAME_MAX_STEPS the refusal is not traced (each try would plan the long walk again).
+        let (field, _) = field_of(&["gait.clearance_m=0.015", &format!("gait.steps={}", BLAME_MAX_STEPS + 1)]);
+        assert_eq!(field, "walker.limits.ankle_pitch");
+    }
 
     #[test]
     fn defaults_validate() {

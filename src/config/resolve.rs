@@ -155,6 +155,24 @@ fn count(field: &str, v: usize, min: usize, max: usize) -> Result<usize, ConfigE
 
 /// Validates a parsed file into a [`RunConfig`], section by section in the file's order.
 pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
+    resolve_marked(file).map_err(|(e, _)| e)
+}
+
+/// [`resolve`], the error marked `true` when it is the planned walk's refusal (every field in
+/// range, the walk they plan not carried): what [`super::resolve_given`] looks for a field to blame.
+pub(crate) fn resolve_marked(file: ConfigFile) -> Result<RunConfig, (ConfigError, bool)> {
+    let (config, plan) = resolve_unplanned(file).map_err(|e| (e, false))?;
+    let (walker, gait, stability, speed) = plan;
+    planned(&walker, &gait, &stability, (speed.0, speed.1)).map_err(|e| (e, true))?;
+    Ok(config)
+}
+
+/// What [`resolve_unplanned`] hands to the plan's check: the body, the gait, the rule and the field
+/// that set the walk's speed, with its value.
+type PlanCheck = (Walker, GaitParams, StabilityConfig, (&'static str, String));
+
+/// Every check of [`resolve`] but the planned walk's, and what that one needs.
+fn resolve_unplanned(file: ConfigFile) -> Result<(RunConfig, PlanCheck), ConfigError> {
     let walker = walker(&file.walker)?;
     stability(&file.stability)?;
     let gait = gait(&file.gait, &file.walker.limits, &walker, &file.stability)?;
@@ -171,10 +189,10 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         (None, Some(f)) => ("gait.froude", format!("{f}")),
         _ => ("gait.speed_m_s", format!("{:.3}", asked_speed(&gait))),
     };
-    planned(&walker, &gait, &file.stability, speed)?;
     let (controllers, arbitration) = controllers(&file, file.launch.deadline_ms)?;
     let servo = crate::config::servo::ServoMap::with(&file.servo)?;
-    Ok(RunConfig {
+    let check = (walker.clone(), gait, file.stability, speed);
+    let config = RunConfig {
         seed: file.seed,
         walker,
         swarm,
@@ -184,7 +202,8 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
         arbitration,
         controllers,
         servo,
-    })
+    };
+    Ok((config, check))
 }
 
 /// `[walker]`: the body, its fractions and its joint limits.

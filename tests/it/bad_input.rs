@@ -412,3 +412,37 @@ fn a_configuration_too_large_or_not_text_and_a_bad_filter_are_refused() {
         assert!(!out.exists(), "{args:?} made the output directory");
     }
 }
+
+#[test]
+fn a_field_in_range_whose_walk_cannot_be_planned_is_named_before_what_it_breaks() {
+    // Every value in range, but the walk they plan breaks something the user did not set: the
+    // refusal leads with the field the user set whose default lets the walk plan, then names
+    // what breaks.
+    let walk = std::fs::read_to_string(crate::root().join("config/walk.toml")).unwrap();
+    // A higher swing (in the file) bends the landing ankle past its default limit.
+    let high = walk.replace("[gait]\n", "[gait]\nclearance_m = 0.015\n");
+    assert_ne!(high, walk);
+    refused(
+        &high.clone(),
+        &["invalid gait.clearance_m 0.015", "at its default the walk plans", "walker.limits.ankle_pitch", "frame 121"],
+    );
+    // A longer double support (by override) makes the derived speed's ZMP margin too small.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = iziman(&["run", "--out", out.to_str().unwrap(), "--set", "gait.double_support_share=0.375"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    for m in ["invalid gait.double_support_share 0.375", "gait.speed_m_s 0.199", "zero-moment point"] {
+        assert!(err.contains(m), "error {err:?} does not mention {m:?}");
+    }
+    assert!(!out.exists());
+    // `iziman config` refuses it the same way.
+    let o = iziman(&["config", "--set", "gait.double_support_share=0.375"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("invalid gait.double_support_share 0.375"));
+    // A refusal that names a field the user set is left as it was.
+    refused(
+        &(high + "\n[walker.limits]\nankle_pitch = [-50, 30]\n"),
+        &["invalid walker.limits.ankle_pitch [-50.0, 30.0]", "frame 121"],
+    );
+}
