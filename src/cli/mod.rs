@@ -213,9 +213,9 @@ pub enum Command {
         /// Speed factors to try (1 = the walk's own timing).
         #[arg(long, value_delimiter = ',', default_value = "0.05,0.1,0.2,0.5,1,2")]
         speeds: Vec<f64>,
-        /// Gravity, m/s².
-        #[arg(long, default_value_t = 9.81)]
-        gravity: f64,
+        /// Gravity, m/s² (default: the walk's own, `summary.json`'s `stability.gravity_m_s2`).
+        #[arg(long)]
+        gravity: Option<f64>,
         /// Print the table as JSON.
         #[arg(long)]
         json: bool,

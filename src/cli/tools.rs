@@ -55,7 +55,7 @@ pub(super) fn check(dir: &Path, json: bool, partial: bool) -> Result<bool, Failu
 }
 
 /// `iziman zmp DIR [--speeds …] [--gravity G] [--json]`.
-pub(super) fn zmp(dir: &Path, speeds: &[f64], gravity: f64, json: bool) -> Result<bool, Failure> {
+pub(super) fn zmp(dir: &Path, speeds: &[f64], gravity: Option<f64>, json: bool) -> Result<bool, Failure> {
     let r = zmp_report::report(dir, speeds, gravity).map_err(|e| Failure::Input(e.into()))?;
     if json {
         outln!("{}", serde_json::to_string_pretty(&r.table).map_err(|e| Failure::Run(e.into()))?);

@@ -208,13 +208,8 @@ fn unread(file: &ConfigFile) -> Vec<(String, String)> {
             out.push((format!("gait.{key}"), "with gait.imitation = 0: only rolling feet push off".into()));
         }
     }
-    if model == StabilityModel::Static {
-        out.push((
-            "stability.gravity_m_s2".into(),
-            "under stability.model = \"static\": the static rule judges the COM's projection, not its acceleration"
-                .into(),
-        ));
-    }
+    // The gravity is read under every rule: a static walk's postures do not depend on it, but its
+    // ZMP columns, its exported models and its replay do.
     let (unused, variant) = match file.swarm.variant {
         PsoVariant::Constriction => ("inertia", "constriction"),
         PsoVariant::Inertia => ("chi", "inertia"),
@@ -263,10 +258,9 @@ mod tests {
         let text = "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n[stability]\nmodel = \"static\"\ngravity_m_s2 = 9.7\n[gait]\nspeed_m_s = 0.3\n[swarm]\ninertia = 0.5\n";
         let file: ConfigFile = toml::from_str(text).unwrap();
         let w = no_effect(&given(text), &file);
-        assert_eq!(w.len(), 3, "{w:?}");
+        assert_eq!(w.len(), 2, "{w:?}");
         assert!(w[0].starts_with("gait.speed_m_s has no effect under stability.model = \"static\""));
-        assert!(w[1].starts_with("stability.gravity_m_s2"));
-        assert!(w[2].starts_with("swarm.inertia"));
+        assert!(w[1].starts_with("swarm.inertia"));
         let plain = "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n";
         assert!(no_effect(&given(plain), &toml::from_str(plain).unwrap()).is_empty());
     }

@@ -38,18 +38,23 @@ pub struct ZmpReport {
     pub table: Vec<Acceptance>,
 }
 
-/// Which of `speeds` the `zmp` stability agent would accept for the walk in `dir`.
-pub fn report(dir: &Path, speeds: &[f64], gravity: f64) -> Result<ZmpReport, ZmpReportError> {
+/// Which of `speeds` the `zmp` stability agent would accept for the walk in `dir`, under
+/// `gravity` (the walk's own when `None`).
+pub fn report(dir: &Path, speeds: &[f64], gravity: Option<f64>) -> Result<ZmpReport, ZmpReportError> {
     let positive = "every speed must be a finite number > 0";
     if let Some(&s) = speeds.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
         return Err(ZmpReportError::Invalid { flag: "--speeds", value: s, expected: positive });
     }
-    if !(gravity.is_finite() && gravity > 0.0) {
+    if let Some(g) = gravity.filter(|g| !(g.is_finite() && *g > 0.0)) {
         let expected = "expected a finite number > 0";
-        return Err(ZmpReportError::Invalid { flag: "--gravity", value: gravity, expected });
+        return Err(ZmpReportError::Invalid { flag: "--gravity", value: g, expected });
     }
     let rows = read_trajectory(dir)?;
     let summary = read_summary(dir)?;
+    let gravity = match gravity {
+        Some(g) => g,
+        None => crate::rundir::gravity_of(&summary, SUMMARY)?,
+    };
     let num = |p: &[&str]| summary_f64(&summary, p, SUMMARY);
     let (fb, min_margin, dt) = (num(&["walker", "foot_breadth_m"])?, num(&["gait", "min_margin_m"])?, num(&["dt_s"])?);
     let table = acceptance(&rows, fb, min_margin, dt, gravity, speeds);

@@ -214,6 +214,14 @@ fn a_walk_planned_under_another_gravity_is_written_checked_exported_and_replayed
     assert!(off(9.81) > 1e-2, "{}", off(9.81));
     let o = crate::iziman(&["check", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    // `iziman zmp` judges the walk under its own gravity unless told another.
+    let zmp = |extra: &[&str]| {
+        let o = crate::iziman(&[&["zmp", dir.to_str().unwrap(), "--speeds", "1", "--json"], extra].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    assert_eq!(zmp(&[]), zmp(&["--gravity", "3.71"]));
+    assert_ne!(zmp(&[]), zmp(&["--gravity", "9.81"]));
     // The exported model falls under the same gravity, and the walk stays upright in it.
     let xml = base.path().join("mars.xml");
     let o = crate::iziman(&["export", dir.to_str().unwrap(), "--to", "mjcf", "--out", xml.to_str().unwrap()]);
