@@ -111,15 +111,15 @@ fn table_with(text: &str, origin: &str, overrides: &[String]) -> Result<(Given, 
     Ok((Given { table, overridden }, file))
 }
 
-/// Walks of at most this many steps have their plan refusals traced to a field the user set
-/// ([`resolve_given`]): each field tried plans the walk again (the default walk in about 10 ms).
+/// Walks of at most this many steps have their refusals traced to a field the user set
+/// ([`resolve_given`]): each field tried may plan the walk again (the default walk in about 10 ms).
 const BLAME_MAX_STEPS: usize = 100;
 
 /// At most this many of the user's fields are tried by [`resolve_given`].
 const BLAME_MAX_FIELDS: usize = 32;
 
-/// [`resolve`] a configuration the user gave as `given` (the file as written, `overrides` applied)
-/// and `file` (the same, parsed). A refusal names what breaks, which may be a field the user never
+/// [`resolve`] a configuration the user gave as `given` (the file as written, the `--set`
+/// overrides applied) and `file` (the same, parsed). A refusal names what breaks, which may be a field the user never
 /// set (a joint limit the planned walk needs more of, the speed derived from the body, the sum of
 /// the mass fractions): then the fields the user did set in `[walker]`, `[gait]` and
 /// `[stability]` are put back to their defaults one at a time — the `--set` overrides first,
