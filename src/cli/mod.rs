@@ -230,7 +230,7 @@ pub enum Command {
     Sim {
         /// The run directory.
         dir: PathBuf,
-        /// Speed factor (1 = the walk's own timing; 0.5 = twice as slowly).
+        /// Speed factor, from 0.05 to 20 (1 = the walk's own timing; 0.5 = twice as slowly).
         #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
         speed: f64,
         /// Sole-floor friction coefficient.

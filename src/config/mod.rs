@@ -17,6 +17,7 @@ pub mod servo;
 
 pub use describe::{describe, json_schema, no_effect};
 pub use error::ConfigError;
+pub(crate) use resolve::walker;
 pub use resolve::{effective, resolve};
 pub use run::{
     Arbitration, ControllerSpec, Handover, MAX_CONTROLLERS, PARALLEL_REQUEST, Placement, RunConfig,

@@ -206,8 +206,9 @@ fn resolve_unplanned(file: ConfigFile) -> Result<(RunConfig, PlanCheck), ConfigE
     Ok((config, check))
 }
 
-/// `[walker]`: the body, its fractions and its joint limits.
-fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
+/// `[walker]`: the body, its fractions and its joint limits (also what a run directory's
+/// `summary.json` says the walker was, `rundir::walker_of`).
+pub(crate) fn walker(w: &WalkerConfig) -> Result<Walker, ConfigError> {
     let height = checked("walker.height_m", w.height_m)?;
     let mass = checked("walker.mass_kg", w.mass_kg)?;
     let l = &w.lengths;

@@ -15,6 +15,7 @@ pub use layout::{
     ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, PLOTS, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN,
     ZMP_COLUMNS, write_atomic,
 };
+pub(crate) use read::compact;
 pub use read::{
     ReadError, Row, foot_breadth_of, gravity_of, parse_trajectory, parse_trajectory_as_written, read_summary,
     read_text, read_trajectory, read_trajectory_as_written, summary_f64, support_of, walker_of,

@@ -5,9 +5,10 @@ use std::path::Path;
 
 use serde_json::Value;
 
+use crate::config::{JointLimitsDeg, WalkerConfig};
 use crate::model::joint::Vec3;
 use crate::model::polygon::{P2, Polygon, contact_corners, support_polygon};
-use crate::model::walker::{ComFractions, JointLimits, LengthFractions, MassFractions, Walker};
+use crate::model::walker::{ComFractions, LengthFractions, MassFractions, Walker};
 use crate::rundir::layout::{HEADER, HEEL, INCOMPLETE, L, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN};
 
 /// Why a run directory could not be read.
@@ -57,20 +58,29 @@ pub fn summary_f64(v: &Value, path: &[&str], file: &str) -> Result<f64, ReadErro
 
 /// The gravity a walk was planned and judged under, m/s² (`summary.json`'s
 /// `stability.gravity_m_s2`): its ZMP columns, its checks, the models it is exported and replayed
-/// on. A summary that does not give it is read as the contract's 9.81; `file` names the document
-/// in errors (`summary.json`, or `incomplete.json` for a failed run's frames).
+/// on. A summary that does not give it is read as the contract's 9.81; one outside the
+/// configuration's range (0.1 to 100 m/s²) is refused: no run writes it, and a replay under it
+/// would take a timestep of almost nothing. `file` names the document in errors (`summary.json`,
+/// or `incomplete.json` for a failed run's frames).
 pub fn gravity_of(summary: &Value, file: &str) -> Result<f64, ReadError> {
     if summary.get("stability").and_then(|s| s.get("gravity_m_s2")).is_none() {
         return Ok(crate::model::zmp::G);
     }
     let g = summary_f64(summary, &["stability", "gravity_m_s2"], file)?;
-    if !(g.is_finite() && g > 0.0) {
+    let range = crate::config::fields::of("stability.gravity_m_s2");
+    if !range.holds(g) {
         return Err(ReadError::Format {
             path: file.into(),
-            message: format!("stability.gravity_m_s2 is {g}: expected a number greater than 0"),
+            message: format!("stability.gravity_m_s2 is {}: expected a number {}", compact(g), range.text()),
         });
     }
     Ok(g)
+}
+
+/// `v` for a message: as Rust writes it, or in scientific notation when that would run to many
+/// digits (`1e308`, not 309 of them).
+pub(crate) fn compact(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
 }
 
 /// One row of `trajectory.csv`, as written.
@@ -241,7 +251,9 @@ fn parse(text: &str, file: &str, finite: bool) -> Result<Vec<Row>, ReadError> {
 }
 
 /// The walker a run was made with, rebuilt from its `summary.json` (height, mass, every fraction
-/// and the joint limits it records), so that a tool sizes it exactly as the run did.
+/// and the joint limits it records), so that a tool sizes it exactly as the run did; checked as
+/// the configuration's `[walker]` is (a summary no run could have written is refused, naming the
+/// field, before a tool builds a body from it).
 pub fn walker_of(summary: &Value) -> Result<Walker, ReadError> {
     let bad = |what: &str, e: &dyn std::fmt::Display| ReadError::Format {
         path: SUMMARY.into(),
@@ -263,18 +275,19 @@ pub fn walker_of(summary: &Value) -> Result<Walker, ReadError> {
                 path: SUMMARY.into(),
                 message: format!("missing {}", path.join(".")),
             })?;
-        Ok([a[0].as_f64().unwrap_or(f64::NAN).to_radians(), a[1].as_f64().unwrap_or(f64::NAN).to_radians()])
+        Ok([a[0].as_f64().unwrap_or(f64::NAN), a[1].as_f64().unwrap_or(f64::NAN)])
     };
-    let limits = JointLimits {
+    let limits = JointLimitsDeg {
         hip_pitch: limit("hip_pitch")?,
         hip_roll: limit("hip_roll")?,
         knee_pitch: limit("knee_pitch")?,
         ankle_pitch: limit("ankle_pitch")?,
         ankle_roll: limit("ankle_roll")?,
     };
-    let height = summary_f64(summary, &["walker", "height_m"], SUMMARY)?;
-    let mass = summary_f64(summary, &["walker", "mass_kg"], SUMMARY)?;
-    Ok(Walker::new(height, mass, lengths, masses, com, limits))
+    let height_m = summary_f64(summary, &["walker", "height_m"], SUMMARY)?;
+    let mass_kg = summary_f64(summary, &["walker", "mass_kg"], SUMMARY)?;
+    let given = WalkerConfig { height_m, mass_kg, lengths, masses, com, limits };
+    crate::config::walker(&given).map_err(|e| ReadError::Format { path: SUMMARY.into(), message: e.to_string() })
 }
 
 #[cfg(test)]
@@ -288,7 +301,7 @@ mod tests {
         assert_eq!(gravity_of(&json!({"stability": {"gravity_m_s2": 3.71}}), SUMMARY).unwrap(), 3.71);
         assert_eq!(gravity_of(&json!({"stability": {"model": "static"}}), SUMMARY).unwrap(), 9.81);
         assert_eq!(gravity_of(&json!({}), SUMMARY).unwrap(), 9.81);
-        for bad in [json!(0.0), json!(-9.81), json!("9.81")] {
+        for bad in [json!(0.0), json!(-9.81), json!("9.81"), json!(1e308), json!(1e-300)] {
             let e = gravity_of(&json!({"stability": {"gravity_m_s2": bad}}), INCOMPLETE).unwrap_err().to_string();
             assert!(e.contains("stability.gravity_m_s2") && e.contains(INCOMPLETE), "{e}");
         }

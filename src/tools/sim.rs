@@ -69,7 +69,7 @@ pub enum SimError {
 impl SimOptions {
     fn validate(&self) -> Result<(), SimError> {
         for (option, value, lo, hi, expected) in [
-            ("speed", self.speed, 1e-3, 100.0, "must be from 0.001 to 100"),
+            ("speed", self.speed, 0.05, 20.0, "must be from 0.05 to 20"),
             ("friction", self.friction, 1e-3, 10.0, "must be from 0.001 to 10"),
             ("mass-scale", self.mass_scale, 0.1, 10.0, "must be from 0.1 to 10"),
             ("stiffness", self.stiffness, 1e-3, 100.0, "must be from 0.001 to 100"),
@@ -90,7 +90,17 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     let summary = read_summary(dir)?;
     let walker = walker_of(&summary)?;
     let gravity = gravity_of(&summary, SUMMARY)?;
-    let dt = summary_f64(&summary, &["dt_s"], SUMMARY)? / o.speed;
+    // A frame period no run writes (the configuration's range) would make the replay step
+    // through years of a walk, or none of it.
+    let dt = summary_f64(&summary, &["dt_s"], SUMMARY)?;
+    let period = crate::config::fields::of("gait.dt_s");
+    if !period.holds(dt) {
+        return Err(SimError::Read(ReadError::Format {
+            path: SUMMARY.into(),
+            message: format!("dt_s is {} s: expected {}", crate::rundir::compact(dt), period.text()),
+        }));
+    }
+    let dt = dt / o.speed;
     if rows.len() < 2 {
         return Err(SimError::Read(ReadError::Format {
             path: "trajectory.csv".into(),

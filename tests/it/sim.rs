@@ -66,7 +66,10 @@ fn the_replay_keeps_a_slow_enough_walk_upright() {
 #[test]
 fn bad_replay_options_are_refused() {
     let base = tempfile::tempdir().unwrap();
-    for (flag, value) in [("--speed", "0"), ("--friction", "-1"), ("--mass-scale", "nan"), ("--stiffness", "1e9")] {
+    // (A speed of 0.001 would replay the default walk's 4.5 s as 75 minutes of walking.)
+    let flags =
+        [("--speed", "0"), ("--speed", "0.001"), ("--friction", "-1"), ("--mass-scale", "nan"), ("--stiffness", "1e9")];
+    for (flag, value) in flags {
         let o = Command::new(env!("CARGO_BIN_EXE_iziman"))
             .args(["sim", base.path().to_str().unwrap(), flag, value])
             .output()
@@ -78,6 +81,26 @@ fn bad_replay_options_are_refused() {
     // A directory that is not a run.
     let o = Command::new(env!("CARGO_BIN_EXE_iziman")).args(["sim", base.path().to_str().unwrap()]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
+    // A summary no run could have written is refused before a model is built from it, naming the
+    // field: a frame period of a week (the replay would step through 90 years), a walker of a
+    // picometre (MuJoCo refuses its bodies), a gravity of 1e308 (a timestep of almost nothing).
+    let dir = base.path().join("walk");
+    run_walk("config/walk.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
+    let good = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    for (path, value, named) in [
+        (&["dt_s"][..], json!(604800.0), "dt_s is 604800 s"),
+        (&["walker", "height_m"][..], json!(1e-12), "walker.height_m"),
+        (&["stability", "gravity_m_s2"][..], json!(1e308), "stability.gravity_m_s2"),
+    ] {
+        let mut s: serde_json::Value = serde_json::from_str(&good).unwrap();
+        let (last, parents) = path.split_last().unwrap();
+        parents.iter().fold(&mut s, |v, k| &mut v[*k])[*last] = value;
+        std::fs::write(dir.join("summary.json"), s.to_string()).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_iziman")).arg("sim").arg(&dir).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{path:?}: {err}");
+        assert!(err.contains("summary.json") && err.contains(named), "{path:?}: {err}");
+    }
 }
 
 #[test]
