@@ -16,6 +16,18 @@ fn refused(toml: &str, must_contain: &[&str]) {
     assert!(!out.exists(), "an output directory was created for a bad configuration");
 }
 
+/// `iziman ARGS` is refused: exit code 2, every one of `must` in its message, and `out` (the
+/// run's `--out`, if it has one) never made.
+fn refused_args(args: &[&str], must: &[&str], out: &std::path::Path) {
+    let o = iziman(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    for m in must {
+        assert!(err.contains(m), "{args:?}: {err:?} does not mention {m:?}");
+    }
+    assert!(!out.exists(), "{args:?} made the output directory");
+}
+
 const WALKER: &str = "[walker]\nheight_m = 0.4\nmass_kg = 1.7\n";
 
 #[test]
@@ -206,13 +218,7 @@ fn bad_overrides_are_refused_naming_the_override() {
         ("walker.height_m.x=1", &["walker.height_m is not a table"]),
         ("gait..steps=4", &["not a dotted key"]),
     ] {
-        let o = iziman(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--set", set]);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "--set {set}: {err}");
-        for n in needles {
-            assert!(err.contains(n), "--set {set}: {err:?} does not mention {n:?}");
-        }
-        assert!(!out.exists(), "--set {set}: an output directory was created");
+        refused_args(&["run", "config/paper.toml", "--out", out.to_str().unwrap(), "--set", set], needles, &out);
     }
 }
 
@@ -403,13 +409,7 @@ fn a_configuration_too_large_or_not_text_and_a_bad_filter_are_refused() {
         (vec!["run", "--out", o, "--trace", "iziman=bogus"], vec!["--trace", "iziman=bogus", "RUST_LOG syntax"]),
         (vec!["run", "--out", o, "--log", "[[["], vec!["--log", "[[[", "RUST_LOG syntax"]),
     ] {
-        let r = iziman(&args);
-        let err = String::from_utf8_lossy(&r.stderr);
-        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
-        for m in must {
-            assert!(err.contains(m), "{args:?}: {err:?} does not mention {m:?}");
-        }
-        assert!(!out.exists(), "{args:?} made the output directory");
+        refused_args(&args, &must, &out);
     }
 }
 
@@ -429,17 +429,11 @@ fn a_field_in_range_whose_walk_cannot_be_planned_is_named_before_what_it_breaks(
     // A longer double support (by override) makes the derived speed's ZMP margin too small.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let o = iziman(&["run", "--out", out.to_str().unwrap(), "--set", "gait.double_support_share=0.375"]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    for m in ["invalid gait.double_support_share 0.375", "gait.speed_m_s 0.199", "zero-moment point"] {
-        assert!(err.contains(m), "error {err:?} does not mention {m:?}");
-    }
-    assert!(!out.exists());
+    let longer = ["--set", "gait.double_support_share=0.375"];
+    let must = ["invalid gait.double_support_share 0.375", "gait.speed_m_s 0.199", "zero-moment point"];
+    refused_args(&[&["run", "--out", out.to_str().unwrap()][..], &longer].concat(), &must, &out);
     // `iziman config` refuses it the same way.
-    let o = iziman(&["config", "--set", "gait.double_support_share=0.375"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("invalid gait.double_support_share 0.375"));
+    refused_args(&[&["config"][..], &longer].concat(), &must, &out);
     // A refusal that names a field the user set is left as it was.
     refused(
         &(high + "\n[walker.limits]\nankle_pitch = [-50, 30]\n"),
