@@ -163,7 +163,7 @@ pub fn resolve(file: ConfigFile) -> Result<RunConfig, ConfigError> {
 pub(crate) fn resolve_marked(file: ConfigFile) -> Result<RunConfig, (ConfigError, bool)> {
     let (config, plan) = resolve_unplanned(file).map_err(|e| (e, false))?;
     let (walker, gait, stability, speed) = plan;
-    planned(&walker, &gait, &stability, (speed.0, speed.1)).map_err(|e| (e, true))?;
+    planned(&walker, &gait, &stability, speed).map_err(|e| (e, true))?;
     Ok(config)
 }
 

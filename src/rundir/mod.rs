@@ -15,10 +15,9 @@ pub use layout::{
     ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, PLOTS, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN,
     ZMP_COLUMNS, write_atomic,
 };
-pub(crate) use read::compact;
 pub use read::{
     ReadError, Row, foot_breadth_of, gravity_of, parse_trajectory, parse_trajectory_as_written, read_summary,
-    read_text, read_trajectory, read_trajectory_as_written, summary_f64, support_of, walker_of,
+    read_text, read_trajectory, read_trajectory_as_written, summary_f64, summary_in_range, support_of, walker_of,
 };
 pub use write::{
     AgentProcess, Num, RUNNING, RunInfo, min_zmp_margin, row, summary, trajectory_csv, write_incomplete, write_run,

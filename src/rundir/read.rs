@@ -66,20 +66,31 @@ pub fn gravity_of(summary: &Value, file: &str) -> Result<f64, ReadError> {
     if summary.get("stability").and_then(|s| s.get("gravity_m_s2")).is_none() {
         return Ok(crate::model::zmp::G);
     }
-    let g = summary_f64(summary, &["stability", "gravity_m_s2"], file)?;
-    let range = crate::config::fields::of("stability.gravity_m_s2");
-    if !range.holds(g) {
+    summary_in_range(summary, &["stability", "gravity_m_s2"], "stability.gravity_m_s2", file)
+}
+
+/// The number at `path` of `summary`, refused unless within the range the configuration gives
+/// its field `key` (no run writes another).
+pub fn summary_in_range(summary: &Value, path: &[&str], key: &str, file: &str) -> Result<f64, ReadError> {
+    let v = summary_f64(summary, path, file)?;
+    let range = crate::config::fields::of(key);
+    if !range.holds(v) {
         return Err(ReadError::Format {
             path: file.into(),
-            message: format!("stability.gravity_m_s2 is {}: expected a number {}", compact(g), range.text()),
+            message: format!("{} is {}{}: expected {}", path.join("."), compact(v), unit(range.unit), range.text()),
         });
     }
-    Ok(g)
+    Ok(v)
+}
+
+/// A unit after a number in a message: ` s`, or nothing for a number without one.
+fn unit(u: &str) -> String {
+    if u.is_empty() { String::new() } else { format!(" {u}") }
 }
 
 /// `v` for a message: as Rust writes it, or in scientific notation when that would run to many
 /// digits (`1e308`, not 309 of them).
-pub(crate) fn compact(v: f64) -> String {
+fn compact(v: f64) -> String {
     if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
 }
 

@@ -88,6 +88,7 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
     };
     let max_speed = n(&["gait", "max_joint_speed_deg_s"])?;
     let dt = n(&["dt_s"])?;
+    let gravity = crate::rundir::gravity_of(v, file)?;
     Ok(Spec {
         thigh: n(&["walker", "thigh_m"])?,
         shank: n(&["walker", "shank_m"])?,
@@ -114,11 +115,8 @@ fn spec(v: &Value, file: &str) -> Result<Spec, ReadError> {
         max_step_deg: max_speed * dt,
         step_length: n(&["gait", "step_length_m"])?,
         steps: n(&["gait", "steps"])? as usize,
-        gravity: crate::rundir::gravity_of(v, file)?,
-        zmp_gravity: match v["stability"]["model"].as_str() {
-            Some("zmp" | "planned") => Some(n(&["stability", "gravity_m_s2"])?),
-            _ => None,
-        },
+        gravity,
+        zmp_gravity: matches!(v["stability"]["model"].as_str(), Some("zmp" | "planned")).then_some(gravity),
         central: v["stability"]["model"].as_str() == Some("planned"),
         smooth: match v["stability"]["model"].as_str() {
             Some("planned") => Some(Smoothness {

@@ -18,7 +18,7 @@ use crate::export::mjcf::{MjcfOptions, mjcf};
 use crate::export::motion::{qpos_of, sole_points, supports, turns_trunk};
 use crate::model::joint::Vec3;
 use crate::model::zmp;
-use crate::rundir::{ReadError, SUMMARY, gravity_of, read_summary, read_trajectory, summary_f64, walker_of};
+use crate::rundir::{ReadError, SUMMARY, gravity_of, read_summary, read_trajectory, summary_in_range, walker_of};
 
 /// The MuJoCo release the replay is made with (the PyPI package's version).
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -92,15 +92,7 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     let gravity = gravity_of(&summary, SUMMARY)?;
     // A frame period no run writes (the configuration's range) would make the replay step
     // through years of a walk, or none of it.
-    let dt = summary_f64(&summary, &["dt_s"], SUMMARY)?;
-    let period = crate::config::fields::of("gait.dt_s");
-    if !period.holds(dt) {
-        return Err(SimError::Read(ReadError::Format {
-            path: SUMMARY.into(),
-            message: format!("dt_s is {} s: expected {}", crate::rundir::compact(dt), period.text()),
-        }));
-    }
-    let dt = dt / o.speed;
+    let dt = summary_in_range(&summary, &["dt_s"], "gait.dt_s", SUMMARY)? / o.speed;
     if rows.len() < 2 {
         return Err(SimError::Read(ReadError::Format {
             path: "trajectory.csv".into(),
