@@ -296,6 +296,9 @@ fn log_filter(s: &str) -> Result<String, String> {
 /// The `iziman` program: parses the command line, runs the subcommand, maps the outcome to the
 /// exit code (0 success, 1 failure or findings, 2 bad input, 130 interrupted).
 pub fn main() -> ExitCode {
+    // A Ctrl-C or SIGTERM ends any command at any moment (a run in order, once it has validated
+    // its configuration), even one started with them ignored or blocked.
+    crate::runtime::signals::default_actions();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

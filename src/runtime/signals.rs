@@ -14,6 +14,29 @@ extern "C" fn on_signal(_: libc::c_int) {
     COUNT.fetch_add(1, Ordering::SeqCst);
 }
 
+/// Gives SIGINT and SIGTERM their default action, whatever this process inherited: a parent may
+/// have left them ignored (a script's background job, for which the shell ignores SIGINT) or
+/// blocked, and `iziman` ends on either at any moment: `iziman run` in its validation by the
+/// default action and afterwards through [`install`]'s handler (which would override an ignored
+/// disposition anyway). Called first thing in `cli::main`, before any thread is started.
+pub fn default_actions() {
+    // SAFETY: sigaction(2) reads the dispositions and signal(2) restores a default one;
+    // pthread_sigmask(3) on a set built by sigemptyset/sigaddset.
+    unsafe {
+        for sig in [libc::SIGINT, libc::SIGTERM] {
+            let mut old: libc::sigaction = std::mem::zeroed();
+            if libc::sigaction(sig, std::ptr::null(), &mut old) == 0 && old.sa_sigaction == libc::SIG_IGN {
+                libc::signal(sig, libc::SIG_DFL);
+            }
+        }
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut());
+    }
+}
+
 /// Installs the handler for SIGINT and SIGTERM (once per process).
 pub fn install() {
     INSTALL.call_once(|| {

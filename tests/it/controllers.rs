@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-use crate::runtime::{assert_clean, bin, children, config, finish_within, launch, serial};
+use crate::runtime::{assert_clean, bin, children, config, finish_within, launch, lengthened, serial};
 use crate::{iziman, root, summary};
 
 fn inspect_json(dir: &Path) -> Value {
@@ -266,7 +266,7 @@ fn ctrl_c_stops_the_controllers_too() {
     let dir = tempfile::tempdir().unwrap();
     let extra =
         "[[controller]]\nname = \"classical\"\nclaims = \"walker\"\ncommand = [\"iziman-classical\"]\nrank = 1\n";
-    let cfg = config(dir.path(), "slow.toml", 400, extra);
+    let cfg = lengthened(&config(dir.path(), "slow.toml", 400, extra), 40);
     let out = dir.path().join("interrupted");
     let child = launch(&cfg, &out, &[]);
     let until = Instant::now() + Duration::from_secs(20);

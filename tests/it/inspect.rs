@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use crate::runtime::{bin, config, finish, launch, serial, slot_pid, wait_for_agents};
+use crate::runtime::{bin, config, finish, launch, serial, slot_pid, wait_for_agents, wait_until_walking};
 use crate::{iziman, summary};
 
 fn inspect_json(dir: &Path) -> serde_json::Value {
@@ -59,7 +59,9 @@ fn inspect_reports_injected_vetoes_and_a_restart() {
     let out = dir.path().join("run");
     let child = launch(&cfg, &out, &[]);
     let agents = wait_for_agents(child.id());
-    std::thread::sleep(Duration::from_millis(700));
+    // A fifth of a second into the walk (about a second long here, longer on a busy machine).
+    wait_until_walking(&out);
+    std::thread::sleep(Duration::from_millis(200));
     // SAFETY: kill(2) on a pid we just read.
     unsafe { libc::kill(slot_pid(&agents, 2) as i32, libc::SIGKILL) };
     let (code, err) = finish(child);

@@ -33,6 +33,16 @@ pub fn config(dir: &Path, name: &str, particles: usize, extra: &str) -> PathBuf 
     path
 }
 
+/// `cfg` (written by [`config`]) with `steps` steps instead of the paper's 10: for a test that
+/// interrupts a walk, one long enough (about 0.1 s a step at 300 particles here) that a faster
+/// machine does not finish it first.
+pub fn lengthened(cfg: &Path, steps: usize) -> PathBuf {
+    let text = std::fs::read_to_string(cfg).unwrap();
+    assert!(text.contains("steps = 10"), "the paper's walk has 10 steps");
+    std::fs::write(cfg, text.replace("steps = 10", &format!("steps = {steps}"))).unwrap();
+    cfg.to_path_buf()
+}
+
 pub fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
     let mut args = vec!["run".to_string(), cfg.display().to_string(), "--out".into(), out.display().to_string()];
     args.extend(extra.iter().map(|s| s.to_string()));
@@ -351,7 +361,9 @@ fn killing_any_agent_mid_walk_changes_nothing_but_the_restart_count() {
         let out = dir.path().join(format!("killed{slot}"));
         let child = launch(&cfg, &out, &[]);
         let agents = wait_for_agents(child.id());
-        std::thread::sleep(Duration::from_millis(700));
+        // A fifth of a second into the walk (about a second long here, longer on a busy machine).
+        wait_until_walking(&out);
+        std::thread::sleep(Duration::from_millis(200));
         let victim = slot_pid(&agents, slot);
         // SAFETY: kill(2) on a pid we just read.
         unsafe { libc::kill(victim as i32, libc::SIGKILL) };
@@ -378,7 +390,7 @@ fn sigterm_stops_everything_within_two_seconds() {
 fn interrupt_stops_everything_within_two_seconds(sig: i32) {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let cfg = lengthened(&config(dir.path(), "slow.toml", 400, ""), 40);
     let out = dir.path().join("interrupted");
     let child = launch(&cfg, &out, &[]);
     let agents = wait_for_agents(child.id());
@@ -406,6 +418,7 @@ fn the_janitor_of_a_sigkilled_launcher_ends_its_processes_and_removes_its_files(
     let marker = "987653.5";
     let script = swarm_script_with_a_background_child(dir.path(), marker);
     let cfg = config(dir.path(), "slow.toml", 400, &format!("[launch]\nswarm = [\"{}\"]\n", script.display()));
+    let cfg = lengthened(&cfg, 40);
     let child = launch(&cfg, &dir.path().join("k"), &[]);
     let launcher = child.id();
     let agents = wait_for_agents(launcher);
@@ -464,7 +477,7 @@ fn a_run_killed_outright_leaves_its_directory_marked_incomplete() {
     let out = dir.path().join("run");
     run_walk("config/paper.toml", &out, &["--in-process", "--quiet"]);
     assert!(out.join("summary.json").exists() && out.join("plots").exists());
-    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let cfg = lengthened(&config(dir.path(), "slow.toml", 400, ""), 40);
     let child = launch(&cfg, &out, &["--in-process", "--quiet"]);
     let until = Instant::now() + Duration::from_secs(20);
     while !out.join("incomplete.json").exists() && Instant::now() < until {
@@ -489,7 +502,7 @@ fn a_run_killed_outright_leaves_its_directory_marked_incomplete() {
 fn the_next_run_sweeps_the_files_of_a_launcher_killed_with_its_janitor() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let cfg = lengthened(&config(dir.path(), "slow.toml", 400, ""), 40);
     let child = launch(&cfg, &dir.path().join("k"), &[]);
     let launcher = child.id();
     let agents = wait_for_agents(launcher);
@@ -665,17 +678,18 @@ fn a_lone_iziman_binary_runs_its_agents_as_iziman_agent() {
     assert!(trajectory(&out) == trajectory(&solo));
 }
 
-/// A multi-process walk of 300-particle swarms (`extra` appended to its configuration), half a
-/// second after its agents started: its directory, the bytes one process writes for it, its
-/// output directory, the launcher and the agents.
-fn half_a_second_into_a_walk(extra: &str) -> (tempfile::TempDir, Vec<u8>, PathBuf, Child, Vec<(u32, String)>) {
+/// A multi-process walk of 300-particle swarms (`extra` appended to its configuration), a fifth
+/// of a second into its walk (about a second long here, longer on a busy machine): its directory,
+/// the bytes one process writes for it, its output directory, the launcher and the agents.
+fn into_a_walk(extra: &str) -> (tempfile::TempDir, Vec<u8>, PathBuf, Child, Vec<(u32, String)>) {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), "slow.toml", 300, extra);
     let reference = in_process_reference(&cfg, dir.path());
     let out = dir.path().join("out");
     let child = launch(&cfg, &out, &[]);
     let agents = wait_for_agents(child.id());
-    std::thread::sleep(Duration::from_millis(500));
+    wait_until_walking(&out);
+    std::thread::sleep(Duration::from_millis(200));
     (dir, reference, out, child, agents)
 }
 
@@ -697,7 +711,7 @@ fn a_hung_coordinator_is_restarted_and_the_walk_is_identical() {
     // deadlock or an endless loop), it sends nothing; after ten deadlines of that it is killed and
     // started again, and the new one replays the journal: the walk an undisturbed run makes.
     let _g = serial();
-    let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("[launch]\ndeadline_ms = 300\n");
+    let (_dir, reference, out, child, agents) = into_a_walk("[launch]\ndeadline_ms = 300\n");
     // SAFETY: kill(2) on the pid of our own run's coordinator.
     unsafe { libc::kill(slot_pid(&agents, 7) as i32, libc::SIGSTOP) };
     let err = walks_the_same(child, &out, &reference, &agents, 1);
@@ -709,7 +723,7 @@ fn a_coordinator_paused_with_its_launcher_is_not_taken_for_hung() {
     // The whole run stopped for longer than the coordinator may be silent (a debugger, a frozen
     // process tree): the launcher, woken first, counts the silence afresh, so nothing restarts.
     let _g = serial();
-    let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("[launch]\ndeadline_ms = 300\n");
+    let (_dir, reference, out, child, agents) = into_a_walk("[launch]\ndeadline_ms = 300\n");
     let (launcher, coordinator) = (child.id() as i32, slot_pid(&agents, 7) as i32);
     // SAFETY: kill(2) on our own launcher and its coordinator.
     unsafe {
@@ -728,7 +742,7 @@ fn pausing_agents_changes_nothing() {
     // SIGSTOP and SIGCONT (a debugger, a shell's job control, a busy host) interrupt the agents'
     // waits; an interrupted wait is a spurious wake-up, so the walk goes on and comes out the same.
     let _g = serial();
-    let (_dir, reference, out, child, agents) = half_a_second_into_a_walk("");
+    let (_dir, reference, out, child, agents) = into_a_walk("");
     for slot in [7usize, 1, 6] {
         let pid = slot_pid(&agents, slot) as i32;
         // SAFETY: kill(2) on pids of our own run's agents.
@@ -814,30 +828,60 @@ fn a_signal_at_any_moment_of_the_start_stops_the_run_cleanly() {
 
 /// Until the configuration is validated `iziman run` has written nothing and keeps the default
 /// action of a signal: a Ctrl-C while it validates a long planned walk (7,000 steps, about 5 s
-/// here) ends it at once, where the counting handler made it wait for the validation's end.
+/// here) ends it at once, where the counting handler made it wait for the validation's end. So
+/// too when it was started with SIGINT ignored and blocked (a script's background job has it
+/// ignored): a run stops on a Ctrl-C at any moment, whatever its parent left it.
 #[test]
 fn a_ctrl_c_while_a_long_walk_is_validated_ends_the_run_at_once_leaving_nothing() {
-    use std::os::unix::process::ExitStatusExt;
+    use std::os::unix::process::{CommandExt, ExitStatusExt};
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("long");
-    let child = launch(Path::new("config/walk.toml"), &out, &["--set", "gait.steps=7000", "--quiet"]);
-    std::thread::sleep(Duration::from_millis(300));
-    let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap();
-    let caught = status.lines().find_map(|l| l.strip_prefix("SigCgt:")).unwrap().trim().to_string();
-    let caught = u64::from_str_radix(&caught, 16).unwrap();
-    assert_eq!(caught & (1 << (libc::SIGINT - 1)), 0, "SIGINT caught while the walk is validated");
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(o.status.signal(), Some(libc::SIGINT), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(!out.exists(), "the run directory was made");
+    for ignored in [false, true] {
+        let out = dir.path().join(format!("long-{ignored}"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_iziman"));
+        cmd.args(["run", "config/walk.toml", "--out"]).arg(&out).args(["--set", "gait.steps=7000", "--quiet"]);
+        cmd.current_dir(root()).stdout(Stdio::null()).stderr(Stdio::piped());
+        // Whatever the test's own parent left (the suite run in a script's background inherits
+        // SIGINT ignored), the child starts as a shell's foreground job would, or as a background
+        // one with SIGINT ignored and blocked.
+        // SAFETY: between fork and exec only async-signal-safe calls: signal(2), sigprocmask(2).
+        unsafe {
+            cmd.pre_exec(move || {
+                let mut set: libc::sigset_t = std::mem::zeroed();
+                libc::sigemptyset(&mut set);
+                libc::sigaddset(&mut set, libc::SIGINT);
+                if ignored {
+                    libc::signal(libc::SIGINT, libc::SIG_IGN);
+                    libc::sigprocmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+                } else {
+                    libc::signal(libc::SIGINT, libc::SIG_DFL);
+                    libc::sigprocmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut());
+                }
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap();
+        let mask = |name: &str| {
+            let m = status.lines().find_map(|l| l.strip_prefix(name)).unwrap().trim();
+            u64::from_str_radix(m, 16).unwrap() & (1 << (libc::SIGINT - 1))
+        };
+        assert_eq!(mask("SigCgt:"), 0, "SIGINT caught while the walk is validated (ignored: {ignored})");
+        assert_eq!(mask("SigIgn:"), 0, "SIGINT ignored while the walk is validated (ignored: {ignored})");
+        assert_eq!(mask("SigBlk:"), 0, "SIGINT blocked while the walk is validated (ignored: {ignored})");
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.signal(), Some(libc::SIGINT), "ignored: {ignored}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(!out.exists(), "the run directory was made (ignored: {ignored})");
+    }
 }
 
 #[test]
 fn ctrl_c_in_one_process_leaves_an_incomplete_run() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "slow.toml", 300, "");
+    let cfg = lengthened(&config(dir.path(), "slow.toml", 300, ""), 40);
     let out = dir.path().join("one");
     let child = launch(&cfg, &out, &["--in-process"]);
     std::thread::sleep(Duration::from_millis(600));
@@ -931,7 +975,7 @@ fn two_runs_into_one_directory_are_refused_but_one() {
 }
 
 /// Waits until the launcher writing `out` has started the walk (every agent said hello).
-fn wait_until_walking(out: &Path) {
+pub fn wait_until_walking(out: &Path) {
     let trace = out.join("trace/launcher.jsonl");
     let until = Instant::now() + Duration::from_secs(30);
     while !std::fs::read_to_string(&trace).unwrap_or_default().contains("every agent is ready") {
@@ -951,7 +995,10 @@ fn prefix_of(agents: &[(u32, String)]) -> String {
 fn a_rogue_process_that_knows_the_prefix_changes_nothing() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "slow.toml", 300, "");
+    // A walk long enough (about 4 s here) to outlast the rogue's 1.5 s: once its agents stop,
+    // their places on the services are free, and a publisher taken then could still send only
+    // what the agents refuse (sealed with another key).
+    let cfg = lengthened(&config(dir.path(), "slow.toml", 300, ""), 40);
     let reference = in_process_reference(&cfg, dir.path());
     let out = dir.path().join("attacked");
     let child = launch(&cfg, &out, &[]);
@@ -963,6 +1010,12 @@ fn a_rogue_process_that_knows_the_prefix_changes_nothing() {
         Command::new(bin("iziman-fault-rogue")).args(["--prefix", &prefix, "--for-ms", "1500"]).output().unwrap();
     assert!(rogue.status.success(), "{}", String::from_utf8_lossy(&rogue.stderr));
     let report: serde_json::Value = serde_json::from_slice(&rogue.stdout).unwrap();
+    let mut child = child;
+    assert!(
+        child.try_wait().unwrap().is_none()
+            && !std::fs::read_to_string(out.join("trace/launcher.jsonl")).unwrap().contains("walk complete"),
+        "the walk ended before the rogue gave up: the test needs a longer walk"
+    );
     let (code, err) = finish(child);
     assert_eq!(code, 0, "{err}");
     // It could open the services and wake every agent, but publish on none of them: each has
