@@ -77,7 +77,14 @@ impl Raw {
         let notifier = ping_ev.notifier_builder().create().unwrap();
         let listener = pong_ev.listener_builder().create().unwrap();
         let child = spawn_echo(kind, &prefix, cpu);
-        std::thread::sleep(Duration::from_millis(300));
+        // Until the echo holds its ports: a sample sent before its subscriber exists is lost.
+        use iceoryx2::service::port_factory::PortFactory;
+        let until = Instant::now() + Duration::from_secs(10);
+        while ping.dynamic_config().number_of_subscribers() == 0 || ping_ev.dynamic_config().number_of_listeners() == 0
+        {
+            assert!(Instant::now() < until, "echo did not start");
+            std::thread::sleep(Duration::from_millis(1));
+        }
         Self { prefix, publ, sub, notifier, listener, child, _services: services }
     }
 
@@ -224,10 +231,11 @@ fn ipc(c: &mut Criterion) {
         key();
         let mut t = Transport::new(&prefix, COORDINATOR, "bench").unwrap();
         let services = t.create_services(&[0, COORDINATOR]).unwrap();
-        let child = spawn_echo("iziman", &prefix, other);
+        // The bench's ports before the echo starts: a hello sent before the inlet exists is lost.
         let to = t.outlet(0).unwrap();
         let from = t.inlet(0).unwrap();
         let wake = t.wakeup().unwrap();
+        let child = spawn_echo("iziman", &prefix, other);
         // Wait for the echo's hello.
         let until = Instant::now() + Duration::from_secs(10);
         while from.receive().unwrap().is_none() {
