@@ -103,7 +103,70 @@ pub struct TransportError {
 
 fn err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> TransportError {
     let what = what.into();
-    move |e| TransportError { what, detail: format!("{e:?}") }
+    move |e| TransportError { what, detail: format!("{e:?}{}", open_files_hint().unwrap_or_default()) }
+}
+
+/// The highest soft limit of open files [`raise_open_files`] asks for: enough for any run, and
+/// low enough for programs that loop over every possible descriptor.
+const OPEN_FILES_WANTED: u64 = 65_536;
+
+/// Raises this process's soft limit of open files toward its hard limit (at most
+/// [`OPEN_FILES_WANTED`]), once. iceoryx2 holds descriptors for the shared memory and sockets of
+/// every service a process opens: a run's launcher about 200, its coordinator about 140, every
+/// other agent about 45 (eight agents, no controllers), and a soft limit set low (`ulimit -Sn
+/// 128`) would fail a run the hard limit allows. The agents inherit the raised limit.
+fn raise_open_files() -> u64 {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: getrlimit/setrlimit on a zeroed rlimit of this process.
+        unsafe {
+            let mut r: libc::rlimit = std::mem::zeroed();
+            if libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0 && r.rlim_cur < OPEN_FILES_WANTED.min(r.rlim_max) {
+                r.rlim_cur = OPEN_FILES_WANTED.min(r.rlim_max);
+                libc::setrlimit(libc::RLIMIT_NOFILE, &r);
+            }
+        }
+    });
+    open_files_limit().unwrap_or(u64::MAX)
+}
+
+/// This process's soft limit of open files.
+fn open_files_limit() -> Option<u64> {
+    // SAFETY: getrlimit on a zeroed rlimit of this process.
+    unsafe {
+        let mut r: libc::rlimit = std::mem::zeroed();
+        (libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0).then_some(r.rlim_cur)
+    }
+}
+
+/// How many files a run's launcher needs open at once for a run of `agents` agents, with room
+/// to spare: iceoryx2's shared memory and sockets, about 24 for each agent's services (the
+/// launcher held 196 with eight agents, 268 with eleven; the coordinator 138 and 185).
+pub fn open_files_needed(agents: usize) -> u64 {
+    64 + 24 * agents as u64
+}
+
+/// Raises the soft limit of open files as far as the hard limit allows (see
+/// [`raise_open_files`]) and returns it, or `Err(limit)` when it is below what a run of `agents`
+/// agents needs ([`open_files_needed`]): the launcher refuses such a run before it starts
+/// anything, where iceoryx2 would fail halfway through the start with an internal failure.
+pub fn check_open_files(agents: usize) -> Result<(), u64> {
+    let limit = raise_open_files();
+    if limit < open_files_needed(agents) { Err(limit) } else { Ok(()) }
+}
+
+/// When this process has (nearly) all the files open that it may, what an iceoryx2 failure then
+/// means: iceoryx2 reports a descriptor refused as an internal failure.
+fn open_files_hint() -> Option<String> {
+    let limit = open_files_limit()?;
+    // The directory's own descriptor is among those it lists.
+    let open = (std::fs::read_dir("/proc/self/fd").ok()?.count() as u64).saturating_sub(1);
+    (open + 16 >= limit).then(|| {
+        format!(
+            " (this process has {open} files open and may open {limit}: raise the limit, `ulimit -n {}` or more)",
+            open_files_needed(8)
+        )
+    })
 }
 
 /// `e`, and when the port was refused because the service has no room left (`full`), why that
@@ -606,6 +669,7 @@ impl Transport {
     /// Opens a node for `slot` in the run with this prefix. Signals are left to the process.
     pub fn new(prefix: &str, slot: usize, name: &str) -> Result<Self, TransportError> {
         route_logs();
+        raise_open_files();
         // The key first: an agent that has none (not started by `iziman run`) creates nothing.
         let key = run_key()?;
         let config = config(prefix)?;

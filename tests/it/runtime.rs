@@ -877,6 +877,55 @@ fn a_ctrl_c_while_a_long_walk_is_validated_ends_the_run_at_once_leaving_nothing(
     }
 }
 
+/// The limit of open files: a soft one set low is raised toward the hard one (every process of
+/// a run holds iceoryx2's descriptors, the launcher about 200) and the run walks as ever; a hard
+/// one too low for the run fails it before anything is started, naming the limit and what the
+/// run needs (exit 1), with nothing left running.
+#[test]
+fn a_low_limit_of_open_files_is_raised_or_named_before_the_run_starts() {
+    use std::os::unix::process::CommandExt;
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = root().join("config/walk.toml");
+    let reference = in_process_reference(&cfg, dir.path());
+    for hard_too in [false, true] {
+        let out = dir.path().join(format!("limited-{hard_too}"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_iziman"));
+        cmd.arg("run").arg(&cfg).arg("--out").arg(&out).args(["--quiet", "--no-plots"]);
+        cmd.current_dir(root()).stdout(Stdio::null()).stderr(Stdio::piped());
+        // SAFETY: between fork and exec only async-signal-safe calls: getrlimit(2), setrlimit(2).
+        unsafe {
+            cmd.pre_exec(move || {
+                let mut r: libc::rlimit = std::mem::zeroed();
+                libc::getrlimit(libc::RLIMIT_NOFILE, &mut r);
+                r.rlim_cur = 128;
+                if hard_too {
+                    r.rlim_max = 128;
+                }
+                if libc::setrlimit(libc::RLIMIT_NOFILE, &r) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().unwrap();
+        let pid = child.id();
+        let (code, err) = finish(child);
+        if hard_too {
+            assert_eq!(code, 1, "{err}");
+            assert!(err.contains("may open 128 files") && err.contains("ulimit -n 256"), "{err}");
+            assert!(all_children(pid).is_empty());
+            let inc: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+            assert!(inc["reason"].as_str().unwrap().contains("may open 128 files"), "{inc}");
+            assert!(!out.join("trajectory.csv").exists());
+        } else {
+            assert_eq!(code, 0, "{err}");
+            assert!(trajectory(&out) == reference, "the walk under a raised limit differs");
+        }
+    }
+}
+
 #[test]
 fn ctrl_c_in_one_process_leaves_an_incomplete_run() {
     let _g = serial();

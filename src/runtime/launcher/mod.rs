@@ -56,6 +56,14 @@ use supervisor::{Ports, SIGNAL_TICK, Supervisor};
 pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, LaunchFailure> {
     let clock = Clock::default();
     signals::install();
+    // Before anything is started: a limit of open files too low for the run fails it here, not
+    // halfway through its start.
+    let agents = slots(cfg).len();
+    if let Err(limit) = transport::check_open_files(agents) {
+        let needed = transport::open_files_needed(agents);
+        let error = LaunchError::OpenFiles { limit, needed, agents };
+        return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
+    }
     // Before any file of the run exists: whatever kills this launcher, the janitor removes them.
     let janitor = janitor::Janitor::start(&opts.prefix);
     // Whatever an agent program leaves behind (a script's background children) is re-parented to

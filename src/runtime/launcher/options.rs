@@ -69,6 +69,19 @@ pub enum LaunchError {
         /// Why.
         error: std::io::Error,
     },
+    /// This process may open too few files for the run.
+    #[error(
+        "this process may open {limit} files and a run of {agents} agents needs about {needed} (iceoryx2's shared \
+         memory and sockets): raise the limit, `ulimit -n {needed}` or more"
+    )]
+    OpenFiles {
+        /// The soft limit, raised as far as the hard one allows.
+        limit: u64,
+        /// What the run needs.
+        needed: u64,
+        /// The run's agents.
+        agents: usize,
+    },
     /// An agent did not say hello in time.
     #[error("agent {0} did not become ready within launch.ready_timeout_ms")]
     NotReady(String),
