@@ -118,24 +118,23 @@ const OPEN_FILES_WANTED: u64 = 65_536;
 fn raise_open_files() -> u64 {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        // SAFETY: getrlimit/setrlimit on a zeroed rlimit of this process.
-        unsafe {
-            let mut r: libc::rlimit = std::mem::zeroed();
-            if libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0 && r.rlim_cur < OPEN_FILES_WANTED.min(r.rlim_max) {
-                r.rlim_cur = OPEN_FILES_WANTED.min(r.rlim_max);
-                libc::setrlimit(libc::RLIMIT_NOFILE, &r);
-            }
+        if let Some(mut r) = open_files_limits()
+            && r.rlim_cur < OPEN_FILES_WANTED.min(r.rlim_max)
+        {
+            r.rlim_cur = OPEN_FILES_WANTED.min(r.rlim_max);
+            // SAFETY: setrlimit(2) of this process, from the limits getrlimit gave.
+            unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &r) };
         }
     });
-    open_files_limit().unwrap_or(u64::MAX)
+    open_files_limits().map_or(u64::MAX, |r| r.rlim_cur)
 }
 
-/// This process's soft limit of open files.
-fn open_files_limit() -> Option<u64> {
-    // SAFETY: getrlimit on a zeroed rlimit of this process.
+/// This process's soft and hard limits of open files.
+fn open_files_limits() -> Option<libc::rlimit> {
+    // SAFETY: getrlimit(2) into a zeroed rlimit.
     unsafe {
         let mut r: libc::rlimit = std::mem::zeroed();
-        (libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0).then_some(r.rlim_cur)
+        (libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0).then_some(r)
     }
 }
 
@@ -158,7 +157,7 @@ pub fn check_open_files(agents: usize) -> Result<(), u64> {
 /// When this process has (nearly) all the files open that it may, what an iceoryx2 failure then
 /// means: iceoryx2 reports a descriptor refused as an internal failure.
 fn open_files_hint() -> Option<String> {
-    let limit = open_files_limit()?;
+    let limit = open_files_limits()?.rlim_cur;
     // The directory's own descriptor is among those it lists.
     let open = (std::fs::read_dir("/proc/self/fd").ok()?.count() as u64).saturating_sub(1);
     (open + 16 >= limit).then(|| {
