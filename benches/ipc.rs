@@ -20,14 +20,14 @@ use iceoryx2::prelude::*;
 use iziman::protocol::{Msg, SearchRequest};
 use iziman::runtime::cores::pin;
 use iziman::runtime::host::AgentPorts;
-use iziman::runtime::transport::{COORDINATOR, KEY_FD, KEY_FD_ENV, ROOT, RootLease, RunKey, Transport};
+use iziman::runtime::transport::{COORDINATOR, KEY_FD, KEY_FD_ENV, RootLease, RunKey, Transport, root};
 
 /// iceoryx2's defaults but for the prefix and the root: iziman's, so that the run's clean-up
 /// (`transport::cleanup_prefix`) finds the files and the root goes when the last user leaves.
 fn raw_config(prefix: &str) -> Config {
     let mut c = Config::default();
     c.global.prefix = iceoryx2_bb_system_types::file_name::FileName::new(prefix.as_bytes()).unwrap();
-    c.global.set_root_path(&iceoryx2_bb_system_types::path::Path::new(ROOT.as_bytes()).unwrap());
+    c.global.set_root_path(&iceoryx2_bb_system_types::path::Path::new(root().as_bytes()).unwrap());
     c
 }
 

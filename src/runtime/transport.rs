@@ -14,7 +14,7 @@
 //! # Isolation
 //! Every run has its own prefix (`config.global.prefix`): two runs, or two tests, never see each
 //! other's services. [`cleanup_prefix`] removes what a run left in `/dev/shm` (iceoryx2's root,
-//! [`ROOT`], is there too) once every process of the run is gone, and the root itself when no
+//! [`root`], is there too) once every process of the run is gone, and the root itself when no
 //! other run is using it ([`RootLease`]).
 //!
 //! # The hierarchy is enforced here
@@ -452,16 +452,26 @@ fn config(prefix: &str) -> Result<Config, TransportError> {
     // 200 `fsync`s a run, 0.4 ms each on this machine's ext4 `/tmp` (13 ms at worst). Under
     // `/dev/shm` (tmpfs) a sync costs nothing, and the files are gone at a reboot like the data
     // segments beside them.
-    config.global.set_root_path(&tr!(Path::new(ROOT.as_bytes()), format!("root {ROOT:?}"))?);
+    config.global.set_root_path(&tr!(Path::new(root().as_bytes()), format!("root {:?}", root()))?);
     config.defaults.publish_subscribe.subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
     Ok(config)
 }
 
 /// iceoryx2's root (its node, service and port files and event sockets): in `/dev/shm`, beside
-/// the data segments, instead of iceoryx2's default `/tmp/iceoryx2/`.
-pub const ROOT: &str = "/dev/shm/iceoryx2-iziman/";
+/// the data segments, instead of iceoryx2's default `/tmp/iceoryx2/`; one for each user,
+/// `/dev/shm/iceoryx2-iziman-<uid>/`. It is its owner's alone (mode 0750), so a root shared by
+/// every user, as until 2026-12-25, failed a second user's run while the first one's was on
+/// ("node creation: InternalError").
+pub fn root() -> &'static str {
+    static ROOT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    // SAFETY: getuid(2) cannot fail.
+    ROOT.get_or_init(|| format!("/dev/shm/iceoryx2-iziman-{}/", unsafe { libc::getuid() }))
+}
 
-/// Where a run's files are: `/dev/shm` (the data segments, and [`ROOT`] within it), and
+/// The root every user's runs shared until 2026-12-25: removed like [`root`] once unused.
+const SHARED_ROOT: &str = "/dev/shm/iceoryx2-iziman/";
+
+/// Where a run's files are: `/dev/shm` (the data segments, and [`root`] within it), and
 /// iceoryx2's default root, where runs of earlier versions left theirs.
 const FILE_ROOTS: [&str; 2] = ["/dev/shm", "/tmp/iceoryx2"];
 
@@ -470,7 +480,7 @@ const FILE_ROOTS: [&str; 2] = ["/dev/shm", "/tmp/iceoryx2"];
 /// few system calls, longer only if it is preempted meanwhile on a busy machine.
 const LEASE_PATIENCE: Duration = Duration::from_secs(1);
 
-/// A process's share of iceoryx2's root ([`ROOT`]), held while it has a node ([`Transport`]
+/// A process's share of iceoryx2's root ([`root`]), held while it has a node ([`Transport`]
 /// holds one): a shared `flock` on the root directory. The root and its `nodes/` and `services/`
 /// are shared by every run, so a run cannot just remove them when it ends — another run may be
 /// between creating them and writing its first file into them. [`remove_unused_root`] removes
@@ -480,9 +490,9 @@ const LEASE_PATIENCE: Duration = Duration::from_secs(1);
 pub struct RootLease(Option<std::fs::File>);
 
 impl RootLease {
-    /// A lease on [`ROOT`], creating it if need be.
+    /// A lease on [`root`], creating it if need be.
     pub fn take() -> Self {
-        Self::take_at(std::path::Path::new(ROOT))
+        Self::take_at(std::path::Path::new(root()))
     }
 
     /// A lease on the directory `root`, creating it if need be. A clean-up holds the directory
@@ -535,11 +545,12 @@ fn is_at(dir: &std::fs::File, path: &std::path::Path) -> bool {
     }
 }
 
-/// Removes [`ROOT`] if no process holds a lease on it and nothing is in it but empty directories
+/// Removes [`root`] (and the root users shared before it) if no process holds a lease on it and
+/// nothing is in it but empty directories
 /// (its `nodes/`, the directories dead nodes left there, its `services/`): how many directories
 /// it removed. Anything with a file in it stays, and so does everything while a lease is held.
 pub fn remove_unused_root() -> usize {
-    remove_unused_root_at(std::path::Path::new(ROOT))
+    remove_unused_root_at(std::path::Path::new(root())) + remove_unused_root_at(std::path::Path::new(SHARED_ROOT))
 }
 
 /// [`remove_unused_root`] for the root `root`.
@@ -980,10 +991,10 @@ impl Wakeup {
     }
 }
 
-/// Removes every file of the run with this prefix from `/dev/shm` (iceoryx2's [`ROOT`] within
+/// Removes every file of the run with this prefix from `/dev/shm` (iceoryx2's [`root`] within
 /// it) and from iceoryx2's default root, and the directories of the run's nodes under `nodes/`
 /// that this leaves empty (a node dropped in order removes its own; the agents stopped by the
-/// launcher leave theirs, `host::exit_leaving_ports`); then [`ROOT`] itself if no process of
+/// launcher leave theirs, `host::exit_leaving_ports`); then [`root`] itself if no process of
 /// any run holds a lease on it ([`remove_unused_root`]). Call it only when no process of the run
 /// is alive.
 pub fn cleanup_prefix(prefix: &str) -> usize {
@@ -1052,7 +1063,7 @@ pub fn cleanup_stale_runs() -> usize {
     }
     let min_age = std::time::Duration::from_secs(10);
     removed
-        + sweep_empty_node_dirs(&std::path::Path::new(ROOT).join("nodes"), min_age)
+        + sweep_empty_node_dirs(&std::path::Path::new(root()).join("nodes"), min_age)
         + sweep_empty_node_dirs(std::path::Path::new("/tmp/iceoryx2/nodes"), min_age)
 }
 

@@ -660,6 +660,53 @@ fn two_walks_at_once_do_not_see_each_other() {
     }
 }
 
+/// Two users' runs at once on one machine: each user has an iceoryx2 root of its own (before
+/// 2026-12-25 the second user's run failed, "node creation: InternalError", on the first one's
+/// root, readable by its owner only). Needs root, to start the second user's run as `nobody`.
+#[test]
+fn two_users_walk_at_once() {
+    use std::os::unix::fs::PermissionsExt;
+    use std::os::unix::process::CommandExt;
+    // SAFETY: geteuid(2) cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("two_users_walk_at_once: not run, it needs root to start a second user's run");
+        return;
+    }
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
+    let cfg = root().join("config/walk.toml");
+    let reference = in_process_reference(&cfg, dir.path());
+    // The first user's walk, long enough to be on while the second one's runs.
+    let slow = lengthened(&config(dir.path(), "slow.toml", 300, ""), 40);
+    let first = dir.path().join("first");
+    let child = launch(&slow, &first, &["--no-plots"]);
+    let agents = wait_for_agents(child.id());
+    wait_until_walking(&first);
+    let second = dir.path().join("second");
+    const NOBODY: u32 = 65534;
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_iziman"));
+    cmd.arg("run").arg(&cfg).arg("--out").arg(&second).args(["--quiet", "--no-plots"]).current_dir(root());
+    // SAFETY: between fork and exec only async-signal-safe calls: setgroups(2), setgid(2), setuid(2).
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::setgroups(0, std::ptr::null()) != 0 || libc::setgid(NOBODY) != 0 || libc::setuid(NOBODY) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "the second user's run: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(alive(child.id()), "the first run ended before the second: the test needs a longer walk");
+    assert!(trajectory(&second) == reference, "the second user's walk differs");
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    assert_clean(&agents, summary(&first)["prefix"].as_str().unwrap());
+    let theirs = format!("/dev/shm/iceoryx2-iziman-{NOBODY}");
+    assert!(!Path::new(&theirs).exists(), "{theirs} left behind");
+}
+
 #[test]
 fn a_lone_iziman_binary_runs_its_agents_as_iziman_agent() {
     let _g = serial();
