@@ -667,8 +667,21 @@ fn two_walks_at_once_do_not_see_each_other() {
 fn two_users_walk_at_once() {
     use std::os::unix::fs::PermissionsExt;
     use std::os::unix::process::CommandExt;
-    // SAFETY: geteuid(2) cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
+    const NOBODY: u32 = 65534;
+    // `cmd` run as `nobody`.
+    fn as_nobody(cmd: &mut Command) -> &mut Command {
+        // SAFETY: between fork and exec only async-signal-safe calls: setgroups(2), setgid(2), setuid(2).
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::setgroups(0, std::ptr::null()) != 0 || libc::setgid(NOBODY) != 0 || libc::setuid(NOBODY) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            })
+        }
+    }
+    // Root, and able to become `nobody` (not so in a user namespace that does not map it).
+    if as_nobody(&mut Command::new(env!("CARGO_BIN_EXE_iziman"))).arg("--version").output().is_err() {
         eprintln!("two_users_walk_at_once: not run, it needs root to start a second user's run");
         return;
     }
@@ -684,19 +697,9 @@ fn two_users_walk_at_once() {
     let agents = wait_for_agents(child.id());
     wait_until_walking(&first);
     let second = dir.path().join("second");
-    const NOBODY: u32 = 65534;
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_iziman"));
     cmd.arg("run").arg(&cfg).arg("--out").arg(&second).args(["--quiet", "--no-plots"]).current_dir(root());
-    // SAFETY: between fork and exec only async-signal-safe calls: setgroups(2), setgid(2), setuid(2).
-    unsafe {
-        cmd.pre_exec(|| {
-            if libc::setgroups(0, std::ptr::null()) != 0 || libc::setgid(NOBODY) != 0 || libc::setuid(NOBODY) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
-    let o = cmd.output().unwrap();
+    let o = as_nobody(&mut cmd).output().unwrap();
     assert!(o.status.success(), "the second user's run: {}", String::from_utf8_lossy(&o.stderr));
     assert!(alive(child.id()), "the first run ended before the second: the test needs a longer walk");
     assert!(trajectory(&second) == reference, "the second user's walk differs");
