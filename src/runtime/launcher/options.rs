@@ -71,7 +71,7 @@ pub enum LaunchError {
     },
     /// This process may open too few files for the run.
     #[error(
-        "this process may open {limit} files and a run of {agents} agents needs about {needed} (iceoryx2's shared \
+        "this process may open {limit} files and a run of {agents} agents needs about {needed} (the transport's shared \
          memory and sockets): raise the limit, `ulimit -n {needed}` or more"
     )]
     OpenFiles {
