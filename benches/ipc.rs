@@ -183,10 +183,7 @@ fn spawn_echo(kind: &str, prefix: &str, cpu: usize) -> Child {
     // pipe already is that descriptor: hence the F_SETFD.
     unsafe {
         cmd.pre_exec(move || {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
-            if libc::getppid() as u32 != parent {
-                libc::_exit(1);
-            }
+            iziman::runtime::signals::die_with_parent(parent);
             if libc::dup2(fd, KEY_FD) < 0 || libc::fcntl(KEY_FD, libc::F_SETFD, 0) < 0 {
                 return Err(std::io::Error::last_os_error());
             }

@@ -381,8 +381,8 @@ pub fn main() -> ExitCode {
             eprintln!("error: {}", chain_text(&e));
             ExitCode::from(1)
         }
-        Err(Failure::Interrupted) => {
-            eprintln!("interrupted: every agent stopped; the run directory is marked incomplete");
+        Err(Failure::Interrupted(what)) => {
+            eprintln!("interrupted: {what}");
             ExitCode::from(130)
         }
     }

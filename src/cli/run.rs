@@ -18,6 +18,9 @@ use crate::runtime::trace::{self, TraceGuard};
 use crate::runtime::transport::new_prefix;
 use crate::tools::plot::{plot_run, read_reference};
 
+/// What an interrupted run leaves.
+const RUN_INTERRUPTED: &str = "every agent stopped; the run directory is marked incomplete";
+
 /// What `iziman run` was asked.
 #[derive(Debug)]
 pub(super) struct RunArgs<'a> {
@@ -81,7 +84,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
             let reason = if signals::interrupted() { "interrupted".to_string() } else { u.error.to_string() };
             let _ = write_incomplete(a.out, &reason, partial.frames.len(), "", csv.as_deref().map(|c| (c, &cfg)));
             if signals::interrupted() {
-                Failure::Interrupted
+                Failure::Interrupted(RUN_INTERRUPTED)
             } else {
                 Failure::Run(anyhow::Error::new(u.error).context("the walk failed"))
             }
@@ -152,7 +155,7 @@ fn run_processes(a: &RunArgs, cfg: &RunConfig, start: Instant) -> Result<(Walk, 
             let text = reason.clone().unwrap_or_else(|| f.error.to_string());
             let _ = write_incomplete(a.out, &text, f.journal.len(), &f.prefix, partial.as_deref().map(|c| (c, cfg)));
             Err(match (f.error, reason) {
-                (LaunchError::Interrupted, _) => Failure::Interrupted,
+                (LaunchError::Interrupted, _) => Failure::Interrupted(RUN_INTERRUPTED),
                 (_, Some(r)) => Failure::Run(anyhow::anyhow!(r)),
                 (e, None) => Failure::Run(anyhow::Error::new(e).context("the walk failed")),
             })

@@ -84,6 +84,7 @@ pub(super) fn compare(dirs: &[PathBuf], reference: Option<&Path>, json: bool) ->
 pub(super) fn sim(dir: &Path, o: &SimOptions, json: bool) -> Result<bool, Failure> {
     let r = sim::simulate(dir, o).map_err(|e| match e {
         SimError::Engine(_) => Failure::Run(e.into()),
+        SimError::Interrupted => Failure::Interrupted("the replay stopped; nothing was written"),
         e => Failure::Input(e.into()),
     })?;
     if json {

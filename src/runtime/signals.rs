@@ -37,6 +37,23 @@ pub fn default_actions() {
     }
 }
 
+/// In a child between fork and exec: SIGKILL once the parent `parent` dies, however it dies
+/// (the parent-death signal), and the end at once if it has died already (then the signal would
+/// never come: the parent is someone else). Only async-signal-safe calls.
+///
+/// # Safety
+///
+/// Only in a `pre_exec` closure, where the child has one thread and nothing else to run.
+pub unsafe fn die_with_parent(parent: u32) {
+    // SAFETY: prctl(2) (variadic: the signal travels as an unsigned long), getppid(2), _exit(2).
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
+        if libc::getppid() as u32 != parent {
+            libc::_exit(1);
+        }
+    }
+}
+
 /// Installs the handler for SIGINT and SIGTERM (once per process).
 pub fn install() {
     INSTALL.call_once(|| {

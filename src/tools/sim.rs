@@ -19,6 +19,7 @@ use crate::export::motion::{qpos_of, sole_points, supports, turns_trunk};
 use crate::model::joint::Vec3;
 use crate::model::zmp;
 use crate::rundir::{ReadError, SUMMARY, gravity_of, read_summary, read_trajectory, summary_in_range, walker_of};
+use crate::runtime::signals;
 
 /// The MuJoCo release the replay is made with (the PyPI package's version).
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -64,6 +65,9 @@ pub enum SimError {
     /// MuJoCo could not be installed or run.
     #[error("{0}")]
     Engine(String),
+    /// Ctrl-C or SIGTERM: the replay (or the installation) was ended, its scratch files removed.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl SimOptions {
@@ -126,13 +130,14 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     write("plan.json", &plan.to_string())?;
     write("replay.py", REPLAY)?;
     // MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory: the scratch one.
-    let out = Command::new(&python)
-        .current_dir(&work.0)
-        .arg(work.0.join("replay.py"))
-        .arg(work.0.join("model.xml"))
-        .arg(work.0.join("plan.json"))
-        .output()
-        .map_err(|e| SimError::Engine(format!("cannot run {}: {e}", python.display())))?;
+    let out = output_of(
+        Command::new(&python)
+            .current_dir(&work.0)
+            .arg(work.0.join("replay.py"))
+            .arg(work.0.join("model.xml"))
+            .arg(work.0.join("plan.json")),
+        &python.display().to_string(),
+    )?;
     if !out.status.success() {
         return Err(SimError::Engine(format!(
             "the MuJoCo replay failed: {}",
@@ -253,14 +258,73 @@ fn free_moment(r: &Value) -> String {
     }
 }
 
+/// What `cmd` printed and how it ended, the child ending with this process whatever ends it:
+/// the kernel kills it when this process dies (its parent-death signal), and a Ctrl-C or SIGTERM,
+/// counted from the first child on, makes this process kill it and return
+/// [`SimError::Interrupted`] (so that the scratch directory and the installation's lock are
+/// removed on the way out). Before, an `iziman sim` ended by a signal left its replay running.
+fn output_of(cmd: &mut Command, what: &str) -> Result<std::process::Output, SimError> {
+    use std::io::Read;
+    use std::os::unix::process::CommandExt;
+    use std::process::Stdio;
+    let parent = std::process::id();
+    // SAFETY: between fork and exec, only die_with_parent's async-signal-safe calls.
+    unsafe {
+        cmd.pre_exec(move || {
+            signals::die_with_parent(parent);
+            Ok(())
+        });
+    }
+    signals::install();
+    if signals::interrupted() {
+        return Err(SimError::Interrupted);
+    }
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| SimError::Engine(format!("cannot run {what}: {e}")))?;
+    // Read both pipes to their end on threads of their own, so that neither fills while the
+    // child is waited for.
+    fn drain(r: Option<impl Read + Send + 'static>) -> std::thread::JoinHandle<Vec<u8>> {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut r) = r {
+                let _ = r.read_to_end(&mut bytes);
+            }
+            bytes
+        })
+    }
+    let (stdout, stderr) = (drain(child.stdout.take()), drain(child.stderr.take()));
+    let status = loop {
+        if signals::interrupted() {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(SimError::Interrupted);
+        }
+        match child.try_wait() {
+            Ok(Some(status)) => break status,
+            Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+            Err(e) => return Err(SimError::Engine(format!("cannot wait for {what}: {e}"))),
+        }
+    };
+    let bytes = |h: std::thread::JoinHandle<Vec<u8>>| h.join().unwrap_or_default();
+    Ok(std::process::Output { status, stdout: bytes(stdout), stderr: bytes(stderr) })
+}
+
 /// A scratch directory for one replay, removed when dropped.
 struct WorkDir(PathBuf);
 
+/// The scratch directories' names: `iziman-sim-<pid>-<nanoseconds>` in the temporary directory.
+const WORK_PREFIX: &str = "iziman-sim-";
+
 impl WorkDir {
     fn new() -> Result<Self, SimError> {
+        sweep_dead_work_dirs();
         let nanos =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-        let dir = std::env::temp_dir().join(format!("iziman-sim-{}-{nanos}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("{WORK_PREFIX}{}-{nanos}", std::process::id()));
         std::fs::create_dir_all(&dir).map_err(|e| SimError::Engine(format!("cannot create {}: {e}", dir.display())))?;
         Ok(Self(dir))
     }
@@ -275,6 +339,24 @@ impl Drop for WorkDir {
             let _ = std::fs::remove_dir_all(&self.0);
         }
     }
+}
+
+/// Removes the scratch directories of replays whose process is gone (killed outright: nothing
+/// ran its clean-up), and returns how many.
+fn sweep_dead_work_dirs() -> usize {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return 0 };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let pid = name.to_str().and_then(|n| n.strip_prefix(WORK_PREFIX)).and_then(|r| r.split('-').next());
+        let Some(pid) = pid.and_then(|p| p.parse::<i32>().ok()).filter(|p| *p > 0) else { continue };
+        // SAFETY: kill with signal 0 only asks whether the process exists.
+        let gone = unsafe { libc::kill(pid, 0) != 0 && *libc::__errno_location() == libc::ESRCH };
+        if gone && e.file_type().is_ok_and(|t| t.is_dir()) && std::fs::remove_dir_all(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// Where MuJoCo's virtual environment lives.
@@ -330,7 +412,7 @@ fn install(venv: &Path, ready: &Path) -> Result<(), SimError> {
     eprintln!("installing MuJoCo {MUJOCO_VERSION} from PyPI into {} (first use)", venv.display());
     let python = std::env::var_os("IZIMAN_PYTHON").unwrap_or_else(|| "python3".into());
     let run = |cmd: &mut Command, what: &str| -> Result<(), SimError> {
-        let out = cmd.output().map_err(|e| SimError::Engine(format!("cannot run {what}: {e}")))?;
+        let out = output_of(cmd, what)?;
         if out.status.success() {
             Ok(())
         } else {

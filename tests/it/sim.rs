@@ -280,3 +280,84 @@ fn a_foot_that_bounces_as_it_lands_is_told_apart_from_one_sliding() {
     let (_, r) = sim(&dir, &["--stiffness", "8"]);
     assert!(share(&r, "max_slide_foot_lengths") > 0.02, "{r}");
 }
+
+/// `iziman sim DIR` with its scratch directories under `tmp`, not waited for.
+fn spawn_sim(dir: &Path, tmp: &Path) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_iziman"))
+        .arg("sim")
+        .arg(dir)
+        .env("IZIMAN_CACHE_DIR", root().join("target/iziman-cache"))
+        .env("TMPDIR", tmp)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("iziman runs")
+}
+
+/// The scratch directories of replays under `tmp`.
+fn scratch(tmp: &Path) -> Vec<String> {
+    let names = std::fs::read_dir(tmp).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned());
+    names.filter(|n| n.starts_with("iziman-sim-")).collect()
+}
+
+/// The live processes whose command line names `needle`.
+fn naming(needle: &str) -> Vec<u32> {
+    let pids = std::fs::read_dir("/proc").unwrap().flatten().filter_map(|e| e.file_name().to_str()?.parse().ok());
+    pids.filter(|pid: &u32| {
+        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        String::from_utf8_lossy(&cmd).contains(needle) && crate::runtime::alive(*pid)
+    })
+    .collect()
+}
+
+/// A replay ended by a signal: on SIGTERM (or Ctrl-C) `iziman sim` kills its MuJoCo process,
+/// removes its scratch directory and exits 130; killed outright, its MuJoCo process dies with it
+/// (the parent-death signal) and the next replay removes the scratch directory it left. Before
+/// 2026-12-25 either signal left the MuJoCo process running its replay to the end, and its
+/// scratch directory behind.
+#[test]
+fn a_replay_ended_by_a_signal_leaves_nothing_running_or_behind() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("walk");
+    let long = ["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.steps=40"];
+    run_walk("config/walk.toml", &dir, &long);
+    let tmp = base.path().join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    // MuJoCo installed beforehand (a first use installs it), so that the signals meet a replay.
+    sim(&dir, &["--speed", "20"]);
+    let needle = tmp.display().to_string();
+    for sig in [libc::SIGTERM, libc::SIGKILL] {
+        let child = spawn_sim(&dir, &tmp);
+        let until = Instant::now() + Duration::from_secs(60);
+        let replay = loop {
+            if let Some(&pid) = naming(&needle).first() {
+                break pid;
+            }
+            assert!(Instant::now() < until, "no replay started");
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(child.id() as i32, sig) };
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        if sig == libc::SIGTERM {
+            assert_eq!(o.status.code(), Some(130), "{err}");
+            assert!(err.contains("interrupted"), "{err}");
+            assert!(scratch(&tmp).is_empty(), "{:?}", scratch(&tmp));
+        } else {
+            assert_eq!(o.status.signal(), Some(libc::SIGKILL), "{err}");
+        }
+        let until = Instant::now() + Duration::from_secs(5);
+        while crate::runtime::alive(replay) && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(!crate::runtime::alive(replay), "the MuJoCo replay outlived iziman sim (signal {sig})");
+    }
+    // What the killed replay left, the next one removes.
+    assert_eq!(scratch(&tmp).len(), 1, "{:?}", scratch(&tmp));
+    let o = spawn_sim(&dir, &tmp).wait_with_output().unwrap();
+    assert!(o.status.code() == Some(0) || o.status.code() == Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(scratch(&tmp).is_empty(), "{:?}", scratch(&tmp));
+}

@@ -15,6 +15,7 @@ use crate::runtime::cores::{CORES_ENV, LegCores, core_of, current_core, follows,
 use crate::runtime::host::{controller_index, role_name};
 use crate::runtime::launcher::options::{LaunchError, LaunchOptions};
 use crate::runtime::local::usable_cores;
+use crate::runtime::signals;
 use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, PLAN_FD, PLAN_FD_ENV, RunKey, STABILITY,
 };
@@ -311,13 +312,7 @@ impl Children {
                 // then stops the agents in order. The parent-death signal kills the agent if the
                 // launcher dies, however it dies.
                 libc::setpgid(0, 0);
-                // Variadic: the signal must travel as an unsigned long.
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
-                // The launcher may have died between the fork and the prctl: then the signal
-                // will never come (the parent is already someone else), so go now.
-                if libc::getppid() as u32 != launcher {
-                    libc::_exit(1);
-                }
+                signals::die_with_parent(launcher);
                 // The key's pipe and the plan's file on their agreed descriptors, kept open across
                 // exec. Each goes through a copy above both numbers first, so that placing one
                 // never closes the other (dup2 clears close-on-exec, but not when the descriptor
