@@ -807,8 +807,8 @@ fn pausing_agents_changes_nothing() {
     assert_clean(&agents, summary(&out)["prefix"].as_str().unwrap());
 }
 
-/// Live processes whose command line names `needle`.
-fn processes_naming(needle: &str) -> Vec<(u32, String)> {
+/// Live processes whose command line names `needle`, with it.
+pub fn processes_naming(needle: &str) -> Vec<(u32, String)> {
     let mut out = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };

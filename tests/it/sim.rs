@@ -300,16 +300,6 @@ fn scratch(tmp: &Path) -> Vec<String> {
     names.filter(|n| n.starts_with("iziman-sim-")).collect()
 }
 
-/// The live processes whose command line names `needle`.
-fn naming(needle: &str) -> Vec<u32> {
-    let pids = std::fs::read_dir("/proc").unwrap().flatten().filter_map(|e| e.file_name().to_str()?.parse().ok());
-    pids.filter(|pid: &u32| {
-        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-        String::from_utf8_lossy(&cmd).contains(needle) && crate::runtime::alive(*pid)
-    })
-    .collect()
-}
-
 /// A replay ended by a signal: on SIGTERM (or Ctrl-C) `iziman sim` kills its MuJoCo process,
 /// removes its scratch directory and exits 130; killed outright, its MuJoCo process dies with it
 /// (the parent-death signal) and the next replay removes the scratch directory it left. Before
@@ -332,7 +322,7 @@ fn a_replay_ended_by_a_signal_leaves_nothing_running_or_behind() {
         let child = spawn_sim(&dir, &tmp);
         let until = Instant::now() + Duration::from_secs(60);
         let replay = loop {
-            if let Some(&pid) = naming(&needle).first() {
+            if let Some(&(pid, _)) = crate::runtime::processes_naming(&needle).first() {
                 break pid;
             }
             assert!(Instant::now() < until, "no replay started");
