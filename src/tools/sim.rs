@@ -333,8 +333,13 @@ impl WorkDir {
 impl Drop for WorkDir {
     fn drop(&mut self) {
         // `IZIMAN_SIM_KEEP=1` keeps the model, the plan and the script, to replay them by hand.
+        // A kept directory is renamed out of the sweep's pattern (no pid after the prefix), so
+        // that the next replay does not take it for a dead one's.
         if std::env::var_os("IZIMAN_SIM_KEEP").is_some() {
-            eprintln!("kept {}", self.0.display());
+            let name = self.0.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_prefix(WORK_PREFIX));
+            let kept = self.0.with_file_name(format!("{WORK_PREFIX}kept-{}", name.unwrap_or("replay")));
+            let kept = if std::fs::rename(&self.0, &kept).is_ok() { kept } else { self.0.clone() };
+            eprintln!("kept {}", kept.display());
         } else {
             let _ = std::fs::remove_dir_all(&self.0);
         }

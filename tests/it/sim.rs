@@ -351,3 +351,34 @@ fn a_replay_ended_by_a_signal_leaves_nothing_running_or_behind() {
     assert!(o.status.code() == Some(0) || o.status.code() == Some(1), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(scratch(&tmp).is_empty(), "{:?}", scratch(&tmp));
 }
+
+/// `IZIMAN_SIM_KEEP=1` keeps a replay's model, plan and script where it says, and the next
+/// replay leaves them there: before 2026-12-25 (later) the next replay's sweep took the kept
+/// directory, named after its finished process, for a killed replay's and removed it.
+#[test]
+fn a_kept_replay_survives_the_next_replay() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("walk");
+    run_walk("config/walk.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--set", "gait.steps=1"]);
+    let tmp = base.path().join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let replay = |keep: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_iziman"));
+        c.arg("sim").arg(&dir).env("IZIMAN_CACHE_DIR", root().join("target/iziman-cache")).env("TMPDIR", &tmp);
+        if keep {
+            c.env("IZIMAN_SIM_KEEP", "1");
+        }
+        let o = c.output().expect("iziman runs");
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = replay(true);
+    let kept = err.lines().find_map(|l| l.strip_prefix("kept ")).unwrap_or_else(|| panic!("{err}")).to_owned();
+    let kept = Path::new(&kept);
+    for f in ["model.xml", "plan.json"] {
+        assert!(kept.join(f).is_file(), "{f} not in {}: {err}", kept.display());
+    }
+    replay(false);
+    assert!(kept.join("model.xml").is_file(), "the next replay removed {}", kept.display());
+    assert_eq!(scratch(&tmp), [kept.file_name().unwrap().to_string_lossy().into_owned()]);
+}
