@@ -331,6 +331,13 @@ pub fn main() -> ExitCode {
             .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
             .try_init();
     }
+    if matches!(cli.command, Command::Plot { .. } | Command::View { .. } | Command::Export { .. })
+        || matches!(cli.command, Command::Inspect { chrome: Some(_), .. })
+    {
+        // These write files and have no stop of their own: a signal removes what they are
+        // writing and ends them (exit 130).
+        crate::runtime::signals::remove_pending_on_signal();
+    }
     let result = match &cli.command {
         Command::Run { config, out, seed, set, in_process, trace, no_plots, reference, quiet } => {
             let config = &default_config(config);

@@ -51,11 +51,25 @@ pub const HEEL: usize = 3;
 /// Toe offset.
 pub const TOE: usize = 4;
 
-/// Writes `bytes` to `dir/name` through a temporary file and a rename.
+/// The temporary files [`write_atomic`] is writing now: what [`remove_pending`] removes.
+static PENDING: std::sync::Mutex<Vec<std::path::PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<std::path::PathBuf>> {
+    PENDING.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Writes `bytes` to `dir/name` through a temporary file (`.NAME.tmp-PID` beside it) and a
+/// rename. The temporary file is created and listed under one lock, so that [`remove_pending`]
+/// finds every one that exists.
 pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = {
+            let mut listed = pending();
+            let f = std::fs::File::create(&tmp)?;
+            listed.push(tmp.clone());
+            f
+        };
         f.write_all(bytes)?;
         f.sync_all()?;
         std::fs::rename(&tmp, dir.join(name))
@@ -63,5 +77,16 @@ pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()>
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
+    pending().retain(|p| *p != tmp);
     result
+}
+
+/// Removes every temporary file [`write_atomic`] is writing, and keeps any more from being
+/// started: the lock stays taken until the process ends. For a process about to end on a signal
+/// (`runtime::signals::remove_pending_on_signal`); returns how many were removed.
+pub fn remove_pending() -> usize {
+    let listed = pending();
+    let removed = listed.iter().filter(|p| std::fs::remove_file(p).is_ok()).count();
+    std::mem::forget(listed);
+    removed
 }

@@ -54,6 +54,36 @@ pub unsafe fn die_with_parent(parent: u32) {
     }
 }
 
+/// For the commands that write files and have no stop of their own (`plot`, `view`, `export`,
+/// `inspect --chrome`): SIGINT and SIGTERM are taken by a thread of their own, which removes the
+/// temporary files being written (`rundir::remove_pending`), says so and ends the process with
+/// exit code 130. A Ctrl-C at any moment then leaves the files already finished and no
+/// half-written or hidden one. Called before any other thread is started (threads inherit the
+/// blocked signals; one started before could take a signal by its default action).
+pub fn remove_pending_on_signal() {
+    // SAFETY: sigset_t built by sigemptyset/sigaddset; pthread_sigmask(3) on this thread (and so
+    // on every thread it starts); sigwait(3) on the same set in the watcher, which alone takes
+    // them; _exit(2) ends the process without running anything more.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+        let watcher = std::thread::Builder::new().name("signals".into()).spawn(move || {
+            let mut sig = 0;
+            libc::sigwait(&set, &mut sig);
+            crate::rundir::remove_pending();
+            eprintln!("interrupted: the files being written were removed, those finished stay");
+            libc::_exit(130);
+        });
+        if watcher.is_err() {
+            // No thread to take them: the default action again (nothing is cleaned, as before).
+            libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut());
+        }
+    }
+}
+
 /// Installs the handler for SIGINT and SIGTERM (once per process).
 pub fn install() {
     INSTALL.call_once(|| {

@@ -159,7 +159,7 @@ fn key<DB: DrawingBackend>(
     Ok(())
 }
 
-fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Result<(), PlotError> {
+fn joint_angles(rows: &[Row], reference: Option<&Reference>, svg: &mut String) -> Result<(), PlotError> {
     let name = "joint_angles";
     let e = draw_err(name);
     // Each leg's mean stride from its own heel strikes (GAIT.md "human-likeness"), when the walk
@@ -176,7 +176,7 @@ fn joint_angles(rows: &[Row], reference: Option<&Reference>, path: &Path) -> Res
         ),
         None => "Joint angles over one gait cycle (left heel strike to left heel strike)".to_string(),
     };
-    let root = SVGBackend::new(path, (900, 940)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (900, 940)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let root = root.titled(&title, ("sans-serif", 20)).map_err(|x| e(&x))?;
     let (strip, body) = root.split_vertically(34);
@@ -246,7 +246,7 @@ fn sole(r: &Row, leg: usize, breadth: f64) -> Vec<(f64, f64)> {
     ]
 }
 
-fn com_path(rows: &[Row], foot_breadth: f64, path: &Path) -> Result<(), PlotError> {
+fn com_path(rows: &[Row], foot_breadth: f64, svg: &mut String) -> Result<(), PlotError> {
     let name = "com_path";
     let e = draw_err(name);
     // Every distinct planted position of each foot.
@@ -274,7 +274,7 @@ fn com_path(rows: &[Row], foot_breadth: f64, path: &Path) -> Result<(), PlotErro
     // Equal scales on both axes: the footprints keep their shape.
     let height =
         ((width as f64 - 110.0) * (y1 - y0 + 2.0 * pady) / (x1 - x0 + 2.0 * padx) + 150.0).clamp(260.0, 900.0) as u32;
-    let root = SVGBackend::new(path, (width, height)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let root = root.titled("COM projection over the footprints (top view)", ("sans-serif", 20)).map_err(|x| e(&x))?;
     let (strip, body) = root.split_vertically(30);
@@ -329,7 +329,7 @@ fn step_frames(rows: &[Row]) -> Vec<std::ops::Range<usize>> {
 }
 
 /// One panel per step (the paper's Fig. 4–5): the walker at a few instants of that step, side view.
-fn stick_figures(rows: &[Row], path: &Path) -> Result<(), PlotError> {
+fn stick_figures(rows: &[Row], svg: &mut String) -> Result<(), PlotError> {
     let name = "stick_figures";
     let e = draw_err(name);
     let steps = step_frames(rows);
@@ -348,7 +348,7 @@ fn stick_figures(rows: &[Row], path: &Path) -> Result<(), PlotError> {
     let pad = 0.06 * z1;
     let panel_h = 330u32;
     let panel_w = ((panel_h as f64 - 70.0) * (widest + 2.0 * pad) / (z1 + 2.0 * pad) + 70.0).clamp(200.0, 600.0) as u32;
-    let root = SVGBackend::new(path, (panel_w * cols as u32, panel_h * lines as u32 + 70)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (panel_w * cols as u32, panel_h * lines as u32 + 70)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let root = root.titled("Side view, one panel per step (darker: later)", ("sans-serif", 20)).map_err(|x| e(&x))?;
     let (strip, body) = root.split_vertically(30);
@@ -399,10 +399,10 @@ fn stick_figures(rows: &[Row], path: &Path) -> Result<(), PlotError> {
 
 /// The COM against time (the paper's Fig. 6c/d): forward, lateral and vertical, each with the
 /// ZMP where the run has it.
-fn com_time(rows: &[Row], path: &Path) -> Result<(), PlotError> {
+fn com_time(rows: &[Row], svg: &mut String) -> Result<(), PlotError> {
     let name = "com_time";
     let e = draw_err(name);
-    let root = SVGBackend::new(path, (900, 820)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (900, 820)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let root = root.titled("Centre of mass against time", ("sans-serif", 20)).map_err(|x| e(&x))?;
     let (strip, body) = root.split_vertically(30);
@@ -460,7 +460,7 @@ fn convergence_data(dir: &Path) -> Vec<(u64, Vec<f64>)> {
     by_frame.into_iter().collect()
 }
 
-fn convergence(dir: &Path, path: &Path) -> Result<(), PlotError> {
+fn convergence(dir: &Path, svg: &mut String) -> Result<(), PlotError> {
     let name = "convergence";
     let e = draw_err(name);
     let data = convergence_data(dir);
@@ -475,7 +475,7 @@ fn convergence(dir: &Path, path: &Path) -> Result<(), PlotError> {
         .flat_map(|(_, v)| v.iter().copied())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     let (lo, hi) = if lo.is_finite() { (lo, hi.max(lo + 1e-9)) } else { (0.0, 1.0) };
-    let root = SVGBackend::new(path, (800, 520)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (800, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let root = root
         .titled(
@@ -515,12 +515,11 @@ pub const PLOTS: [&str; 5] =
     ["joint_angles.svg", "com_path.svg", "com_time.svg", "stick_figures.svg", "convergence.svg"];
 
 /// Writes "partial walk" in red into the top left corner of a drawn SVG.
-fn mark_partial(svg: &Path, frames: usize) -> std::io::Result<()> {
-    let text = std::fs::read_to_string(svg)?;
+fn mark_partial(svg: &str, frames: usize) -> String {
     let mark = format!(
         "<text x=\"8\" y=\"18\" font-family=\"sans-serif\" font-size=\"14\" fill=\"#cc0000\">partial walk: the {frames} frames a failed run committed</text>\n</svg>"
     );
-    std::fs::write(svg, text.replacen("</svg>", &mark, 1))
+    svg.replacen("</svg>", &mark, 1)
 }
 
 /// Renders an SVG file to PNG at `scale` (text with the system's fonts: a sans-serif family such
@@ -601,35 +600,29 @@ pub fn plot_run(dir: &Path, reference: Option<&Reference>, png: bool) -> Result<
     let breadth = crate::rundir::foot_breadth_of(dir, &rows);
     let out = dir.join(crate::rundir::PLOTS);
     std::fs::create_dir_all(&out).map_err(|x| draw_err(crate::rundir::PLOTS)(&x))?;
-    // Each plot is drawn into its own temporary file, the plots at once (they read the same
-    // rows and write nothing in common), then moved into place in the order of [`PLOTS`].
-    let tmp_of = |name: &str| out.join(format!(".{name}.tmp-{}", std::process::id()));
-    let draw = |name: &str| -> Result<(), PlotError> {
-        let tmp = tmp_of(name);
-        let r = match name {
-            "joint_angles.svg" => joint_angles(&rows, reference, &tmp),
-            "com_path.svg" => com_path(&rows, breadth, &tmp),
-            "stick_figures.svg" => stick_figures(&rows, &tmp),
-            "com_time.svg" => com_time(&rows, &tmp),
-            _ => convergence(dir, &tmp),
-        };
-        r.and_then(|()| if partial { mark_partial(&tmp, rows.len()).map_err(|x| draw_err(name)(&x)) } else { Ok(()) })
+    // The plots are drawn at once (they read the same rows and write nothing in common), each
+    // into its own text, then written in the order of [`PLOTS`] (each through a temporary file
+    // and a rename, removed if a signal ends the process: `rundir::write_atomic`).
+    let draw = |name: &str| -> Result<String, PlotError> {
+        let mut svg = String::new();
+        match name {
+            "joint_angles.svg" => joint_angles(&rows, reference, &mut svg),
+            "com_path.svg" => com_path(&rows, breadth, &mut svg),
+            "stick_figures.svg" => stick_figures(&rows, &mut svg),
+            "com_time.svg" => com_time(&rows, &mut svg),
+            _ => convergence(dir, &mut svg),
+        }?;
+        Ok(if partial { mark_partial(&svg, rows.len()) } else { svg })
     };
-    let drawn: Vec<Result<(), PlotError>> = std::thread::scope(|s| {
+    let drawn: Vec<Result<String, PlotError>> = std::thread::scope(|s| {
         let handles: Vec<_> = PLOTS.iter().map(|name| s.spawn(move || draw(name))).collect();
         handles.into_iter().map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
     });
-    if let Some(failure) = drawn.into_iter().find_map(Result::err) {
-        // The first failure in plot order; no drawing is left behind.
-        for name in PLOTS {
-            let _ = std::fs::remove_file(tmp_of(name));
-        }
-        return Err(failure);
-    }
+    // The first failure in plot order; nothing is written then.
+    let drawn = drawn.into_iter().collect::<Result<Vec<String>, PlotError>>()?;
     let mut written = Vec::new();
-    for name in PLOTS {
-        let tmp = tmp_of(name);
-        std::fs::rename(&tmp, out.join(name)).map_err(|x| draw_err(name)(&x))?;
+    for (name, svg) in PLOTS.iter().zip(drawn) {
+        crate::rundir::write_atomic(&out, name, svg.as_bytes()).map_err(|x| draw_err(name)(&x))?;
         written.push(out.join(name));
         if png {
             let target = out.join(name).with_extension("png");

@@ -205,3 +205,80 @@ fn a_run_without_its_summary_is_drawn_with_feet_as_wide_as_their_length_makes_th
     }
     assert!(dir.join("plots/com_path.svg").exists() && page.exists());
 }
+
+/// Ctrl-C (SIGINT) at any moment of `iziman plot --png` or `iziman view`: the command ends at
+/// once (exit 130) or has finished (0), and what it leaves in the run directory is whole —
+/// every plot and page it wrote complete, no temporary `.NAME.tmp-PID` file. Before 2026-12-25
+/// (later) a signal while a file was being drawn or written left its hidden temporary file.
+#[test]
+fn a_ctrl_c_while_plots_and_pages_are_written_leaves_only_whole_files() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("walk");
+    let long = ["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.steps=30"];
+    crate::run_walk("config/walk.toml", &dir, &long);
+    let d = dir.to_str().unwrap();
+    let leftovers = |dir: &Path| -> Vec<String> {
+        let mut names = Vec::new();
+        for sub in [dir.to_path_buf(), dir.join("plots")] {
+            for e in std::fs::read_dir(sub).into_iter().flatten().flatten() {
+                let n = e.file_name().to_string_lossy().into_owned();
+                if n.contains(".tmp-") {
+                    names.push(n);
+                }
+            }
+        }
+        names
+    };
+    let whole = |dir: &Path| {
+        for e in std::fs::read_dir(dir.join("plots")).into_iter().flatten().flatten() {
+            let (p, bytes) = (e.path(), std::fs::read(e.path()).unwrap());
+            match p.extension().and_then(|x| x.to_str()) {
+                Some("svg") => assert!(bytes.trim_ascii_end().ends_with(b"</svg>"), "{} is cut", p.display()),
+                Some("png") => assert!(bytes.ends_with(&[0xAE, 0x42, 0x60, 0x82]), "{} is cut", p.display()),
+                _ => {}
+            }
+        }
+        if let Ok(page) = std::fs::read(dir.join("view.html")) {
+            assert!(page.trim_ascii_end().ends_with(b"</html>"), "view.html is cut");
+        }
+    };
+    let commands: [&[&str]; 2] = [&["plot", d, "--png"], &["view", d]];
+    let (mut stopped, mut finished) = (0, 0);
+    for args in commands {
+        // How long the command takes whole, then signals spread over that time.
+        let t0 = Instant::now();
+        assert!(crate::iziman(args).status.success());
+        let span = t0.elapsed();
+        for k in 0..16u32 {
+            let _ = std::fs::remove_dir_all(dir.join("plots"));
+            let _ = std::fs::remove_file(dir.join("view.html"));
+            let child = std::process::Command::new(env!("CARGO_BIN_EXE_iziman"))
+                .args(args)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap();
+            std::thread::sleep(span * k / 16 + Duration::from_micros(300 * k as u64));
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+            let o = child.wait_with_output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            match o.status.code() {
+                Some(130) => {
+                    stopped += 1;
+                    assert!(err.contains("interrupted"), "{args:?}: {err}");
+                }
+                Some(0) => finished += 1,
+                // Before the command took its signals (starting, reading its arguments): ended by
+                // the default action, nothing written yet.
+                None if o.status.signal() == Some(libc::SIGINT) => {}
+                _ => panic!("{args:?} after {k}/16 of its time: {:?} {:?}: {err}", o.status.code(), o.status.signal()),
+            }
+            assert!(leftovers(&dir).is_empty(), "{args:?} stopped after {k}/16 of its time left {:?}", leftovers(&dir));
+            whole(&dir);
+        }
+    }
+    assert!(stopped > 0, "no signal met a command at work ({finished} finished first)");
+}
