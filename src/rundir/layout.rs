@@ -62,6 +62,7 @@ fn pending() -> std::sync::MutexGuard<'static, Vec<std::path::PathBuf>> {
 /// rename. The temporary file is created and listed under one lock, so that [`remove_pending`]
 /// finds every one that exists.
 pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()> {
+    sweep_dead(dir, name);
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
         let mut f = {
@@ -79,6 +80,26 @@ pub fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()>
     }
     pending().retain(|p| *p != tmp);
     result
+}
+
+/// Removes the temporary files `dir/.NAME.tmp-PID` of processes that are gone (killed outright
+/// while they wrote `NAME`: nothing ran their clean-up). A live process's, whoever it is, stays.
+fn sweep_dead(dir: &Path, name: &str) {
+    let prefix = format!(".{name}.tmp-");
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let pid = file.to_str().and_then(|n| n.strip_prefix(&prefix)).and_then(|p| p.parse::<i32>().ok());
+        if pid.is_some_and(process_gone) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// True when no process `pid` exists (a pid of 0 or below never names one).
+pub fn process_gone(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 only asks whether the process exists.
+    pid > 0 && unsafe { libc::kill(pid, 0) != 0 && *libc::__errno_location() == libc::ESRCH }
 }
 
 /// Removes every temporary file [`write_atomic`] is writing, and keeps any more from being

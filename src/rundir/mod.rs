@@ -13,7 +13,7 @@ mod write;
 
 pub use layout::{
     ANKLE, HEADER, HEEL, HIP, INCOMPLETE, KNEE, L, PARTIAL, PLOTS, R, SUMMARY, TOE, TRAJECTORY, TRUNK_COLUMN,
-    ZMP_COLUMNS, remove_pending, write_atomic,
+    ZMP_COLUMNS, process_gone, remove_pending, write_atomic,
 };
 pub use read::{
     ReadError, Row, foot_breadth_of, gravity_of, parse_trajectory, parse_trajectory_as_written, read_summary,

@@ -354,10 +354,11 @@ fn sweep_dead_work_dirs() -> usize {
     for e in entries.flatten() {
         let name = e.file_name();
         let pid = name.to_str().and_then(|n| n.strip_prefix(WORK_PREFIX)).and_then(|r| r.split('-').next());
-        let Some(pid) = pid.and_then(|p| p.parse::<i32>().ok()).filter(|p| *p > 0) else { continue };
-        // SAFETY: kill with signal 0 only asks whether the process exists.
-        let gone = unsafe { libc::kill(pid, 0) != 0 && *libc::__errno_location() == libc::ESRCH };
-        if gone && e.file_type().is_ok_and(|t| t.is_dir()) && std::fs::remove_dir_all(e.path()).is_ok() {
+        let Some(pid) = pid.and_then(|p| p.parse::<i32>().ok()) else { continue };
+        if crate::rundir::process_gone(pid)
+            && e.file_type().is_ok_and(|t| t.is_dir())
+            && std::fs::remove_dir_all(e.path()).is_ok()
+        {
             removed += 1;
         }
     }

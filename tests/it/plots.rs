@@ -282,3 +282,34 @@ fn a_ctrl_c_while_plots_and_pages_are_written_leaves_only_whole_files() {
     }
     assert!(stopped > 0, "no signal met a command at work ({finished} finished first)");
 }
+
+/// What a process killed outright while it wrote a file leaves (`.NAME.tmp-PID`, nothing could
+/// remove it) is removed by the next write of that file: a run into the same directory, `plot`,
+/// `view`. A live process's temporary file is left alone.
+#[test]
+fn a_killed_writers_temporary_files_are_removed_by_the_next_write() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("walk");
+    let quick = ["--in-process", "--quiet", "--trace", "off", "--set", "gait.steps=1"];
+    crate::run_walk("config/walk.toml", &dir, &quick);
+    let mut gone = std::process::Command::new("true").spawn().unwrap();
+    gone.wait().unwrap();
+    let (dead, live) = (gone.id(), std::process::id());
+    let stale = [
+        dir.join(format!(".trajectory.csv.tmp-{dead}")),
+        dir.join(format!(".summary.json.tmp-{dead}")),
+        dir.join(format!(".view.html.tmp-{dead}")),
+        dir.join("plots").join(format!(".com_path.svg.tmp-{dead}")),
+    ];
+    let kept = dir.join(format!(".summary.json.tmp-{live}"));
+    for f in stale.iter().chain([&kept]) {
+        std::fs::write(f, "half").unwrap();
+    }
+    crate::run_walk("config/walk.toml", &dir, &quick);
+    assert!(crate::iziman(&["plot", dir.to_str().unwrap()]).status.success());
+    assert!(crate::iziman(&["view", dir.to_str().unwrap()]).status.success());
+    for f in &stale {
+        assert!(!f.exists(), "{} is still there", f.display());
+    }
+    assert!(kept.exists(), "a live process's temporary file was removed");
+}
