@@ -266,10 +266,10 @@ mod tests {
 
     #[test]
     fn a_refusal_is_led_by_the_field_the_user_set_that_causes_it() {
-        // The swing's clearance bends the landing ankle past its limit: the override leads.
+        // The swing's clearance takes the ZMP out of its margin: the override leads.
         let (field, expected) = field_of(&["gait.clearance_m=0.015"]);
         assert_eq!(field, "gait.clearance_m");
-        assert!(expected.starts_with("walker.limits.ankle_pitch [-50.0, 30.0]: must hold"), "{expected}");
+        assert!(expected.starts_with("gait.speed_m_s 0.199: too fast for this walker"), "{expected}");
         assert!(expected.ends_with("(with gait.clearance_m at its default the walk plans)"), "{expected}");
         // A later override undone gives the earlier one back, not the default.
         let (field, expected) = field_of(&["gait.clearance_m=0.011", "gait.clearance_m=0.015"]);
@@ -284,7 +284,7 @@ mod tests {
         assert_eq!(field, "walker.limits.ankle_pitch");
         // Past BLAME_MAX_STEPS the refusal is not traced (each try would plan the long walk again).
         let (field, _) = field_of(&["gait.clearance_m=0.015", &format!("gait.steps={}", BLAME_MAX_STEPS + 1)]);
-        assert_eq!(field, "walker.limits.ankle_pitch");
+        assert_eq!(field, "gait.speed_m_s");
     }
 
     #[test]

@@ -149,6 +149,15 @@ pub fn arch(s: f64) -> f64 {
     s.powi(4) * (1.0 - s).powi(3) / PEAK
 }
 
+/// The share of a flat-footed swing by which the swinging ankle has arrived over its landing
+/// point: its forward travel (the quintic [`smooth`]) ends there, and the rest of the swing only
+/// lowers it, the last half millimetre or so. A foot that meets the floor a little early (a
+/// replay's servos track a fraction of a millimetre low) then lands where it is planned: with
+/// the travel ending at the touchdown frame such a foot, still moving forward, bounced at most
+/// servo stiffnesses other than the replay's own and landed again 1–3 mm away (docs/PHYSICS.md,
+/// "Servo stiffness").
+pub const SWING_ARRIVES: f64 = 0.93;
+
 /// Where the ZMP target sits on a supporting sole, ahead of the ankle, in foot lengths: the
 /// sole's centre (its heel is 0.25 foot lengths behind the ankle).
 pub const ZMP_AHEAD: f64 = 0.08;
@@ -264,7 +273,7 @@ impl Plan {
                     let pitch = curve.at(curve.lift + k as f64);
                     (roll.swing_ankle(walker, s, top, pitch, &start, (&a1, strike)), pitch)
                 } else {
-                    let x = start.x + (land.x - start.x) * smooth(s);
+                    let x = start.x + (land.x - start.x) * smooth(s / SWING_ARRIVES);
                     (Vec3::new(x, start.y, walker.ankle_height + top), 0.0)
                 };
                 let at = if k == timing.single { a1 } else { at };

@@ -295,11 +295,11 @@ fn a_gait_too_fast_for_the_joint_limits_names_the_limit_and_the_gait_that_needs_
     for m in ["walker.limits.ankle_pitch", "frame 81", "planned walk", "m steps at 1.500 m/s", "slower steps"] {
         assert!(err.contains(m), "error {err:?} does not mention {m:?}");
     }
-    // Far too fast for the default walker, a leg cannot reach its planned foot (frame 35).
+    // Far too fast for the default walker, its ZMP leaves the feet (frame 68).
     let o = iziman(&["run", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=100"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    for m in ["invalid gait.speed_m_s 100.000", "frame 35", "does not reach its planned foot", "shorter steps"] {
+    for m in ["invalid gait.speed_m_s 100.000", "frame 68", "zero-moment point", "slower or shorter steps"] {
         assert!(err.contains(m), "error {err:?} does not mention {m:?}");
     }
     assert!(!out.exists(), "an output directory was created for a bad override");
@@ -419,12 +419,13 @@ fn a_field_in_range_whose_walk_cannot_be_planned_is_named_before_what_it_breaks(
     // refusal leads with the field the user set whose default lets the walk plan, then names
     // what breaks.
     let walk = std::fs::read_to_string(crate::root().join("config/walk.toml")).unwrap();
-    // A higher swing (in the file) bends the landing ankle past its default limit.
-    let high = walk.replace("[gait]\n", "[gait]\nclearance_m = 0.015\n");
+    // A higher swing (in the file, with a slower walk that alone plans) bends the landing ankle
+    // past its default limit.
+    let high = walk.replace("[gait]\n", "[gait]\nclearance_m = 0.015\nspeed_m_s = 0.18\n");
     assert_ne!(high, walk);
     refused(
         &high.clone(),
-        &["invalid gait.clearance_m 0.015", "at its default the walk plans", "walker.limits.ankle_pitch", "frame 121"],
+        &["invalid gait.clearance_m 0.015", "at its default the walk plans", "walker.limits.ankle_pitch", "frame 409"],
     );
     // A longer double support (by override) makes the derived speed's ZMP margin too small.
     let dir = tempfile::tempdir().unwrap();
@@ -437,6 +438,6 @@ fn a_field_in_range_whose_walk_cannot_be_planned_is_named_before_what_it_breaks(
     // A refusal that names a field the user set is left as it was.
     refused(
         &(high + "\n[walker.limits]\nankle_pitch = [-50, 30]\n"),
-        &["invalid walker.limits.ankle_pitch [-50.0, 30.0]", "frame 121"],
+        &["invalid walker.limits.ankle_pitch [-50.0, 30.0]", "frame 409"],
     );
 }

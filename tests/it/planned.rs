@@ -138,7 +138,8 @@ fn a_step_the_legs_cannot_reach_is_refused_before_the_walk() {
 
 /// A walk faster than the walker's feet can hold its ZMP on is refused before it starts, naming
 /// the speed and the frame, instead of failing in that frame (0.22 m/s for the default walker
-/// failed after 109 frames before the check; 0.21 m/s walks).
+/// failed after 109 frames before the check; since the swing's forward travel ends before its
+/// touchdown, `plan::SWING_ARRIVES`, it is refused in frame 108, and 0.205 m/s walks).
 #[test]
 fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
     let base = tempfile::tempdir().unwrap();
@@ -146,7 +147,7 @@ fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
     let o = iziman(&["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=0.22"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    for m in ["gait.speed_m_s", "0.220", "zero-moment point", "frame 109", "gait.min_margin_m"] {
+    for m in ["gait.speed_m_s", "0.220", "zero-moment point", "frame 108", "gait.min_margin_m"] {
         assert!(err.contains(m), "{err:?} does not mention {m:?}");
     }
     assert!(!out.exists(), "an output directory was made for a refused walk");
@@ -158,7 +159,7 @@ fn a_walk_too_fast_for_the_feet_is_refused_before_it_starts() {
     run_walk(
         "config/walk.toml",
         &ok,
-        &["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.speed_m_s=0.21"],
+        &["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.speed_m_s=0.205"],
     );
     let c = iziman(&["check", ok.to_str().unwrap()]);
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stdout));
@@ -200,7 +201,8 @@ fn a_planned_posture_the_walker_cannot_take_is_refused_before_it_starts() {
 /// a box as wide as it allows, `swarm.search_speed_deg_s = 800` (its default before the box was
 /// bounded by the plan's motions), the human walk used to fail in frame 121, and with
 /// `gait.dt_s = 0.06` the plain human walk in frame 87 (`off_plan`, the committed posture vetoed
-/// too, exit 1); now both walk every invariant, the same bytes in one process and in many.
+/// too, exit 1); now both walk every invariant, the same bytes in one process and in many (the
+/// plain walk at `gait.dt_s = 0.065`, where its search misses the plan twice on today's plan).
 #[test]
 fn a_frame_retried_after_a_veto_is_searched_to_the_end_and_a_fast_joint_limit_walks() {
     let base = tempfile::tempdir().unwrap();
@@ -209,7 +211,7 @@ fn a_frame_retried_after_a_veto_is_searched_to_the_end_and_a_fast_joint_limit_wa
             "config/human.toml",
             &["--set", "gait.max_joint_speed_deg_s=2000", "--set", "swarm.search_speed_deg_s=800"][..],
         ),
-        ("config/human-plain.toml", &["--set", "gait.dt_s=0.06"]),
+        ("config/human-plain.toml", &["--set", "gait.dt_s=0.065"]),
     ] {
         let args = [&["--quiet", "--no-plots"], set].concat();
         let (one, many) = crate::walk_both_ways(config, base.path(), &args);

@@ -261,20 +261,24 @@ fn a_foot_that_bounces_as_it_lands_is_told_apart_from_one_sliding() {
     let dir = base.path().join("walk");
     run_walk("config/walk.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
     let share = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
-    // The shipped gains: no foot leaves the floor once it has carried weight, and most of the
-    // slip is sliding (measured 0.68 of 0.78 % of a foot length).
-    let (_, r) = sim(&dir, &[]);
-    assert_eq!(r["touchdown_bounces"], json!(0), "{r}");
-    let (slip, slide) = (share(&r, "max_slip_foot_lengths"), share(&r, "max_slide_foot_lengths"));
-    assert!(slide <= slip && slip < 0.01, "{r}");
-    // Servos a quarter stiffer: landing a little early, a foot bounces off the floor and lands
+    // The shipped gains, a fifth softer and a quarter stiffer: no foot leaves the floor once it
+    // has carried weight, and most of the slip is sliding (measured 0.70 of 0.70 % of a foot
+    // length at 1×, 0.68 of 0.76 % at 0.8×, 0.69 of 0.79 % at 1.25×). Before the swing's forward
+    // travel ended ahead of its touchdown (`plan::SWING_ARRIVES`), a foot bounced at 1.25× (4.8 %).
+    for k in [None, Some("0.8"), Some("1.25")] {
+        let (_, r) = sim(&dir, &k.map(|k| vec!["--stiffness", k]).unwrap_or_default());
+        assert_eq!(r["touchdown_bounces"], json!(0), "{k:?}: {r}");
+        let (slip, slide) = (share(&r, "max_slip_foot_lengths"), share(&r, "max_slide_foot_lengths"));
+        assert!(slide <= slip && slip < 0.01, "{k:?}: {r}");
+    }
+    // Servos a quarter softer: landing a little early, a foot bounces off the floor and lands
     // again millimetres away. Invariant 12's slip counts from where each corner first touched,
-    // so it fails (measured 4.8 %); the sliding on the floor stays what it was (0.68 %), and the
+    // so it fails (measured 2.3 %); the sliding on the floor stays under 1 % (0.78 %), and the
     // report says how often a foot bounced.
-    let (_, r) = sim(&dir, &["--stiffness", "1.25"]);
+    let (_, r) = sim(&dir, &["--stiffness", "0.75"]);
     assert_eq!((r["upright"].clone(), r["holds_invariant_12"].clone()), (json!(true), json!(false)), "{r}");
     assert!(r["touchdown_bounces"].as_u64().unwrap() > 0, "{r}");
-    assert!(share(&r, "max_slip_foot_lengths") > 0.03 && share(&r, "max_slide_foot_lengths") < 0.01, "{r}");
+    assert!(share(&r, "max_slip_foot_lengths") > 0.015 && share(&r, "max_slide_foot_lengths") < 0.01, "{r}");
     assert!(["left", "right"].contains(&r["max_slide_at"]["leg"].as_str().unwrap()), "{r}");
     // Much stiffer servos make a loaded foot chatter on the floor: then it slides (3.3 %).
     let (_, r) = sim(&dir, &["--stiffness", "8"]);
