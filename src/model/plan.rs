@@ -899,6 +899,26 @@ mod tests {
             let speed = (before - p.swing.unwrap().z) / m.gait.dt;
             assert!(speed < 0.02 * (9.81 * w.height).sqrt(), "{speed}");
         }
+        // Each swing is over its landing point from `SWING_ARRIVES` of the swing on, still
+        // lowering the foot (above the ground until its touchdown frame), and short of it before.
+        let n = plan.timing.single;
+        for swing in swings.chunks(n) {
+            let land = swing[n - 1].swing.unwrap();
+            for (k, p) in swing.iter().enumerate() {
+                let (s, a) = ((k + 1) as f64 / n as f64, p.swing.unwrap());
+                if s >= SWING_ARRIVES {
+                    assert_eq!((a.x, a.y), (land.x, land.y), "frame {k} of the swing");
+                } else {
+                    assert!(a.x < land.x - 1e-6, "frame {k} of the swing arrived early");
+                }
+                if k + 1 < n {
+                    assert!(a.z > w.ankle_height && a.z > swing[k + 1].swing.unwrap().z - 1e-15 || s < 0.6, "{k}");
+                }
+            }
+            // At least the frame before the touchdown already holds the landing point.
+            let over = swing.iter().filter(|p| (p.swing.unwrap().x, p.swing.unwrap().y) == (land.x, land.y)).count();
+            assert!(over >= 2, "the swing arrives only in its touchdown frame");
+        }
     }
 
     #[test]
