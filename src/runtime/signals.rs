@@ -74,7 +74,11 @@ pub fn remove_pending_on_signal() {
             let mut sig = 0;
             libc::sigwait(&set, &mut sig);
             crate::rundir::remove_pending();
-            eprintln!("interrupted: the files being written were removed, those finished stay");
+            // Not `eprintln!`, which panics on a closed pipe: this thread must reach the exit.
+            let _ = std::io::Write::write_all(
+                &mut std::io::stderr(),
+                b"interrupted: the files being written were removed, those finished stay\n",
+            );
             libc::_exit(130);
         });
         if watcher.is_err() {
