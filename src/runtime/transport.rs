@@ -1055,9 +1055,7 @@ pub fn cleanup_stale_runs() -> usize {
     }
     let mut removed = 0;
     for (prefix, pid) in prefixes {
-        // SAFETY: kill with signal 0 only checks that the process exists.
-        let alive = unsafe { libc::kill(pid as i32, 0) == 0 || *libc::__errno_location() != libc::ESRCH };
-        if !alive {
+        if crate::rundir::process_gone(pid as i32) {
             removed += cleanup_prefix(&prefix);
         }
     }
