@@ -290,14 +290,19 @@ pub fn write_started(dir: &Path) -> std::io::Result<()> {
     write_incomplete(dir, RUNNING, 0, "", None)
 }
 
-/// Writes the run directory (created if missing).
+/// Writes the run directory (created if missing). `incomplete.json` goes last, once both files
+/// are in place: a write that fails (a full disk) leaves the directory marked incomplete, and
+/// so still a run directory the next run may replace.
 pub fn write_run(dir: &Path, cfg: &RunConfig, walk: &Walk, info: &RunInfo) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     let summary = serde_json::to_string_pretty(&summary(cfg, walk, info)).map_err(std::io::Error::other)?;
-    let _ = std::fs::remove_file(dir.join(INCOMPLETE));
     let _ = std::fs::remove_file(dir.join(PARTIAL));
     write_atomic(dir, TRAJECTORY, trajectory_csv(walk, cfg).as_bytes())?;
-    write_atomic(dir, SUMMARY, format!("{summary}\n").as_bytes())
+    write_atomic(dir, SUMMARY, format!("{summary}\n").as_bytes())?;
+    match std::fs::remove_file(dir.join(INCOMPLETE)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
 }
 
 /// The walker as `summary.json` records it: every length, fraction and limit actually used.

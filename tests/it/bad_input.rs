@@ -441,3 +441,28 @@ fn a_field_in_range_whose_walk_cannot_be_planned_is_named_before_what_it_breaks(
         &["invalid walker.limits.ankle_pitch [-50.0, 30.0]", "frame 409"],
     );
 }
+
+/// A run whose last writes fail (here `trajectory.csv` is a directory in the way; a full disk
+/// does the same) exits 1 naming the write, and its directory stays marked incomplete, so the
+/// next run may replace it: before 2026-12-25 (third session) the marker was removed before the
+/// writes, and on a full disk the directory was left with nothing but its trace, which the next
+/// run refused as "a directory that holds no run".
+#[test]
+fn a_run_whose_last_writes_fail_stays_marked_incomplete_and_replaceable() {
+    let base = tempfile::tempdir().unwrap();
+    let out = base.path().join("walk");
+    let quick = ["--in-process", "--quiet", "--no-plots", "--trace", "off", "--set", "gait.steps=1"];
+    crate::run_walk("config/walk.toml", &out, &quick);
+    std::fs::remove_file(out.join("trajectory.csv")).unwrap();
+    std::fs::create_dir_all(out.join("trajectory.csv").join("in-the-way")).unwrap();
+    let o = iziman(&[&["run", "config/walk.toml", "--out", out.to_str().unwrap()][..], &quick].concat());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write"), "{err}");
+    let marker = std::fs::read_to_string(out.join("incomplete.json")).expect("incomplete.json stays");
+    assert!(marker.contains("cannot write"), "{marker}");
+    assert!(!out.join("summary.json").exists(), "a summary beside a failed write");
+    std::fs::remove_dir_all(out.join("trajectory.csv")).unwrap();
+    crate::run_walk("config/walk.toml", &out, &quick);
+    assert!(!out.join("incomplete.json").exists() && out.join("summary.json").exists());
+}
