@@ -97,9 +97,9 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     if let Err(e) = write_run(a.out, &cfg, &walk, &info) {
         // Said in `incomplete.json` too where it can be (on a full disk the marker the run
         // started with stays).
-        let what = format!("cannot write {}: {e}", a.out.display());
-        let _ = write_incomplete(a.out, &what, walk.frames.len(), "", None);
-        return Err(Failure::Run(anyhow::Error::new(e).context(format!("cannot write {}", a.out.display()))));
+        let what = format!("cannot write {}", a.out.display());
+        let _ = write_incomplete(a.out, &format!("{what}: {e}"), walk.frames.len(), "", None);
+        return Err(Failure::Run(anyhow::Error::new(e).context(what)));
     }
     if !a.quiet {
         closing_summary(&cfg, &walk, &info);

@@ -911,8 +911,8 @@ mod tests {
                 } else {
                     assert!(a.x < land.x - 1e-6, "frame {k} of the swing arrived early");
                 }
-                if k + 1 < n {
-                    assert!(a.z > w.ankle_height && a.z > swing[k + 1].swing.unwrap().z - 1e-15 || s < 0.6, "{k}");
+                if k + 1 < n && s >= 0.6 {
+                    assert!(a.z > w.ankle_height && a.z > swing[k + 1].swing.unwrap().z - 1e-15, "{k}");
                 }
             }
             // At least the frame before the touchdown already holds the landing point.

@@ -104,10 +104,11 @@ pub fn process_gone(pid: i32) -> bool {
 
 /// Removes every temporary file [`write_atomic`] is writing, and keeps any more from being
 /// started: the lock stays taken until the process ends. For a process about to end on a signal
-/// (`runtime::signals::remove_pending_on_signal`); returns how many were removed.
-pub fn remove_pending() -> usize {
+/// (`runtime::signals::remove_pending_on_signal`).
+pub fn remove_pending() {
     let listed = pending();
-    let removed = listed.iter().filter(|p| std::fs::remove_file(p).is_ok()).count();
+    for p in listed.iter() {
+        let _ = std::fs::remove_file(p);
+    }
     std::mem::forget(listed);
-    removed
 }
