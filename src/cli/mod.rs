@@ -60,11 +60,12 @@ pub enum Command {
     ///
     /// Example: iziman run config/walk.toml --out runs/walk --seed 7
     Run {
-        /// Configuration file (TOML). Defaults to `config/walk.toml`, looked up in the current
-        /// directory and then in the iziman checkout the binary was built from.
+        /// Configuration file (TOML). Defaults to `config/walk.toml` in the current directory,
+        /// else the default walk built into the binary.
         #[arg(default_value = DEFAULT_CONFIG)]
         config: PathBuf,
-        /// Output directory (created; existing files in it are replaced).
+        /// Output directory: new, empty or a previous run directory, which the run replaces;
+        /// anything else is refused before the walk starts.
         #[arg(long)]
         out: PathBuf,
         /// Override the configuration's seed.
