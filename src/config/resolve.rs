@@ -431,12 +431,8 @@ pub const DEFAULT_FROUDE: f64 = 0.019;
 fn phase_times(g: &GaitConfig, walker: &Walker, step_length: f64, gravity: f64) -> Result<(f64, f64), ConfigError> {
     let leg = walker.thigh + walker.shank + walker.ankle_height;
     let speed = match (g.speed_m_s, g.froude) {
-        (Some(_), Some(_)) => {
-            return Err(invalid(
-                "gait.froude",
-                format!("{:?}", g.froude),
-                "must be left out when gait.speed_m_s is given",
-            ));
+        (Some(_), Some(f)) => {
+            return Err(invalid("gait.froude", f, "must be left out when gait.speed_m_s is given"));
         }
         (Some(v), None) => checked("gait.speed_m_s", v)?,
         (None, f) => {

@@ -98,6 +98,12 @@ fn a_stance_too_crouched() {
     );
 }
 
+#[test]
+fn a_speed_given_twice() {
+    let toml = format!("{WALKER}[gait]\nspeed_m_s = 0.2\nfroude = 0.03\n");
+    refused(&toml, &["invalid gait.froude 0.03: must be left out when gait.speed_m_s is given"]);
+}
+
 fn controller(fields: &str) -> String {
     format!("{WALKER}[[controller]]\n{fields}\n")
 }
