@@ -3,7 +3,10 @@
 # from the launcher's trace line "where the run's time went", for the default walk. With
 # BASE=/path/to/iziman (a build of an earlier commit, its agent binaries beside it) the runs of
 # that build are interleaved with this one's, pair by pair, and the medians and the paired ratio
-# of start plus stop compare the two builds within one invocation. NOBUILD=1 skips the build.
+# of start plus stop compare the two builds within one invocation. NEW=/path/to/iziman times
+# another build than this checkout's instead (a copy: the same binaries start faster copied with
+# `cp` than where the linker wrote them, BENCHMARKS.md "Smaller queues", so pair copies with
+# copies). NOBUILD=1 skips the build.
 #
 #   RUNS=11 BASE=/tmp/base-target/release/iziman bash benches/startstop.sh
 set -euo pipefail
@@ -11,6 +14,7 @@ cd "$(dirname "$0")/.."
 [ -n "${NOBUILD:-}" ] || cargo build --release --quiet
 runs=${RUNS:-11}
 base=${BASE:-}
+new=${NEW:-target/release/iziman}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
@@ -28,7 +32,7 @@ PY
 
 for _ in $(seq "$runs"); do
   [ -n "$base" ] && one base "$base"
-  one new target/release/iziman
+  one new "$new"
 done
 python3 - "$tmp/log" <<'PY'
 import collections, statistics, sys

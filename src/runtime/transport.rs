@@ -83,7 +83,29 @@ const MAX_SUBSCRIBERS: usize = 4;
 const MAX_NODES: usize = 40;
 const MAX_NOTIFIERS: usize = 64;
 const MAX_LISTENERS: usize = 4;
-const BUFFER: usize = 1024;
+/// Samples a subscriber's queue holds. Every publisher's data segment is sized for all its
+/// subscribers' queues full (iceoryx2 lends from it until the samples come back), so this sets
+/// how much shared memory a run maps, zeroes and unmaps at every start and stop: at 1,024 a
+/// publisher's segment was 3.3 MB, and start plus stop took 1.13 times as long as at 64
+/// (BENCHMARKS.md, "Smaller queues"). An agent has at most a few requests unread (the frame's
+/// task, its search, the next frame's asked ahead), and the coordinator waits for each reply;
+/// the launcher reads the agents' replies only to drop them, so its queues may overflow, which
+/// drops the oldest.
+const BUFFER: usize = 64;
+/// The journal's queue (the coordinator's `out`, read by the launcher): it never overflows, so a
+/// full queue holds the coordinator until the launcher drains it on its 25 ms tick. It holds a
+/// the frames of ten ticks at 4,000 frames a second.
+const JOURNAL_BUFFER: usize = 1024;
+
+/// The queue length of service `iziman/<dir>/<slot>`: the journal's, or every other's.
+fn buffer_of(dir: &str, slot: usize) -> usize {
+    if is_journal(dir, slot) { JOURNAL_BUFFER } else { BUFFER }
+}
+
+/// Whether `iziman/<dir>/<slot>` is the journal: the coordinator's `out`.
+fn is_journal(dir: &str, slot: usize) -> bool {
+    dir == "out" && slot == COORDINATOR
+}
 /// Connections to departed publishers a subscriber keeps while they hold samples it has not read
 /// (a restarted agent's predecessor, say; no subscriber here has more than two publishers, and
 /// receivers copy each sample out at once). iceoryx2's default, 128, makes every subscriber fill
@@ -711,7 +733,7 @@ impl Transport {
                 // it never overflows — a full buffer (the launcher paused) makes the coordinator
                 // wait until there is room (iceoryx2's default back-pressure, retry until
                 // delivered) instead of overwriting a record.
-                let journal = dir == "out" && slot == COORDINATOR;
+                let journal = is_journal(dir, slot);
                 pubsub.push(tr!(
                     self.node
                         .service_builder(&service_name(&name)?)
@@ -719,7 +741,7 @@ impl Transport {
                         .max_publishers(publishers)
                         .max_subscribers(if journal { 1 } else { MAX_SUBSCRIBERS })
                         .max_nodes(MAX_NODES)
-                        .subscriber_max_buffer_size(BUFFER)
+                        .subscriber_max_buffer_size(buffer_of(dir, slot))
                         .history_size(0)
                         .enable_safe_overflow(!journal)
                         .create(),
@@ -779,10 +801,11 @@ impl Transport {
     /// A subscriber on `iziman/<dir>/<slot>` that admits `senders`.
     fn subscriber(&self, dir: &str, slot: usize, senders: &[usize]) -> Result<Inlet, TransportError> {
         let name = format!("iziman/{dir}/{slot}");
-        let subscriber = self.pubsub(&name)?.subscriber_builder().buffer_size(BUFFER).create().map_err(|e| {
-            let full = matches!(e, SubscriberCreateError::ExceedsMaxSupportedSubscribers);
-            taken(err(format!("subscriber on {name}"))(&e), full)
-        })?;
+        let subscriber =
+            self.pubsub(&name)?.subscriber_builder().buffer_size(buffer_of(dir, slot)).create().map_err(|e| {
+                let full = matches!(e, SubscriberCreateError::ExceedsMaxSupportedSubscribers);
+                taken(err(format!("subscriber on {name}"))(&e), full)
+            })?;
         Ok(Inlet {
             subscriber,
             key: self.key,
