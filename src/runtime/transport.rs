@@ -85,16 +85,16 @@ const MAX_NOTIFIERS: usize = 64;
 const MAX_LISTENERS: usize = 4;
 /// Samples a subscriber's queue holds. Every publisher's data segment is sized for all its
 /// subscribers' queues full (iceoryx2 lends from it until the samples come back), so this sets
-/// how much shared memory a run maps, zeroes and unmaps at every start and stop: at 1,024 a
-/// publisher's segment was 3.3 MB, and start plus stop took 1.13 times as long as at 64
+/// how much shared memory a run creates, maps and unmaps at every start and stop: at 1,024 a
+/// publisher's segment was 3.3 MB, and start plus stop took 1.08–1.16 times as long as at 64
 /// (BENCHMARKS.md, "Smaller queues"). An agent has at most a few requests unread (the frame's
 /// task, its search, the next frame's asked ahead), and the coordinator waits for each reply;
 /// the launcher reads the agents' replies only to drop them, so its queues may overflow, which
 /// drops the oldest.
 const BUFFER: usize = 64;
 /// The journal's queue (the coordinator's `out`, read by the launcher): it never overflows, so a
-/// full queue holds the coordinator until the launcher drains it on its 25 ms tick. It holds a
-/// the frames of ten ticks at 4,000 frames a second.
+/// full queue holds the coordinator until the launcher drains it on its 25 ms tick. It holds the
+/// frames of ten ticks at 4,000 frames a second.
 const JOURNAL_BUFFER: usize = 1024;
 
 /// The queue length of service `iziman/<dir>/<slot>`: the journal's, or every other's.
@@ -106,6 +106,7 @@ fn buffer_of(dir: &str, slot: usize) -> usize {
 fn is_journal(dir: &str, slot: usize) -> bool {
     dir == "out" && slot == COORDINATOR
 }
+
 /// Connections to departed publishers a subscriber keeps while they hold samples it has not read
 /// (a restarted agent's predecessor, say; no subscriber here has more than two publishers, and
 /// receivers copy each sample out at once). iceoryx2's default, 128, makes every subscriber fill
