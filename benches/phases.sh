@@ -4,8 +4,9 @@
 # eight, the order alternating pair by pair, each with only the coordinator's journal traced
 # (one line per committed frame, with its time). The time between consecutive commits is the
 # frame's cost; summed per run over the frames of each kind (double or single support; the first
-# frame of a phase, where the swarms and the stability agent move cores, apart from the rest), the
-# medians over the runs, and what eight processes spend more. NOBUILD=1 skips the build.
+# frame of a phase apart from the rest: across processes it asks a swarm that slept through the
+# phase before and moves cores), the medians over the runs, and what eight processes spend more.
+# NOBUILD=1 skips the build.
 #
 #   PAIRS=11 bash benches/phases.sh
 set -euo pipefail
