@@ -6,7 +6,11 @@
 //!   signed as another controller;
 //! - `wrong-type`: sends a verdict that accepts everything (only the stability agent's count),
 //!   then a valid command;
-//! - `flood`: sends thousands of messages per request (verdicts, then control messages);
+//! - `flood`: sends thousands of messages per request (verdicts, then control messages), then
+//!   its command;
+//! - `flood-after`: answers each request, then sends thousands of messages at once; the
+//!   coordinator's queue keeps the newest, so a coordinator that reads late finds its answer
+//!   pushed out by the flood, and one that reads early finds the flood at the next request;
 //! - `silent`: never answers;
 //! - `crash`: aborts at its third request;
 //! - `unstable`: commands moves far beyond the joint speed limit, which the stability agent
@@ -25,6 +29,7 @@ enum Fault {
     Malformed,
     WrongType,
     Flood,
+    FloodAfter,
     Silent,
     Crash,
     Unstable,
@@ -70,17 +75,13 @@ fn main() -> std::process::ExitCode {
                     ports.reply(&Msg::Command(good))
                 }
                 Fault::Flood => {
-                    // Control messages count toward the flood limit as much as any other: the
-                    // last 2000 are only control messages (a restart of the stability agent,
-                    // which only the coordinator may ask for).
-                    for i in 0..3000 {
-                        let _ = if i < 1000 {
-                            ports.reply(&Msg::Verdict(verdict))
-                        } else {
-                            ports.reply(&Msg::Control(Control::new(ControlKind::Restart, 6, 0)))
-                        };
-                    }
+                    flood(&mut ports, &Msg::Verdict(verdict));
                     ports.reply(&Msg::Command(good))
+                }
+                Fault::FloodAfter => {
+                    let sent = ports.reply(&Msg::Command(good));
+                    flood(&mut ports, &Msg::Verdict(verdict));
+                    sent
                 }
                 Fault::Silent => Ok(()),
                 Fault::Crash if requests >= 3 => std::process::abort(),
@@ -96,4 +97,17 @@ fn main() -> std::process::ExitCode {
         }
     }
     std::process::ExitCode::SUCCESS
+}
+
+/// Sends 3,000 messages outside the protocol. Control messages count toward the flood limit as
+/// much as any other: the last 2,000 are only control messages (a restart of the stability
+/// agent, which only the coordinator may ask for).
+fn flood(ports: &mut AgentPorts, verdict: &Msg) {
+    for i in 0..3000 {
+        let _ = if i < 1000 {
+            ports.reply(verdict)
+        } else {
+            ports.reply(&Msg::Control(Control::new(ControlKind::Restart, 6, 0)))
+        };
+    }
 }

@@ -14,7 +14,7 @@ use crate::runtime::host::{
     HostError, Poller, addr_of_slot, controller_index, exit_leaving_ports, orphaned, role_name, slot_of,
 };
 use crate::runtime::transport::{
-    CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, Transport, TransportError, Waker, Wakeup, publish,
+    BUFFER, CONTROLLERS, COORDINATOR, Inlet, LAUNCHER, Outlet, Pub, Transport, TransportError, Waker, Wakeup, publish,
 };
 
 /// The coordinator's bus over the transport.
@@ -55,8 +55,13 @@ fn transport(e: TransportError) -> BusError {
 const STOPPED: &str = "stopped by the launcher";
 
 /// A controller that sends more than this many messages outside the protocol while one request is
-/// pending floods the coordinator.
-pub const FLOOD_LIMIT: usize = 256;
+/// pending floods the coordinator. It is below the queue's length ([`BUFFER`]) so that
+/// a flood is seen whatever the timing: the queue drops the oldest samples when full, so a
+/// controller that sends more than the queue holds before its command has at least a full queue
+/// of them read ahead of that command. At 256, above the 64-sample queue, a flood read late went
+/// unseen (CI, 2026-12-25). A well-behaved controller sends one command per request.
+pub const FLOOD_LIMIT: usize = BUFFER / 2;
+const _: () = assert!(FLOOD_LIMIT + 1 < BUFFER);
 
 impl ProcessBus {
     fn open(prefix: &str, cfg: &RunConfig) -> Result<Self, TransportError> {

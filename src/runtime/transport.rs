@@ -90,8 +90,9 @@ const MAX_LISTENERS: usize = 4;
 /// (BENCHMARKS.md, "Smaller queues"). An agent has at most a few requests unread (the frame's
 /// task, its search, the next frame's asked ahead), and the coordinator waits for each reply;
 /// the launcher reads the agents' replies only to drop them, so its queues may overflow, which
-/// drops the oldest.
-const BUFFER: usize = 64;
+/// drops the oldest. A flooding controller's excess is lost the same way, which is why
+/// `process_bus::FLOOD_LIMIT` is below this.
+pub const BUFFER: usize = 64;
 /// The journal's queue (the coordinator's `out`, read by the launcher): it never overflows, so a
 /// full queue holds the coordinator until the launcher drains it on its 25 ms tick. It holds the
 /// frames of ten ticks at 4,000 frames a second.

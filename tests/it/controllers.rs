@@ -198,7 +198,7 @@ fn expect_fault(fault: &str, restarts: usize, r: &Value) {
         // With no restart allowed the first failure disables the controller; with some, the
         // first failure restarts it (whether the walk lasts long enough to exhaust them depends
         // on timing, so it is not asserted).
-        "flood" if restarts == 0 => rejected("flooding") > 0 && disabled && !restarted,
+        "flood" | "flood-after" if restarts == 0 => rejected("flooding") > 0 && disabled && !restarted,
         "silent" if restarts == 0 => rejected("timeout") > 0 && disabled && !restarted,
         "crash" if restarts == 0 => disabled && !restarted,
         "crash" => restarted,
@@ -221,6 +221,7 @@ fn bad_controllers_never_commit_an_unstable_frame_nor_hang_the_run() {
         ("malformed", 2),
         ("wrong-type", 2),
         ("flood", 0),
+        ("flood-after", 0),
         ("silent", 0),
         ("crash", 0),
         ("crash", 2),
