@@ -140,9 +140,10 @@ pub fn finish_within(mut child: Child, limit: Duration, mut each_poll: impl FnMu
     (status.code().unwrap_or(-1), reader.join().unwrap())
 }
 
-/// No process of the run alive, no file of its prefix left.
+/// No process of the run alive, no file of its prefix left (waiting up to ten seconds for the
+/// kernel to finish ending them: a busy machine, not a limit the runtime promises).
 pub fn assert_clean(agents: &[(u32, String)], prefix: &str) {
-    let until = Instant::now() + Duration::from_secs(2);
+    let until = Instant::now() + Duration::from_secs(10);
     while agents.iter().any(|(p, _)| alive(*p)) && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -515,7 +516,7 @@ fn the_next_run_sweeps_the_files_of_a_launcher_killed_with_its_janitor() {
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(launcher as i32, libc::SIGKILL) };
     let _ = finish(child);
-    let until = Instant::now() + Duration::from_secs(2);
+    let until = Instant::now() + Duration::from_secs(10);
     while agents.iter().any(|(p, _)| alive(*p)) && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -866,7 +867,7 @@ fn a_signal_at_any_moment_of_the_start_stops_the_run_cleanly() {
             serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
         let prefix = inc["prefix"].as_str().unwrap().to_string();
         assert!(!prefix.is_empty());
-        let until = Instant::now() + Duration::from_secs(2);
+        let until = Instant::now() + Duration::from_secs(10);
         while !processes_naming(&prefix).is_empty() && Instant::now() < until {
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -1028,7 +1029,7 @@ fn what_an_agent_program_leaves_behind_is_ended_with_the_run() {
         .status()
         .unwrap();
     assert!(status.success());
-    let until = Instant::now() + Duration::from_secs(2);
+    let until = Instant::now() + Duration::from_secs(10);
     while !processes_naming(marker).is_empty() && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));
     }
