@@ -178,6 +178,69 @@ pub fn check_open_files(agents: usize) -> Result<(), u64> {
     if limit < open_files_needed(agents) { Err(limit) } else { Ok(()) }
 }
 
+/// The shared memory a run of `agents` agents maps, with room to spare, bytes: iceoryx2 sizes
+/// each publisher's data segment for all its subscribers' queues full, and a full queue (a
+/// flooding controller, a launcher that reads late) touches every page of it. Measured with
+/// `du --apparent-size /dev/shm` during runs (ed3f255's queues): 6.0 MB with eight agents,
+/// 8.1 MB with eleven (`config/plugin-demo.toml`); about 1.2 MB of it is written in a quiet run.
+pub fn shared_memory_needed(agents: usize) -> u64 {
+    (512 + 768 * agents as u64) * 1024
+}
+
+/// Where iceoryx2 keeps a run's shared memory.
+pub const SHARED_MEMORY_DIR: &str = "/dev/shm";
+
+/// The bytes free in [`SHARED_MEMORY_DIR`] for this process, or `None` when it cannot be told.
+pub fn shared_memory_free() -> Option<u64> {
+    let path = std::ffi::CString::new(SHARED_MEMORY_DIR).ok()?;
+    // SAFETY: statvfs(3) of a NUL-terminated path into a zeroed struct.
+    unsafe {
+        let mut st: libc::statvfs = std::mem::zeroed();
+        (libc::statvfs(path.as_ptr(), &mut st) == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+    }
+}
+
+/// `Err(free)` when [`SHARED_MEMORY_DIR`] has less room than a run of `agents` agents needs
+/// ([`shared_memory_needed`]). The launcher refuses such a run before it starts anything: a
+/// tmpfs hands out its pages only when they are first written, so a full one does not fail the
+/// creation of a segment but kills whichever process first writes past its end (SIGBUS), the
+/// launcher or any agent, halfway through the start or the walk.
+pub fn check_shared_memory(agents: usize) -> Result<(), u64> {
+    match shared_memory_free() {
+        Some(free) if free < shared_memory_needed(agents) => Err(free),
+        _ => Ok(()),
+    }
+}
+
+/// Says why on standard error when this process is killed by SIGBUS, which here means a page of
+/// shared memory could not be had (a full [`SHARED_MEMORY_DIR`] after the launcher's check).
+/// The launcher then exits with code 1 (its janitor ends the agents and removes the run's files);
+/// an agent dies of the signal, as it would without the handler, so that the launcher sees which.
+fn explain_bus_errors(launcher: bool) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    static LAUNCHER_PROCESS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    extern "C" fn on_bus_error(sig: libc::c_int) {
+        const MSG: &[u8] = b"error: SIGBUS: a page of shared memory could not be had; is /dev/shm full?\n";
+        // SAFETY: async-signal-safe calls only: write(2), a lock-free atomic load, _exit(2),
+        // signal(2), raise(3).
+        unsafe {
+            libc::write(2, MSG.as_ptr().cast(), MSG.len());
+            if LAUNCHER_PROCESS.load(std::sync::atomic::Ordering::Relaxed) {
+                libc::_exit(1);
+            }
+            libc::signal(sig, libc::SIG_DFL);
+            libc::raise(sig);
+        }
+    }
+    ONCE.call_once(|| {
+        LAUNCHER_PROCESS.store(launcher, std::sync::atomic::Ordering::Relaxed);
+        // SAFETY: signal(2) installs a handler that only makes async-signal-safe calls.
+        unsafe {
+            libc::signal(libc::SIGBUS, on_bus_error as *const () as libc::sighandler_t);
+        }
+    });
+}
+
 /// When this process has (nearly) all the files open that it may, what an iceoryx2 failure then
 /// means: iceoryx2 reports a descriptor refused as an internal failure.
 fn open_files_hint() -> Option<String> {
@@ -704,6 +767,7 @@ impl Transport {
     pub fn new(prefix: &str, slot: usize, name: &str) -> Result<Self, TransportError> {
         route_logs();
         raise_open_files();
+        explain_bus_errors(slot == LAUNCHER);
         // The key first: an agent that has none (not started by `iziman run`) creates nothing.
         let key = run_key()?;
         let config = config(prefix)?;

@@ -560,12 +560,57 @@ fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
     let s = summary(&out);
     assert_eq!(s["restarts"], 1);
     assert!(Path::new(&m).exists(), "the fault agent never crashed");
+    assert!(err.contains("killed by signal 6 (SIGABRT"), "the restart does not say how the agent died:\n{err}");
     let pids: Vec<u32> = s["processes"].as_array().unwrap().iter().map(|p| p["pid"].as_u64().unwrap() as u32).collect();
     assert!(pids.iter().all(|p| !alive(*p)), "an agent outlived the run");
     assert!(
         iziman::runtime::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty(),
         "the crash left files behind"
     );
+}
+
+/// A `/dev/shm` too small for the run's queues (a private 1 MB tmpfs over it, in a user and mount
+/// namespace of the test's own) is named before anything starts: a tmpfs hands out pages only
+/// when they are written, so without the check the first process to write past the room left
+/// died of SIGBUS, the launcher itself ("Bus error", exit code 135) or an agent, restarted until
+/// its restarts ran out. An agent that still dies of it (the room taken by someone else during
+/// the walk, here by `--bus-error`) is restarted, and the trace says what killed it.
+#[test]
+fn a_full_dev_shm_is_named() {
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("small");
+    let o = Command::new("unshare")
+        .args(["--user", "--map-root-user", "--mount", "sh", "-c"])
+        .arg("mount -t tmpfs -o size=1M tmpfs /dev/shm && exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_iziman"))
+        .args(["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--quiet", "--no-plots"])
+        .current_dir(root())
+        .output()
+        .expect("unshare (util-linux) runs the walk over a small /dev/shm");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("unshare:") && !err.contains("mount:"), "the namespace could not be made: {err}");
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("/dev/shm has 1.0 MB free and a run of 8 agents needs about 6.8 MB of shared memory"),
+        "{err}"
+    );
+    let inc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
+    assert!(inc["reason"].as_str().unwrap().contains("/dev/shm has 1.0 MB free"), "{inc}");
+    assert!(!out.join("trajectory.csv").exists());
+
+    let marker = tempfile::tempdir().unwrap();
+    let m = marker.path().join("crashed").display().to_string();
+    let crash = [&bin("iziman-fault-crash"), "--after", "60", "--marker", &m, "--bus-error"];
+    let (dir, code, err, reference) = faulty_run("r_ankle", &crash, 20, "");
+    assert_eq!(code, 0, "{err}");
+    assert!(trajectory(&dir.path().join("out")) == reference);
+    assert!(err.contains("error: SIGBUS: a page of shared memory could not be had; is /dev/shm full?"), "{err}");
+    assert!(err.contains("killed by signal 7 (SIGBUS: a page of shared memory could not be had"), "{err}");
+    let s = summary(&dir.path().join("out"));
+    assert_eq!(s["restarts"], 1);
+    assert!(iziman::runtime::transport::leftovers(s["prefix"].as_str().unwrap()).is_empty());
 }
 
 #[test]

@@ -20,10 +20,38 @@ use crate::runtime::transport::{
     CONTROLLERS, COORDINATOR, KEY_FD, KEY_FD_ENV, LAUNCHER, PLAN_FD, PLAN_FD_ENV, RunKey, STABILITY,
 };
 
-/// A child process exited: its slot and which start of that slot it was.
+/// A child process exited: its slot, which start of that slot it was and how it ended.
 pub(super) struct Exit {
     pub slot: usize,
     pub generation: u32,
+    pub status: Option<std::process::ExitStatus>,
+}
+
+impl Exit {
+    /// How the process ended, for the restart's trace and a failed run's error.
+    pub fn why(&self) -> String {
+        exit_reason(self.status)
+    }
+}
+
+/// `status` in words: the exit code, or the signal that killed the process and, for the signals
+/// that have one here, what it means.
+pub(super) fn exit_reason(status: Option<std::process::ExitStatus>) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    let Some(status) = status else { return "the process exited".into() };
+    if let Some(code) = status.code() {
+        return format!("the process exited with code {code}");
+    }
+    let sig = status.signal().unwrap_or(0);
+    let meaning = match sig {
+        libc::SIGBUS => " (SIGBUS: a page of shared memory could not be had; is /dev/shm full?)",
+        libc::SIGSEGV => " (SIGSEGV)",
+        libc::SIGABRT => " (SIGABRT: it aborted)",
+        libc::SIGKILL => " (SIGKILL)",
+        libc::SIGTERM => " (SIGTERM)",
+        _ => "",
+    };
+    format!("the process was killed by signal {sig}{meaning}")
 }
 
 /// The agent processes of a run, by slot.
@@ -350,8 +378,8 @@ impl Children {
         });
         let (tx, generation) = (self.exits.clone(), self.generation[slot]);
         tokio::spawn(async move {
-            let _ = child.wait().await;
-            let _ = tx.send(Exit { slot, generation });
+            let status = child.wait().await.ok();
+            let _ = tx.send(Exit { slot, generation, status });
         });
         info!(agent = role_name(cfg, slot), pid, "agent started");
         Ok(())
@@ -408,6 +436,19 @@ pub fn exe_dir() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A restart's reason says how the agent ended: its exit code, or the signal by number and
+    /// name, and for SIGBUS what it means here (wait statuses as waitpid(2) gives them).
+    #[test]
+    fn an_exit_is_told_by_its_code_or_its_signal() {
+        use std::os::unix::process::ExitStatusExt;
+        let of = |raw| exit_reason(Some(std::process::ExitStatus::from_raw(raw)));
+        assert_eq!(of(3 << 8), "the process exited with code 3");
+        assert_eq!(of(libc::SIGABRT), "the process was killed by signal 6 (SIGABRT: it aborted)");
+        assert!(of(libc::SIGBUS).starts_with("the process was killed by signal 7 (SIGBUS: a page of shared memory"));
+        assert_eq!(of(libc::SIGUSR1), "the process was killed by signal 10");
+        assert_eq!(exit_reason(None), "the process exited");
+    }
 
     /// Every slot is started once: the coordinator first, the controllers next, the swarms last.
     #[test]

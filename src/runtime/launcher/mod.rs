@@ -64,6 +64,12 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
         let error = LaunchError::OpenFiles { limit, needed, agents };
         return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
     }
+    // And a /dev/shm too full for the run's queues, which would kill a process halfway through.
+    if let Err(free) = transport::check_shared_memory(agents) {
+        let (dir, needed) = (transport::SHARED_MEMORY_DIR, transport::shared_memory_needed(agents));
+        let error = LaunchError::SharedMemory { dir, free, needed, agents };
+        return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
+    }
     // Before any file of the run exists: whatever kills this launcher, the janitor removes them.
     let janitor = janitor::Janitor::start(&opts.prefix);
     // Whatever an agent program leaves behind (a script's background children) is re-parented to

@@ -82,16 +82,35 @@ pub enum LaunchError {
         /// The run's agents.
         agents: usize,
     },
+    /// `/dev/shm` has too little room for the run's shared memory.
+    #[error(
+        "{dir} has {} MB free and a run of {agents} agents needs about {} MB of shared memory (the transport's \
+         queues): free some, or give it more (a container's `--shm-size`)",
+        mb(*free),
+        mb(*needed)
+    )]
+    SharedMemory {
+        /// The directory (`transport::SHARED_MEMORY_DIR`).
+        dir: &'static str,
+        /// Its free bytes.
+        free: u64,
+        /// What the run needs.
+        needed: u64,
+        /// The run's agents.
+        agents: usize,
+    },
     /// An agent did not say hello in time.
     #[error("agent {0} did not become ready within launch.ready_timeout_ms")]
     NotReady(String),
     /// The restart policy ran out.
-    #[error("agent {agent} failed again after {restarts} restarts within launch.restart_window_s; giving up")]
+    #[error("agent {agent} failed again after {restarts} restarts within launch.restart_window_s; giving up: {why}")]
     RestartsExhausted {
         /// The agent.
         agent: String,
         /// Restarts in the window.
         restarts: usize,
+        /// Why it failed the last time.
+        why: String,
     },
     /// The coordinator reported a failed walk.
     #[error("the walk failed in the coordinator (error code {code}) after {frames} frames; see its log above")]
@@ -118,4 +137,9 @@ pub struct LaunchFailure {
     pub journal: Vec<Record>,
     /// The run's iceoryx2 prefix.
     pub prefix: String,
+}
+
+/// `bytes` in megabytes, to one decimal.
+fn mb(bytes: u64) -> String {
+    format!("{:.1}", bytes as f64 / 1e6)
 }

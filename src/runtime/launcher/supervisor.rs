@@ -144,7 +144,7 @@ impl<'a> Supervisor<'a> {
                 _ = wake_rx.recv() => {}
                 Some(e) = exit_rx.recv() => {
                     if children.reaped(&e) && !children.disabled[e.slot] {
-                        self.restart(children, e.slot, "the process exited")?;
+                        self.restart(children, e.slot, &e.why())?;
                     }
                 }
                 _ = tick.tick() => {}
@@ -221,7 +221,8 @@ impl<'a> Supervisor<'a> {
             history.push(now);
         }
         if exhausted && controller_index(slot).is_none() {
-            return Err(LaunchError::RestartsExhausted { agent: role_name(cfg, slot), restarts: self.restarts.len() });
+            let (agent, restarts, why) = (role_name(cfg, slot), self.restarts.len(), why.to_string());
+            return Err(LaunchError::RestartsExhausted { agent, restarts, why });
         }
         children.signal(slot, libc::SIGKILL, true);
         if exhausted {
