@@ -37,7 +37,7 @@ type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 /// The raw iceoryx2 baseline's services: ping and pong, each with its event (and the lease on
 /// the root, dropped last).
 fn raw_services(prefix: &str) -> (Node<ipc::Service>, PubSub, PubSub, Event, Event, RootLease) {
-    let lease = RootLease::take();
+    let lease = RootLease::take().unwrap();
     let node = NodeBuilder::new().config(&raw_config(prefix)).create::<ipc::Service>().unwrap();
     let ps =
         |n: &str| node.service_builder(&n.try_into().unwrap()).publish_subscribe::<u64>().open_or_create().unwrap();

@@ -578,20 +578,30 @@ pub struct RootLease(Option<std::fs::File>);
 
 impl RootLease {
     /// A lease on [`root`], creating it if need be.
-    pub fn take() -> Self {
+    pub fn take() -> Result<Self, TransportError> {
         Self::take_at(std::path::Path::new(root()))
     }
 
     /// A lease on the directory `root`, creating it if need be. A clean-up holds the directory
     /// for a few system calls; should something else hold it for longer (another program of the
     /// same user), the process goes on without a lease: a root held that way is never removed,
-    /// so there is nothing to guard against.
-    pub fn take_at(root: &std::path::Path) -> Self {
+    /// so there is nothing to guard against. A `root` that is not a directory of this user's that
+    /// only it may write ([`foreign_root`]) is refused: another user who made it first could
+    /// remove or replace the run's files in it.
+    pub fn take_at(root: &std::path::Path) -> Result<Self, TransportError> {
         use std::os::unix::fs::DirBuilderExt;
         use std::os::unix::io::AsRawFd;
         let since = std::time::Instant::now();
         while since.elapsed() < LEASE_PATIENCE {
-            if let Err(e) = std::fs::DirBuilder::new().recursive(true).mode(0o750).create(root) {
+            let made = std::fs::DirBuilder::new().recursive(true).mode(0o750).create(root);
+            if let Some(why) = foreign_root(root) {
+                // Named without a trailing `/`: `rm -r` of a link's name so written would empty
+                // the directory it points to.
+                let path = root.components().as_path().display();
+                let detail = format!("{why}: remove it (`rm -r {path}`) when no run of yours is going on");
+                return Err(TransportError { what: format!("root {path}"), detail });
+            }
+            if let Err(e) = made {
                 // A clean-up removing the root between `mkdir`'s "exists" and the look that it is
                 // a directory makes the creation fail with "exists" (or a parent vanish, "not
                 // found"): look again. Anything else (no permission, no space) will not pass.
@@ -608,18 +618,40 @@ impl RootLease {
                 // SAFETY: flock on a descriptor this function owns.
                 let locked = unsafe { libc::flock(dir.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0;
                 if locked && is_at(&dir, root) {
-                    return Self(Some(dir));
+                    return Ok(Self(Some(dir)));
                 }
             }
             std::thread::sleep(Duration::from_micros(250));
         }
         warn!(root = %root.display(), "iceoryx2's root held by another process: going on without a lease");
-        Self(None)
+        Ok(Self(None))
     }
 
     /// Whether the lease is held.
     pub fn held(&self) -> bool {
         self.0.is_some()
+    }
+}
+
+/// Why `root`, which exists, cannot be iceoryx2's root of this user's runs: it is not a
+/// directory (a file, or a link another user may point anywhere), another user owns it, or
+/// others than its owner may write in it. `None` when it is fit, or is not there.
+fn foreign_root(root: &std::path::Path) -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    // Without a trailing `/`, which would follow a link and make a file "not a directory".
+    let m = std::fs::symlink_metadata(root.components().as_path()).ok()?;
+    // SAFETY: getuid(2) cannot fail.
+    let uid = unsafe { libc::getuid() };
+    if m.file_type().is_symlink() {
+        Some("it is a symbolic link, not a directory".into())
+    } else if !m.is_dir() {
+        Some("it is not a directory".into())
+    } else if m.uid() != uid {
+        Some(format!("it belongs to user {}, not to this user ({uid})", m.uid()))
+    } else if m.mode() & 0o022 != 0 {
+        Some(format!("others may write in it (mode {:o})", m.mode() & 0o7777))
+    } else {
+        None
     }
 }
 
@@ -771,7 +803,7 @@ impl Transport {
         // The key first: an agent that has none (not started by `iziman run`) creates nothing.
         let key = run_key()?;
         let config = config(prefix)?;
-        let root = RootLease::take();
+        let root = RootLease::take()?;
         let node_name = tr!(NodeName::new(name), format!("node name {name}"))?;
         let node = tr!(
             NodeBuilder::new()
@@ -1458,7 +1490,7 @@ mod tests {
     fn the_root_goes_only_when_no_lease_holds_it_and_nothing_is_in_it() {
         let tmp = tempfile::tempdir().unwrap();
         let root = tmp.path().join("root");
-        let lease = RootLease::take_at(&root);
+        let lease = RootLease::take_at(&root).unwrap();
         assert!(lease.held() && root.is_dir());
         let (nodes, services) = (root.join("nodes"), root.join("services"));
         for d in [nodes.join("dead"), nodes.join("live"), services.clone()] {
@@ -1478,6 +1510,32 @@ mod tests {
         assert_eq!(remove_unused_root_at(&root), 3);
         assert!(!root.exists());
         assert_eq!(remove_unused_root_at(&root), 0);
+    }
+
+    /// A root that is a file, a link or a directory others may write in is refused at once,
+    /// naming it and why, instead of iceoryx2 failing later with an internal error.
+    #[test]
+    fn a_root_that_is_not_this_users_own_directory_is_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let tmp = tempfile::tempdir().unwrap();
+        let file = tmp.path().join("file");
+        std::fs::write(&file, b"").unwrap();
+        let link = tmp.path().join("link");
+        std::os::unix::fs::symlink(tmp.path(), &link).unwrap();
+        let open = tmp.path().join("open");
+        std::fs::create_dir(&open).unwrap();
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).unwrap();
+        for (root, why) in [(&file, "it is not a directory"), (&link, "symbolic link"), (&open, "mode 777")] {
+            // As `root()` names it, with a trailing `/`.
+            let root = &std::path::PathBuf::from(format!("{}/", root.display()));
+            let since = std::time::Instant::now();
+            let e = RootLease::take_at(root).expect_err("a foreign root");
+            assert!(since.elapsed() < LEASE_PATIENCE, "refused only after waiting");
+            let text = e.to_string();
+            let named = format!("`rm -r {}`", root.components().as_path().display());
+            assert!(text.contains(&named) && text.contains(why), "{text}");
+        }
+        assert!(RootLease::take_at(&tmp.path().join("fresh")).unwrap().held());
     }
 
     #[test]
@@ -1502,7 +1560,7 @@ mod tests {
                     let root = &root;
                     s.spawn(move || {
                         for i in 0..300 {
-                            let lease = RootLease::take_at(root);
+                            let lease = RootLease::take_at(root).unwrap();
                             assert!(lease.held());
                             let node = root.join("nodes").join(format!("{t}-{i}"));
                             std::fs::create_dir_all(&node).unwrap();
