@@ -605,9 +605,13 @@ impl RootLease {
                 // A clean-up removing the root between `mkdir`'s "exists" and the look that it is
                 // a directory makes the creation fail with "exists" (or a parent vanish, "not
                 // found"): look again. Anything else (no permission, no space) will not pass.
+                // iceoryx2 could not make its files there either.
                 if !matches!(e.kind(), std::io::ErrorKind::AlreadyExists | std::io::ErrorKind::NotFound) {
-                    warn!(root = %root.display(), error = %e, "cannot create iceoryx2's root");
-                    break;
+                    let path = root.components().as_path().display();
+                    return Err(TransportError {
+                        what: format!("root {path}"),
+                        detail: format!("cannot create it: {e}"),
+                    });
                 }
                 std::thread::sleep(Duration::from_micros(250));
                 continue;
@@ -1513,7 +1517,8 @@ mod tests {
     }
 
     /// A root that is a file, a link or a directory others may write in is refused at once,
-    /// naming it and why, instead of iceoryx2 failing later with an internal error.
+    /// naming it and why, instead of iceoryx2 failing later with an internal error; so is one
+    /// that cannot be made.
     #[test]
     fn a_root_that_is_not_this_users_own_directory_is_refused() {
         use std::os::unix::fs::PermissionsExt;
@@ -1535,6 +1540,9 @@ mod tests {
             let named = format!("`rm -r {}`", root.components().as_path().display());
             assert!(text.contains(&named) && text.contains(why), "{text}");
         }
+        // One that cannot be made (here under a file; a read-only /dev/shm alike) is refused too.
+        let e = RootLease::take_at(&file.join("root")).expect_err("no root under a file").to_string();
+        assert!(e.contains("cannot create it"), "{e}");
         assert!(RootLease::take_at(&tmp.path().join("fresh")).unwrap().held());
     }
 
