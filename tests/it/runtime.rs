@@ -569,8 +569,8 @@ fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
     );
 }
 
-/// A `/dev/shm` too small for the run's queues (a private 1 MB tmpfs over it, in a user and mount
-/// namespace of the test's own) is named before anything starts: a tmpfs hands out pages only
+/// A `/dev/shm` too small for the run's queues (a private 1 MB tmpfs over it, in a mount
+/// namespace of the test's own; and a user namespace unless the test runs as root) is named before anything starts: a tmpfs hands out pages only
 /// when they are written, so without the check the first process to write past the room left
 /// died of SIGBUS, the launcher itself ("Bus error", exit code 135) or an agent, restarted until
 /// its restarts ran out. An agent that still dies of it (the room taken by someone else during
@@ -580,8 +580,13 @@ fn a_full_dev_shm_is_named() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("small");
+    // Root needs no user namespace (and a machine may refuse unprivileged ones to root alike).
+    // SAFETY: geteuid(2) cannot fail.
+    let namespaces: &[&str] =
+        if unsafe { libc::geteuid() } == 0 { &["--mount"] } else { &["--user", "--map-root-user", "--mount"] };
     let o = Command::new("unshare")
-        .args(["--user", "--map-root-user", "--mount", "sh", "-c"])
+        .args(namespaces)
+        .args(["sh", "-c"])
         .arg("mount -t tmpfs -o size=1M tmpfs /dev/shm && exec \"$0\" \"$@\"")
         .arg(env!("CARGO_BIN_EXE_iziman"))
         .args(["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--quiet", "--no-plots"])
