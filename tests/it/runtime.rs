@@ -579,23 +579,31 @@ fn a_crashing_agent_is_restarted_and_the_walk_is_identical() {
 fn a_full_dev_shm_is_named() {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();
+    // `script` run over a private tmpfs of `size` on /dev/shm, then `iziman run` into `out`,
+    // which ends the script with its exit code; and what is left in that /dev/shm after it.
+    let walk_over = |size: &str, script: &str, out: &Path| {
+        // Root needs no user namespace (and a machine may refuse unprivileged ones to root alike).
+        // SAFETY: geteuid(2) cannot fail.
+        let namespaces: &[&str] =
+            if unsafe { libc::geteuid() } == 0 { &["--mount"] } else { &["--user", "--map-root-user", "--mount"] };
+        let o = Command::new("unshare")
+            .args(namespaces)
+            .args(["sh", "-c"])
+            .arg(format!(
+                "mount -t tmpfs -o size={size} tmpfs /dev/shm && {script} \"$0\" \"$@\"; c=$?; ls /dev/shm; exit $c"
+            ))
+            .arg(env!("CARGO_BIN_EXE_iziman"))
+            .args(["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--quiet", "--no-plots"])
+            .current_dir(root())
+            .output()
+            .expect("unshare (util-linux) runs the walk over a small /dev/shm");
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(!err.contains("unshare:") && !err.contains("mount:"), "the namespace could not be made: {err}");
+        (o.status.code(), err, String::from_utf8_lossy(&o.stdout).to_string())
+    };
     let out = dir.path().join("small");
-    // Root needs no user namespace (and a machine may refuse unprivileged ones to root alike).
-    // SAFETY: geteuid(2) cannot fail.
-    let namespaces: &[&str] =
-        if unsafe { libc::geteuid() } == 0 { &["--mount"] } else { &["--user", "--map-root-user", "--mount"] };
-    let o = Command::new("unshare")
-        .args(namespaces)
-        .args(["sh", "-c"])
-        .arg("mount -t tmpfs -o size=1M tmpfs /dev/shm && exec \"$0\" \"$@\"")
-        .arg(env!("CARGO_BIN_EXE_iziman"))
-        .args(["run", "config/walk.toml", "--out", out.to_str().unwrap(), "--quiet", "--no-plots"])
-        .current_dir(root())
-        .output()
-        .expect("unshare (util-linux) runs the walk over a small /dev/shm");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!err.contains("unshare:") && !err.contains("mount:"), "the namespace could not be made: {err}");
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    let (code, err, left) = walk_over("1M", "", &out);
+    assert_eq!(code, Some(1), "{err}");
     assert!(
         err.contains("/dev/shm has 1.0 MB free and a run of 8 agents needs about 6.8 MB of shared memory"),
         "{err}"
@@ -604,6 +612,15 @@ fn a_full_dev_shm_is_named() {
         serde_json::from_str(&std::fs::read_to_string(out.join("incomplete.json")).unwrap()).unwrap();
     assert!(inc["reason"].as_str().unwrap().contains("/dev/shm has 1.0 MB free"), "{inc}");
     assert!(!out.join("trajectory.csv").exists());
+    assert_eq!(left.trim(), "", "files left in /dev/shm");
+    // Room taken by the files of a dead run (launcher pid 0x3ffffe, beyond the usual pids) is
+    // counted only after the run has swept them: the walk goes ahead.
+    let out = dir.path().join("swept");
+    let stale = "head -c 4000000 /dev/zero > /dev/shm/iziman_3ffffe_1_stale.data &&";
+    let (code, err, left) = walk_over("8M", stale, &out);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.join("trajectory.csv").exists());
+    assert_eq!(left.trim(), "", "files left in /dev/shm");
 
     let marker = tempfile::tempdir().unwrap();
     let m = marker.path().join("crashed").display().to_string();

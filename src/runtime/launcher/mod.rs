@@ -64,12 +64,6 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
         let error = LaunchError::OpenFiles { limit, needed, agents };
         return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
     }
-    // And a /dev/shm too full for the run's queues, which would kill a process halfway through.
-    if let Err(free) = transport::check_shared_memory(agents) {
-        let (dir, needed) = (transport::SHARED_MEMORY_DIR, transport::shared_memory_needed(agents));
-        let error = LaunchError::SharedMemory { dir, free, needed, agents };
-        return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
-    }
     // Before any file of the run exists: whatever kills this launcher, the janitor removes them.
     let janitor = janitor::Janitor::start(&opts.prefix);
     // Whatever an agent program leaves behind (a script's background children) is re-parented to
@@ -91,6 +85,13 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
     let stale = transport::cleanup_stale_runs();
     if stale > 0 {
         info!(files = stale, "removed the files of earlier runs whose launcher died");
+    }
+    // Then, with what dead runs left removed, a /dev/shm too full for the run's queues, which
+    // would kill a process halfway through (its janitor, started above, ends as it is dropped).
+    if let Err(free) = transport::check_shared_memory(agents) {
+        let (dir, needed) = (transport::SHARED_MEMORY_DIR, transport::shared_memory_needed(agents));
+        let error = LaunchError::SharedMemory { dir, free, needed, agents };
+        return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
     }
     let prefix = opts.prefix.clone();
     let result = rt.block_on(supervise(cfg, opts, &prefix, &clock, janitor.as_ref())).map_err(|mut f| {
