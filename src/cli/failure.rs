@@ -6,6 +6,6 @@ pub(crate) enum Failure {
     Input(anyhow::Error),
     /// The run failed: exit code 1.
     Run(anyhow::Error),
-    /// Ctrl-C or SIGTERM: exit code 130, and what was left behind.
+    /// Ctrl-C, SIGTERM or SIGHUP: exit code 130, and what was left behind.
     Interrupted(&'static str),
 }

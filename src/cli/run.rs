@@ -59,8 +59,8 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     for w in config::no_effect(&given.table, &file) {
         eprintln!("warning: {w}");
     }
-    // From here on a Ctrl-C or SIGTERM is counted, never the end of the process: the run stops
-    // in order and leaves `incomplete.json`. Until here nothing is written, and a signal ends the
+    // From here on a Ctrl-C, SIGTERM or SIGHUP is counted, never the end of the process: the run
+    // stops in order and leaves `incomplete.json`. Until here nothing is written, and a signal ends the
     // process at once by its default action: validating a long planned walk takes seconds
     // (7,000 steps: about 5 s), which a Ctrl-C would otherwise have to wait out.
     signals::install();

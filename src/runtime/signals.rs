@@ -1,7 +1,8 @@
-//! Ctrl-C and SIGTERM, counted from the moment `iziman run` has validated its configuration
-//! (before, nothing is written and the default action ends it at once): a signal is never lost
-//! and never kills the process by its default action, whatever it is doing. The launcher and the
-//! in-process bus look at [`count`]; a second signal asks the stop ladder to hurry.
+//! Ctrl-C, SIGTERM and SIGHUP (a closed terminal; left ignored under `nohup`), counted from the
+//! moment `iziman run` has validated its configuration (before, nothing is written and the
+//! default action ends it at once): a signal is never lost and never kills the process by its
+//! default action, whatever it is doing. The launcher and the in-process bus look at [`count`];
+//! a second signal asks the stop ladder to hurry.
 
 use std::sync::Once;
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -88,10 +89,18 @@ pub fn remove_pending_on_signal() {
     }
 }
 
-/// Installs the handler for SIGINT and SIGTERM (once per process).
+/// Installs the handler for SIGINT and SIGTERM (once per process), and for SIGHUP (a closed
+/// terminal: the same stop) unless this process was started with it ignored, as `nohup` starts
+/// a command that is to outlive its terminal.
 pub fn install() {
     INSTALL.call_once(|| {
-        for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: sigaction(2) with no new action only reads the disposition.
+        let hangup_ignored = unsafe {
+            let mut old: libc::sigaction = std::mem::zeroed();
+            libc::sigaction(libc::SIGHUP, std::ptr::null(), &mut old) == 0 && old.sa_sigaction == libc::SIG_IGN
+        };
+        let hangup: &[i32] = if hangup_ignored { &[] } else { &[libc::SIGHUP] };
+        for &sig in [libc::SIGINT, libc::SIGTERM].iter().chain(hangup) {
             // SAFETY: a zeroed sigaction with a handler that only touches an atomic; SA_RESTART so
             // that interrupted system calls carry on.
             unsafe {
@@ -105,7 +114,7 @@ pub fn install() {
     });
 }
 
-/// How many SIGINT and SIGTERM this process received since [`install`].
+/// How many SIGINT, SIGTERM and SIGHUP this process received since [`install`].
 pub fn count() -> u32 {
     COUNT.load(Ordering::SeqCst)
 }

@@ -388,6 +388,36 @@ fn sigterm_stops_everything_within_two_seconds() {
     interrupt_stops_everything_within_two_seconds(libc::SIGTERM);
 }
 
+/// A closed terminal (SIGHUP) stops the run as Ctrl-C does; under `nohup` (SIGHUP ignored
+/// from the start) the walk goes on to its end.
+#[test]
+fn a_hangup_stops_the_run_unless_started_under_nohup() {
+    interrupt_stops_everything_within_two_seconds(libc::SIGHUP);
+    use std::os::unix::process::CommandExt;
+    let _g = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "slow.toml", 400, "");
+    let out = dir.path().join("nohup");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_iziman"));
+    cmd.arg("run").arg(&cfg).arg("--out").arg(&out).args(["--quiet", "--no-plots"]);
+    cmd.current_dir(root()).stdout(Stdio::null()).stderr(Stdio::piped());
+    // SAFETY: between fork and exec only signal(2), async-signal-safe.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGHUP, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let child = cmd.spawn().unwrap();
+    let agents = wait_for_agents(child.id());
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGHUP) };
+    let (code, err) = finish(child);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.join("trajectory.csv").exists());
+    assert_clean(&agents, summary(&out)["prefix"].as_str().unwrap());
+}
+
 fn interrupt_stops_everything_within_two_seconds(sig: i32) {
     let _g = serial();
     let dir = tempfile::tempdir().unwrap();

@@ -14,8 +14,8 @@
 //!   makes;
 //! - a controller is supervised alike, but with a restart window of its own: past it the
 //!   controller is disabled (stopped, never restarted) and the walk goes on without it;
-//! - Ctrl-C or SIGTERM (counted by `runtime::signals` from the start of `iziman run`) stops the
-//!   run; a second one during the stop skips the rest of the grace periods.
+//! - Ctrl-C, SIGTERM or SIGHUP (counted by `runtime::signals` from the start of `iziman run`)
+//!   stops the run; a second one during the stop skips the rest of the grace periods.
 //!
 //! The stop ladder, here and at the end of every run: `Stop` to every agent, `launch.grace_ms`
 //! to exit, SIGTERM, the same grace again, SIGKILL, and a wait for every child (no zombies).

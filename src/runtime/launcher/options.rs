@@ -123,7 +123,7 @@ pub enum LaunchError {
     /// The journal is inconsistent.
     #[error("journal: {0}")]
     Journal(String),
-    /// Ctrl-C or SIGTERM.
+    /// Ctrl-C, SIGTERM or SIGHUP.
     #[error("interrupted")]
     Interrupted,
 }

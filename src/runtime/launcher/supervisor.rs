@@ -1,6 +1,6 @@
 //! The supervisor's loop, once the agents are started: wait for their hellos, start the walk, keep the
 //! journal, serve the coordinator's requests (restart an agent, send a journal record), restart
-//! what exits or falls silent within the restart policy, and stop on Ctrl-C or SIGTERM.
+//! what exits or falls silent within the restart policy, and stop on Ctrl-C, SIGTERM or SIGHUP.
 
 use std::time::{Duration, Instant};
 
@@ -136,8 +136,8 @@ impl<'a> Supervisor<'a> {
         self.ports.open_outlets(self.t)?;
         self.awaiting =
             (0..children.pids.len()).map(|s| (s != LAUNCHER).then(|| Instant::now() + self.ready_timeout)).collect();
-        // SIGINT and SIGTERM are counted by `signals` from the start of the run (none can be lost
-        // or kill the launcher by default action); this tick bounds how late one is seen.
+        // SIGINT, SIGTERM and SIGHUP are counted by `signals` from the start of the run (none can
+        // be lost or kill the launcher by default action); this tick bounds how late one is seen.
         let mut tick = tokio::time::interval(SIGNAL_TICK);
         loop {
             tokio::select! {
