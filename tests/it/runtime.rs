@@ -43,16 +43,23 @@ pub fn lengthened(cfg: &Path, steps: usize) -> PathBuf {
     cfg.to_path_buf()
 }
 
+/// `iziman run cfg --out out extra…`, started with SIGHUP at its default action whatever the
+/// tests inherited (a CI job started under `nohup` ignores it, and `iziman` keeps an ignored
+/// SIGHUP ignored).
 pub fn launch(cfg: &Path, out: &Path, extra: &[&str]) -> Child {
+    use std::os::unix::process::CommandExt;
     let mut args = vec!["run".to_string(), cfg.display().to_string(), "--out".into(), out.display().to_string()];
     args.extend(extra.iter().map(|s| s.to_string()));
-    Command::new(env!("CARGO_BIN_EXE_iziman"))
-        .args(&args)
-        .current_dir(root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_iziman"));
+    cmd.args(&args).current_dir(root()).stdout(Stdio::null()).stderr(Stdio::piped());
+    // SAFETY: between fork and exec only signal(2), async-signal-safe.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGHUP, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    cmd.spawn().unwrap()
 }
 
 /// Live (not zombie) children of `pid`, with their command lines.
