@@ -191,7 +191,7 @@ pub fn shared_memory_needed(agents: usize) -> u64 {
 pub const SHARED_MEMORY_DIR: &str = "/dev/shm";
 
 /// The bytes free in [`SHARED_MEMORY_DIR`] for this process, or `None` when it cannot be told.
-pub fn shared_memory_free() -> Option<u64> {
+fn shared_memory_free() -> Option<u64> {
     let path = std::ffi::CString::new(SHARED_MEMORY_DIR).ok()?;
     // SAFETY: statvfs(3) of a NUL-terminated path into a zeroed struct.
     unsafe {
@@ -560,7 +560,7 @@ const SHARED_ROOT: &str = "/dev/shm/iceoryx2-iziman/";
 
 /// Where a run's files are: `/dev/shm` (the data segments, and [`root`] within it), and
 /// iceoryx2's default root, where runs of earlier versions left theirs.
-const FILE_ROOTS: [&str; 2] = ["/dev/shm", "/tmp/iceoryx2"];
+const FILE_ROOTS: [&str; 2] = [SHARED_MEMORY_DIR, "/tmp/iceoryx2"];
 
 /// How long [`RootLease::take_at`] looks for a moment when no clean-up holds the root (a look
 /// every quarter of a millisecond) before it goes on without a lease. A clean-up holds it for a
@@ -591,27 +591,23 @@ impl RootLease {
     pub fn take_at(root: &std::path::Path) -> Result<Self, TransportError> {
         use std::os::unix::fs::DirBuilderExt;
         use std::os::unix::io::AsRawFd;
+        // Named without a trailing `/`: `rm -r` of a link's name so written would empty the
+        // directory it points to.
+        let path = root.components().as_path().display();
+        let refused = |detail: String| TransportError { what: format!("root {path}"), detail };
         let since = std::time::Instant::now();
         while since.elapsed() < LEASE_PATIENCE {
             let made = std::fs::DirBuilder::new().recursive(true).mode(0o750).create(root);
             if let Some(why) = foreign_root(root) {
-                // Named without a trailing `/`: `rm -r` of a link's name so written would empty
-                // the directory it points to.
-                let path = root.components().as_path().display();
-                let detail = format!("{why}: remove it (`rm -r {path}`) when no run of yours is going on");
-                return Err(TransportError { what: format!("root {path}"), detail });
+                return Err(refused(format!("{why}: remove it (`rm -r {path}`) when no run of yours is going on")));
             }
             if let Err(e) = made {
                 // A clean-up removing the root between `mkdir`'s "exists" and the look that it is
                 // a directory makes the creation fail with "exists" (or a parent vanish, "not
-                // found"): look again. Anything else (no permission, no space) will not pass.
-                // iceoryx2 could not make its files there either.
+                // found"): look again. Anything else (no permission, no space, a read-only
+                // /dev/shm) will not pass, and iceoryx2 could not make its files there either.
                 if !matches!(e.kind(), std::io::ErrorKind::AlreadyExists | std::io::ErrorKind::NotFound) {
-                    let path = root.components().as_path().display();
-                    return Err(TransportError {
-                        what: format!("root {path}"),
-                        detail: format!("cannot create it: {e}"),
-                    });
+                    return Err(refused(format!("cannot create it: {e}")));
                 }
                 std::thread::sleep(Duration::from_micros(250));
                 continue;

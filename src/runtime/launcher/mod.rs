@@ -89,8 +89,7 @@ pub fn run(cfg: &RunConfig, opts: &LaunchOptions) -> Result<LaunchOutcome, Launc
     // Then, with what dead runs left removed, a /dev/shm too full for the run's queues, which
     // would kill a process halfway through (its janitor, started above, ends as it is dropped).
     if let Err(free) = transport::check_shared_memory(agents) {
-        let (dir, needed) = (transport::SHARED_MEMORY_DIR, transport::shared_memory_needed(agents));
-        let error = LaunchError::SharedMemory { dir, free, needed, agents };
+        let error = LaunchError::SharedMemory { free, needed: transport::shared_memory_needed(agents), agents };
         return Err(LaunchFailure { error, journal: Vec::new(), prefix: String::new() });
     }
     let prefix = opts.prefix.clone();

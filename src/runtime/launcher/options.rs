@@ -82,16 +82,16 @@ pub enum LaunchError {
         /// The run's agents.
         agents: usize,
     },
-    /// `/dev/shm` has too little room for the run's shared memory.
+    /// `/dev/shm` (`transport::SHARED_MEMORY_DIR`) has too little room for the run's shared
+    /// memory.
     #[error(
-        "{dir} has {} MB free and a run of {agents} agents needs about {} MB of shared memory (the transport's \
+        "{} has {} MB free and a run of {agents} agents needs about {} MB of shared memory (the transport's \
          queues): free some, or give it more (a container's `--shm-size`)",
+        crate::runtime::transport::SHARED_MEMORY_DIR,
         mb(*free),
         mb(*needed)
     )]
     SharedMemory {
-        /// The directory (`transport::SHARED_MEMORY_DIR`).
-        dir: &'static str,
         /// Its free bytes.
         free: u64,
         /// What the run needs.
