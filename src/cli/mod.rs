@@ -243,6 +243,10 @@ pub enum Command {
         /// Multiply the servos' stiffness and damping.
         #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
         stiffness: f64,
+        /// A foot counts as loaded, and its slip is measured, from this share of the body's
+        /// weight on its sole (0.001 to 0.5).
+        #[arg(long, default_value_t = crate::tools::sim::DEFAULT_LOADED, allow_negative_numbers = true)]
+        loaded: f64,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -364,12 +368,13 @@ pub fn main() -> ExitCode {
         Command::Check { dir, json, partial } => tools::check(dir, *json, *partial),
         Command::Zmp { dir, speeds, gravity, json } => tools::zmp(dir, speeds, *gravity, *json),
         Command::Compare { dirs, reference, json } => tools::compare(dirs, reference.as_deref(), *json),
-        Command::Sim { dir, speed, friction, mass_scale, stiffness, json } => {
+        Command::Sim { dir, speed, friction, mass_scale, stiffness, loaded, json } => {
             let o = crate::tools::sim::SimOptions {
                 speed: *speed,
                 friction: *friction,
                 mass_scale: *mass_scale,
                 stiffness: *stiffness,
+                loaded: *loaded,
             };
             tools::sim(dir, &o, *json)
         }

@@ -38,11 +38,14 @@ pub struct SimOptions {
     pub mass_scale: f64,
     /// Servo stiffness and damping are multiplied by this.
     pub stiffness: f64,
+    /// A foot counts as loaded (its slip measured) from this share of the body's weight on its
+    /// sole.
+    pub loaded: f64,
 }
 
 impl Default for SimOptions {
     fn default() -> Self {
-        Self { speed: 1.0, friction: 1.0, mass_scale: 1.0, stiffness: 1.0 }
+        Self { speed: 1.0, friction: 1.0, mass_scale: 1.0, stiffness: 1.0, loaded: DEFAULT_LOADED }
     }
 }
 
@@ -77,6 +80,7 @@ impl SimOptions {
             ("friction", self.friction, 1e-3, 10.0, "must be from 0.001 to 10"),
             ("mass-scale", self.mass_scale, 0.1, 10.0, "must be from 0.1 to 10"),
             ("stiffness", self.stiffness, 1e-3, 100.0, "must be from 0.001 to 100"),
+            ("loaded", self.loaded, 1e-3, 0.5, "must be from 0.001 to 0.5 (a share of the body's weight)"),
         ] {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 return Err(SimError::Invalid { option, value, expected });
@@ -117,6 +121,7 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
         "height": walker.height,
         "mass": walker.mass,
         "foot_length": walker.foot_length,
+        "loaded": o.loaded,
     });
     let base = MjcfOptions::for_walker(&walker, gravity);
     let servo = MjcfOptions { kp: base.kp * o.stiffness, kd: base.kd * o.stiffness, waist_yaw, ..base };
@@ -151,8 +156,13 @@ pub fn simulate(dir: &Path, o: &SimOptions) -> Result<Value, SimError> {
     report["friction"] = json!(o.friction);
     report["mass_scale"] = json!(o.mass_scale);
     report["stiffness"] = json!(o.stiffness);
+    report["loaded"] = json!(o.loaded);
     Ok(report)
 }
+
+/// The share of the body's weight on a sole from which the replay counts its foot as loaded
+/// (`--loaded`): invariant 12's slip is measured while a foot is loaded.
+pub const DEFAULT_LOADED: f64 = 0.05;
 
 /// How far a loaded foot may slip under GAIT.md invariant 12, in foot lengths.
 pub const SLIP_LIMIT: f64 = 0.01;
@@ -177,12 +187,13 @@ pub fn render(dir: &Path, r: &Value) -> String {
         Some(t) => format!("FELL at {t:.3} s of {:.3} s", r["planned_s"].as_f64().unwrap_or(0.0)),
     };
     format!(
-        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded{}; {}touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
+        "{}: {verdict} (speed {}×, friction {}, mass ×{}, stiffness ×{}{}; MuJoCo {})\n  COM error rms {} m, max {} m; final pelvis {} m from the plan ({} h)\n  stance-foot slip {} m ({} foot lengths) while loaded{}; {}touchdown {} m ({} foot lengths) from the plan's sole\n  ZMP rms {} m from the plan\n{}",
         dir.display(),
         r["speed"],
         r["friction"],
         r["mass_scale"],
         r["stiffness"],
+        r["loaded"].as_f64().map(|l| format!(", loaded from {} % of the weight", 100.0 * l)).unwrap_or_default(),
         r["mujoco"].as_str().unwrap_or("?"),
         f("com_rms_error_m"),
         f("com_max_error_m"),

@@ -20,8 +20,15 @@ import numpy as np
 
 # Gravity, m/s²: the model's (`<option gravity>`, the walk's own), set once the model is loaded.
 G = 9.81
-# A sole carries weight when its floor contacts push at least this share of the body's weight.
+# A sole carries weight when its floor contacts push at least this share of the body's weight
+# (`iziman sim --loaded`, the plan's `loaded`).
 LOADED = 0.05
+# In double support the ankles share the moments the soles' forces leave by weighted least
+# squares, each sole weighted by this plus its share of the force. With equal weights (the
+# replay before 2026-12-25, sixth session) a sole the load was only reaching took half the
+# moments; it could not carry them, pitched and rocked as it landed, and its corners moved up to a
+# millimetre at a few per cent of the body's weight (docs/PHYSICS.md, "Who carries the moments").
+MOMENT_WEIGHT_FLOOR = 1.0
 # A sole corner touches the floor when it is within this much of it (m, at 1.75 m; scaled with the
 # body): the soft contacts let a loaded corner sink a fraction of a millimetre.
 TOUCH = 1e-4
@@ -74,7 +81,9 @@ def ground_torques(model, d, f, support, soles, feet, sites, zmp, jacp, jacr):
     """The joint torques of the ground wrenches that carry the floating base's share `f[:6]` of the
     inverse dynamics. One supporting sole takes the whole wrench. Two share the force by where the
     planned ZMP lies between them (as their pressure would), and the moments that remain go to
-    the ankles (least squares). A sole the plan rolls on its heel or toe (`soles`: the planned
+    the ankles by weighted least squares, each sole's weight one plus its share of the force
+    (`MOMENT_WEIGHT_FLOOR`): a sole the load is just reaching takes a third of them, one carrying
+    the whole load two thirds. A sole the plan rolls on its heel or toe (`soles`: the planned
     heel and toe points) is loaded at that edge and gives no moment about it."""
     js, centres, edge = [], [], []
     for leg in range(2):
@@ -100,7 +109,8 @@ def ground_torques(model, d, f, support, soles, feet, sites, zmp, jacp, jacr):
         for i in range(2):
             if edge[i]:
                 a[:, 3 * i + 1] = 0.0
-        moments = np.linalg.lstsq(a, rest, rcond=None)[0]
+        scale = np.repeat(np.sqrt(np.array([1.0 - alpha, alpha]) + MOMENT_WEIGHT_FLOOR), 3)
+        moments = scale * np.linalg.lstsq(a * scale, rest, rcond=None)[0]
         w = [np.concatenate([forces[i], moments[3 * i : 3 * i + 3]]) for i in range(2)]
     out = np.zeros(model.nv - 6)
     for j, wi in zip(js, w):
@@ -243,10 +253,11 @@ def to_qvel(model, v):
 
 
 def main():
-    global G
+    global G, LOADED
     model = mujoco.MjModel.from_xml_path(sys.argv[1])
     G = -float(model.opt.gravity[2])
     plan = json.load(open(sys.argv[2]))
+    LOADED = float(plan.get("loaded", LOADED))
     dt = plan["dt"]
     q = np.array(plan["qpos"], dtype=float)
     support = plan["support"]

@@ -67,8 +67,15 @@ fn the_replay_keeps_a_slow_enough_walk_upright() {
 fn bad_replay_options_are_refused() {
     let base = tempfile::tempdir().unwrap();
     // (A speed of 0.001 would replay the default walk's 4.5 s as 75 minutes of walking.)
-    let flags =
-        [("--speed", "0"), ("--speed", "0.001"), ("--friction", "-1"), ("--mass-scale", "nan"), ("--stiffness", "1e9")];
+    let flags = [
+        ("--speed", "0"),
+        ("--speed", "0.001"),
+        ("--friction", "-1"),
+        ("--mass-scale", "nan"),
+        ("--stiffness", "1e9"),
+        ("--loaded", "0"),
+        ("--loaded", "0.6"),
+    ];
     for (flag, value) in flags {
         let o = Command::new(env!("CARGO_BIN_EXE_iziman"))
             .args(["sim", base.path().to_str().unwrap(), flag, value])
@@ -115,8 +122,8 @@ fn both_planned_walkers_stay_upright_at_their_own_timing() {
         assert_eq!(code, 0, "{config}: {r}");
         assert_eq!(r["upright"], true, "{config}: {r}");
         // GAIT.md invariant 12: loaded feet slip less than 1 % of the foot length (measured at the
-        // sole's corners, 0.64–0.78 % over seeds 1–20, the pelvis 0.5–0.8 % of h off:
-        // docs/PHYSICS.md).
+        // sole's corners: 0.89 % and 0.77 % at every seed from 1 to 20, the pelvis 0.55 % and
+        // 0.70 % of h off; docs/PHYSICS.md, "Who carries the moments").
         assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.01, "{config}: {r}");
         assert_eq!(r["holds_invariant_12"], true, "{config}: {r}");
         assert!(r["max_touchdown_error_foot_lengths"].as_f64().unwrap() < 0.25, "{config}: {r}");
@@ -158,11 +165,13 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
     // (docs/HUMAN.md); it fell at 4.65 s before.
     assert_eq!(code, 0, "{r}");
     assert_eq!(r["upright"], true, "{r}");
-    // Its COM within 3.7 cm rms of the plan (5.6 cm with the trunk not turning, 16 cm with the
+    // Its COM within 4.2 cm rms of the plan (3.8 cm before the ankles shared the double
+    // support's moments by load, docs/PHYSICS.md; 5.6 cm with the trunk not turning, 16 cm with the
     // shorter steps and the minimum-jerk pitch curve it had before 2026-12-23, docs/HUMAN.md).
     assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.03 * 1.75, "{r}");
-    // GAIT.md invariant 12: its loaded feet slip less than 1 % of a foot length (measured 0.93 %
-    // at the sole's corners, the trailing toe in toe-off; 1.6 % before a swinging foot kept the
+    // GAIT.md invariant 12: its loaded feet slip less than 1 % of a foot length (measured 0.87 %
+    // at the sole's corners, a heel; 0.93 % at the trailing toe in toe-off before the ankles
+    // shared the double support's moments by load, docs/PHYSICS.md; 1.6 % before a swinging foot kept the
     // end it lifts off and lands on, 2.0 % with the trunk still, docs/HUMAN.md). Its planned
     // motion still needs the centre of pressure outside the support in some frames (46 of 473,
     // in the double supports where the trailing heel rises; 133 of 397 before, docs/HUMAN.md): no
@@ -262,27 +271,56 @@ fn a_foot_that_bounces_as_it_lands_is_told_apart_from_one_sliding() {
     run_walk("config/walk.toml", &dir, &["--in-process", "--quiet", "--no-plots", "--trace", "off"]);
     let share = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
     // The shipped gains, a fifth softer and a quarter stiffer: no foot leaves the floor once it
-    // has carried weight, and most of the slip is sliding (measured 0.70 of 0.70 % of a foot
-    // length at 1×, 0.68 of 0.76 % at 0.8×, 0.69 of 0.79 % at 1.25×). Before the swing's forward
-    // travel ended ahead of its touchdown (`plan::SWING_ARRIVES`), a foot bounced at 1.25× (4.8 %).
+    // has carried weight, and most of the slip is sliding (measured 0.80 of 0.89 % of a foot
+    // length at 1×, 0.62 % at 0.8×, 0.77 % at 1.25×). Before the swing's forward travel ended
+    // ahead of its touchdown (`plan::SWING_ARRIVES`), a foot bounced at 1.25× (4.8 %).
     for k in [None, Some("0.8"), Some("1.25")] {
         let (_, r) = sim(&dir, &k.map(|k| vec!["--stiffness", k]).unwrap_or_default());
         assert_eq!(r["touchdown_bounces"], json!(0), "{k:?}: {r}");
         let (slip, slide) = (share(&r, "max_slip_foot_lengths"), share(&r, "max_slide_foot_lengths"));
         assert!(slide <= slip && slip < 0.01, "{k:?}: {r}");
     }
-    // Servos a quarter softer: landing a little early, a foot bounces off the floor and lands
-    // again millimetres away. Invariant 12's slip counts from where each corner first touched,
-    // so it fails (measured 2.3 %); the sliding on the floor stays under 1 % (0.78 %), and the
-    // report says how often a foot bounced.
-    let (_, r) = sim(&dir, &["--stiffness", "0.75"]);
+    // Servos 30 % softer: landing a little early, a foot bounces off the floor and lands again
+    // a millimetre away. Invariant 12's slip counts from where each corner first touched, so it
+    // fails (measured 1.16 %); the sliding on the floor stays under 1 % (0.54 %), and the report
+    // says how often a foot bounced.
+    let (_, r) = sim(&dir, &["--stiffness", "0.7"]);
     assert_eq!((r["upright"].clone(), r["holds_invariant_12"].clone()), (json!(true), json!(false)), "{r}");
     assert!(r["touchdown_bounces"].as_u64().unwrap() > 0, "{r}");
-    assert!(share(&r, "max_slip_foot_lengths") > 0.015 && share(&r, "max_slide_foot_lengths") < 0.01, "{r}");
+    assert!(share(&r, "max_slip_foot_lengths") > 0.01 && share(&r, "max_slide_foot_lengths") < 0.01, "{r}");
     assert!(["left", "right"].contains(&r["max_slide_at"]["leg"].as_str().unwrap()), "{r}");
-    // Much stiffer servos make a loaded foot chatter on the floor: then it slides (3.3 %).
+    // Much stiffer servos make a loaded foot chatter on the floor: then it slides (3.6 %).
     let (_, r) = sim(&dir, &["--stiffness", "8"]);
     assert!(share(&r, "max_slide_foot_lengths") > 0.02, "{r}");
+}
+
+#[test]
+fn the_walks_hold_their_feet_from_whatever_load_a_foot_counts_as_loaded() {
+    // Invariant 12 measures a foot's slip while it is loaded; how much weight makes a foot
+    // loaded is the replay's choice (`--loaded`, 5 % of the body's weight by default). When the
+    // ankles shared the double support's moments equally, a landing foot carrying a few per cent
+    // of the weight took half of them, rocked, and its corners moved about a millimetre: the
+    // default walk slipped 1.45 % counted from 1 % of the weight and 0.70 % from 5 %, and the
+    // same walk of 4 steps 1.69 % from 5 % (docs/PHYSICS.md, "Who carries the moments"). Now
+    // each walk slips the same from any load, none of its feet bounces, and the slip is the
+    // foot's, not the threshold's.
+    let base = tempfile::tempdir().unwrap();
+    let quiet = ["--in-process", "--quiet", "--no-plots", "--trace", "off"];
+    for steps in ["4", "10"] {
+        let dir = base.path().join(format!("walk-{steps}"));
+        run_walk("config/walk.toml", &dir, &[&quiet[..], &["--set", &format!("gait.steps={steps}")]].concat());
+        let mut slips = Vec::new();
+        for loaded in ["0.01", "0.05", "0.2"] {
+            let (code, r) = sim(&dir, &["--loaded", loaded]);
+            assert_eq!((code, r["holds_invariant_12"].clone()), (0, json!(true)), "{steps} steps from {loaded}: {r}");
+            assert_eq!(r["touchdown_bounces"], json!(0), "{steps} steps from {loaded}: {r}");
+            assert_eq!(r["loaded"].as_f64(), loaded.parse().ok(), "{r}");
+            slips.push(r["max_slip_foot_lengths"].as_f64().unwrap());
+        }
+        // Measured 0.71–0.72 % (4 steps) and 0.88–0.89 % (10 steps).
+        let (lo, hi) = slips.iter().fold((f64::MAX, 0.0f64), |(lo, hi), s| (lo.min(*s), hi.max(*s)));
+        assert!(hi - lo < 0.001, "{steps} steps: the slip depends on the threshold: {slips:?}");
+    }
 }
 
 /// `iziman sim DIR` with its scratch directories under `tmp`, not waited for.
