@@ -265,6 +265,37 @@ mod tests {
     }
 
     #[test]
+    fn steps_too_fast_for_the_walker_are_told_the_speed_at_which_they_plan() {
+        // Shorter steps at the default speed come faster, and the ZMP leaves its margin: the
+        // refusal names the fastest speed at which these steps plan, found by planning them.
+        let (field, expected) = field_of(&["gait.step_length_m=0.048"]);
+        assert_eq!(field, "gait.step_length_m");
+        let speed: f64 = expected
+            .split("these steps plan at gait.speed_m_s = ")
+            .nth(1)
+            .and_then(|rest| rest.split(' ').next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no speed in: {expected}"));
+        assert!((0.1..0.199).contains(&speed), "{expected}");
+        let at = |v: f64| {
+            parse_with(WALK, "walk.toml", &["gait.step_length_m=0.048".into(), format!("gait.speed_m_s={v:.3}")])
+        };
+        assert!(at(speed).is_ok(), "{speed}: {:?}", at(speed).err());
+        // A thousandth faster is refused: the printed speed is the fastest to that precision.
+        match at(speed + 0.001) {
+            Err(ConfigError::Invalid { field, expected, .. }) => {
+                assert_eq!(field, "gait.speed_m_s");
+                assert!(expected.contains("too fast for this walker"), "{expected}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // A swing too high for the ZMP is not helped by walking slower, and the refusal says so.
+        let (_, expected) = field_of(&["gait.clearance_m=0.015"]);
+        assert!(expected.contains("no slower walk down to 0.0"), "{expected}");
+        assert!(expected.contains("m/s plans these steps either: change the steps"), "{expected}");
+    }
+
+    #[test]
     fn a_refusal_is_led_by_the_field_the_user_set_that_causes_it() {
         // The swing's clearance takes the ZMP out of its margin: the override leads.
         let (field, expected) = field_of(&["gait.clearance_m=0.015"]);

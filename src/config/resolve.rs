@@ -460,6 +460,70 @@ fn up(v: f64, per: f64) -> f64 {
     (v * per).ceil() / per
 }
 
+/// What slowing down does for steps too fast for the walker ([`fastest_planned`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Slower {
+    /// They plan at this speed (m/s, to a thousandth) and, as far as the search saw, below it.
+    At(f64),
+    /// Nothing down to this speed (m/s) plans: slower walks would have more frames than the
+    /// search plans (`SLOWER_SEARCH_FRAMES`).
+    None(f64),
+    /// Not searched: the walk has more steps than the search plans (`SLOWER_SEARCH_STEPS`), or
+    /// its first slower version more frames (`SLOWER_SEARCH_FRAMES`).
+    NotSearched,
+}
+
+/// The longest walk, in steps, whose slower versions [`fastest_planned`] plans: each try plans
+/// the whole walk again (the frame budget below bounds it too; this bounds it before any
+/// arithmetic on a walk of a million steps).
+const SLOWER_SEARCH_STEPS: usize = 100;
+
+/// The most frames a slower version of the walk may have for [`fastest_planned`] to plan it:
+/// about ten default walks (the default walk has 473), so that a refusal takes a fraction of a
+/// second, not the many seconds a crawl's plan would.
+const SLOWER_SEARCH_FRAMES: f64 = 5000.0;
+
+/// The fastest speed, to a thousandth of a m/s, at which `gait`'s steps plan when they are too
+/// fast for the walker: its phases slowed alike (the same share of double support, the same
+/// steps) by half again at a time until the plan holds, then bisected.
+fn fastest_planned(walker: &Walker, gait: &GaitParams, rule: ComRule) -> Slower {
+    if gait.steps > SLOWER_SEARCH_STEPS {
+        return Slower::NotSearched;
+    }
+    let asked = asked_speed(gait);
+    let period = gait.single_support + gait.double_support;
+    // Whether the gait plans at `v` m/s: its phases as `phase_times` makes them at that speed.
+    let plans = |v: f64| {
+        let k = asked / v;
+        let g =
+            GaitParams { single_support: gait.single_support * k, double_support: gait.double_support * k, ..*gait };
+        crate::config::run::model_of(walker, &g, rule).plan.is_ok()
+            && crate::config::run::plan_breach_of(walker, &g, rule).is_none()
+    };
+    let frames = |v: f64| gait.steps as f64 * period * asked / v / gait.dt;
+    if frames(asked / 1.5) > SLOWER_SEARCH_FRAMES {
+        return Slower::NotSearched;
+    }
+    let (mut fails, mut holds) = (asked, None);
+    while frames(fails / 1.5) <= SLOWER_SEARCH_FRAMES {
+        let v = fails / 1.5;
+        if plans(v) {
+            holds = Some(v);
+            break;
+        }
+        fails = v;
+    }
+    let Some(mut holds) = holds else { return Slower::None(fails) };
+    for _ in 0..10 {
+        let mid = 0.5 * (fails + holds);
+        if plans(mid) { holds = mid } else { fails = mid }
+    }
+    // Printed to a thousandth, rounded down; confirmed, since the search assumed that slower
+    // always plans.
+    let printed = (holds * 1e3).floor() / 1e3;
+    if printed > 0.0 && plans(printed) { Slower::At(printed) } else { Slower::None(printed) }
+}
+
 /// Under the planned rule the whole walk is planned before it starts: a gait the plan cannot
 /// carry (footsteps out of the legs' reach, a posture the walker cannot take — its chain not
 /// closing, a sole under the ground, the feet crossing —, a posture beyond a joint limit, a joint
@@ -557,16 +621,25 @@ fn planned(
                     asks(gait),
                 ),
             )),
-            // And one whose ZMP leaves the support would be vetoed, with nothing to hold.
+            // And one whose ZMP leaves the support would be vetoed, with nothing to hold. Shorter
+            // steps at the same speed come faster, so the advice is the speed at which these
+            // steps plan, when there is one.
             Some(PlanBreach::Zmp { frame, margin }) => Err(invalid(
                 speed_field,
                 speed,
                 format!(
                     "too fast for this walker: in frame {frame} of the planned walk its zero-moment point's \
                      margin in the support polygon is {margin:.4} m, under gait.min_margin_m {:.4} (the gait \
-                     asks {}: take slower or shorter steps)",
+                     asks {}: {})",
                     gait.min_margin,
                     asks(gait),
+                    match fastest_planned(walker, gait, rule) {
+                        Slower::At(v) => format!("these steps plan at gait.speed_m_s = {v:.3} or slower"),
+                        Slower::None(v) => {
+                            format!("no slower walk down to {v:.3} m/s plans these steps either: change the steps")
+                        }
+                        Slower::NotSearched => "take slower or shorter steps".to_string(),
+                    },
                 ),
             )),
         },

@@ -305,7 +305,10 @@ fn a_gait_too_fast_for_the_joint_limits_names_the_limit_and_the_gait_that_needs_
     let o = iziman(&["run", "--out", out.to_str().unwrap(), "--set", "gait.speed_m_s=100"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    for m in ["invalid gait.speed_m_s 100.000", "frame 68", "zero-moment point", "slower or shorter steps"] {
+    // The refusal names the speed at which these steps plan (0.209 m/s, planned in the search).
+    for m in
+        ["invalid gait.speed_m_s 100.000", "frame 68", "zero-moment point", "these steps plan at gait.speed_m_s = 0.2"]
+    {
         assert!(err.contains(m), "error {err:?} does not mention {m:?}");
     }
     assert!(!out.exists(), "an output directory was created for a bad override");
