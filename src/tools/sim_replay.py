@@ -7,8 +7,8 @@ Run by `iziman sim` (which writes the model and the plan and installs MuJoCo on 
 The joints are servoed to the plan (PD) with the plan's own inverse-dynamics torques fed forward;
 nothing else balances the walker. The feed-forward is `mj_inverse` along the planned motion with
 the contacts off; the wrench the floating base would need is shared among the soles that the plan
-says support (least squares), and the joint torques are what remains once those ground wrenches
-act. Prints one JSON document.
+says support (weighted least squares), and the joint torques are what remains once those ground
+wrenches act. Prints one JSON document.
 """
 
 import json
