@@ -60,9 +60,9 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
         eprintln!("warning: {w}");
     }
     // From here on a Ctrl-C, SIGTERM or SIGHUP is counted, never the end of the process: the run
-    // stops in order and leaves `incomplete.json`. Until here nothing is written, and a signal ends the
-    // process at once by its default action: validating a long planned walk takes seconds
-    // (7,000 steps: about 5 s), which a Ctrl-C would otherwise have to wait out.
+    // stops in order and leaves `incomplete.json`. Until here nothing is written, and a signal
+    // ends the process at once by its default action: validating a long planned walk takes
+    // seconds (7,000 steps: about 5 s), which a Ctrl-C would otherwise have to wait out.
     signals::install();
     // One run at a time writes a directory: a second is refused before it starts, and before
     // it looks inside (what it would see there is the first run's half-written files).

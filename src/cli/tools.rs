@@ -79,8 +79,8 @@ pub(super) fn compare(dirs: &[PathBuf], reference: Option<&Path>, json: bool) ->
     Ok(true)
 }
 
-/// `iziman sim DIR [--speed S] [--friction F] [--mass-scale K] [--stiffness K] [--loaded L] [--json]`:
-/// `Ok(false)` when the walker falls.
+/// `iziman sim DIR [--speed S] [--friction F] [--mass-scale K] [--stiffness K] [--loaded L]
+/// [--json]`: `Ok(false)` when the walker falls.
 pub(super) fn sim(dir: &Path, o: &SimOptions, json: bool) -> Result<bool, Failure> {
     let r = sim::simulate(dir, o).map_err(|e| match e {
         SimError::Engine(_) => Failure::Run(e.into()),

@@ -166,16 +166,17 @@ fn the_human_like_walk_stays_upright_at_its_own_timing_and_holds_its_feet() {
     assert_eq!(code, 0, "{r}");
     assert_eq!(r["upright"], true, "{r}");
     // Its COM within 4.2 cm rms of the plan (3.8 cm before the ankles shared the double
-    // support's moments by load, docs/PHYSICS.md; 5.6 cm with the trunk not turning, 16 cm with the
-    // shorter steps and the minimum-jerk pitch curve it had before 2026-12-23, docs/HUMAN.md).
+    // support's moments by load, docs/PHYSICS.md; 5.6 cm with the trunk not turning, 16 cm with
+    // the shorter steps and the minimum-jerk pitch curve it had before 2026-12-23,
+    // docs/HUMAN.md).
     assert!(r["com_rms_error_m"].as_f64().unwrap() < 0.03 * 1.75, "{r}");
     // GAIT.md invariant 12: its loaded feet slip less than 1 % of a foot length (measured 0.87 %
     // at the sole's corners, a heel; 0.93 % at the trailing toe in toe-off before the ankles
-    // shared the double support's moments by load, docs/PHYSICS.md; 1.6 % before a swinging foot kept the
-    // end it lifts off and lands on, 2.0 % with the trunk still, docs/HUMAN.md). Its planned
-    // motion still needs the centre of pressure outside the support in some frames (46 of 473,
-    // in the double supports where the trailing heel rises; 133 of 397 before, docs/HUMAN.md): no
-    // more than measured.
+    // shared the double support's moments by load, docs/PHYSICS.md; 1.6 % before a swinging
+    // foot kept the end it lifts off and lands on, 2.0 % with the trunk still, docs/HUMAN.md).
+    // Its planned motion still needs the centre of pressure outside the support in some frames
+    // (46 of 473, in the double supports where the trailing heel rises; 133 of 397 before,
+    // docs/HUMAN.md): no more than measured.
     assert_eq!(r["holds_invariant_12"], true, "{r}");
     assert!(r["max_slip_foot_lengths"].as_f64().unwrap() < 0.01, "{r}");
     assert!(r["needed_cop_outside_frames"].as_u64().unwrap() <= 50, "{r}");
